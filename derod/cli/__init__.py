@@ -1,0 +1,1 @@
+"""The ``derod`` command line: one module per subcommand, each with ``add_args`` and ``run``."""
