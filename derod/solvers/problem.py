@@ -1,0 +1,96 @@
+"""A rod under boundary conditions, seen by the solvers through its free unknowns."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from derod.boundary import Boundary
+from derod.energy import Evaluation, RodEnergy
+from derod.linalg import cholesky_solve, lu_solve, reduce_band, shift_band
+from derod.rod import Rod
+from derod.solvers.base import MESSAGES, RelaxResult, Status
+
+
+def apply_end_rotations(rod: Rod, boundary: Boundary) -> Rod:
+    """A copy of ``rod`` with the clamps' prescribed rotations applied (once).
+
+    The rotation already applied is kept in ``rod.meta["applied_rotation"]`` so that a rod
+    resumed from a result is not rotated twice. The interior angles get a linear ramp between
+    the two end rotations as a better initial guess.
+    """
+    out = rod.copy()
+    done = out.meta.get("applied_rotation", (0.0, 0.0))
+    want = (boundary.start.rotation, boundary.end.rotation)
+    d0, d1 = want[0] - done[0], want[1] - done[1]
+    if d0 or d1:
+        n = out.n_edges
+        out.theta += d0 + (d1 - d0) * np.arange(n) / max(n - 1, 1)
+        out.meta["applied_rotation"] = want
+    return out
+
+
+class Problem:
+    """Working copy of a rod, its energy, and the range of free unknowns q[lo:hi]."""
+
+    def __init__(self, rod: Rod, boundary: Boundary):
+        self.rod = apply_end_rotations(rod, boundary)
+        self.boundary = boundary
+        self.energy = RodEnergy(self.rod, boundary)
+        self.lo, self.hi = boundary.free_range(self.rod.n_edges)
+        self.n_evaluations = 0
+        self.t0 = time.perf_counter()
+
+    def evaluate(self, q: np.ndarray, want: int) -> Evaluation:
+        self.n_evaluations += 1
+        return self.energy.evaluate(q, want)
+
+    def free(self, v: np.ndarray) -> np.ndarray:
+        return v[self.lo : self.hi]
+
+    def residual(self, ev: Evaluation) -> float:
+        g = self.free(ev.grad)
+        return float(np.max(np.abs(g))) if g.size else 0.0
+
+    def reduced_hessian(self, ev: Evaluation) -> np.ndarray:
+        return reduce_band(ev.hband, self.lo, self.hi)
+
+    def newton_direction(self, ev: Evaluation) -> tuple[np.ndarray | None, bool]:
+        """Solve H d = −g on the free unknowns; (d, positive definite). d None: singular."""
+        H = self.reduced_hessian(ev)
+        g = self.free(ev.grad)
+        d = cholesky_solve(H, -g)
+        if d is not None:
+            return d, True
+        d = lu_solve(H, -g)
+        if d is None:
+            # exactly singular (e.g. a symmetric zero mode): a tiny Levenberg shift
+            scale = max(float(np.max(np.abs(H[-1]))), 1e-300)
+            d = lu_solve(shift_band(H, 1e-12 * scale), -g)
+        return d, False
+
+    def step(self, q: np.ndarray, d: np.ndarray, alpha: float) -> np.ndarray:
+        out = q.copy()
+        out[self.lo : self.hi] += alpha * d
+        return out
+
+    def result(self, method: str, status: Status, residuals: list[float], ev: Evaluation,
+               iterations: int, positive_definite: bool | None = None, **extra) -> RelaxResult:
+        res = residuals[-1] if residuals else float("nan")
+        r0 = residuals[0] if residuals else float("nan")
+        return RelaxResult(
+            rod=self.rod, method=method, status=status, message=MESSAGES[status],
+            iterations=iterations, residual=res,
+            residual_relative=res / r0 if r0 > 0 else 0.0,
+            residual_history=np.asarray(residuals), energy=float(ev.energy),
+            energy_parts={"bend": float(ev.bend), "twist": float(ev.twist),
+                          "stretch": float(ev.stretch), "load": float(ev.work),
+                          "total": float(ev.energy)},
+            wall_s=time.perf_counter() - self.t0, n_evaluations=self.n_evaluations,
+            positive_definite=positive_definite, **extra,
+        )
+
+
+def finite(ev: Evaluation) -> bool:
+    return bool(np.isfinite(ev.energy) and (ev.grad is None or np.isfinite(ev.grad).all()))

@@ -1,0 +1,133 @@
+"""Reference frames: parallel transport and its derivatives.
+
+Parallel transport from unit tangent ``u`` to unit tangent ``t`` (PHYSICS.md §3):
+``P(v) = c v + b × v + (b·v) b / (1 + c)``, ``b = u × t``, ``c = u · t``.
+
+Each edge keeps a reference director ``a`` normal to a stored tangent ``u`` (the state at the
+last refresh). At the current tangent ``t = e/|e|`` its reference director is transported *in
+time*, ``A(t) = P_{u→t}(a)``, and ``A2 = t × A``. For ``a ⟂ u`` this is the rational function
+``A(t) = (u·t) a − (a·t) u + (t·w)(u × t)/(1 + u·t)`` with ``w = a × u``, which we differentiate
+exactly (for any ``t``, not only at ``t = u``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .jit import jit
+from .linalg3 import cross3, dot3, norm3
+
+
+@jit
+def transport(u, t, v, out):
+    """out = P_{u→t}(v) for unit vectors u, t (shape (3,))."""
+    b0 = u[1] * t[2] - u[2] * t[1]
+    b1 = u[2] * t[0] - u[0] * t[2]
+    b2 = u[0] * t[1] - u[1] * t[0]
+    c = dot3(u, t)
+    bv = b0 * v[0] + b1 * v[1] + b2 * v[2]
+    f = bv / (1.0 + c)
+    out[0] = c * v[0] + (b1 * v[2] - b2 * v[1]) + f * b0
+    out[1] = c * v[1] + (b2 * v[0] - b0 * v[2]) + f * b1
+    out[2] = c * v[2] + (b0 * v[1] - b1 * v[0]) + f * b2
+
+
+@jit
+def signed_angle(a, b, axis):
+    """Angle (rad, in (-π, π]) rotating unit vector a onto b about the unit axis."""
+    cx = a[1] * b[2] - a[2] * b[1]
+    cy = a[2] * b[0] - a[0] * b[2]
+    cz = a[0] * b[1] - a[1] * b[0]
+    return np.arctan2(cx * axis[0] + cy * axis[1] + cz * axis[2], dot3(a, b))
+
+
+@jit
+def space_parallel_frames(x, a_first, out_t, out_a):
+    """Reference directors transported in space along the rod (zero reference twist).
+
+    x: nodes (N+1, 3); a_first: director of edge 0, made normal to its tangent;
+    out_t, out_a: (N, 3) unit tangents and directors.
+    """
+    n_edges = x.shape[0] - 1
+    tmp = np.empty(3)
+    for j in range(n_edges):
+        for k in range(3):
+            out_t[j, k] = x[j + 1, k] - x[j, k]
+        ln = norm3(out_t[j])
+        for k in range(3):
+            out_t[j, k] /= ln
+    d = dot3(a_first, out_t[0])
+    for k in range(3):
+        out_a[0, k] = a_first[k] - d * out_t[0, k]
+    ln = norm3(out_a[0])
+    for k in range(3):
+        out_a[0, k] /= ln
+    for j in range(1, n_edges):
+        transport(out_t[j - 1], out_t[j], out_a[j - 1], tmp)
+        d = dot3(tmp, out_t[j])
+        for k in range(3):
+            tmp[k] -= d * out_t[j, k]
+        ln = norm3(tmp)
+        for k in range(3):
+            out_a[j, k] = tmp[k] / ln
+
+
+@jit
+def reference_twists(t, a, ref_twist_old, out):
+    """Reference twist at each interior vertex, unwrapped to the nearest 2π of the old value.
+
+    The reference twist of vertex i is the signed angle about t[i] from the space-parallel
+    transport of a[i-1] to a[i]. t, a: (N, 3); ref_twist_old, out: (N-1,).
+    """
+    pa = np.empty(3)
+    for i in range(1, t.shape[0]):
+        transport(t[i - 1], t[i], a[i - 1], pa)
+        m = signed_angle(pa, a[i], t[i])
+        old = ref_twist_old[i - 1]
+        out[i - 1] = m + 2.0 * np.pi * np.round((old - m) / (2.0 * np.pi))
+
+
+@jit
+def refresh_frames(x, u, a, out_u, out_a):
+    """Time-parallel transport of each edge's director from tangent u to the current tangent.
+
+    x: nodes (N+1, 3); u, a: stored tangents/directors (N, 3); results in out_u, out_a
+    (may alias u, a).
+    """
+    t = np.empty(3)
+    tmp = np.empty(3)
+    for j in range(x.shape[0] - 1):
+        for k in range(3):
+            t[k] = x[j + 1, k] - x[j, k]
+        ln = norm3(t)
+        for k in range(3):
+            t[k] /= ln
+        transport(u[j], t, a[j], tmp)
+        d = dot3(tmp, t)
+        for k in range(3):
+            tmp[k] -= d * t[k]
+        ln = norm3(tmp)
+        for k in range(3):
+            out_a[j, k] = tmp[k] / ln
+            out_u[j, k] = t[k]
+
+
+@jit
+def material_directors(x, theta, u, a, out_d1, out_d2):
+    """Material frame d1 = cos θ A + sin θ A2, d2 = −sin θ A + cos θ A2 on each edge (N, 3)."""
+    t = np.empty(3)
+    A = np.empty(3)
+    A2 = np.empty(3)
+    for j in range(x.shape[0] - 1):
+        for k in range(3):
+            t[k] = x[j + 1, k] - x[j, k]
+        ln = norm3(t)
+        for k in range(3):
+            t[k] /= ln
+        transport(u[j], t, a[j], A)
+        cross3(t, A, A2)
+        c = np.cos(theta[j])
+        s = np.sin(theta[j])
+        for k in range(3):
+            out_d1[j, k] = c * A[k] + s * A2[k]
+            out_d2[j, k] = -s * A[k] + c * A2[k]

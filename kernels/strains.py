@@ -1,0 +1,78 @@
+"""Discrete strains of a configuration: material curvatures, twists, curvature, torsion."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .frames import signed_angle, transport
+from .jit import jit
+from .linalg3 import cross3, dot3, norm3
+
+
+@jit
+def vertex_strains(x, theta, u, a, ref_old, out_kappa, out_twist, out_kb):
+    """Material curvatures and twists at the interior vertices.
+
+    x (N+1, 3), theta (N,), u, a (N, 3) stored frames, ref_old (N-1,) stored reference twists.
+    out_kappa (N-1, 4): (κb·m2^{i-1}, −κb·m1^{i-1}, κb·m2^i, −κb·m1^i); out_twist (N-1,):
+    θ^i − θ^{i-1} + m_ref; out_kb (N-1, 3): curvature binormals κb_i.
+    """
+    n_edges = x.shape[0] - 1
+    t = np.empty((n_edges, 3))
+    A = np.empty((n_edges, 3))
+    A2 = np.empty(3)
+    m1 = np.empty((n_edges, 3))
+    m2 = np.empty((n_edges, 3))
+    for j in range(n_edges):
+        for k in range(3):
+            t[j, k] = x[j + 1, k] - x[j, k]
+        ln = norm3(t[j])
+        for k in range(3):
+            t[j, k] /= ln
+        transport(u[j], t[j], a[j], A[j])
+        cross3(t[j], A[j], A2)
+        c = np.cos(theta[j])
+        s = np.sin(theta[j])
+        for k in range(3):
+            m1[j, k] = c * A[j, k] + s * A2[k]
+            m2[j, k] = -s * A[j, k] + c * A2[k]
+    pa = np.empty(3)
+    for i in range(1, n_edges):
+        e0 = x[i] - x[i - 1]
+        e1 = x[i + 1] - x[i]
+        kb = out_kb[i - 1]
+        cross3(e0, e1, kb)
+        den = norm3(e0) * norm3(e1) + dot3(e0, e1)
+        for k in range(3):
+            kb[k] = 2.0 * kb[k] / den
+        out_kappa[i - 1, 0] = dot3(kb, m2[i - 1])
+        out_kappa[i - 1, 1] = -dot3(kb, m1[i - 1])
+        out_kappa[i - 1, 2] = dot3(kb, m2[i])
+        out_kappa[i - 1, 3] = -dot3(kb, m1[i])
+        transport(t[i - 1], t[i], A[i - 1], pa)
+        m = signed_angle(pa, A[i], t[i])
+        m = m + 2.0 * np.pi * np.round((ref_old[i - 1] - m) / (2.0 * np.pi))
+        out_twist[i - 1] = theta[i] - theta[i - 1] + m
+
+
+@jit
+def binormal_torsion(x, out):
+    """Discrete torsion on interior edges j = 1..N-2: the signed angle about t^j from the
+    curvature binormal at vertex j to that at vertex j+1, divided by |e^j|. out: (N-2,)."""
+    n_edges = x.shape[0] - 1
+    b0 = np.empty(3)
+    b1 = np.empty(3)
+    t = np.empty(3)
+    for j in range(1, n_edges - 1):
+        cross3(x[j] - x[j - 1], x[j + 1] - x[j], b0)
+        cross3(x[j + 1] - x[j], x[j + 2] - x[j + 1], b1)
+        ln0 = norm3(b0)
+        ln1 = norm3(b1)
+        for k in range(3):
+            b0[k] /= ln0
+            b1[k] /= ln1
+            t[k] = x[j + 1, k] - x[j, k]
+        le = norm3(t)
+        for k in range(3):
+            t[k] /= le
+        out[j - 1] = signed_angle(b0, b1, t) / le
