@@ -1,6 +1,8 @@
-"""Newton's method on the gradient, globalized by a backtracking line search on the merit
-function φ = ½|g|² (g: free generalized forces). Converges to any nearby equilibrium,
-stable or not: the Newton direction d = −H⁻¹g always descends φ (∇φ·d = −|g|²)."""
+"""Newton's method on the gradient with a backtracking line search. Where the Hessian on the
+free unknowns is positive definite the Newton step descends the energy and the line search
+uses the energy (robust far from equilibrium); elsewhere it uses the merit function
+φ = ½|g|² (g: free generalized forces), which the Newton direction d = −H⁻¹g always descends
+(∇φ·d = −|g|²). So it converges to any nearby equilibrium, stable or not (saddles included)."""
 
 from __future__ import annotations
 
@@ -45,15 +47,19 @@ def newton(
                 return p.result("newton", Status.MAX_ITER, residuals, ev, it, pd)
             if d is None or not np.isfinite(d).all():
                 return p.result("newton", Status.SINGULAR, residuals, ev, it, pd)
-            g = p.free(ev.grad)
+            g = p.free(ev.grad).copy()
             phi0 = 0.5 * float(g @ g)
+            slope = float(g @ d)
+            e0 = float(ev.energy)
             alpha = 1.0
             for _ in range(max_backtracks):
                 q_try = p.step(q, d, alpha)
                 ev_try = p.evaluate(q_try, 1)
                 if finite(ev_try):
                     gt = p.free(ev_try.grad)
-                    if 0.5 * float(gt @ gt) <= (1.0 - 2e-4 * alpha) * phi0:
+                    merit_ok = 0.5 * float(gt @ gt) <= (1.0 - 2e-4 * alpha) * phi0
+                    energy_ok = pd and ev_try.energy <= e0 + 1e-4 * alpha * slope
+                    if merit_ok or energy_ok:
                         break
                 alpha *= 0.5
             else:

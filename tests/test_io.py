@@ -1,0 +1,258 @@
+"""Tests of derod.io: atomic writes and the output-directory rule."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from derod.errors import DerodError
+from derod.io import (
+    atomic_savez,
+    atomic_write,
+    atomic_write_json,
+    atomic_write_text,
+    prepare_output_dir,
+    to_jsonable,
+)
+
+
+def _listing(directory: Path) -> list[str]:
+    return sorted(p.name for p in directory.iterdir())
+
+
+# ------------------------------------------------------------------------------------------
+# atomic_write
+
+
+def test_atomic_write_temp_file_is_a_sibling_with_the_same_suffix(tmp_path: Path) -> None:
+    target = tmp_path / "rod.vtu"
+    seen: list[Path] = []
+
+    def write(tmp: Path) -> None:
+        seen.append(tmp)
+        assert tmp.exists()  # created empty, ready to be overwritten
+        tmp.write_text("hello")
+
+    result = atomic_write(target, write)
+    assert result == target
+    assert target.read_text() == "hello"
+    (tmp,) = seen
+    assert tmp.parent == tmp_path
+    assert tmp.name.startswith(".rod.vtu.tmp-")
+    assert tmp.suffix == ".vtu"
+    assert not tmp.exists()
+    assert _listing(tmp_path) == ["rod.vtu"]
+
+
+def test_atomic_write_respects_umask_like_open(tmp_path: Path) -> None:
+    plain = tmp_path / "plain.txt"
+    plain.write_text("x")
+    target = atomic_write_text(tmp_path / "atomic.txt", "x")
+    assert (target.stat().st_mode & 0o777) == (plain.stat().st_mode & 0o777)
+
+
+def test_atomic_write_failure_leaves_nothing(tmp_path: Path) -> None:
+    target = tmp_path / "out.json"
+
+    def write(tmp: Path) -> None:
+        tmp.write_text("partial")
+        raise RuntimeError("boom")
+
+    with pytest.raises(RuntimeError, match="boom"):
+        atomic_write(target, write)
+    assert _listing(tmp_path) == []
+
+
+def test_atomic_write_failure_keeps_the_old_file(tmp_path: Path) -> None:
+    target = tmp_path / "state.txt"
+    target.write_text("old content")
+
+    def write(tmp: Path) -> None:
+        tmp.write_text("new but incomplete")
+        raise OSError("disk full")
+
+    with pytest.raises(OSError, match="disk full"):
+        atomic_write(target, write)
+    assert target.read_text() == "old content"
+    assert _listing(tmp_path) == ["state.txt"]
+
+
+def test_atomic_write_cleans_up_on_keyboard_interrupt(tmp_path: Path) -> None:
+    def write(tmp: Path) -> None:
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        atomic_write(tmp_path / "a.txt", write)
+    assert _listing(tmp_path) == []
+
+
+def test_atomic_write_replaces_existing_file(tmp_path: Path) -> None:
+    target = tmp_path / "a.txt"
+    target.write_text("old")
+    atomic_write_text(target, "new\n")
+    assert target.read_text() == "new\n"
+    assert _listing(tmp_path) == ["a.txt"]
+
+
+def test_atomic_write_missing_directory_raises(tmp_path: Path) -> None:
+    with pytest.raises(FileNotFoundError):
+        atomic_write_text(tmp_path / "missing" / "a.txt", "x")
+    assert _listing(tmp_path) == []
+
+
+# ------------------------------------------------------------------------------------------
+# JSON and npz
+
+
+def test_atomic_write_json_converts_numpy_and_non_finite(tmp_path: Path) -> None:
+    obj = {
+        "a": np.float64(1.5),
+        "b": np.int32(3),
+        "nan": float("nan"),
+        "inf": np.inf,
+        "arr": np.array([1.0, np.nan, -np.inf, 2.0]),
+        "nested": [(np.bool_(True), None, "s")],
+        "path": Path("x/y"),
+        3: "int key",
+    }
+    path = atomic_write_json(tmp_path / "m.json", obj)
+    text = path.read_text()
+    assert "NaN" not in text and "Infinity" not in text
+    assert text.endswith("\n")
+    assert text.startswith('{\n  "a": 1.5')  # indent=2
+    back = json.loads(text)
+    assert back == {
+        "a": 1.5,
+        "b": 3,
+        "nan": None,
+        "inf": None,
+        "arr": [1.0, None, None, 2.0],
+        "nested": [[True, None, "s"]],
+        "path": "x/y",
+        "3": "int key",
+    }
+
+
+def test_to_jsonable_leaves_unknown_objects_for_json_to_reject(tmp_path: Path) -> None:
+    marker = object()
+    assert to_jsonable(marker) is marker
+    with pytest.raises(TypeError):
+        atomic_write_json(tmp_path / "bad.json", {"x": marker})
+    assert _listing(tmp_path) == []
+
+
+@pytest.mark.parametrize("name", ["state.npz", "state.bin"])
+def test_atomic_savez_writes_exactly_the_given_path(tmp_path: Path, name: str) -> None:
+    x = np.random.default_rng(1).standard_normal((5, 3))
+    path = atomic_savez(tmp_path / name, x=x, n=np.int64(4))
+    assert path == tmp_path / name
+    assert _listing(tmp_path) == [name]  # no ".npz" appended, no temp file
+    with np.load(path) as data:
+        np.testing.assert_array_equal(data["x"], x)
+        assert int(data["n"]) == 4
+
+
+# ------------------------------------------------------------------------------------------
+# prepare_output_dir
+
+
+def test_prepare_output_dir_creates_new_nested_directory(tmp_path: Path) -> None:
+    out = prepare_output_dir(tmp_path / "a" / "b" / "c", force=False)
+    assert out == tmp_path / "a" / "b" / "c"
+    assert out.is_dir()
+    assert _listing(out) == []  # the probe file is gone
+
+
+def test_prepare_output_dir_accepts_empty_existing_directory(tmp_path: Path) -> None:
+    (tmp_path / "out").mkdir()
+    assert prepare_output_dir(tmp_path / "out", force=False).is_dir()
+    assert _listing(tmp_path / "out") == []
+
+
+def test_prepare_output_dir_rejects_non_empty_without_force(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    Path("results/x").mkdir(parents=True)
+    Path("results/x/old.vtu").write_text("old")
+    with pytest.raises(DerodError) as info:
+        prepare_output_dir("results/x", force=False)
+    assert str(info.value) == (
+        "output directory 'results/x' is not empty (use --force to overwrite)"
+    )
+    assert isinstance(info.value, ValueError)
+
+
+def test_prepare_output_dir_force_keeps_existing_files(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "old.txt").write_text("old")
+    assert prepare_output_dir(out, force=True) == out
+    assert _listing(out) == ["old.txt"]
+    assert (out / "old.txt").read_text() == "old"
+
+
+@pytest.mark.parametrize("force", [False, True])
+def test_prepare_output_dir_file_in_the_way(tmp_path: Path, force: bool) -> None:
+    target = tmp_path / "results"
+    target.write_text("I am a file")
+    with pytest.raises(DerodError) as info:
+        prepare_output_dir(target, force=force)
+    msg = str(info.value)
+    assert f"'{target}'" in msg and "is a file, not a directory" in msg
+    assert "\n" not in msg
+    assert target.read_text() == "I am a file"
+
+
+@pytest.mark.parametrize("force", [False, True])
+def test_prepare_output_dir_under_a_regular_file(tmp_path: Path, force: bool) -> None:
+    blocker = tmp_path / "file.txt"
+    blocker.write_text("x")
+    target = blocker / "sub" / "deeper"
+    with pytest.raises(DerodError) as info:
+        prepare_output_dir(target, force=force)
+    msg = str(info.value)
+    assert msg == (
+        f"output directory '{target}' cannot be created: '{blocker}' is a file, not a directory"
+    )
+
+
+@pytest.mark.skipif(
+    hasattr(os, "geteuid") and os.geteuid() == 0,
+    reason="running as root: directory permissions are not enforced",
+)
+def test_prepare_output_dir_unwritable_directory(tmp_path: Path) -> None:
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    locked.chmod(0o500)
+    try:
+        with pytest.raises(DerodError, match=r"^output directory '.*locked' is not writable: "):
+            prepare_output_dir(locked, force=False)
+        with pytest.raises(DerodError, match="cannot be created"):
+            prepare_output_dir(locked / "sub", force=False)
+    finally:
+        locked.chmod(0o700)
+
+
+def test_prepare_output_dir_probe_failure_message(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Simulates an unwritable directory (works as root too) by failing the probe file."""
+    real_open = os.open
+
+    def fake_open(path: str | os.PathLike[str], flags: int, *args: int) -> int:
+        if Path(path).name.startswith(".derod-write-probe-"):
+            raise PermissionError(13, "Permission denied", os.fspath(path))
+        return real_open(path, flags, *args)
+
+    monkeypatch.setattr(os, "open", fake_open)
+    out = tmp_path / "ro"
+    with pytest.raises(DerodError) as info:
+        prepare_output_dir(out, force=False)
+    assert str(info.value) == f"output directory '{out}' is not writable: Permission denied"
+    monkeypatch.undo()
+    assert _listing(out) == []
