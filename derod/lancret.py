@@ -1,0 +1,516 @@
+"""Closed-form Lancret helix of an inhomogeneous Kirchhoff rod (da Fonseca & Malta).
+
+Scaled units throughout: arclength ``s`` and lengths in units of length, ``B(s)`` and ``C(s)``
+(bending and twisting coefficients) in units of moment x length, the torsional moment ``M3`` in
+units of moment; curvatures, torsions and twist densities in 1/length; angles in radians.
+
+The intrinsically straight rod (paper Sec. IV) has, for any B(s) and C(s),
+
+    tauF = M3 / B,   kF = beta M3 / B,   beta = tan(alpha) = kF(0) B(0) / M3,
+    k3 = M3 / C,     xi' = M3 (B - C) / (B C),   F = 0,   M = (M3 / cos(alpha)) a,
+
+with the constant helical axis a = cos(alpha) t + sin(alpha) b = e_z. The centerline is found by
+integrating the Frenet-Serret equations with the paper's initial conditions (Sec. IV):
+t(0) = (0, sin a, cos a), n(0) = (-1, 0, 0), b(0) = (0, -cos a, sin a), x(0) = (r0, 0, 0),
+xi(0) = 0, where r0 = kF(0) B(0)^2 / (M3^2 + kF(0)^2 B(0)^2) (Eq. X0).
+
+Intrinsic curvature (paper Sec. VII). ``M3`` and ``kappa0`` always give the *deformed* shape
+(kF = beta M3/B, tauF = M3/B, i.e. T + T0 = M3 with B kF = K + K0, B tauF = T + T0) and ``K0``
+the amount of intrinsic curvature, 0 <= K0 <= kF(0) B(0) (Eq. int_a: B k°F = K0). Then
+
+    K = kF(0) B(0) - K0,  m3 = M3 K / (K + K0),  T = (B/C) m3 (Eq. TT),  T0 = M3 - T,
+
+and the rest helix has k°F = K0/B, tau°F = T0/B (Eqs. int_a, int_b). The deformed rod keeps the
+same xi(s) as its rest shape (chi = xi, paper Sec. VII); we choose xi' = -tau°F so that the rest
+material frame is twist free (k3° = 0). With K0 = 0 this is exactly the straight rod above
+(m3 = M3, xi' = M3 (B - C)/(B C)), and the torsional moment is m3 = C (k3 - k3°) = C T/B
+(Eq. M3C); for K0 > 0 it is m3, not M3. For K0 > 0 the paper requires B/C constant.
+
+Free-standing relation (derived here; the paper does not spell it out, and its Eqs. (icd),
+(ice) lack the factors k2, k1 on the C-terms, compare Eqs. (d), (e)). With
+k1 = kF sin xi, k2 = kF cos xi (Eqs. hchi_1, hchi_2 with chi = xi) and the rest strains
+(Eqs. ks0_1..ks0_3), B (k1 - k1°) d1 + B (k2 - k2°) d2 = B (kF - k°F) (sin xi d1 + cos xi d2)
+= K b, because sin xi d1 + cos xi d2 = b (Eq. def_xi). Hence (Eq. lincons)
+
+    M = K b + m3 t,   M' = K b' + m3 t' = (m3 kF - K tauF) n          (Eq. serret)
+
+(using m3 constant, i.e. B/C constant). The balance M' = F x d3 (Eq. kir1_b) with F = 0
+(Eq. kir1_a, free standing) therefore holds iff m3 kF = K tauF, i.e. multiplying by B,
+
+    m3 (K + K0) = K (T + T0).
+
+Equivalently f1 = sin xi (m3 kF - K tauF), f2 = cos xi (m3 kF - K tauF) must vanish. Our
+parametrization satisfies it by construction: m3 (K + K0) = M3 K = K (T + T0). Then, with
+tan(alpha) = (K + K0)/(T + T0) = K/m3 (Eq. tanalfa_ic), M = (m3 / cos(alpha)) a: the constant
+moment of the straight rod with M3 replaced by m3; M = 0 when K0 = kF(0) B(0) (unstressed).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.integrate import quad, solve_ivp
+
+from derod.errors import DerodError
+
+__all__ = ["LancretHelix", "straight_rod_M3"]
+
+Array = NDArray[np.float64]
+Stiffness = Callable[[Array], ArrayLike] | ArrayLike | float
+
+_TWO_PI = 2.0 * np.pi
+
+
+def _real(name: str, value: float) -> float:
+    """``value`` as a finite float, else a ``DerodError`` naming ``name``."""
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise DerodError(f"{name} must be a finite real number, got {value!r}") from None
+    if not np.isfinite(x):
+        raise DerodError(f"{name} must be finite, got {x!r}")
+    return x
+
+
+class _Stiffness:
+    """A stiffness profile s -> value (vectorized), from a callable, a float or per-edge values.
+
+    Per-edge values v_j (j = 0..N-1) sit at the edge midpoints s_j = (j + 1/2) L/N. They are
+    interpolated piecewise linearly through the midpoints, continued linearly over the two end
+    half-edges (the end segments' slopes) up to s = 0 and s = L, and held constant beyond
+    [0, L] (only the analytic continuation past L sees that part). The linear continuation
+    makes a per-edge sampling of a smooth B(s) agree with B(s) to second order in L/N on the
+    whole rod, including B(0), which enters r0 and beta.
+    """
+
+    def __init__(self, value: Stiffness, name: str, length: float) -> None:
+        self.name = name
+        self.knots: tuple[Array, Array] | None = None  # (s, value) nodes of the interpolant
+        self.spacing: float | None = None  # midpoint spacing for per-edge input
+        if callable(value):
+            self._f = value
+            return
+        arr = np.asarray(value, dtype=float)
+        if arr.ndim == 0:
+            c = float(arr)
+            self._f = lambda s: np.full(np.shape(s), c)
+            return
+        if arr.ndim != 1 or arr.size == 0:
+            raise DerodError(
+                f"{name} must be a callable, a float or a 1-D array of per-edge values, "
+                f"got an array of shape {arr.shape}"
+            )
+        n = arr.size
+        if n == 1:
+            c = float(arr[0])
+            self._f = lambda s: np.full(np.shape(s), c)
+            return
+        h = length / n
+        mid = (np.arange(n) + 0.5) * h
+        v0 = arr[0] - 0.5 * (arr[1] - arr[0])
+        v1 = arr[-1] + 0.5 * (arr[-1] - arr[-2])
+        xp = np.concatenate(([0.0], mid, [length]))
+        fp = np.concatenate(([v0], arr, [v1]))
+        self.knots = (xp, fp)
+        self.spacing = h
+        self._f = lambda s: np.interp(s, xp, fp)
+
+    def __call__(self, s: ArrayLike) -> Array:
+        s = np.asarray(s, dtype=float)
+        out = np.asarray(self._f(s), dtype=float)
+        if out.shape != s.shape:
+            try:
+                out = np.broadcast_to(out, s.shape).copy()
+            except ValueError:
+                raise DerodError(
+                    f"{self.name}(s) must return an array of the shape of s {s.shape}, "
+                    f"got shape {out.shape}"
+                ) from None
+        return out
+
+    def check(self, span: float, n: int = 8193) -> Array:
+        """Sample on [0, span] (plus the knots), raise unless finite and positive; the grid."""
+        grid = np.linspace(0.0, span, n)
+        if self.knots is not None:
+            grid = np.union1d(grid, self.knots[0][self.knots[0] <= span])
+        v = self(grid)
+        bad = ~(np.isfinite(v) & (v > 0.0))
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise DerodError(
+                f"{self.name} must be finite and positive on [0, {span:g}], "
+                f"got {v[i]!r} at s={grid[i]:g}"
+            )
+        return grid
+
+
+def straight_rod_M3(twisting: Stiffness, length: float, end_rotation: float) -> float:
+    """Torsional moment M3 = Phi / int_0^L ds/C(s) of a straight rod twisted by Phi (radians).
+
+    ``twisting`` is given as for :class:`LancretHelix` (callable, float or per-edge array); the
+    integral is exact for the piecewise-linear interpolant of per-edge values and uses
+    ``scipy.integrate.quad`` for a callable.
+    """
+    length = _real("length", length)
+    if length <= 0.0:
+        raise DerodError(f"length must be > 0, got {length!r}")
+    end_rotation = _real("end_rotation", end_rotation)
+    C = _Stiffness(twisting, "twisting", length)
+    C.check(length)
+    if C.knots is not None:
+        xp, fp = C.knots
+        d = fp[1:] / fp[:-1] - 1.0
+        safe = np.where(d == 0.0, 1.0, d)
+        ratio = np.where(d == 0.0, 1.0, np.log1p(safe) / safe)  # ln(r)/(r - 1)
+        integral = float(np.sum(np.diff(xp) / fp[:-1] * ratio))
+    else:
+        integral = quad(lambda s: 1.0 / float(C(np.array([s]))[0]), 0.0, length, limit=500)[0]
+    return end_rotation / integral
+
+
+class LancretHelix:
+    """Free-standing Lancret helix of a rod with bending B(s) and twisting C(s) (paper Sec. IV).
+
+    Parameters: ``bending``, ``twisting`` -- B(s), C(s) as a vectorized callable, a float, or a
+    1-D array of N per-edge values at the edge midpoints (j + 1/2) L/N (see ``_Stiffness``:
+    piecewise linear through the midpoints, linear over the end half-edges, constant beyond
+    [0, L]); ``M3`` -- sets the torsion tauF = M3/B (the torsional moment when K0 = 0);
+    ``kappa0`` -- curvature kF(0) >= 0 (0: straight rod); ``length`` -- L > 0; ``K0`` --
+    intrinsic curvature constant B k°F, 0 <= K0 <= kappa0 B(0) (needs B/C constant if > 0);
+    ``rtol``, ``atol`` -- ``solve_ivp`` (DOP853) tolerances; ``extend`` -- the ODE is integrated
+    on [0, L (1 + extend)] (analytic continuation past L, used by :meth:`pitch`).
+
+    All methods take arclengths ``s`` (scalar or 1-D, within [0, L (1 + extend)]); scalar
+    quantities come back with the shape of ``s``, vectors as (m, 3) arrays.
+    """
+
+    def __init__(
+        self,
+        bending: Stiffness,
+        twisting: Stiffness,
+        M3: float,
+        kappa0: float,
+        length: float,
+        K0: float = 0.0,
+        rtol: float = 1e-12,
+        atol: float = 1e-13,
+        extend: float = 1.0,
+    ) -> None:
+        length = _real("length", length)
+        if length <= 0.0:
+            raise DerodError(f"length must be > 0, got {length!r}")
+        extend = _real("extend", extend)
+        if extend < 0.0:
+            raise DerodError(f"extend must be >= 0, got {extend!r}")
+        rtol = _real("rtol", rtol)
+        if rtol <= 0.0:
+            raise DerodError(f"rtol must be > 0, got {rtol!r}")
+        atol = _real("atol", atol)
+        if atol <= 0.0:
+            raise DerodError(f"atol must be > 0, got {atol!r}")
+        kappa0 = _real("kappa0", kappa0)
+        if kappa0 < 0.0:
+            raise DerodError(f"kappa0 must be >= 0, got {kappa0!r}")
+        M3 = _real("M3", M3)
+        if M3 == 0.0 and kappa0 > 0.0:
+            raise DerodError(f"M3 must be nonzero when kappa0 > 0, got {M3!r}")
+        K0 = _real("K0", K0)
+
+        self.length = length
+        self.extend = extend
+        self.span = length * (1.0 + extend)
+        self.M3 = M3
+        self.kappa0 = kappa0
+        self._B = _Stiffness(bending, "bending", length)
+        self._C = _Stiffness(twisting, "twisting", length)
+        grid = self._B.check(self.span)
+        self._C.check(self.span)
+
+        self.B0 = float(self._B(np.array([0.0]))[0])
+        kb0 = kappa0 * self.B0  # kF(0) B(0) = K + K0
+        if K0 < 0.0 or K0 > kb0 * (1.0 + 1e-12):
+            raise DerodError(f"K0 must lie in [0, kappa0*B(0)] = [0, {kb0!r}], got {K0!r}")
+        K0 = min(K0, kb0)
+        if K0 > 0.0:
+            ratio = self._B(grid) / self._C(grid)
+            if np.ptp(ratio) > 1e-10 * np.max(ratio):
+                raise DerodError(
+                    f"K0 > 0 requires B/C constant (paper Eq. TT), got B/C in "
+                    f"[{ratio.min()!r}, {ratio.max()!r}] (K0={K0!r})"
+                )
+        self.K0 = K0
+        self.K = kb0 - K0
+        self.m3 = M3 * self.K / kb0 if kb0 > 0.0 else M3
+        self._kb0 = kb0
+
+        self.beta = kb0 / M3 if kappa0 > 0.0 else 0.0
+        self.alpha = float(np.arctan(self.beta))
+        self.r0 = kb0 * self.B0 / (M3**2 + kb0**2) if kappa0 > 0.0 else 0.0
+        ca, sa = np.cos(self.alpha), np.sin(self.alpha)
+        self._t0 = np.array([0.0, sa, ca])
+        self._n0 = np.array([-1.0, 0.0, 0.0])
+        self._b0 = np.array([0.0, -ca, sa])
+        self._x0 = np.array([self.r0, 0.0, 0.0])
+        self.rtol, self.atol = rtol, atol
+        # L/500 keeps the dense output near rtol for smooth input; a per-edge interpolant's
+        # kinks are resolved by at most one kink per half step.
+        self._max_step = length / 500.0
+        for stiff in (self._B, self._C):
+            if stiff.spacing is not None:
+                self._max_step = min(self._max_step, stiff.spacing / 2.0)
+
+        B, C = self._B, self._C
+        m3 = self.m3
+
+        def rhs(s: float, y: Array) -> Array:
+            sv = np.array([s])
+            bs = B(sv)[0]
+            kf, tf = kb0 / bs, M3 / bs
+            xp = m3 / C(sv)[0] - M3 / bs  # xi' = k3 - tauF = -tau°F
+            t, n, b = y[0:3], y[3:6], y[6:9]
+            return np.concatenate((kf * n, tf * b - kf * t, -tf * n, t, [xp]))
+
+        y0 = np.concatenate((self._t0, self._n0, self._b0, self._x0, [0.0]))
+        self._sol = self._integrate(rhs, y0)
+        self._rest_sol = None
+        self._phi_grid: tuple[Array, Array] | None = None
+
+    # -- integration helpers -------------------------------------------------------------
+    def _integrate(self, rhs: Callable[[float, Array], Array], y0: Array):
+        res = solve_ivp(
+            rhs,
+            (0.0, self.span),
+            y0,
+            method="DOP853",
+            rtol=self.rtol,
+            atol=self.atol,
+            dense_output=True,
+            max_step=self._max_step,
+        )
+        if not res.success:  # pragma: no cover - DOP853 on a smooth linear system
+            raise RuntimeError(f"Frenet-Serret integration failed: {res.message}")
+        return res.sol
+
+    def _s(self, s: ArrayLike) -> Array:
+        s = np.asarray(s, dtype=float)
+        if s.ndim > 1:
+            raise DerodError(f"s must be a scalar or 1-D array, got shape {s.shape}")
+        tol = 1e-12 * self.span
+        if s.size and not (
+            np.all(np.isfinite(s)) and s.min() >= -tol and s.max() <= self.span + tol
+        ):
+            raise DerodError(
+                f"s must lie in [0, L*(1+extend)] = [0, {self.span:g}], "
+                f"got values in [{np.nanmin(s)!r}, {np.nanmax(s)!r}]"
+            )
+        return np.clip(s, 0.0, self.span)
+
+    def _y(self, s: ArrayLike) -> Array:
+        """Integrated state (13, m) at 1-D arclengths."""
+        s = np.atleast_1d(self._s(s))
+        return self._sol(s).reshape(13, s.size)
+
+    # -- stiffness and closed-form strains -------------------------------------------------
+    def bending(self, s: ArrayLike) -> Array:
+        """B(s) as used by the closed form (interpolated for per-edge input)."""
+        return self._B(self._s(s))
+
+    def twisting(self, s: ArrayLike) -> Array:
+        """C(s) as used by the closed form (interpolated for per-edge input)."""
+        return self._C(self._s(s))
+
+    def kF(self, s: ArrayLike) -> Array:
+        """Frenet curvature kF = beta M3 / B = kF(0) B(0) / B(s) (Eq. kf_1), 1/length."""
+        return self._kb0 / self.bending(s)
+
+    def tauF(self, s: ArrayLike) -> Array:
+        """Frenet torsion tauF = M3 / B (Eq. tf_1). For kappa0 = 0 (straight rod) this is only a
+        property of the integrated Frenet frame (which then rotates about t), not of the line."""
+        return self.M3 / self.bending(s)
+
+    def k3(self, s: ArrayLike) -> Array:
+        """Twist density k3 = m3 / C (Eq. k3; m3 = M3 when K0 = 0)."""
+        return self.m3 / self.twisting(s)
+
+    def xi_prime(self, s: ArrayLike) -> Array:
+        """xi' = k3 - tauF = -tau°F (= M3 (B - C)/(B C) when K0 = 0, Eq. xilinha)."""
+        return self.k3(s) - self.tauF(s)
+
+    def xi(self, s: ArrayLike) -> Array:
+        """Angle xi(s) = int_0^s xi' ds from the Frenet to the material frame (xi(0) = 0)."""
+        return self._y(s)[12].reshape(np.shape(s))
+
+    # -- frames and centerline -------------------------------------------------------------
+    def frenet(self, s: ArrayLike) -> tuple[Array, Array, Array]:
+        """Frenet frame (t, n, b), each (m, 3), integrated from the paper's initial frame."""
+        y = self._y(s)
+        return y[0:3].T.copy(), y[3:6].T.copy(), y[6:9].T.copy()
+
+    def centerline(self, s: ArrayLike) -> Array:
+        """Centerline x(s), (m, 3); x(0) = (r0, 0, 0), helical axis along e_z through 0."""
+        return self._y(s)[9:12].T.copy()
+
+    def material_frame(self, s: ArrayLike) -> tuple[Array, Array, Array]:
+        """Material frame (d1, d2, d3): d1 = cos xi n + sin xi b, d2 = -sin xi n + cos xi b,
+        d3 = t (Eq. def_xi), each (m, 3)."""
+        y = self._y(s)
+        c, sn = np.cos(y[12])[:, None], np.sin(y[12])[:, None]
+        t, n, b = y[0:3].T, y[3:6].T, y[6:9].T
+        return c * n + sn * b, c * b - sn * n, t.copy()
+
+    @property
+    def axis(self) -> Array:
+        """Unit helical axis a = cos(alpha) t + sin(alpha) b (Eq. v_a), (3,); equals e_z."""
+        return np.cos(self.alpha) * self._t0 + np.sin(self.alpha) * self._b0
+
+    @property
+    def moment(self) -> Array:
+        """Constant internal moment M = K b + m3 t = (m3 / cos(alpha)) a, (3,); = M3 a / cos(alpha)
+        for K0 = 0, zero for K0 = kappa0 B(0) (unstressed)."""
+        return (self.m3 / np.cos(self.alpha)) * self.axis
+
+    # -- radius, pitch, g_lambda ---------------------------------------------------------
+    def radius(self, s: ArrayLike) -> Array:
+        """Distance R(s) = sqrt(x^2 + y^2) from the axis (0 for the straight rod)."""
+        if self.kappa0 == 0.0:
+            return np.zeros(np.shape(self._s(s)))
+        x = self.centerline(s)
+        return np.hypot(x[:, 0], x[:, 1]).reshape(np.shape(s))
+
+    def _polar(self) -> tuple[Array, Array]:
+        """Fine grid and unwrapped, increasing polar angle psi = sign(alpha) atan2(y, x)."""
+        if self._phi_grid is None:
+            n = max(20001, int(8 * self.span / self._max_step) + 1)
+            while True:
+                g = np.linspace(0.0, self.span, n)
+                x = self._sol(g)[9:12]
+                psi = np.sign(self.alpha) * np.unwrap(np.arctan2(x[1], x[0]))
+                if np.max(np.abs(np.diff(psi))) < 0.25 or n > 2**22:
+                    break
+                n = 2 * n - 1
+            self._phi_grid = (g, psi)
+        return self._phi_grid
+
+    def _psi_near(self, s: Array, psi_ref: Array) -> Array:
+        """Polar angle at s, unwrapped to within pi of psi_ref; and d psi/ds."""
+        y = self._sol(s)
+        x, t = y[9:12], y[0:3]
+        sg = np.sign(self.alpha)
+        raw = sg * np.arctan2(x[1], x[0])
+        psi = psi_ref + np.mod(raw - psi_ref + np.pi, _TWO_PI) - np.pi
+        dpsi = sg * (x[0] * t[1] - x[1] * t[0]) / (x[0] ** 2 + x[1] ** 2)
+        return psi, dpsi
+
+    def turn_end(self, s: ArrayLike) -> Array:
+        """Arclength where the turn starting at s ends (projection swept 2 pi about the axis);
+        NaN if that is beyond the integrated range L (1 + extend) or for the straight rod."""
+        s = np.atleast_1d(self._s(s))
+        out = np.full(s.shape, np.nan)
+        if self.kappa0 == 0.0 or s.size == 0:
+            return out
+        g, psi_g = self._polar()
+        k = np.clip(np.searchsorted(g, s, side="right") - 1, 0, g.size - 1)
+        psi_s, _ = self._psi_near(s, psi_g[k])
+        target = psi_s + _TWO_PI
+        if np.all(np.diff(psi_g) >= 0.0):
+            j = np.searchsorted(psi_g, target, side="left")
+        else:  # first grid point after s that reaches the target
+            j = np.array(
+                [
+                    kk + 1 + int(np.argmax(psi_g[kk + 1 :] >= tg))
+                    if np.any(psi_g[kk + 1 :] >= tg)
+                    else g.size
+                    for kk, tg in zip(k, target, strict=True)
+                ]
+            )
+        ok = (j > 0) & (j < g.size)
+        if not ok.any():
+            return out
+        j, tg = j[ok], target[ok]
+        lo, hi = g[j - 1], g[j]
+        p_lo, p_hi = psi_g[j - 1], psi_g[j]
+        se = lo + (hi - lo) * np.clip((tg - p_lo) / np.maximum(p_hi - p_lo, 1e-300), 0.0, 1.0)
+        for _ in range(10):  # Newton on psi(s_end) = target inside the bracket
+            p, dp = self._psi_near(se, p_lo)
+            se = np.clip(se - (p - tg) / np.where(dp > 0.0, dp, np.inf), lo, hi)
+        out[ok] = se
+        return out
+
+    def pitch(self, s: ArrayLike) -> Array:
+        """z-rise P(s) of the full turn that starts at s (the xy-projection sweeps 2 pi about the
+        axis from s on). Past L it uses the analytic continuation of the closed form (the ODE is
+        integrated to L (1 + extend)); NaN where the turn ends beyond that, and for kappa0 = 0.
+        Use ``extend=0`` for turns that end on the rod only."""
+        shape = np.shape(s)
+        se = self.turn_end(s)
+        out = np.full(se.shape, np.nan)
+        ok = np.isfinite(se)
+        if ok.any():
+            s1 = np.atleast_1d(self._s(s))
+            out[ok] = self._sol(se[ok])[11] - self._sol(s1[ok])[11]
+        return out.reshape(shape)
+
+    def g_lambda(self, s: ArrayLike) -> Array:
+        """g_lambda = 1/sqrt(R^2 + P^2/(4 pi^2)) - sqrt(kF^2 + tauF^2) (Eq. Glamb); NaN where
+        the pitch is undefined (and for the straight rod)."""
+        P = self.pitch(s)
+        R = self.radius(s)
+        lam = np.hypot(self.kF(s), self.tauF(s))
+        return 1.0 / np.sqrt(R**2 + P**2 / _TWO_PI**2) - lam
+
+    # -- intrinsic curvature (paper Sec. VII) -----------------------------------------------
+    def T(self, s: ArrayLike) -> Array:
+        """T(s) = (B/C) m3 = B (tauF - tau°F) (Eqs. free_ic_c, TT); constant if K0 > 0."""
+        return self.m3 * self.bending(s) / self.twisting(s)
+
+    def T0(self, s: ArrayLike) -> Array:
+        """T0(s) = M3 - T(s) = B tau°F (Eq. int_b); constant if K0 > 0."""
+        return self.M3 - self.T(s)
+
+    def rest_kF(self, s: ArrayLike) -> Array:
+        """Rest (intrinsic) curvature k°F = K0 / B (Eq. int_a)."""
+        return self.K0 / self.bending(s)
+
+    def rest_tauF(self, s: ArrayLike) -> Array:
+        """Rest torsion tau°F = T0 / B (Eq. int_b); = -xi'. For K0 = 0 the rest curve is a
+        straight line and this is a property of its (rotating) Frenet frame only."""
+        return self.T0(s) / self.bending(s)
+
+    def _rest(self, s: ArrayLike) -> Array:
+        """Rest-curve state (12, m): t°, n°, b°, x°. Integrated on first use with k°F, tau°F
+        from the same initial frame and x(0) as the deformed rod (a rigid-motion choice: the
+        rest helix's own axis is then not e_z unless K0 = kappa0 B(0))."""
+        if self._rest_sol is None:
+            B, K0, M3, m3, C = self._B, self.K0, self.M3, self.m3, self._C
+
+            def rhs(s_: float, y: Array) -> Array:
+                sv = np.array([s_])
+                bs = B(sv)[0]
+                kf, tf = K0 / bs, M3 / bs - m3 / C(sv)[0]
+                t, n, b = y[0:3], y[3:6], y[6:9]
+                return np.concatenate((kf * n, tf * b - kf * t, -tf * n, t))
+
+            y0 = np.concatenate((self._t0, self._n0, self._b0, self._x0))
+            self._rest_sol = self._integrate(rhs, y0)
+        s = np.atleast_1d(self._s(s))
+        return self._rest_sol(s).reshape(12, s.size)
+
+    def rest_centerline(self, s: ArrayLike) -> Array:
+        """Rest (unstressed) centerline, (m, 3); starts at x(0) with tangent t(0)."""
+        return self._rest(s)[9:12].T.copy()
+
+    def rest_material_frame(self, s: ArrayLike) -> tuple[Array, Array, Array]:
+        """Twist-free rest material frame d1° = cos xi n° + sin xi b°, d2° = -sin xi n° +
+        cos xi b°, d3° = t°, with the same xi(s) as the deformed rod; each (m, 3)."""
+        y = self._rest(s)
+        xi = self._y(s)[12]
+        c, sn = np.cos(xi)[:, None], np.sin(xi)[:, None]
+        t, n, b = y[0:3].T, y[3:6].T, y[6:9].T
+        return c * n + sn * b, c * b - sn * n, t.copy()
+
+    def rest_strains(self, s: ArrayLike) -> tuple[Array, Array, Array]:
+        """Natural strains k1° = k°F sin xi, k2° = k°F cos xi, k3° = 0 (Eqs. ks0_1..ks0_3)."""
+        kf0, xi = self.rest_kF(s), self.xi(s)
+        return kf0 * np.sin(xi), kf0 * np.cos(xi), np.zeros(np.shape(xi))
