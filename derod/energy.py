@@ -98,3 +98,36 @@ def dense_from_band(hband: np.ndarray) -> np.ndarray:
         H[idx - d, idx] = hband[ku - d, idx]
         H[idx, idx - d] = hband[ku - d, idx]
     return H
+
+
+def end_reactions(rod: Rod, boundary: Boundary) -> dict[str, np.ndarray]:
+    """Force and moment that each clamped end exerts on the rod (elastic forces only).
+
+    At a clamp the reaction on a fixed node is R_k = ∂E/∂x_k (equilibrium of that node), and
+    on the fixed angle the moment ∂E/∂θ about the edge tangent. Returns ``start_force``,
+    ``start_moment`` (about node 0), ``end_force``, ``end_moment`` (about node N); NaN
+    vectors for ends that are not clamped. For a rod in equilibrium the end values are the
+    internal force and moment at s = L, the start values minus those at s = 0.
+    """
+    ev = RodEnergy(rod, Boundary()).evaluate(rod.q, 1)
+    g = ev.grad
+    n = rod.n_edges
+    t = rod.tangents()
+    out: dict[str, np.ndarray] = {}
+    for name, end, nodes, theta, edge, ref in (
+        ("start", boundary.start, (0, 1), 3, 0, 0),
+        ("end", boundary.end, (n - 1, n), 4 * n - 1, n - 1, n),
+    ):
+        if end.kind != "clamp":
+            out[f"{name}_force"] = np.full(3, np.nan)
+            out[f"{name}_moment"] = np.full(3, np.nan)
+            continue
+        force = np.zeros(3)
+        moment = g[theta] * t[edge]
+        for k in nodes:
+            r = g[4 * k : 4 * k + 3]
+            force += r
+            moment += np.cross(rod.nodes[k] - rod.nodes[ref], r)
+        out[f"{name}_force"] = force
+        out[f"{name}_moment"] = moment
+    return out

@@ -1,0 +1,62 @@
+"""``derod validate SCENE``: load and check a scene without running anything.
+
+Prints ``SCENE: ok (title; N edges; …)`` and exits 0; a problem raises
+:class:`~derod.errors.SceneError` listing every problem, which the main entry point reports on
+one line (problems separated by ``; ``) with exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from derod.scene import Scene, load_scene, parse_override
+
+
+def add_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("scene", metavar="SCENE", help="a packaged scene name or a .toml file")
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a scene key before validating, e.g. --set rod.edges=2000 (repeatable)",
+    )
+
+
+def _profile(value: object) -> str:
+    if isinstance(value, list):
+        return f"{len(value)} values"
+    return str(value)
+
+
+def summary(scene: Scene) -> str:
+    """One line describing a validated scene."""
+    rod = scene.rod
+    raw = scene.raw["rod"]
+    parts = [
+        scene.title,
+        f"{rod.edges} edges",
+        f"L = {rod.length:g}",
+        f"B = {_profile(raw['bending'])}",
+        f"C = {_profile(raw['twisting'])}",
+    ]
+    if scene.lancret is not None:
+        lan = scene.lancret
+        text = f"Lancret helix M3 = {lan.M3:g}, kappa0 = {lan.kappa0:g}"
+        if lan.K0:
+            text += f", K0 = {lan.K0:g}"
+        parts.append(text)
+    elif rod.shape is not None:
+        parts.append(f"shape from file, rest {rod.rest}")
+    b = scene.boundary
+    parts.append(f"ends {b.start}/{b.end}")
+    parts.append(f"solver {scene.solver.method}")
+    return "; ".join(parts)
+
+
+def run(args: argparse.Namespace) -> int:
+    overrides = dict(parse_override(item) for item in args.overrides)
+    scene = load_scene(args.scene, overrides or None)
+    print(f"{args.scene}: ok ({summary(scene)})")
+    return 0
