@@ -18,7 +18,7 @@ from derod.kernels import frames as kf
 from derod.kernels import strains as ks
 from derod.kernels.layout import n_dofs
 
-DEFAULT_RADIUS = 0.01
+DEFAULT_RADIUS = 0.05
 """Section radius used for the default stretching stiffness EA = 4 B / r² (thin solid disk)."""
 
 

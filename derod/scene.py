@@ -10,8 +10,8 @@ equilibrium and where to write the results. Every key is optional unless marked 
     edges = 1000                    # required, integer >= 3 (>= 4 with both ends clamped)
     bending = "1 + 0.007*s"         # required: B(s), see "Stiffness profiles" below
     twisting = "0.9*(1 + 0.007*s)"  # required: C(s), same forms
-    stretching = "4e4*(1 + 0.007*s)"  # EA(s), same forms; default EA = 4 B / radius^2
-    radius = 0.01                   # > 0: thin circular section, only used for the default EA
+    stretching = "1600*(1 + 0.007*s)"  # EA(s), same forms; default EA = 4 B / radius^2
+    radius = 0.05                   # > 0: thin circular section, only used for the default EA
     shape = "straight"              # initial centerline (not with [lancret]): "straight"
                                     #   (along +z from the origin) or a .npy/.csv file holding
                                     #   (edges + 1, 3) node coordinates
@@ -89,6 +89,7 @@ import numpy as np
 
 from derod.errors import DerodError, ExpressionError, SceneError
 from derod.expr import parse_expression
+from derod.rod import DEFAULT_RADIUS
 
 __all__ = [
     "BOUNDARY_KINDS",
@@ -764,7 +765,7 @@ def _build(
         if edges is not None and edges > MAX_EDGES:
             checker.add(f"rod.edges: at most {MAX_EDGES} edges, got {edges}")
             edges = None
-        radius = checker.real(rod, "rod", "radius", 0.01, positive=True)
+        radius = checker.real(rod, "rod", "radius", DEFAULT_RADIUS, positive=True)
         bending, bending_fn, raw_b = checker.stiffness(rod, "bending", length, edges, True)
         twisting, twisting_fn, raw_c = checker.stiffness(rod, "twisting", length, edges, True)
         stretching, _, raw_ea = checker.stiffness(rod, "stretching", length, edges, False)

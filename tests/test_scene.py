@@ -12,6 +12,7 @@ import pytest
 
 from derod.cli.main import main
 from derod.errors import DerodError, SceneError
+from derod.rod import DEFAULT_RADIUS
 from derod.scene import (
     BoundarySpec,
     LancretSpec,
@@ -141,8 +142,8 @@ def test_defaults_are_filled():
     assert (sv.method, sv.tol, sv.max_iter) == ("newton", 1e-9, 100)
     assert (sv.dt, sv.damping, sv.density, sv.frame_every) == (1.0, 1.0, 1.0, 0)
     assert scene.output.dir == Path("results/probe")
-    assert scene.rod.radius == 0.01 and scene.rod.rest == "straight"
-    np.testing.assert_allclose(scene.rod.stretching, 4e4)  # 4 B / r^2
+    assert scene.rod.radius == DEFAULT_RADIUS and scene.rod.rest == "straight"
+    np.testing.assert_allclose(scene.rod.stretching, 4.0 / DEFAULT_RADIUS**2)  # 4 B / r^2
     raw = scene.raw
     assert raw["solver"]["method"] == "newton" and raw["boundary"]["end"] == "free"
     assert raw["rod"]["shape"] == "straight" and "stretching" not in raw["rod"]

@@ -59,6 +59,7 @@ class RelaxResult:
     wall_s: float
     n_evaluations: int
     positive_definite: bool | None = None  # Hessian on the free unknowns at the end (Cholesky)
+    residual_floor: float = 0.0  # estimated round-off floor of the residual (see roundoff_floor)
     frames: list = field(default_factory=list)  # dynamics: (time, nodes, d1) snapshots
     energy_history: np.ndarray | None = None  # dynamics: (steps, 2) potential, kinetic
 

@@ -79,8 +79,14 @@ class Problem:
                iterations: int, positive_definite: bool | None = None, **extra) -> RelaxResult:
         res = residuals[-1] if residuals else float("nan")
         r0 = residuals[0] if residuals else float("nan")
+        floor = roundoff_floor(self.rod)
+        message = MESSAGES[status]
+        if status in (Status.MAX_ITER, Status.LINE_SEARCH) and res <= 10.0 * floor:
+            message += (f"; the residual {res:.2e} has reached the round-off floor (about "
+                        f"{floor:.1e}) of this rod: a smaller tol cannot be met, raise it")
         return RelaxResult(
-            rod=self.rod, method=method, status=status, message=MESSAGES[status],
+            rod=self.rod, method=method, status=status, message=message,
+            residual_floor=floor,
             iterations=iterations, residual=res,
             residual_relative=res / r0 if r0 > 0 else 0.0,
             residual_history=np.asarray(residuals), energy=float(ev.energy),
@@ -90,6 +96,14 @@ class Problem:
             wall_s=time.perf_counter() - self.t0, n_evaluations=self.n_evaluations,
             positive_definite=positive_definite, **extra,
         )
+
+
+def roundoff_floor(rod: Rod) -> float:
+    """Estimated smallest reachable residual: node coordinates are stored to one ulp of
+    max |x|, and an ulp moves the forces by about ulp · (EA/|ē| + B/|ē|³)."""
+    ulp = float(np.spacing(np.max(np.abs(rod.nodes))))
+    le = rod.rest_lengths
+    return 2.0 * ulp * float(np.max(rod.EA / le + rod.B / le**3))
 
 
 def finite(ev: Evaluation) -> bool:
