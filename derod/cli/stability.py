@@ -1,0 +1,153 @@
+"""``derod stability SCENE``: spectrum and Morse index at an equilibrium, or along a sweep.
+
+Without ``--sweep``: relax the scene (from its closed form when it has one) and print the
+lowest eigenvalues of the mass-weighted Hessian, the Morse index and whether it is stable;
+write ``DIR/stability.json``, the state and the lowest modes as VTK. With
+``--sweep PARAM=LO:HI:N``: the same at N values, the located critical values, and a plot.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from derod.errors import DerodError
+from derod.export import centerline_mesh, mode_meshes, write_mesh, write_series
+from derod.io import atomic_write_json, prepare_output_dir
+from derod.output import provenance
+from derod.plots import plot_sweep
+from derod.problem_setup import setup
+from derod.scene import load_scene, parse_override
+from derod.solve import relax
+from derod.stability import spectrum
+from derod.state import save_state
+from derod.study import SWEEPABLE, locate_crossings, sweep
+
+
+def add_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scene", nargs="?", default="fig1b", help="scene name or TOML file")
+    p.add_argument("--modes", type=int, default=6, metavar="K", help="eigenpairs (default 6)")
+    p.add_argument("--sweep", metavar="PARAM=LO:HI:N",
+                   help=f"sweep one of {', '.join(SWEEPABLE)} over N values in [LO, HI]")
+    p.add_argument("--xtol", type=float, default=1e-6,
+                   help="relative tolerance of the located critical values (default 1e-6)")
+    p.add_argument("--edges", type=int, help="number of edges (overrides rod.edges)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scene key (repeatable)")
+    p.add_argument("--no-mass-weighting", action="store_true",
+                   help="eigenvalues of the plain Hessian instead of H v = λ M v")
+    p.add_argument("--out", type=Path, help="output directory (default: the scene's + '_stability')")
+    p.add_argument("--force", action="store_true", help="allow a non-empty output directory")
+    p.add_argument("--quiet", action="store_true", help="no progress bar and no table")
+
+
+def parse_sweep(text: str) -> tuple[str, np.ndarray]:
+    """``PARAM=LO:HI:N`` → (param, values)."""
+    try:
+        param, rng = text.split("=", 1)
+        lo, hi, n = rng.split(":")
+        lo, hi, n = float(lo), float(hi), int(n)
+    except ValueError:
+        raise DerodError(f"--sweep: expected PARAM=LO:HI:N, got {text!r}") from None
+    param = param.strip()
+    if param not in SWEEPABLE:
+        raise DerodError(f"--sweep: cannot sweep {param!r} (choose one of {', '.join(SWEEPABLE)})")
+    if n < 2 or not (np.isfinite(lo) and np.isfinite(hi)) or hi <= lo:
+        raise DerodError(f"--sweep: need LO < HI and N >= 2, got {text!r}")
+    return param, np.linspace(lo, hi, n)
+
+
+def run(args) -> int:
+    overrides = {"start.perturbation": 0.0}
+    if args.edges is not None:
+        overrides["rod.edges"] = args.edges
+    for item in args.set:
+        k, v = parse_override(item)
+        overrides[k] = v
+    scene = load_scene(args.scene, overrides)
+    sweep_spec = parse_sweep(args.sweep) if args.sweep else None
+    if args.modes < 1:
+        raise DerodError(f"--modes must be >= 1, got {args.modes}")
+    out = args.out if args.out is not None else Path(f"{scene.output.dir}_stability")
+    out = prepare_output_dir(out, force=args.force)
+    mw = not args.no_mass_weighting
+    if sweep_spec is None:
+        return _single(scene, args, out, mw)
+    return _sweep(scene, args, out, mw, *sweep_spec)
+
+
+def _single(scene, args, out: Path, mw: bool) -> int:
+    su = setup(scene)
+    res = relax(su.start, su.boundary, "newton", tol=scene.solver.tol,
+                max_iter=scene.solver.max_iter)
+    sp = spectrum(res.rod, su.boundary, k=args.modes, mass_weighted=mw,
+                  density=scene.solver.density, warn=False)
+    report = {
+        "scene": scene.name, "edges": res.rod.n_edges, "relax_status": res.status.name.lower(),
+        "residual": sp.residual, "equilibrium": sp.equilibrium,
+        "eigenvalues": sp.eigenvalues, "morse_index": sp.morse_index,
+        "morse_index_sturm": sp.morse_index_sturm, "stable": sp.stable,
+        "mass_weighted": mw, "provenance": provenance(scene.raw, None, None),
+    }
+    save_state(out / "state.npz", res.rod, su.boundary, scene.raw, res.status.name.lower())
+    s = res.rod.arclength_nodes()
+    for j in range(min(args.modes, 3)):
+        dx = sp.mode_displacement(res.rod, j)
+        write_mesh(out / f"mode_{j}.vtu", centerline_mesh(res.rod.nodes, {"s": s, "mode": dx}))
+        amp = 0.1 * (su.length_scale or 1.0)
+        meshes, times = mode_meshes(res.rod.nodes, dx, amp, n_frames=24,
+                                    point_data={"s": s})
+        write_series(out / f"mode_{j}_animation.pvd", meshes, times)
+    atomic_write_json(out / "stability.json", report)
+    if not args.quiet:
+        print(f"{scene.title}: {res.rod.n_edges} edges, relax {res.status.name.lower()}, "
+              f"residual {sp.residual:.2e}")
+        kind = "mass-weighted " if mw else ""
+        print(f"  lowest {kind}eigenvalues: " + "  ".join(f"{v:.6e}" for v in sp.eigenvalues))
+        print(f"  Morse index {sp.morse_index} (Sturm count {sp.morse_index_sturm}); "
+              f"{'STABLE' if sp.stable else 'UNSTABLE' if sp.equilibrium else 'not an equilibrium'}")
+        print(f"  written to {out}/")
+    return 0 if sp.equilibrium else 1
+
+
+def _sweep(scene, args, out: Path, mw: bool, param: str, values: np.ndarray) -> int:
+    k = min(args.modes, 4)
+    opts = {"mass_weighted": mw, "density": scene.solver.density}
+    bar = tqdm(total=len(values), desc=f"sweep {param}", disable=True if args.quiet else None,
+               leave=False)
+    pts = sweep(scene, param, values, k=k, callback=lambda p: bar.update(1), **opts)
+    bar.close()
+    crossings = locate_crossings(scene, param, pts, xtol=args.xtol, **opts)
+    report = {
+        "scene": scene.name, "mass_weighted": mw,
+        "sweep": {
+            "param": param, "values": [p.value for p in pts], "edges": [p.edges for p in pts],
+            "lowest_eigenvalue": [float(p.eigenvalues[0]) for p in pts],
+            "eigenvalues": [p.eigenvalues for p in pts],
+            "morse_index": [p.morse_index for p in pts],
+            "residual": [p.residual for p in pts], "converged": [p.converged for p in pts],
+        },
+        "critical": [{"value": c.value, "edges": c.edges, "bracket": list(c.bracket),
+                      "direction": c.direction} for c in crossings],
+        "provenance": provenance(scene.raw, None, None),
+    }
+    atomic_write_json(out / "stability.json", report)
+    plot_sweep(out / "sweep.png", param, pts, crossings, title=scene.title)
+    if not args.quiet:
+        print(f"{scene.title}: sweep of {param}")
+        print(f"  {'value':>12} {'edges':>6} {'lowest eigenvalues':>44} {'Morse':>6} {'residual':>9}")
+        for p in pts:
+            ev = " ".join(f"{v:+.3e}" for v in p.eigenvalues[:3])
+            flag = "" if p.converged else "  (relax not converged)"
+            print(f"  {p.value:12.6g} {p.edges:6d} {ev:>44} {p.morse_index:6d} "
+                  f"{p.residual:9.1e}{flag}")
+        for c in crossings:
+            print(f"  critical {param} = {c.value:.8g} ({c.direction} of stability, "
+                  f"{c.edges} edges)")
+        if not crossings:
+            print("  no sign change of the lowest eigenvalue in the sweep")
+        print(f"  written to {out}/")
+    return 0

@@ -1,0 +1,171 @@
+"""Stability of an equilibrium: spectrum of the exact Hessian, Morse index (PHYSICS.md §6).
+
+At an equilibrium with conservative boundary conditions the rod is stable iff the Hessian on
+the free unknowns is positive definite. The Morse index (number of negative eigenvalues) comes
+from the inertia of a banded LDLᵀ factorization (Sylvester), cross-checked against a Sturm
+count of the banded eigensolver. Eigenvalues are mass-weighted by default: the generalized
+problem H v = λ M v with the lumped mass of :mod:`derod.solvers.dynamics`, i.e. λ = ω² are
+squared angular frequencies of small oscillations.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse.linalg as spla
+
+from derod.boundary import Boundary
+from derod.energy import RodEnergy
+from derod.errors import DerodWarning
+from derod.kernels.assemble import band_matvec, band_upper_to_general
+from derod.kernels.ldlt import band_ldlt_inertia
+from derod.linalg import reduce_band
+from derod.rod import DEFAULT_RADIUS, Rod
+from derod.solvers.dynamics import lumped_mass
+
+
+@dataclass(frozen=True)
+class Spectrum:
+    """Lowest eigenpairs of the (mass-weighted) Hessian on the free unknowns q[lo:hi].
+
+    ``modes`` are displacements of the free unknowns (columns, M-orthonormal when mass
+    weighted); ``morse_index`` from the LDLᵀ inertia, ``morse_index_sturm`` from the banded
+    eigensolver's count of eigenvalues below 0.
+    """
+
+    eigenvalues: np.ndarray  # (k,) ascending
+    modes: np.ndarray | None  # (hi - lo, k)
+    morse_index: int
+    morse_index_sturm: int
+    singular: bool
+    residual: float
+    equilibrium: bool
+    mass_weighted: bool
+    lo: int
+    hi: int
+
+    @property
+    def stable(self) -> bool:
+        return self.equilibrium and self.morse_index == 0 and not self.singular
+
+    def mode_displacement(self, rod: Rod, j: int = 0) -> np.ndarray:
+        """Node displacements (N+1, 3) of mode j (zero at fixed nodes)."""
+        dq = np.zeros(rod.n_dofs)
+        dq[self.lo : self.hi] = self.modes[:, j]
+        n = rod.n_edges
+        out = np.empty((n + 1, 3))
+        out[:n] = dq[: 4 * n].reshape(n, 4)[:, :3]
+        out[n] = dq[4 * n :]
+        return out
+
+
+def reduced_hessian(rod: Rod, boundary: Boundary) -> tuple[np.ndarray, float, int, int]:
+    """(upper band of H on the free unknowns, residual max|g_free|, lo, hi), after a frame
+    refresh of a copy of ``rod``."""
+    r = rod.copy()
+    r.refresh_frames()
+    ev = RodEnergy(r, boundary).evaluate(r.q, 2)
+    lo, hi = boundary.free_range(r.n_edges)
+    g = ev.grad[lo:hi]
+    return reduce_band(ev.hband, lo, hi), float(np.max(np.abs(g))), lo, hi
+
+
+def _mass_scale(rod: Rod, lo: int, hi: int, density: float, rot_inertia: float) -> np.ndarray:
+    return 1.0 / np.sqrt(lumped_mass(rod, density, rot_inertia)[lo:hi])
+
+
+def _scale_band(hb: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Band of W H W for W = diag(w)."""
+    ku = hb.shape[0] - 1
+    out = np.array(hb)
+    n = hb.shape[1]
+    for d in range(ku + 1):
+        cols = np.arange(d, n)
+        out[ku - d, d:] *= w[cols - d] * w[cols]
+    return out
+
+
+def inertia(hband: np.ndarray, shift: float = 0.0) -> tuple[int, int]:
+    """(number of eigenvalues below ``shift``, zero pivots) by banded LDLᵀ."""
+    d = np.empty(hband.shape[1])
+    neg, zero = band_ldlt_inertia(np.ascontiguousarray(hband), float(shift), d)
+    return int(neg), int(zero)
+
+
+def spectrum(
+    rod: Rod,
+    boundary: Boundary,
+    k: int = 6,
+    mass_weighted: bool = True,
+    density: float = 1.0,
+    rot_inertia: float | None = None,
+    residual_tol: float = 1e-6,
+    vectors: bool = True,
+    warn: bool = True,
+) -> Spectrum:
+    """The k lowest eigenpairs and the Morse index of the Hessian at ``rod``.
+
+    ``residual_tol``: the state counts as an equilibrium when max |free force| ≤ it; otherwise
+    a :class:`DerodWarning` says the spectrum describes a non-equilibrium state (``warn=False``
+    silences this and the inertia cross-check warning, e.g. inside root finding where
+    near-singular Hessians are expected).
+    """
+    if k < 1:
+        raise ValueError(f"k must be >= 1, got {k!r}")
+    hb, res, lo, hi = reduced_hessian(rod, boundary)
+    n = hi - lo
+    k = min(k, n)
+    if rot_inertia is None:
+        rot_inertia = 0.5 * density * DEFAULT_RADIUS**2
+    w = _mass_scale(rod, lo, hi, density, rot_inertia) if mass_weighted else np.ones(n)
+    A = _scale_band(hb, w) if mass_weighted else hb
+    equilibrium = res <= residual_tol
+    if not equilibrium and warn:
+        warnings.warn(f"the state is not an equilibrium (residual {res:.2e} > {residual_tol:.0e})"
+                      ": its spectrum says nothing about stability; relax it first",
+                      DerodWarning, stacklevel=2)
+    neg, zero = inertia(A)
+    vals = sla.eig_banded(A, lower=False, eigvals_only=True, select="i",
+                          select_range=(0, k - 1), check_finite=False)
+    sturm = int(np.sum(sla.eig_banded(A, lower=False, eigvals_only=True, select="v",
+                                      select_range=(-np.inf, 0.0), check_finite=False) < 0))
+    modes = None
+    if vectors:
+        vals, modes = _eigvecs_shift_invert(A, vals, k)
+        modes = modes * w[:, None]  # back to displacements: v = W y
+    if sturm != neg and warn:
+        warnings.warn(f"Morse index from LDLᵀ ({neg}) and from the Sturm count ({sturm}) "
+                      "differ: the Hessian is close to singular", DerodWarning, stacklevel=2)
+    return Spectrum(eigenvalues=np.asarray(vals), modes=modes, morse_index=neg,
+                    morse_index_sturm=sturm, singular=zero > 0, residual=res,
+                    equilibrium=equilibrium, mass_weighted=mass_weighted, lo=lo, hi=hi)
+
+
+def _eigvecs_shift_invert(A: np.ndarray, vals: np.ndarray, k: int):
+    """Eigenvectors of the k lowest eigenvalues by shift-invert Lanczos (banded LU)."""
+    n = A.shape[1]
+    ku = A.shape[0] - 1
+    gap = max(abs(vals[-1] - vals[0]), abs(vals[0]), 1e-12)
+    sigma = vals[0] - 0.1 * gap
+    shifted = np.array(A)
+    shifted[-1] -= sigma
+    general = band_upper_to_general(shifted, np.empty((2 * ku + 1, n)))
+    lu = sla.lapack.dgbtrf(np.vstack([np.zeros((ku, n)), general]), ku, ku)
+    lub, piv, info = lu
+    if info != 0:
+        raise np.linalg.LinAlgError("shift-invert factorization failed")
+
+    def solve(x):
+        y, inf = sla.lapack.dgbtrs(lub, ku, ku, x, piv)
+        return y
+
+    op = spla.LinearOperator((n, n), matvec=solve, dtype=float)
+    amat = spla.LinearOperator((n, n), matvec=lambda x: band_matvec(A, x, np.empty(n)),
+                               dtype=float)
+    v0 = np.random.default_rng(0).standard_normal(n)
+    lam, vec = spla.eigsh(amat, k=k, sigma=sigma, OPinv=op, which="LM", v0=v0, tol=1e-12)
+    order = np.argsort(lam)
+    return lam[order], vec[:, order]

@@ -1,0 +1,142 @@
+"""Stability: inertia, spectra, and the twisted-rod buckling threshold (PHYSICS.md §6)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.integrate import solve_ivp
+from scipy.optimize import brentq, minimize_scalar
+
+from derod.boundary import Boundary
+from derod.discretize import rod_on_helix
+from derod.energy import dense_from_band
+from derod.lancret import LancretHelix
+from derod.solvers.dynamics import lumped_mass
+from derod.stability import inertia, reduced_hessian, spectrum
+
+MU_CRIT = 8.9868  # tan(μ/2) = μ/2, PHYSICS.md §6
+
+
+def _tan_root() -> float:
+    return brentq(lambda m: np.tan(m / 2) - m / 2, 8.5, 9.2, xtol=1e-14)
+
+
+def twisted_rod(n: int, M3: float, B=1.0, C=1.0, L: float = 1.0):
+    Bf = B if callable(B) else (lambda s: 0 * s + B)
+    Cf = C if callable(C) else (lambda s: 0 * s + C)
+    h = LancretHelix(Bf, Cf, M3, 0.0, L)
+    sm = (np.arange(n) + 0.5) * L / n
+    return rod_on_helix(h, n, Bf(sm), Cf(sm))
+
+
+def lowest(n, M3, **kw):
+    rod = twisted_rod(n, M3, **kw)
+    return spectrum(rod, Boundary.clamped(), k=2, vectors=False, warn=False)
+
+
+def critical_M3(n, lo, hi, **kw):
+    return brentq(lambda m: lowest(n, m, **kw).eigenvalues[0], lo, hi, xtol=1e-10)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 10_000), st.integers(5, 60), st.integers(1, 10))
+def test_ldlt_inertia_counts_negative_eigenvalues(seed, n, ku):
+    rng = np.random.default_rng(seed)
+    A = rng.standard_normal((n, n))
+    A = A + A.T
+    A[np.abs(np.subtract.outer(np.arange(n), np.arange(n))) > ku] = 0.0
+    ab = np.zeros((ku + 1, n))
+    for d in range(ku + 1):
+        ab[ku - d, d:] = np.diag(A, d)
+    shift = float(rng.normal())
+    neg, zero = inertia(ab, shift)
+    w = np.linalg.eigvalsh(A)
+    assert zero == 0
+    assert neg == int(np.sum(w < shift))
+
+
+def test_tan_root_value():
+    assert abs(_tan_root() - MU_CRIT) < 5e-5
+
+
+def test_spectrum_matches_dense_generalized_problem():
+    rod = twisted_rod(30, 5.0)
+    b = Boundary.clamped()
+    sp = spectrum(rod, b, k=5)
+    hb, res, lo, hi = reduced_hessian(rod, b)
+    H = dense_from_band(hb)
+    M = lumped_mass(rod, 1.0, 0.5 * 0.05**2)[lo:hi]
+    w = sla.eigh(H, np.diag(M), eigvals_only=True)
+    np.testing.assert_allclose(sp.eigenvalues, w[:5], rtol=1e-8)
+    # H v = λ M v for the modes
+    for j in range(5):
+        v = sp.modes[:, j]
+        np.testing.assert_allclose(H @ v, sp.eigenvalues[j] * M * v, atol=1e-8 * np.abs(H @ v).max())
+    assert sp.morse_index == int(np.sum(w < 0)) == sp.morse_index_sturm
+    assert res < 1e-9 and sp.equilibrium and sp.stable
+
+
+def test_morse_index_jumps_from_0_to_2_at_the_twist_threshold():
+    below = lowest(200, 0.98 * MU_CRIT)
+    above = lowest(200, 1.03 * MU_CRIT)
+    assert below.morse_index == 0 and below.stable
+    assert above.morse_index == 2 and not above.stable
+    # the critical eigenvalue is double (axial symmetry)
+    assert abs(above.eigenvalues[0] - above.eigenvalues[1]) < 1e-6 * abs(above.eigenvalues[0])
+
+
+def test_twist_buckling_threshold_within_1_percent_at_200_edges_and_its_order():
+    mus = {n: critical_M3(n, 8.0, 10.0) for n in (50, 100, 200, 400)}
+    exact = _tan_root()
+    err = {n: abs(m / exact - 1) for n, m in mus.items()}
+    assert err[200] < 0.01
+    orders = [np.log2(err[n] / err[2 * n]) for n in (50, 100, 200)]
+    # the two-node clamp shifts the free length by O(h): first order, measured
+    assert all(0.85 < o < 1.2 for o in orders), orders
+    # and the shift is one edge: (L - h) M3c / B converges at second order
+    shifted = {n: abs(m * (1 - 1 / n) / exact - 1) for n, m in mus.items()}
+    assert shifted[400] < shifted[200] / 3 < shifted[100] / 9
+
+
+def _shooting_sigma(M3, Bf, dBf, L):
+    """Smallest singular value of the clamped-clamped shooting matrix of
+    (B w'')'' − i M3 w''' = 0 (y = w, w', w'', (B w'')')."""
+
+    def rhs(s, y):
+        B, dB = Bf(s), dBf(s)
+        y2p = (y[3] - dB * y[2]) / B
+        return np.array([y[1], y[2], y2p, 1j * M3 * y2p])
+
+    cols = []
+    for y0 in ([0, 0, 1, 0], [0, 0, 0, 1]):
+        sol = solve_ivp(rhs, (0, L), np.array(y0, dtype=complex), rtol=1e-11, atol=1e-13,
+                        method="DOP853")
+        cols.append(sol.y[:2, -1])
+    return np.linalg.svd(np.array(cols).T, compute_uv=False)[-1]
+
+
+def _shooting_critical(Bf, dBf, L, lo, hi):
+    r = minimize_scalar(lambda m: _shooting_sigma(m, Bf, dBf, L), bounds=(lo, hi),
+                        method="bounded", options={"xatol": 1e-9})
+    assert r.fun < 1e-6  # a real zero, not just a minimum
+    return r.x
+
+
+def test_shooting_reproduces_the_homogeneous_threshold():
+    m = _shooting_critical(lambda s: 1.0, lambda s: 0.0, 1.0, 8.0, 10.0)
+    assert abs(m - _tan_root()) < 1e-6
+
+
+def test_inhomogeneous_bending_threshold_against_independent_ode_solution():
+    Bf = lambda s: 1.0 + 0.6 * s  # noqa: E731 - B(s) on L = 1
+    exact = _shooting_critical(Bf, lambda s: 0.6, 1.0, 8.0, 16.0)
+    # the homogeneous value would be wrong by far more than the tolerance below
+    assert abs(exact / _tan_root() - 1) > 0.1
+    m200 = critical_M3(200, 0.9 * exact, 1.1 * exact, B=Bf)
+    m400 = critical_M3(400, 0.9 * exact, 1.1 * exact, B=Bf)
+    e200, e400 = abs(m200 / exact - 1), abs(m400 / exact - 1)
+    assert e200 < 0.01
+    assert 1.7 < e200 / e400 < 2.3  # first order, converging to the ODE's value
