@@ -109,6 +109,8 @@ def end_reactions(rod: Rod, boundary: Boundary) -> dict[str, np.ndarray]:
     vectors for ends that are not clamped. For a rod in equilibrium the end values are the
     internal force and moment at s = L, the start values minus those at s = 0.
     """
+    rod = rod.copy()
+    rod.refresh_frames()  # the moment (∂E/∂θ) t needs the frames at this configuration
     ev = RodEnergy(rod, Boundary()).evaluate(rod.q, 1)
     g = ev.grad
     n = rod.n_edges

@@ -13,7 +13,6 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import brentq
 
 from derod.problem_setup import setup
 from derod.scene import Scene, scene_from_dict
@@ -81,38 +80,82 @@ def sweep(scene: Scene, param: str, values, k: int = 4,
 
 @dataclass(frozen=True)
 class Crossing:
-    """A located zero of the lowest eigenvalue between two sweep values."""
+    """A located zero of eigenvalue number ``index`` (0: the lowest) between sweep values.
+
+    ``bracket`` is the final interval on which both ends are converged discrete equilibria
+    with opposite signs of that eigenvalue; ``value`` is the secant root inside it. Where the
+    discrete branch folds near the critical value (the sampled closed form is not exactly a
+    discrete equilibrium, so the bifurcation is imperfect), Newton stops converging close to
+    it and ``resolved`` is False: the bracket width then measures that imperfection.
+    """
 
     value: float
     edges: int
+    index: int
     bracket: tuple[float, float]
-    direction: str  # "loss" (stable → unstable) or "gain"
+    resolved: bool
+    direction: str  # "loss" (Morse index grows with the parameter) or "gain"
     morse_before: int
     morse_after: int
 
 
 def locate_crossings(scene: Scene, param: str, points: list[StudyPoint], xtol: float = 1e-6,
-                     **spectrum_options) -> list[Crossing]:
-    """Brent's method on the lowest eigenvalue in every bracket where its sign changes."""
+                     max_steps: int = 60, **spectrum_options) -> list[Crossing]:
+    """Every change of the Morse index between consecutive converged sweep points, located
+    by a safeguarded secant (Illinois) search on the eigenvalue that changes sign, with the
+    number of edges fixed inside the bracket."""
     out = []
     for a, b in zip(points[:-1], points[1:], strict=True):
-        la, lb = a.eigenvalues[0], b.eigenvalues[0]
-        if not (np.sign(la) != np.sign(lb) and a.converged and b.converged):
+        if not (a.converged and b.converged) or a.morse_index == b.morse_index:
             continue
+        j = min(a.morse_index, b.morse_index)
         n = a.edges
 
-        def f(v, n=n):
-            return point(scene, param, v, k=1, edges=n, **spectrum_options).eigenvalues[0]
+        def f(v, n=n, j=j):
+            try:
+                p = point(scene, param, v, k=j + 1, edges=n, **spectrum_options)
+            except (ValueError, FloatingPointError, np.linalg.LinAlgError):
+                return None
+            return float(p.eigenvalues[j]) if p.converged else None
 
-        fa = f(a.value)
-        fb = f(b.value)
-        if np.sign(fa) == np.sign(fb):  # only when N changed across the bracket
-            n = b.edges
-            fa, fb = f(a.value, n), f(b.value, n)
-            if np.sign(fa) == np.sign(fb):
-                continue
-        x = brentq(lambda v, n=n: f(v, n), a.value, b.value, xtol=xtol * max(1.0, abs(a.value)))
-        out.append(Crossing(value=float(x), edges=n, bracket=(a.value, b.value),
-                            direction="loss" if la > 0 else "gain",
+        xa, xb = a.value, b.value
+        fa, fb = f(xa), f(xb)
+        if fa is None or fb is None or np.sign(fa) == np.sign(fb):
+            continue
+        resolved = False
+        side = 0
+        tol = xtol * max(1.0, abs(xa))
+        for _ in range(max_steps):
+            if abs(xb - xa) <= tol:
+                resolved = True
+                break
+            xm = (xa * fb - xb * fa) / (fb - fa)
+            if not (min(xa, xb) < xm < max(xa, xb)):
+                xm = 0.5 * (xa + xb)
+            fm = f(xm)
+            if fm is None:
+                # Newton lost the branch: try the midpoint once, else stop here
+                xm = 0.5 * (xa + xb)
+                fm = f(xm)
+                if fm is None:
+                    break
+            if fm == 0.0:
+                xa = xb = xm
+                resolved = True
+                break
+            if np.sign(fm) == np.sign(fa):
+                xa, fa = xm, fm
+                if side == -1:
+                    fb *= 0.5
+                side = -1
+            else:
+                xb, fb = xm, fm
+                if side == 1:
+                    fa *= 0.5
+                side = 1
+        root = xa if xa == xb else (xa * fb - xb * fa) / (fb - fa)
+        out.append(Crossing(value=float(root), edges=n, index=j, bracket=(xa, xb),
+                            resolved=resolved,
+                            direction="loss" if b.morse_index > a.morse_index else "gain",
                             morse_before=a.morse_index, morse_after=b.morse_index))
     return out

@@ -281,7 +281,7 @@ def bend_twist_grad_hess_local(
 ):
     """Energy, gradient g11 (11,) and (if want_hess) Hessian H11 (11, 11) of one stencil.
 
-    Scratch: V (≥ 40, 3), M (≥ 16, 3, 3) and W (≥ 16, 3, 3) for the edge terms, g8/gf (8,),
+    Scratch: V (≥ 60, 3), M (≥ 16, 3, 3) and W (≥ 16, 3, 3) for the edge terms, g8/gf (8,),
     H8/Hf (8, 8). Adds the bending and twisting energies to out_parts[0:2]; returns the
     reference twist. See the module docstring for the formulas.
     """

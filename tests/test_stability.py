@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
 import scipy.linalg as sla
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -74,7 +73,8 @@ def test_spectrum_matches_dense_generalized_problem():
     # H v = λ M v for the modes
     for j in range(5):
         v = sp.modes[:, j]
-        np.testing.assert_allclose(H @ v, sp.eigenvalues[j] * M * v, atol=1e-8 * np.abs(H @ v).max())
+        Hv = H @ v
+        np.testing.assert_allclose(Hv, sp.eigenvalues[j] * M * v, atol=1e-8 * np.abs(Hv).max())
     assert sp.morse_index == int(np.sum(w < 0)) == sp.morse_index_sturm
     assert res < 1e-9 and sp.equilibrium and sp.stable
 

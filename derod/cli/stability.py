@@ -39,7 +39,8 @@ def add_args(p: argparse.ArgumentParser) -> None:
                    help="override a scene key (repeatable)")
     p.add_argument("--no-mass-weighting", action="store_true",
                    help="eigenvalues of the plain Hessian instead of H v = λ M v")
-    p.add_argument("--out", type=Path, help="output directory (default: the scene's + '_stability')")
+    p.add_argument("--out", type=Path,
+                   help="output directory (default: the scene's output.dir + '_stability')")
     p.add_argument("--force", action="store_true", help="allow a non-empty output directory")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no table")
 
@@ -107,8 +108,8 @@ def _single(scene, args, out: Path, mw: bool) -> int:
               f"residual {sp.residual:.2e}")
         kind = "mass-weighted " if mw else ""
         print(f"  lowest {kind}eigenvalues: " + "  ".join(f"{v:.6e}" for v in sp.eigenvalues))
-        print(f"  Morse index {sp.morse_index} (Sturm count {sp.morse_index_sturm}); "
-              f"{'STABLE' if sp.stable else 'UNSTABLE' if sp.equilibrium else 'not an equilibrium'}")
+        verdict = "STABLE" if sp.stable else "UNSTABLE" if sp.equilibrium else "no equilibrium"
+        print(f"  Morse index {sp.morse_index} (Sturm count {sp.morse_index_sturm}); {verdict}")
         print(f"  written to {out}/")
     return 0 if sp.equilibrium else 1
 
@@ -131,22 +132,27 @@ def _sweep(scene, args, out: Path, mw: bool, param: str, values: np.ndarray) -> 
             "residual": [p.residual for p in pts], "converged": [p.converged for p in pts],
         },
         "critical": [{"value": c.value, "edges": c.edges, "bracket": list(c.bracket),
-                      "direction": c.direction} for c in crossings],
+                      "resolved": c.resolved, "eigenvalue_index": c.index,
+                      "direction": c.direction, "morse_before": c.morse_before,
+                      "morse_after": c.morse_after} for c in crossings],
         "provenance": provenance(scene.raw, None, None),
     }
     atomic_write_json(out / "stability.json", report)
     plot_sweep(out / "sweep.png", param, pts, crossings, title=scene.title)
     if not args.quiet:
         print(f"{scene.title}: sweep of {param}")
-        print(f"  {'value':>12} {'edges':>6} {'lowest eigenvalues':>44} {'Morse':>6} {'residual':>9}")
+        print(f"  {'value':>12} {'edges':>6} {'lowest eigenvalues':>44} {'Morse':>6} "
+              f"{'residual':>9}")
         for p in pts:
             ev = " ".join(f"{v:+.3e}" for v in p.eigenvalues[:3])
             flag = "" if p.converged else "  (relax not converged)"
             print(f"  {p.value:12.6g} {p.edges:6d} {ev:>44} {p.morse_index:6d} "
                   f"{p.residual:9.1e}{flag}")
         for c in crossings:
-            print(f"  critical {param} = {c.value:.8g} ({c.direction} of stability, "
-                  f"{c.edges} edges)")
+            note = "" if c.resolved else (f"; the discrete branch folds: bracket "
+                                          f"[{c.bracket[0]:.6g}, {c.bracket[1]:.6g}]")
+            print(f"  critical {param} = {c.value:.8g} (eigenvalue {c.index + 1} changes sign, "
+                  f"Morse index {c.morse_before} → {c.morse_after}, {c.edges} edges{note})")
         if not crossings:
             print("  no sign change of the lowest eigenvalue in the sweep")
         print(f"  written to {out}/")

@@ -1,0 +1,57 @@
+"""``derod export STATE.npz --out DIR``: convert a saved state to VTK files.
+
+Writes ``DIR/rod.vtu`` (centerline with the point fields of :func:`derod.output.rod_fields`),
+``DIR/tube.vtu`` and, when the state's scene has a ``[lancret]`` section, ``DIR/closed_form.vtu``
+(the closed-form centerline rebuilt from that scene).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from derod.errors import DerodError
+from derod.io import prepare_output_dir
+from derod.lancret import LancretHelix
+from derod.output import write_meshes
+from derod.problem_setup import closed_form
+from derod.scene import scene_from_dict
+from derod.state import load_state
+
+
+def add_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("state", type=Path, metavar="STATE.npz", help="a state file written by derod")
+    p.add_argument("--out", type=Path, required=True, help="output directory")
+    p.add_argument("--force", action="store_true",
+                   help="allow writing into a non-empty output directory")
+
+
+def state_closed_form(path: Path, scene_dict: dict, n_edges: int) -> LancretHelix | None:
+    """The closed form of a state's scene (None without ``[lancret]``); DerodError naming the
+    state file if the saved scene is no longer valid."""
+    if not scene_dict or "lancret" not in scene_dict:
+        return None
+    try:
+        scene = scene_from_dict(scene_dict, source=f"<scene of {path}>")
+        helix = closed_form(scene)
+    except DerodError as exc:
+        msg = str(exc).replace("\n", "; ")
+        raise DerodError(f"state file '{path}': its scene cannot be rebuilt: {msg}") from None
+    if scene.rod.edges != n_edges:
+        raise DerodError(f"state file '{path}': the rod has {n_edges} edges but its scene "
+                         f"{scene.rod.edges}")
+    return helix
+
+
+def run(args: argparse.Namespace) -> int:
+    rod, _, scene_dict = load_state(args.state)  # a bad file fails before anything is written
+    if not np.isfinite(rod.nodes).all():
+        raise DerodError(f"state file '{args.state}': the rod has NaN or infinite node "
+                         "positions (from a failed run?); nothing to export")
+    helix = state_closed_form(args.state, scene_dict, rod.n_edges)
+    out = prepare_output_dir(args.out, force=args.force)
+    written = write_meshes(out, rod, helix)
+    print(f"wrote {', '.join(p.name for p in written)} to {out}/")
+    return 0
