@@ -2,8 +2,8 @@
 
 At an equilibrium with conservative boundary conditions the rod is stable iff the Hessian on
 the free unknowns is positive definite. The Morse index (number of negative eigenvalues) comes
-from the inertia of a banded LDLᵀ factorization (Sylvester), cross-checked against a Sturm
-count of the banded eigensolver. Eigenvalues are mass-weighted by default: the generalized
+from the inertia of a banded LDLᵀ factorization (Sylvester), cross-checked against the signs
+of the computed lowest eigenvalues. Eigenvalues are mass-weighted by default: the generalized
 problem H v = λ M v with the lumped mass of :mod:`derod.solvers.dynamics`, i.e. λ = ω² are
 squared angular frequencies of small oscillations.
 """
@@ -32,14 +32,16 @@ class Spectrum:
     """Lowest eigenpairs of the (mass-weighted) Hessian on the free unknowns q[lo:hi].
 
     ``modes`` are displacements of the free unknowns (columns, M-orthonormal when mass
-    weighted); ``morse_index`` from the LDLᵀ inertia, ``morse_index_sturm`` from the banded
-    eigensolver's count of eigenvalues below 0.
+    weighted); ``morse_index`` from the LDLᵀ inertia; ``negative_eigenvalues`` how many of the
+    k computed eigenvalues are negative, and ``inertia_consistent`` whether the two agree
+    (equal when the index is below k, all k negative otherwise).
     """
 
     eigenvalues: np.ndarray  # (k,) ascending
     modes: np.ndarray | None  # (hi - lo, k)
     morse_index: int
-    morse_index_sturm: int
+    negative_eigenvalues: int
+    inertia_consistent: bool
     singular: bool
     residual: float
     equilibrium: bool
@@ -128,44 +130,92 @@ def spectrum(
                       ": its spectrum says nothing about stability; relax it first",
                       DerodWarning, stacklevel=2)
     neg, zero = inertia(A)
-    vals = sla.eig_banded(A, lower=False, eigvals_only=True, select="i",
-                          select_range=(0, k - 1), check_finite=False)
-    sturm = int(np.sum(sla.eig_banded(A, lower=False, eigvals_only=True, select="v",
-                                      select_range=(-np.inf, 0.0), check_finite=False) < 0))
-    modes = None
+    vals, modes = lowest_eigenpairs(A, k, neg)
     if vectors:
-        vals, modes = _eigvecs_shift_invert(A, vals, k)
         modes = modes * w[:, None]  # back to displacements: v = W y
-    if sturm != neg and warn:
-        warnings.warn(f"Morse index from LDLᵀ ({neg}) and from the Sturm count ({sturm}) "
-                      "differ: the Hessian is close to singular", DerodWarning, stacklevel=2)
+    else:
+        modes = None
+    n_neg = int(np.sum(vals < 0))
+    consistent = n_neg == neg if neg < k else n_neg == k
+    if not consistent and warn:
+        warnings.warn(f"Morse index from LDLᵀ ({neg}) disagrees with the {k} lowest "
+                      f"eigenvalues ({n_neg} negative): the Hessian is close to singular",
+                      DerodWarning, stacklevel=2)
     return Spectrum(eigenvalues=np.asarray(vals), modes=modes, morse_index=neg,
-                    morse_index_sturm=sturm, singular=zero > 0, residual=res,
+                    negative_eigenvalues=n_neg, inertia_consistent=consistent, singular=zero > 0, residual=res,
                     equilibrium=equilibrium, mass_weighted=mass_weighted, lo=lo, hi=hi)
 
 
-def _eigvecs_shift_invert(A: np.ndarray, vals: np.ndarray, k: int):
-    """Eigenvectors of the k lowest eigenvalues by shift-invert Lanczos (banded LU)."""
+def lowest_eigenpairs(A: np.ndarray, k: int, morse: int | None = None):
+    """The k algebraically lowest eigenpairs of the banded symmetric A (upper band).
+
+    Shift-invert Lanczos with a banded LU at a shift σ just below the spectrum: σ is placed by
+    bisection on LDLᵀ inertia counts (no eigenvalue below σ, and σ close to λ_1 compared with
+    the spread of the k lowest), so the wanted eigenvalues are well separated after the
+    inversion. O(n) work per count and per Lanczos step; no dense or tridiagonal reduction.
+    """
+    n = A.shape[1]
+    if k < n - 1:
+        sigma = _shift_below_spectrum(A, k)
+    if k >= n - 1:
+        H = np.zeros((n, n))
+        ku = A.shape[0] - 1
+        for d in range(ku + 1):
+            idx = np.arange(d, n)
+            H[idx - d, idx] = A[ku - d, idx]
+            H[idx, idx - d] = A[ku - d, idx]
+        w, v = np.linalg.eigh(H)
+        return w[:k], v[:, :k]
+    return _eigsh_shift_invert(A, k, sigma)
+
+
+def _count(A: np.ndarray, sigma: float) -> int:
+    return inertia(A, sigma)[0]
+
+
+def _shift_below_spectrum(A: np.ndarray, k: int) -> float:
+    """A shift σ < λ_1 at a distance about half the width of [λ_1, λ_k] (inertia bisection)."""
+    scale = max(float(np.max(np.abs(A[-1]))), 1e-300)
+    step = 1e-14 * scale
+    hi = 0.0
+    while _count(A, hi) < k:  # hi: at least k eigenvalues below
+        hi = step if hi <= 0 else 2.0 * hi
+    lo = min(-step, hi - step)
+    while _count(A, lo) > 0:  # lo: no eigenvalue below
+        lo = hi - 2.0 * (hi - lo)
+    # bisection for λ_1 ∈ (lo, hi] until the bracket of λ_1 is small against hi − lo
+    a, b = lo, hi
+    for _ in range(60):
+        m = 0.5 * (a + b)
+        if _count(A, m) == 0:
+            a = m
+        else:
+            b = m
+        if b - a <= 0.05 * (hi - a):
+            break
+    return a - 0.5 * (hi - a)
+
+
+def _eigsh_shift_invert(A: np.ndarray, k: int, sigma: float):
+    """Eigenpairs of A nearest σ by shift-invert Lanczos with a banded LU of A − σI."""
     n = A.shape[1]
     ku = A.shape[0] - 1
-    gap = max(abs(vals[-1] - vals[0]), abs(vals[0]), 1e-12)
-    sigma = vals[0] - 0.1 * gap
     shifted = np.array(A)
     shifted[-1] -= sigma
     general = band_upper_to_general(shifted, np.empty((2 * ku + 1, n)))
-    lu = sla.lapack.dgbtrf(np.vstack([np.zeros((ku, n)), general]), ku, ku)
-    lub, piv, info = lu
+    lub, piv, info = sla.lapack.dgbtrf(np.vstack([np.zeros((ku, n)), general]), ku, ku)
     if info != 0:
-        raise np.linalg.LinAlgError("shift-invert factorization failed")
+        raise np.linalg.LinAlgError(f"shift-invert factorization failed (info={info})")
 
     def solve(x):
-        y, inf = sla.lapack.dgbtrs(lub, ku, ku, x, piv)
+        y, _ = sla.lapack.dgbtrs(lub, ku, ku, x, piv)
         return y
 
     op = spla.LinearOperator((n, n), matvec=solve, dtype=float)
     amat = spla.LinearOperator((n, n), matvec=lambda x: band_matvec(A, x, np.empty(n)),
                                dtype=float)
     v0 = np.random.default_rng(0).standard_normal(n)
-    lam, vec = spla.eigsh(amat, k=k, sigma=sigma, OPinv=op, which="LM", v0=v0, tol=1e-12)
+    lam, vec = spla.eigsh(amat, k=k, sigma=sigma, OPinv=op, which="LM", v0=v0, tol=1e-13,
+                          ncv=min(n, max(2 * k + 1, 20)))
     order = np.argsort(lam)
     return lam[order], vec[:, order]

@@ -17,7 +17,10 @@ from derod.lancret import LancretHelix
 from derod.state import load_state
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
-PAPER_EDGES = 200
+#: 500, not 200: all three paper helices are unstable (saddles) with both ends clamped, and
+#: Newton from the scenes' 5 % perturbed start misses them at some coarse N (fig1c at 200 edges
+#: stops at max_iter); at 500 edges each case converges in 5-7 iterations.
+PAPER_EDGES = 500
 M3, LENGTH = 0.05, 130.0
 #: the paper's cases: B(s), C(s), kF(0) (PHYSICS.md §2)
 CASES = {
@@ -85,9 +88,12 @@ def test_paper_csv_columns(paper_run):
         assert s[0] == 0.0 and s[-1] == pytest.approx(LENGTH)
         assert np.all(np.diff(s) > 0)
         assert np.all(np.isfinite(data[:, :4]))
-        kappa0 = CASES[case][2]
-        assert data[0, 1] == pytest.approx(kappa0, rel=1e-12)
-        assert data[0, 2] == pytest.approx(M3, rel=1e-12)
+        B, _, kappa0 = CASES[case]
+        B0 = B(0.0) if callable(B) else B
+        assert data[0, 1] == pytest.approx(kappa0, rel=1e-10)
+        np.testing.assert_allclose(data[:, 2], M3 / (B(s) if callable(B) else B), rtol=1e-10)
+        np.testing.assert_allclose(data[:, 1], kappa0 * B0 / (B(s) if callable(B) else B),
+                                   rtol=1e-10)
         finite = np.isfinite(data[:, 5])
         assert finite.any()
         # g_lambda column is Eq. (Glamb) of the other columns
@@ -117,6 +123,30 @@ def test_paper_summary(paper_run):
     assert cases["a"]["max_glambda"] < 1e-10
     assert 0 < cases["b"]["max_glambda"] < 0.006
     assert 0 < cases["c"]["max_glambda"] < 0.008
+
+
+def test_paper_reports_unconverged_relax(tmp_path, monkeypatch):
+    """A relaxation stopped early must fail loudly: exit 1, stderr, summary flags, no errors."""
+    import derod.paper
+
+    real_relax = derod.paper.relax
+
+    def two_iterations(rod, boundary, method, **options):
+        return real_relax(rod, boundary, method, **{**options, "max_iter": 2})
+
+    monkeypatch.setattr(derod.paper, "relax", two_iterations)
+    out = tmp_path / "out"
+    rc, stdout, stderr = run_cli(["paper", "--out", out, "--edges", 100])
+    assert rc == 1
+    assert "NOT CONVERGED" in stdout and "NOT CONVERGED" in stderr
+    assert "did NOT converge" in stderr
+    summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    assert summary["all_converged"] is False
+    for c in summary["cases"].values():
+        assert c["converged"] is False and c["status"] == "max_iter"
+        assert c["errors"] is None and c["errors_unconverged_last_iterate"] is not None
+    for name in ("fig1_centerlines.png", "fig2_projections.png", "fig3_glambda.png"):
+        assert is_png(out / name)
 
 
 def test_paper_refuses_non_empty_out(tmp_path):

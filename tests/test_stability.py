@@ -75,7 +75,7 @@ def test_spectrum_matches_dense_generalized_problem():
         v = sp.modes[:, j]
         Hv = H @ v
         np.testing.assert_allclose(Hv, sp.eigenvalues[j] * M * v, atol=1e-8 * np.abs(Hv).max())
-    assert sp.morse_index == int(np.sum(w < 0)) == sp.morse_index_sturm
+    assert sp.morse_index == int(np.sum(w < 0)) and sp.inertia_consistent
     assert res < 1e-9 and sp.equilibrium and sp.stable
 
 

@@ -51,7 +51,7 @@ def _fmt(v) -> str:
 def _print_case(res: CaseResult) -> None:
     c = res.case
     g = res.max_glambda
-    g_txt = "—" if g is None else f"{g:.6f}"
+    g_txt = "—" if g is None else f"{g:.6f}" if g >= 1e-6 else f"{g:.1e}"
     bound = "= 0 (circular helix)" if c.glambda_bound is None else f"< {c.glambda_bound:g}"
     print(f"({c.key}) {c.scene}: {res.title}")
     print(f"    r0 = {res.r0:.5f}   (paper ≈ {c.r0_paper:g})")

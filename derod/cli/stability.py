@@ -90,7 +90,7 @@ def _single(scene, args, out: Path, mw: bool) -> int:
         "scene": scene.name, "edges": res.rod.n_edges, "relax_status": res.status.name.lower(),
         "residual": sp.residual, "equilibrium": sp.equilibrium,
         "eigenvalues": sp.eigenvalues, "morse_index": sp.morse_index,
-        "morse_index_sturm": sp.morse_index_sturm, "stable": sp.stable,
+        "inertia_consistent": sp.inertia_consistent, "stable": sp.stable,
         "mass_weighted": mw, "provenance": provenance(scene.raw, None, None),
     }
     save_state(out / "state.npz", res.rod, su.boundary, scene.raw, res.status.name.lower())
@@ -109,7 +109,9 @@ def _single(scene, args, out: Path, mw: bool) -> int:
         kind = "mass-weighted " if mw else ""
         print(f"  lowest {kind}eigenvalues: " + "  ".join(f"{v:.6e}" for v in sp.eigenvalues))
         verdict = "STABLE" if sp.stable else "UNSTABLE" if sp.equilibrium else "no equilibrium"
-        print(f"  Morse index {sp.morse_index} (Sturm count {sp.morse_index_sturm}); {verdict}")
+        check = "agrees with" if sp.inertia_consistent else "DISAGREES with"
+        print(f"  Morse index {sp.morse_index} (LDLᵀ inertia; {check} the eigenvalue signs); "
+              f"{verdict}")
         print(f"  written to {out}/")
     return 0 if sp.equilibrium else 1
 
