@@ -101,12 +101,14 @@ class Crossing:
 
 def locate_crossings(scene: Scene, param: str, points: list[StudyPoint], xtol: float = 1e-6,
                      max_steps: int = 60, **spectrum_options) -> list[Crossing]:
-    """Every change of the Morse index between consecutive converged sweep points, located
+    """Every change of the Morse index between consecutive converged sweep points (points where
+    the relaxation failed are skipped, so a bracket may span them), located
     by a safeguarded secant (Illinois) search on the eigenvalue that changes sign, with the
     number of edges fixed inside the bracket."""
     out = []
-    for a, b in zip(points[:-1], points[1:], strict=True):
-        if not (a.converged and b.converged) or a.morse_index == b.morse_index:
+    good = [p for p in points if p.converged]  # brackets skip points where Newton failed
+    for a, b in zip(good[:-1], good[1:], strict=True):
+        if a.morse_index == b.morse_index:
             continue
         j = min(a.morse_index, b.morse_index)
         n = a.edges

@@ -1,0 +1,162 @@
+"""Stability of the clamped Lancret helices of the paper (the study in the README).
+
+For each of the paper's B(s) (M3 = 0.05, C = 0.9 B, the paper's kF(0)): the lowest eigenvalues
+of the clamped helix against its length L ≤ 130 at fixed edge length h = 130/1000, every
+critical length below 130 (with the number of turns at the first), the Morse index at L = 130;
+the convergence in N of the first critical length (h, h/2, h/4); and, with helical intrinsic
+curvature (same deformed helix, K0 = f·kF(0)B(0)), how the first critical length moves with f.
+
+Run: ``python studies/helix_stability.py CASE [--out DIR]`` with CASE in a, b, c (one process
+per case; about three minutes each on one core). Writes ``DIR/stability_<case>.json``; then
+``python studies/helix_stability.py plot`` draws ``docs/stability_*.png`` from the JSON files.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from derod.io import atomic_write_json
+from derod.lancret import LancretHelix
+from derod.problem_setup import closed_form
+from derod.scene import load_scene, scene_from_dict
+from derod.study import locate_crossings, sweep
+
+SCENES = {"a": "fig1a", "b": "fig1b", "c": "fig1c"}
+FRACTIONS = (0.0, 0.25, 0.5, 0.75, 0.9, 1.0)
+
+
+def turns(helix: LancretHelix, length: float) -> float:
+    s = np.linspace(0.0, length, 4001)
+    x = helix.centerline(s)
+    phi = np.unwrap(np.arctan2(x[:, 1], x[:, 0]))
+    return float(abs(phi[-1] - phi[0]) / (2 * np.pi))
+
+
+def crossings_json(cr) -> list[dict]:
+    return [{"value": c.value, "edges": c.edges, "eigenvalue_index": c.index,
+             "bracket": list(c.bracket), "resolved": c.resolved, "direction": c.direction,
+             "morse_before": c.morse_before, "morse_after": c.morse_after} for c in cr]
+
+
+def run_case(case: str, out: Path) -> dict:
+    t0 = time.perf_counter()
+    base = load_scene(SCENES[case])
+    lengths = np.arange(5.0, 130.0 + 1e-9, 2.5)
+    pts = sweep(base, "rod.length", lengths, k=4)
+    cr = locate_crossings(base, "rod.length", pts, xtol=1e-6)
+    result: dict = {
+        "case": case, "scene": SCENES[case], "edge_length": base.rod.length / base.rod.edges,
+        "lengths": [p.value for p in pts], "edges": [p.edges for p in pts],
+        "eigenvalues": [p.eigenvalues.tolist() for p in pts],
+        "morse_index": [p.morse_index for p in pts], "converged": [p.converged for p in pts],
+        "critical": crossings_json(cr),
+        "morse_index_at_130": pts[-1].morse_index,
+    }
+    if cr:
+        lc = cr[0].value
+        sc = scene_from_dict(base.raw, base.source, overrides={"rod.length": lc})
+        result["turns_at_first_critical"] = turns(closed_form(sc), lc)
+        # convergence in N of the first critical length: h, h/2, h/4
+        conv = []
+        for factor in (1, 2, 4):
+            sc = scene_from_dict(base.raw, base.source,
+                                 overrides={"rod.edges": base.rod.edges * factor})
+            p2 = sweep(sc, "rod.length", [lc - 1.5, lc + 1.5], k=2)
+            c2 = locate_crossings(sc, "rod.length", p2, xtol=1e-7)
+            conv.append({"edges_at_130": base.rod.edges * factor,
+                         "critical": c2[0].value if c2 else None,
+                         "resolved": c2[0].resolved if c2 else None,
+                         "edges": c2[0].edges if c2 else None})
+        result["first_critical_convergence"] = conv
+    # intrinsic curvature: same deformed helix, K0 = f kF(0) B(0)
+    helix = closed_form(base)
+    k0max = helix.kappa0 * helix.B0
+    kstudy = []
+    for f in FRACTIONS:
+        sc = scene_from_dict(base.raw, base.source, overrides={"lancret.K0": f * k0max})
+        lk = np.arange(5.0, 130.0 + 1e-9, 5.0)
+        pk = sweep(sc, "rod.length", lk, k=2)
+        ck = locate_crossings(sc, "rod.length", pk, xtol=1e-6)
+        kstudy.append({"fraction": f, "K0": f * k0max,
+                       "first_critical": ck[0].value if ck else None,
+                       "critical": crossings_json(ck),
+                       "morse_index_at_130": pk[-1].morse_index,
+                       "lowest_eigenvalue": [float(p.eigenvalues[0]) for p in pk],
+                       "lengths": [p.value for p in pk]})
+    result["intrinsic"] = kstudy
+    result["wall_s"] = time.perf_counter() - t0
+    atomic_write_json(out / f"stability_{case}.json", result)
+    return result
+
+
+def plot(out: Path, docs: Path) -> None:
+    from matplotlib.figure import Figure
+
+    from derod.plots import save_figure
+
+    data = {c: json.loads((out / f"stability_{c}.json").read_text()) for c in SCENES
+            if (out / f"stability_{c}.json").exists()}
+    fig = Figure(figsize=(11, 3.8))
+    for i, (c, d) in enumerate(sorted(data.items())):
+        ax = fig.add_subplot(1, len(data), i + 1)
+        L = np.array(d["lengths"])
+        ev = np.array(d["eigenvalues"])
+        for j in range(ev.shape[1]):
+            ax.plot(L, ev[:, j], "-" if j == 0 else ":", lw=1.5 if j == 0 else 0.9,
+                    label=f"λ{j + 1}")
+        for cr in d["critical"]:
+            ax.axvline(cr["value"], color="C3", lw=0.6, ls="--")
+        ax.axhline(0, color="k", lw=0.8)
+        ax.set_yscale("symlog", linthresh=1e-5)
+        ax.set_xlabel("helix length L (scaled units)")
+        ax.set_title(f"({c}) {d['scene']}: first critical L = "
+                     f"{d['critical'][0]['value']:.2f}" if d["critical"] else f"({c})",
+                     fontsize=9)
+        if i == 0:
+            ax.set_ylabel("lowest eigenvalues (mass-weighted)")
+            ax.legend(fontsize=7)
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    save_figure(fig, docs / "stability_length.png")
+    fig = Figure(figsize=(6, 4))
+    ax = fig.add_subplot(1, 1, 1)
+    for c, d in sorted(data.items()):
+        f = [k["fraction"] for k in d["intrinsic"]]
+        lc = [k["first_critical"] if k["first_critical"] is not None else np.nan
+              for k in d["intrinsic"]]
+        ax.plot(f, lc, "o-", label=f"({c}) {d['scene']}")
+        for fx, lx in zip(f, lc, strict=True):
+            if np.isnan(lx):
+                ax.annotate("stable to 130", (fx, 125), fontsize=7, rotation=90, ha="center")
+    ax.set_xlabel("intrinsic curvature K0 / (kF(0) B(0))")
+    ax.set_ylabel("first critical length (scaled units)")
+    ax.set_ylim(0, 135)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title("clamped Lancret helix: intrinsic curvature and stability", fontsize=9)
+    fig.tight_layout()
+    save_figure(fig, docs / "stability_intrinsic.png")
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument("case", choices=[*SCENES, "plot"])
+    p.add_argument("--out", type=Path, default=Path("studies/results"))
+    p.add_argument("--docs", type=Path, default=Path("docs"))
+    args = p.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    if args.case == "plot":
+        plot(args.out, args.docs)
+        return
+    r = run_case(args.case, args.out)
+    print(json.dumps({k: r[k] for k in ("case", "critical", "morse_index_at_130",
+                                        "wall_s")}, default=str)[:2000])
+
+
+if __name__ == "__main__":
+    main()
