@@ -1,7 +1,8 @@
 """Comparison of a discrete rod with the closed form (PHYSICS.md §5), and convergence orders.
 
 All errors are maxima over the interior vertices (or interior edges for torsion), relative to
-the maximum of the closed-form quantity, except the centerline (relative to r0, or to L for a
+the maximum of the closed-form quantity (for the twist of an unstressed intrinsic helix, where
+k3 ≡ 0, relative to max sqrt(kF² + τF²)), except the centerline (relative to r0, or to L for a
 straight rod) and the clamp force (relative to M3·kF(0), or to M3/L for a straight rod).
 """
 
@@ -50,7 +51,10 @@ def compare(rod: Rod, helix: LancretHelix, boundary: Boundary | None = None) -> 
         sm = (np.arange(1, n - 1) + 0.5) * L / n
         tau = helix.tauF(sm)
         errs["torsion"] = float(np.max(np.abs(rod.torsion() - tau)) / np.max(np.abs(tau)))
-    errs["twist"] = float(np.max(np.abs(rod.twist_density() - k3)) / np.max(np.abs(k3)))
+    k3_scale = float(np.max(np.abs(k3)))
+    if k3_scale == 0.0:  # unstressed intrinsic helix: no twist; scale by the Darboux vector
+        k3_scale = float(np.max(np.hypot(kf, helix.tauF(si))))
+    errs["twist"] = float(np.max(np.abs(rod.twist_density() - k3)) / k3_scale)
     scale = L if straight else helix.r0
     errs["centerline"] = float(np.max(np.linalg.norm(rod.nodes - helix.centerline(s), axis=1))
                                / scale)
