@@ -31,12 +31,13 @@ from .linalg3 import cross3, dot3, norm3
 
 
 @jit
-def _edge_terms(e, u, a, kb, cth, sth, V, M):
+def _edge_terms(e, u, a, kb, cth, sth, V, M, want_hess):
     """Director quantities of one edge for the contraction with c = κb.
 
     Fills V rows: 0 t, 1 A, 2 A2, 3 m1, 4 m2, 5 ∇_e(κb·m1), 6 ∇_e(κb·m2), 7 λ;
     M: 0 Q = ∂t/∂e, 1 ∂m1/∂e, 2 ∂m2/∂e, 3 ∇²_e(κb·m1), 4 ∇²_e(κb·m2), 5 ∂λ/∂e.
-    Rows ≥ 8 of V and ≥ 6 of M are scratch. Returns |e|.
+    Rows ≥ 8 of V and ≥ 6 of M are scratch. Without ``want_hess`` the matrices M[1:6] are
+    not computed (only what the gradient needs). Returns |e|.
     """
     n = norm3(e)
     t = V[0]
@@ -82,6 +83,31 @@ def _edge_terms(e, u, a, kb, cth, sth, V, M):
     G2[1, 2] += A[0]
     G2[2, 0] += A[1]
     G2[2, 1] -= A[0]
+    # gradients in t: ∇φA = GAᵀ κb, ∇φ2 = G2ᵀ κb
+    gA = V[13]
+    g2 = V[14]
+    for m in range(3):
+        gA[m] = GA[0, m] * kb[0] + GA[1, m] * kb[1] + GA[2, m] * kb[2]
+        g2[m] = G2[0, m] * kb[0] + G2[1, m] * kb[1] + G2[2, m] * kb[2]
+    geA = V[15]
+    ge2 = V[16]
+    for k in range(3):
+        geA[k] = Q[k, 0] * gA[0] + Q[k, 1] * gA[1] + Q[k, 2] * gA[2]
+        ge2[k] = Q[k, 0] * g2[0] + Q[k, 1] * g2[1] + Q[k, 2] * g2[2]
+    # material frame and its e-derivatives
+    m1 = V[3]
+    m2 = V[4]
+    for k in range(3):
+        m1[k] = cth * A[k] + sth * A2[k]
+        m2[k] = -sth * A[k] + cth * A2[k]
+    for k in range(3):
+        V[5, k] = cth * geA[k] + sth * ge2[k]
+        V[6, k] = -sth * geA[k] + cth * ge2[k]
+    # λ = h / (|e| s) and ∂λ/∂e = [u]× Q/(|e| s) − h (Q u)ᵀ/(|e| s²) − h tᵀ/(|e|² s)
+    for k in range(3):
+        V[7, k] = h[k] / (n * s)
+    if not want_hess:
+        return n
     # Hessians in t of φA = κb·A and φ2 = κb·A2 = (κb × t)·A
     HtA = M[8]
     _hess_t_cA(kb, u, w, t, s, HtA, V[10], V[11])
@@ -113,32 +139,12 @@ def _edge_terms(e, u, a, kb, cth, sth, V, M):
     for k in range(3):
         for m in range(3):
             Ht2[k, m] += X[m, k]
-    # gradients in t: ∇φA = GAᵀ κb, ∇φ2 = G2ᵀ κb
-    gA = V[13]
-    g2 = V[14]
-    for m in range(3):
-        gA[m] = GA[0, m] * kb[0] + GA[1, m] * kb[1] + GA[2, m] * kb[2]
-        g2[m] = G2[0, m] * kb[0] + G2[1, m] * kb[1] + G2[2, m] * kb[2]
     # chain rule to e: ∇_e φ = Q ∇_t φ; ∇²_e φ = Q H_t Q + T(∇_t φ),
     # T(g) = −(g tᵀ + t gᵀ + (g·t)(I − 3 t tᵀ)) / |e|²
     HeA = M[11]
     He2 = M[12]
     _chain_hess(Q, HtA, gA, t, n, HeA, M[13])
     _chain_hess(Q, Ht2, g2, t, n, He2, M[13])
-    geA = V[15]
-    ge2 = V[16]
-    for k in range(3):
-        geA[k] = Q[k, 0] * gA[0] + Q[k, 1] * gA[1] + Q[k, 2] * gA[2]
-        ge2[k] = Q[k, 0] * g2[0] + Q[k, 1] * g2[1] + Q[k, 2] * g2[2]
-    # material frame and its e-derivatives
-    m1 = V[3]
-    m2 = V[4]
-    for k in range(3):
-        m1[k] = cth * A[k] + sth * A2[k]
-        m2[k] = -sth * A[k] + cth * A2[k]
-    for k in range(3):
-        V[5, k] = cth * geA[k] + sth * ge2[k]
-        V[6, k] = -sth * geA[k] + cth * ge2[k]
     JA = M[13]
     JA2 = M[14]
     for k in range(3):
@@ -151,9 +157,6 @@ def _edge_terms(e, u, a, kb, cth, sth, V, M):
             M[2, k, m] = -sth * JA[k, m] + cth * JA2[k, m]
             M[3, k, m] = cth * HeA[k, m] + sth * He2[k, m]
             M[4, k, m] = -sth * HeA[k, m] + cth * He2[k, m]
-    # λ = h / (|e| s) and ∂λ/∂e = [u]× Q/(|e| s) − h (Q u)ᵀ/(|e| s²) − h tᵀ/(|e|² s)
-    for k in range(3):
-        V[7, k] = h[k] / (n * s)
     Qu = V[10]
     for k in range(3):
         Qu[k] = Q[k, 0] * u[0] + Q[k, 1] * u[1] + Q[k, 2] * u[2]
@@ -300,9 +303,9 @@ def bend_twist_grad_hess_local(
     th0 = q11[3]
     th1 = q11[7]
     VE0 = V[0:20]
-    _edge_terms(e0, u0, a0, kb, np.cos(th0), np.sin(th0), VE0, M)
+    _edge_terms(e0, u0, a0, kb, np.cos(th0), np.sin(th0), VE0, M, want_hess)
     VE1 = V[40:60]
-    _edge_terms(e1, u1, a1, kb, np.cos(th1), np.sin(th1), VE1, W)
+    _edge_terms(e1, u1, a1, kb, np.cos(th1), np.sin(th1), VE1, W, want_hess)
     t0 = VE0[0]
     t1 = VE1[0]
     # ∂κb/∂e0 = (−2[e1]× − κb (|e1| t0 + e1)ᵀ)/D, ∂κb/∂e1 = (2[e0]× − κb (|e0| t1 + e0)ᵀ)/D
@@ -334,7 +337,12 @@ def bend_twist_grad_hess_local(
         for m in range(8):
             H8[k, m] = 0.0
     eb = 0.0
-    # bending: four components f = σ κb·v, v ∈ {m2^0, m1^0, m2^1, m1^1}
+    # bending: four components f = σ κb·v, v ∈ {m2^0, m1^0, m2^1, m1^1}. Each adds
+    # 2c (∇f ∇fᵀ + (f − f̄) ∇²f); the second-derivative parts are linear in v (and in its
+    # derivatives), so they are accumulated with weights w = 2c (f − f̄) σ and applied once.
+    vtot = V[27]
+    for k in range(3):
+        vtot[k] = 0.0
     for j in range(2):
         VE = VE0 if j == 0 else VE1
         ME = M if j == 0 else W
@@ -342,6 +350,17 @@ def bend_twist_grad_hess_local(
         coef = Bj / (4.0 * lbar)
         oj = 3 * j  # offset of e_j in z
         othj = 6 + j  # offset of θ_j in z
+        Jacc = ME[6]  # Σ w ∂v/∂e_j
+        Hacc = ME[7]  # Σ w ∇²_e(κb·v)
+        dacc = V[28 + j]  # Σ w ∂v/∂θ
+        gacc = V[30 + j]  # Σ w ∇_e(κb·∂v/∂θ)
+        for k in range(3):
+            dacc[k] = 0.0
+            gacc[k] = 0.0
+            for m in range(3):
+                Jacc[k, m] = 0.0
+                Hacc[k, m] = 0.0
+        thth = 0.0
         for comp in range(2):
             # comp 0: f = κb·m2 (v = m2, ∂v/∂θ = −m1); comp 1: f = −κb·m1 (v = m1, ∂v/∂θ = m2)
             if comp == 0:
@@ -362,48 +381,59 @@ def bend_twist_grad_hess_local(
                 gdv = VE[6]
                 Jv = ME[1]
                 Hv = ME[3]
-            f = sig * dot3(kb, v)
-            fbar = kbar[2 * j + comp]
+            df = sig * dot3(kb, v) - kbar[2 * j + comp]
+            eb += coef * df * df
+            # gradient of κb·v: Jκᵀ v (e0, e1) + ∇_e(κb·v) (e_j) + κb·∂v/∂θ (θ_j)
             for k in range(8):
                 gf[k] = 0.0
-                for m in range(8):
-                    Hf[k, m] = 0.0
-            # gradient: Jκᵀ v (e0, e1) + ∇_e(κb·v) (e_j) + κb·∂v/∂θ (θ_j)
             for m in range(3):
                 gf[m] = Jk0[0, m] * v[0] + Jk0[1, m] * v[1] + Jk0[2, m] * v[2]
                 gf[3 + m] = Jk1[0, m] * v[0] + Jk1[1, m] * v[1] + Jk1[2, m] * v[2]
             for m in range(3):
                 gf[oj + m] += gv[m]
             gf[othj] = dsg * dot3(kb, dv)
+            w = 2.0 * coef * df * sig
+            for k in range(8):
+                g8[k] += w * gf[k]
             if want_hess:
-                _kappa_hess_contract(v, kb, Jk0, Jk1, dD0, dD1, t0, t1, n0, n1, den, Hf, V[25])
-                # cross terms Jκ_kᵀ ∂v/∂e_j and the θ_j row
-                for kk in range(2):
-                    Jk = Jk0 if kk == 0 else Jk1
-                    ok = 3 * kk
-                    for a in range(3):
-                        for b in range(3):
-                            c = Jk[0, a] * Jv[0, b] + Jk[1, a] * Jv[1, b] + Jk[2, a] * Jv[2, b]
-                            Hf[ok + a, oj + b] += c
-                            Hf[oj + b, ok + a] += c
-                        c = dsg * (Jk[0, a] * dv[0] + Jk[1, a] * dv[1] + Jk[2, a] * dv[2])
-                        Hf[ok + a, othj] += c
-                        Hf[othj, ok + a] += c
+                c2 = 2.0 * coef
+                for k in range(8):
+                    gk = c2 * gf[k]
+                    for m in range(8):
+                        H8[k, m] += gk * gf[m]
+                for k in range(3):
+                    vtot[k] += w * v[k]
+                    dacc[k] += w * dsg * dv[k]
+                    gacc[k] += w * dsg * gdv[k]
+                    for m in range(3):
+                        Jacc[k, m] += w * Jv[k, m]
+                        Hacc[k, m] += w * Hv[k, m]
+                thth -= w * dot3(kb, v)
+        if want_hess:
+            # cross terms Jκ_kᵀ (Σ w ∂v/∂e_j), the θ_j row, and the e_j–e_j block
+            for kk in range(2):
+                Jk = Jk0 if kk == 0 else Jk1
+                ok = 3 * kk
                 for a in range(3):
                     for b in range(3):
-                        Hf[oj + a, oj + b] += Hv[a, b]
-                    c = dsg * gdv[a]
-                    Hf[oj + a, othj] += c
-                    Hf[othj, oj + a] += c
-                Hf[othj, othj] = -dot3(kb, v)
-            df = f - fbar
-            eb += coef * df * df
-            for k in range(8):
-                g8[k] += 2.0 * coef * df * sig * gf[k]
-            if want_hess:
-                for k in range(8):
-                    for m in range(8):
-                        H8[k, m] += 2.0 * coef * (gf[k] * gf[m] + df * sig * Hf[k, m])
+                        c = Jk[0, a] * Jacc[0, b] + Jk[1, a] * Jacc[1, b] + Jk[2, a] * Jacc[2, b]
+                        H8[ok + a, oj + b] += c
+                        H8[oj + b, ok + a] += c
+                    c = Jk[0, a] * dacc[0] + Jk[1, a] * dacc[1] + Jk[2, a] * dacc[2]
+                    H8[ok + a, othj] += c
+                    H8[othj, ok + a] += c
+            for a in range(3):
+                for b in range(3):
+                    H8[oj + a, oj + b] += Hacc[a, b]
+                H8[oj + a, othj] += gacc[a]
+                H8[othj, oj + a] += gacc[a]
+            H8[othj, othj] += thth
+    if want_hess:
+        # Σ w v_k ∇²κb_k over (e0, e1), once for all four components
+        _kappa_hess_contract(vtot, kb, Jk0, Jk1, dD0, dD1, t0, t1, n0, n1, den, Hf, V[25])
+        for a in range(6):
+            for b in range(6):
+                H8[a, b] += Hf[a, b]
     # twisting
     mref = _reference_twist(t0, t1, VE0[1], VE1[1], ref_old, V[26])
     psi = th1 - th0 + mref
@@ -498,7 +528,7 @@ def _z_to_local(g8, H8, g11, H11, want_hess):
     """Map derivatives in z = (e0, e1, θ0, θ1) to the 11 stencil unknowns.
 
     Local unknowns: x_{i-1} (0..2), θ0 (3), x_i (4..6), θ1 (7), x_{i+1} (8..10);
-    e0 = x_i − x_{i-1}, e1 = x_{i+1} − x_i.
+    e0 = x_i − x_{i-1}, e1 = x_{i+1} − x_i, so the node blocks are (−E0, E0 − E1, E1).
     """
     for k in range(3):
         g11[k] = -g8[k]
@@ -508,33 +538,32 @@ def _z_to_local(g8, H8, g11, H11, want_hess):
     g11[7] = g8[7]
     if not want_hess:
         return
-    # each local unknown p is Σ coef · z[idx]: up to two terms
-    for p in range(11):
-        for r in range(11):
-            acc = 0.0
-            for tp in range(2):
-                ip, cp = _zmap(p, tp)
-                if cp == 0.0:
-                    continue
-                for tr in range(2):
-                    ir, cr = _zmap(r, tr)
-                    if cr == 0.0:
-                        continue
-                    acc += cp * cr * H8[ip, ir]
-            H11[p, r] = acc
-
-
-@jit(inline="always")
-def _zmap(p, term):
-    """(z index, coefficient) of term 0 or 1 of local unknown p (coefficient 0: no term)."""
-    if p < 3:
-        return (p, -1.0) if term == 0 else (0, 0.0)
-    if p == 3:
-        return (6, 1.0) if term == 0 else (0, 0.0)
-    if p < 7:
-        k = p - 4
-        return (k, 1.0) if term == 0 else (3 + k, -1.0)
-    if p == 7:
-        return (7, 1.0) if term == 0 else (0, 0.0)
-    k = p - 8
-    return (3 + k, 1.0) if term == 0 else (0, 0.0)
+    for a in range(3):
+        for b in range(3):
+            h00 = H8[a, b]
+            h01 = H8[a, 3 + b]
+            h10 = H8[3 + a, b]
+            h11 = H8[3 + a, 3 + b]
+            H11[a, b] = h00
+            H11[a, 4 + b] = -h00 + h01
+            H11[a, 8 + b] = -h01
+            H11[4 + a, b] = -h00 + h10
+            H11[4 + a, 4 + b] = h00 - h01 - h10 + h11
+            H11[4 + a, 8 + b] = h01 - h11
+            H11[8 + a, b] = -h10
+            H11[8 + a, 4 + b] = h10 - h11
+            H11[8 + a, 8 + b] = h11
+    for t in range(2):
+        pt = 3 + 4 * t  # local index of θ_t
+        zt = 6 + t
+        for b in range(3):
+            r0 = H8[zt, b]
+            r1 = H8[zt, 3 + b]
+            H11[pt, b] = -r0
+            H11[pt, 4 + b] = r0 - r1
+            H11[pt, 8 + b] = r1
+            H11[b, pt] = -r0
+            H11[4 + b, pt] = r0 - r1
+            H11[8 + b, pt] = r1
+        for u in range(2):
+            H11[pt, 3 + 4 * u] = H8[zt, 6 + u]

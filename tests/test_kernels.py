@@ -94,8 +94,9 @@ def _energy_fns(rod: Rod, boundary: Boundary | None = None):
 
 
 def _slope(hs, r) -> float:
-    """Least-squares slope of log r against log h."""
-    return float(np.polyfit(np.log(hs), np.log(r), 1)[0])
+    """Least-squares slope of log r against log h over the three smallest h (the asymptotic
+    regime: at the largest h the h² and h³ terms can cancel by chance, e.g. vᵀHv ≈ 0)."""
+    return float(np.polyfit(np.log(hs[-3:]), np.log(r[-3:]), 1)[0])
 
 
 def taylor_slopes(E, g, H, q, v) -> tuple[float, float, np.ndarray, np.ndarray]:
