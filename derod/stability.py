@@ -143,7 +143,8 @@ def spectrum(
                       DerodWarning, stacklevel=2)
     return Spectrum(eigenvalues=np.asarray(vals), modes=modes, morse_index=neg,
                     negative_eigenvalues=n_neg, inertia_consistent=consistent,
-                    singular=zero > 0, residual=res, equilibrium=equilibrium, mass_weighted=mass_weighted, lo=lo, hi=hi)
+                    singular=zero > 0, residual=res, equilibrium=equilibrium,
+                    mass_weighted=mass_weighted, lo=lo, hi=hi)
 
 
 def lowest_eigenpairs(A: np.ndarray, k: int, morse: int | None = None):
