@@ -11,7 +11,7 @@ squared angular frequencies of small oscillations.
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg as sla
@@ -220,3 +220,67 @@ def _eigsh_shift_invert(A: np.ndarray, k: int, sigma: float):
                           ncv=min(n, max(2 * k + 1, 20)))
     order = np.argsort(lam)
     return lam[order], vec[:, order]
+
+
+@dataclass(frozen=True)
+class DynamicCheck:
+    """Damped dynamics started from an equilibrium displaced along one of its modes.
+
+    Distances are max over nodes of |x(t) − x_eq|. ``returned``: the rod came back (final
+    distance below half the initial one); ``departed``: it moved away (beyond ten times).
+    """
+
+    mode: int
+    eigenvalue: float
+    amplitude: float
+    times: np.ndarray
+    distance: np.ndarray
+    returned: bool
+    departed: bool
+    frames: list = field(default_factory=list, repr=False)
+
+
+def dynamic_confirmation(
+    rod: Rod,
+    boundary: Boundary,
+    sp: Spectrum,
+    mode: int = 0,
+    amplitude: float | None = None,
+    periods: float = 40.0,
+    steps: int = 400,
+    damping_ratio: float = 0.05,
+    density: float = 1.0,
+    frame_every: int = 4,
+) -> DynamicCheck:
+    """Perturb ``rod`` (an equilibrium) along mode ``mode`` and run damped dynamics.
+
+    Time scale τ = 1/sqrt(|λ|) of that (mass-weighted) eigenvalue: the run lasts
+    ``periods``·τ in ``steps`` implicit-Euler steps, with viscous damping rate
+    ``damping_ratio``/τ. ``amplitude`` (default 1e-3 of the rod's extent) is the largest node
+    displacement of the start.
+    """
+    from derod.solvers.dynamics import dynamics
+
+    if sp.modes is None:
+        raise ValueError("the spectrum has no modes: compute it with vectors=True")
+    lam = float(sp.eigenvalues[mode])
+    tau = 1.0 / np.sqrt(max(abs(lam), 1e-300))
+    dx = sp.mode_displacement(rod, mode)
+    scale = float(np.max(np.linalg.norm(dx, axis=1)))
+    if amplitude is None:
+        amplitude = 1e-3 * float(np.ptp(rod.nodes, axis=0).max())
+    dq = np.zeros(rod.n_dofs)
+    dq[sp.lo : sp.hi] = sp.modes[:, mode] * (amplitude / scale)
+    start = rod.copy()
+    start.set_q(rod.q + dq)
+    res = dynamics(start, boundary, tol=1e-12, max_iter=steps, dt=periods * tau / steps,
+                   damping=damping_ratio / tau, density=density, frame_every=frame_every)
+    times = np.array([f[0] for f in res.frames] + [res.frames[-1][0] if res.frames else 0.0])
+    dist = [float(np.max(np.linalg.norm(f[1] - rod.nodes, axis=1))) for f in res.frames]
+    dist.append(float(np.max(np.linalg.norm(res.rod.nodes - rod.nodes, axis=1))))
+    dist = np.array(dist)
+    times[-1] = periods * tau
+    d0 = dist[0] if dist.size else amplitude
+    return DynamicCheck(mode=mode, eigenvalue=lam, amplitude=amplitude, times=times,
+                        distance=dist, returned=bool(dist[-1] < 0.5 * d0),
+                        departed=bool(dist.max() > 10 * d0), frames=res.frames)

@@ -140,3 +140,44 @@ def test_inhomogeneous_bending_threshold_against_independent_ode_solution():
     e200, e400 = abs(m200 / exact - 1), abs(m400 / exact - 1)
     assert e200 < 0.01
     assert 1.7 < e200 / e400 < 2.3  # first order, converging to the ODE's value
+
+
+def test_dynamics_confirms_the_spectrum_of_clamped_helices():
+    from derod.scene import load_scene
+    from derod.stability import dynamic_confirmation
+    from derod.study import equilibrium_at
+
+    scene = load_scene("fig1a")
+    for length, stable in ((20.0, True), (35.0, False)):
+        su, res = equilibrium_at(scene, "rod.length", length)
+        assert res.success
+        sp = spectrum(res.rod, su.boundary, k=2)
+        assert sp.stable == stable
+        dc = dynamic_confirmation(res.rod, su.boundary, sp, steps=200)
+        assert dc.returned == stable and dc.departed == (not stable)
+
+
+def test_stability_cli_writes_report_and_modes(tmp_path):
+    import json
+
+    from derod.cli.main import main
+
+    out = tmp_path / "st"
+    code = main(["stability", "twisted_straight", "--modes", "3", "--quiet", "--out", str(out),
+                 "--set", "rod.edges=60"])
+    assert code == 0
+    rep = json.loads((out / "stability.json").read_text())
+    assert rep["stable"] is True and rep["morse_index"] == 0
+    assert rep["eigenvalues"] == sorted(rep["eigenvalues"]) and len(rep["eigenvalues"]) == 3
+    assert (out / "mode_0.vtu").exists() and (out / "mode_0_animation.pvd").exists()
+    out2 = tmp_path / "sw"
+    code = main(["stability", "twisted_straight", "--quiet", "--out", str(out2),
+                 "--set", "rod.edges=60", "--set", "rod.twisting=1.0",
+                 "--sweep", "lancret.M3=0.7:1.0:4"])
+    assert code == 0
+    rep = json.loads((out2 / "stability.json").read_text())
+    assert rep["sweep"]["morse_index"][0] == 0 and rep["sweep"]["morse_index"][-1] == 2
+    (c,) = rep["critical"]
+    # M3 L / B at 60 edges: first order above 8.9868 by about one edge (L/(L - h))
+    assert abs(c["value"] * 10 * (1 - 1 / 60) - MU_CRIT) < 0.01 * MU_CRIT
+    assert (out2 / "sweep.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -22,7 +22,7 @@ from derod.plots import plot_sweep
 from derod.problem_setup import setup
 from derod.scene import load_scene, parse_override
 from derod.solve import relax
-from derod.stability import spectrum
+from derod.stability import dynamic_confirmation, spectrum
 from derod.state import save_state
 from derod.study import SWEEPABLE, locate_crossings, sweep
 
@@ -39,6 +39,9 @@ def add_args(p: argparse.ArgumentParser) -> None:
                    help="override a scene key (repeatable)")
     p.add_argument("--no-mass-weighting", action="store_true",
                    help="eigenvalues of the plain Hessian instead of H v = λ M v")
+    p.add_argument("--dynamic", action="store_true",
+                   help="also perturb the equilibrium along its lowest mode and run damped "
+                        "dynamics: does the rod return or depart? (writes dynamic.pvd)")
     p.add_argument("--out", type=Path,
                    help="output directory (default: the scene's output.dir + '_stability')")
     p.add_argument("--force", action="store_true", help="allow a non-empty output directory")
@@ -102,6 +105,15 @@ def _single(scene, args, out: Path, mw: bool) -> int:
         meshes, times = mode_meshes(res.rod.nodes, dx, amp, n_frames=24,
                                     point_data={"s": s})
         write_series(out / f"mode_{j}_animation.pvd", meshes, times)
+    if args.dynamic:
+        dc = dynamic_confirmation(res.rod, su.boundary, sp, density=scene.solver.density)
+        report["dynamic"] = {"mode": dc.mode, "eigenvalue": dc.eigenvalue,
+                             "amplitude": dc.amplitude, "times": dc.times,
+                             "distance": dc.distance, "returned": dc.returned,
+                             "departed": dc.departed}
+        meshes = [centerline_mesh(nodes, {"s": s, "displacement": nodes - res.rod.nodes})
+                  for _, nodes, _ in dc.frames]
+        write_series(out / "dynamic.pvd", meshes, [float(f[0]) for f in dc.frames])
     atomic_write_json(out / "stability.json", report)
     if not args.quiet:
         print(f"{scene.title}: {res.rod.n_edges} edges, relax {res.status.name.lower()}, "
@@ -112,6 +124,13 @@ def _single(scene, args, out: Path, mw: bool) -> int:
         check = "agrees with" if sp.inertia_consistent else "DISAGREES with"
         print(f"  Morse index {sp.morse_index} (LDLᵀ inertia; {check} the eigenvalue signs); "
               f"{verdict}")
+        if args.dynamic:
+            d = report["dynamic"]
+            verdict = ("returns" if d["returned"] else "departs" if d["departed"]
+                       else "neither returns nor departs clearly")
+            print(f"  dynamics along mode 1 (λ = {d['eigenvalue']:.3e}): start distance "
+                  f"{d['distance'][0]:.2e}, max {np.max(d['distance']):.2e}, final "
+                  f"{d['distance'][-1]:.2e}: the rod {verdict}")
         print(f"  written to {out}/")
     return 0 if sp.equilibrium else 1
 

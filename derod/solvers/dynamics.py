@@ -18,7 +18,7 @@ from derod.boundary import Boundary
 from derod.linalg import cholesky_solve, lu_solve, shift_band
 from derod.rod import DEFAULT_RADIUS, Rod
 from derod.solvers.base import RelaxResult, Status
-from derod.solvers.problem import Problem, finite
+from derod.solvers.problem import Problem, finite, roundoff_floor
 
 
 def lumped_mass(rod: Rod, density: float, rot_inertia: float) -> np.ndarray:
@@ -137,11 +137,13 @@ def _implicit_step(p: Problem, qn, vn, mass, h, damping, tol, max_inner):
 
     ev, phi, r = phi_grad(q, 2)
     scale = max(float(np.max(np.abs(r))) if r.size else 0.0, 1e-300)
+    # converged: below tol/10, at round-off relative to the start, or at the round-off floor
+    target = max(0.1 * tol, 2.0 * roundoff_floor(p.rod))
     for _ in range(max_inner):
         rmax = float(np.max(np.abs(r))) if r.size else 0.0
         if not np.isfinite(phi) or not np.isfinite(rmax):
             return None
-        if rmax <= 0.1 * tol or rmax <= 1e-13 * scale:
+        if rmax <= target or rmax <= 1e-13 * scale:
             return q
         K = shift_band(p.reduced_hessian(ev), c * mass)
         d = cholesky_solve(K, -r)
@@ -168,4 +170,4 @@ def _implicit_step(p: Problem, qn, vn, mass, h, damping, tol, max_inner):
             return None
         q, ev, phi, r = q_try, ev_t, phi_t, r_t
     rmax = float(np.max(np.abs(r))) if r.size else 0.0
-    return q if rmax <= max(tol, 1e-10 * scale) else None
+    return q if rmax <= max(tol, 1e-10 * scale, 10.0 * target) else None
