@@ -40,3 +40,34 @@ def plot_sweep(path: Path, param: str, points, crossings=(), title: str | None =
     ax.grid(alpha=0.3)
     fig.tight_layout()
     return save_figure(fig, path)
+
+
+def plot_continuation(path: Path, param: str, points, displacement, critical=(),
+                      title: str | None = None) -> Path:
+    """Lowest eigenvalue and largest displacement along a continuation, by branch."""
+    fig = Figure(figsize=(7.5, 5.5))
+    ax1 = fig.add_subplot(2, 1, 1)
+    ax2 = fig.add_subplot(2, 1, 2, sharex=ax1)
+    x = np.array([p.param for p in points])
+    lam = np.array([p.eigenvalues[0] for p in points])
+    br = np.array([p.branch for p in points])
+    disp = np.asarray(displacement)
+    for b in np.unique(br):
+        m = br == b
+        label = "starting branch" if b == 0 else "after branch switching"
+        ax1.plot(x[m], lam[m], "o-", ms=3, label=label)
+        ax2.plot(x[m], disp[m], "o-", ms=3, label=label)
+    for c in critical:
+        for ax in (ax1, ax2):
+            ax.axvline(c["param"], color="C3", ls="--", lw=0.8)
+    ax1.axhline(0, color="k", lw=0.8)
+    ax1.set_yscale("symlog", linthresh=max(1e-9, 1e-4 * float(np.max(np.abs(lam)))))
+    ax1.set_ylabel("lowest eigenvalue")
+    ax2.set_ylabel("max |x − x_start|")
+    ax2.set_xlabel(param)
+    ax1.legend(fontsize=8)
+    ax1.set_title(title or "continuation", fontsize=10)
+    for ax in (ax1, ax2):
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return save_figure(fig, path)

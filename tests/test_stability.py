@@ -181,3 +181,24 @@ def test_stability_cli_writes_report_and_modes(tmp_path):
     # M3 L / B at 60 edges: first order above 8.9868 by about one edge (L/(L - h))
     assert abs(c["value"] * 10 * (1 - 1 / 60) - MU_CRIT) < 0.01 * MU_CRIT
     assert (out2 / "sweep.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_continuation_in_end_rotation_finds_the_threshold_and_switches_branch():
+    from derod.continuation import continue_branch
+    from derod.rod import Rod
+
+    n = 80
+    rod = Rod.straight(1.0, n, 1.0, 1.0)
+    c = continue_branch(rod, Boundary.clamped(), "end_rotation", 0.0, 11.0, ds=0.5)
+    assert c.status == "done"
+    first = c.critical[0]
+    assert first["morse_before"] == 0 and first["morse_after"] == 2
+    lo, hi = first["bracket"]
+    exact_discrete = critical_M3(n, 8.0, 10.5)  # M3 L / B = Φ for B = C = L = 1
+    assert lo <= exact_discrete <= hi
+    after = [p for p in c.points if p.branch == 1]
+    assert after, "no branch switching"
+    # the post-buckled branch is an equilibrium off the axis and stable (a neutral mode aside)
+    assert all(p.morse_index == 0 for p in after)
+    assert np.max(np.abs(after[-1].rod.nodes[:, :2])) > 1e-2
+    assert max(p.param for p in c.points) >= 11.0

@@ -1,8 +1,9 @@
 """Entry point of the ``derod`` command.
 
-User errors (:class:`derod.errors.DerodError`, ``ValueError``, ``OSError`` on inputs) exit with
-status 2 and one line on stderr; ``--debug`` shows the traceback. Anything else is an internal
-error: status 1 and a line saying how to report it.
+User errors (:class:`derod.errors.DerodError`, ``ValueError``, ``OSError`` on inputs, and
+command-line usage errors) exit with status 2 and one line on stderr; ``--debug`` (before or
+after the command) shows the traceback. Anything else is an internal error: status 1 and a line
+saying how to report it. Ctrl-C exits with status 130.
 """
 
 from __future__ import annotations
@@ -13,6 +14,10 @@ import sys
 import traceback
 
 from derod import __version__
+
+EXIT_INTERNAL = 1  # also: a relaxation that did not converge
+EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130  # 128 + SIGINT
 
 # name -> (module, one-line help)
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
@@ -27,10 +32,16 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
 }
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line on stderr and exit status 2."""
+
+    def error(self, message: str):
+        message = " ".join(str(message).split())
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="derod", description="Discrete elastic rods and Lancret helices."
-    )
+    parser = _Parser(prog="derod", description="Discrete elastic rods and Lancret helices.")
     parser.add_argument("--version", action="version", version=f"derod {__version__}")
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
@@ -42,39 +53,58 @@ def build_parser() -> argparse.ArgumentParser:
                 continue  # subcommand not built yet
             raise
         p = sub.add_parser(name, help=help_text, description=help_text)
-        p.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+        # SUPPRESS: when not given after the command, the subparser sets no default that
+        # would clobber a `derod --debug COMMAND` given before it
+        p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                       help="show tracebacks on errors")
         module.add_args(p)
         p.set_defaults(_run=module.run)
     return parser
 
 
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).replace("\n", "; ").split()) or type(exc).__name__
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Run the CLI; returns the exit status (0 ok, 1 internal error, 2 user error)."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if getattr(args, "_run", None) is None:
-        parser.print_help()
-        return 2
+    """Run the CLI; returns the exit status (0 ok, 1 failed or internal error, 2 user error,
+    130 interrupted)."""
+    argv = sys.argv[1:] if argv is None else [str(a) for a in argv]
+    debug = "--debug" in argv
     try:
+        parser = build_parser()
+        try:
+            args = parser.parse_args(argv)
+        except SystemExit as exc:  # --help, --version, usage errors
+            return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
+        debug = bool(getattr(args, "debug", False))
+        if getattr(args, "_run", None) is None:
+            parser.print_help()
+            print("derod: error: a command is required (see 'derod --help')", file=sys.stderr)
+            return EXIT_USAGE
+        args._argv = ["derod", *argv]
         return int(args._run(args) or 0)
     except KeyboardInterrupt:
+        if debug:
+            traceback.print_exc()
         print("derod: interrupted", file=sys.stderr)
-        return 130
-    except (ValueError, OSError) as exc:
-        if args.debug:
+        return EXIT_INTERRUPTED
+    except (ValueError, OSError) as exc:  # DerodError is a ValueError
+        if debug:
             traceback.print_exc()
-        msg = str(exc).strip().replace("\n", "; ")
-        print(f"derod: error: {msg}", file=sys.stderr)
-        return 2
+        print(f"derod: error: {_one_line(exc)}", file=sys.stderr)
+        return EXIT_USAGE
     except Exception as exc:  # noqa: BLE001 - the CLI's last line of defence
-        if args.debug:
+        if debug:
             traceback.print_exc()
+        hint = "" if debug else "rerun with --debug to see the traceback, then "
         print(
-            f"derod: internal error: {type(exc).__name__}: {exc} "
-            "(rerun with --debug and report the traceback with the scene file)",
+            f"derod: internal error: {type(exc).__name__}: {_one_line(exc)} (this is a bug in "
+            f"derod {__version__}: {hint}report the traceback, the command line and the scene "
+            "file to the derod developers)",
             file=sys.stderr,
         )
-        return 1
+        return EXIT_INTERNAL
 
 
 if __name__ == "__main__":

@@ -1,24 +1,38 @@
 """``derod relax [SCENE]``: relax a rod, compare it with the closed form, write the results.
 
 With no scene it runs ``fig1b``, the embedded default. Options override the scene.
+
+Everything the user gave is checked before any computation (the scene, the ``--start`` state,
+the output directory). A finished run writes ``state.npz`` (the last state, always finite: if
+the solver ended on a NaN rod, the start), ``report.json`` and the meshes, and exits 0 if it
+converged and 1 if it did not. Ctrl-C stops the solver at the next iteration; the last state and
+a report with status ``interrupted`` are written (a second Ctrl-C aborts at once) and the exit
+status is 130; ``--start results/.../state.npz`` resumes from it.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import replace
 from pathlib import Path
+
+import numpy as np
 
 from derod.cli.progress import progress_callback
 from derod.compare import ERROR_KEYS, compare, observed_orders
+from derod.errors import DerodError
+from derod.interrupt import SolverInterrupt, deferred_sigint
 from derod.io import atomic_write_json, prepare_output_dir
 from derod.output import write_frames, write_run
 from derod.problem_setup import setup
 from derod.scene import load_scene, parse_override
 from derod.solve import relax
+from derod.solvers.base import RelaxResult, Status
 from derod.state import load_state
 
 DEFAULT_SCENE = "fig1b"
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports a Ctrl-C
 
 
 def add_args(p: argparse.ArgumentParser) -> None:
@@ -73,31 +87,70 @@ def _fmt(v) -> str:
     return f"{v:.3e}"
 
 
+def _finite_rod(rod) -> bool:
+    """All the arrays that define the state (positions, angles, reference frames) are finite."""
+    return all(np.isfinite(a).all() for a in (rod.nodes, rod.theta, rod.ref_tangents,
+                                              rod.ref_directors, rod.ref_twist))
+
+
+def last_good(result: RelaxResult, start) -> RelaxResult:
+    """``result``, with the start rod instead of the final one if that is not finite.
+
+    The solvers never accept a non-finite step, but they return the rod they found non-finite
+    (e.g. a start that overflows); the state written must be one that can be resumed.
+    """
+    if _finite_rod(result.rod):
+        return result
+    return replace(result, rod=start.copy(),
+                   message=result.message + "; the final rod was not finite, so the state "
+                   "written is the start of this run (the last finite state)")
+
+
+def _load_start(path: Path, edges: int):
+    rod, _, _ = load_state(path)
+    if rod.n_edges != edges:
+        raise DerodError(f"start state '{path}' has {rod.n_edges} edges, the scene {edges} "
+                         "(set --edges to match)")
+    if not _finite_rod(rod):
+        raise DerodError(f"start state '{path}': the rod has NaN or infinite values")
+    return rod
+
+
 def run(args) -> int:
     scene = load_scene(args.scene, _overrides(args))
+    state_path = args.start if args.start is not None else scene.start.state
+    resumed = None if state_path is None else _load_start(Path(state_path), scene.rod.edges)
     out = args.out if args.out is not None else Path(scene.output.dir)
     out = prepare_output_dir(out, force=args.force)  # before any computation
     su = setup(scene)
-    start = su.start
-    if args.start is not None:
-        start, _, _ = load_state(args.start)
-        if start.n_edges != su.rod.n_edges:
-            raise ValueError(f"--start: state has {start.n_edges} edges, the scene "
-                             f"{su.rod.n_edges}")
-    with progress_callback(f"{scene.name} {scene.solver.method}", scene.solver.max_iter,
-                           scene.solver.tol, disable=args.quiet) as cb:
-        result = relax(start, su.boundary, scene.solver.method, callback=cb,
-                       **solver_options(scene))
-    argv = ["derod", *sys.argv[1:]]
-    report = write_run(out, result, su.boundary, su.helix, scene.raw, argv, scene.start.seed,
-                       meshes=not args.no_meshes)
-    if result.frames and not args.no_meshes:
-        write_frames(out, result, su.helix)
+    start = su.start if resumed is None else resumed
+    # Ctrl-C: while solving, stop at the next iteration; from then on, finish the writing
+    with deferred_sigint():
+        with SolverInterrupt() as stop, progress_callback(
+                f"{scene.name} {scene.solver.method}", scene.solver.max_iter, scene.solver.tol,
+                disable=args.quiet) as cb:
+            result = relax(start, su.boundary, scene.solver.method, callback=stop.wrap(cb),
+                           **solver_options(scene))
+        result = last_good(result, start)
+        argv = getattr(args, "_argv", None) or ["derod", *sys.argv[1:]]
+        # a NaN/overflowing rod: no meshes (they need finite geometry), no floating-point noise
+        sane = bool(np.isfinite(result.energy)) and result.status != Status.NOT_FINITE
+        with np.errstate(**({} if sane else {"all": "ignore"})):
+            report = write_run(out, result, su.boundary, su.helix, scene.raw, argv,
+                               scene.start.seed, meshes=sane and not args.no_meshes)
+            if result.frames and not args.no_meshes:
+                write_frames(out, result, su.helix)
     if not args.quiet:
         _print_summary(scene, report, out)
+    if report["status"] == "interrupted":
+        state = out / "state.npz"
+        print(f"derod: interrupted after {report['iterations']} iterations; the last state is "
+              f"in {state} (resume with --start {state}, and --force or another --out)",
+              file=sys.stderr)
+        return EXIT_INTERRUPTED
     if args.convergence:
         _convergence(scene, out, args.quiet)
-    return 0 if result.success else 3 if report["status"] == "interrupted" else 1
+    return 0 if result.success else 1
 
 
 def _print_summary(scene, report: dict, out: Path) -> None:

@@ -14,11 +14,12 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from derod.continuation import continue_branch
 from derod.errors import DerodError
 from derod.export import centerline_mesh, mode_meshes, write_mesh, write_series
 from derod.io import atomic_write_json, prepare_output_dir
 from derod.output import provenance
-from derod.plots import plot_sweep
+from derod.plots import plot_continuation, plot_sweep
 from derod.problem_setup import setup
 from derod.scene import load_scene, parse_override
 from derod.solve import relax
@@ -32,6 +33,12 @@ def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--modes", type=int, default=6, metavar="K", help="eigenpairs (default 6)")
     p.add_argument("--sweep", metavar="PARAM=LO:HI:N",
                    help=f"sweep one of {', '.join(SWEEPABLE)} over N values in [LO, HI]")
+    p.add_argument("--continue", dest="cont", metavar="PARAM=LO:HI",
+                   help="pseudo-arclength continuation in boundary.end_rotation (clamped end) "
+                        "or boundary.end_force (magnitude along --force-direction) from LO to "
+                        "HI, with branch switching at the first loss of stability")
+    p.add_argument("--force-direction", default="1,0,0", metavar="X,Y,Z",
+                   help="direction of the end force for --continue boundary.end_force")
     p.add_argument("--xtol", type=float, default=1e-6,
                    help="relative tolerance of the located critical values (default 1e-6)")
     p.add_argument("--edges", type=int, help="number of edges (overrides rod.edges)")
@@ -64,6 +71,75 @@ def parse_sweep(text: str) -> tuple[str, np.ndarray]:
     return param, np.linspace(lo, hi, n)
 
 
+CONTINUABLE = {"boundary.end_rotation": "end_rotation", "boundary.end_force": "end_force"}
+
+
+def parse_continue(text: str) -> tuple[str, float, float]:
+    """``PARAM=LO:HI`` → (param, lo, hi)."""
+    try:
+        param, rng = text.split("=", 1)
+        lo, hi = (float(v) for v in rng.split(":"))
+    except ValueError:
+        raise DerodError(f"--continue: expected PARAM=LO:HI, got {text!r}") from None
+    param = param.strip()
+    if param not in CONTINUABLE:
+        raise DerodError(f"--continue: cannot continue in {param!r} "
+                         f"(choose one of {', '.join(CONTINUABLE)})")
+    if not (np.isfinite(lo) and np.isfinite(hi)) or lo == hi:
+        raise DerodError(f"--continue: need finite LO != HI, got {text!r}")
+    return param, lo, hi
+
+
+def _continue(scene, args, out: Path, param: str, lo: float, hi: float) -> int:
+    try:
+        direction = tuple(float(v) for v in args.force_direction.split(","))
+    except ValueError:
+        raise DerodError(f"--force-direction: expected X,Y,Z, got {args.force_direction!r}") \
+            from None
+    su = setup(scene)
+    bar = tqdm(desc=f"continue {param}", disable=True if args.quiet else None, leave=False,
+               unit="pt")
+    c = continue_branch(su.rod, su.boundary, CONTINUABLE[param], lo, hi, k=min(args.modes, 4),
+                        direction=direction, callback=lambda p: bar.update(1))
+    bar.close()
+    x0 = su.rod.nodes
+    transverse = [float(np.max(np.linalg.norm(p.rod.nodes - x0, axis=1))) for p in c.points]
+    report = {
+        "scene": scene.name, "status": c.status, "message": c.message,
+        "continuation": {
+            "param": param, "values": [p.param for p in c.points],
+            "branch": [p.branch for p in c.points],
+            "lowest_eigenvalue": [float(p.eigenvalues[0]) for p in c.points],
+            "eigenvalues": [p.eigenvalues for p in c.points],
+            "morse_index": [p.morse_index for p in c.points],
+            "neutral_modes": [p.neutral for p in c.points],
+            "max_displacement": transverse,
+        },
+        "critical": c.critical, "provenance": provenance(scene.raw, None, None),
+    }
+    atomic_write_json(out / "stability.json", report)
+    plot_continuation(out / "continuation.png", param, c.points, transverse, c.critical,
+                      title=scene.title)
+    for b in sorted({p.branch for p in c.points}):
+        last = [p for p in c.points if p.branch == b][-1]
+        s = last.rod.arclength_nodes()
+        write_mesh(out / f"branch_{b}_end.vtu", centerline_mesh(last.rod.nodes, {"s": s}))
+        save_state(out / f"branch_{b}_end.npz", last.rod, su.boundary, scene.raw, c.status)
+    if not args.quiet:
+        print(f"{scene.title}: continuation in {param} from {lo:g} to {hi:g}: {c.status} "
+              f"({c.message}), {len(c.points)} points")
+        for cr in c.critical:
+            print(f"  critical {param} ≈ {cr['param']:.6g} on branch {cr['branch']} "
+                  f"(Morse index {cr['morse_before']} → {cr['morse_after']})")
+        switched = [p for p in c.points if p.branch == 1]
+        if switched:
+            print(f"  switched to the post-critical branch at {param} = {switched[0].param:.6g};"
+                  f" at the end its largest displacement is {transverse[-1]:.4g}, "
+                  f"Morse index {c.points[-1].morse_index}")
+        print(f"  written to {out}/")
+    return 0 if c.status == "done" else 1
+
+
 def run(args) -> int:
     overrides = {"start.perturbation": 0.0}
     if args.edges is not None:
@@ -78,6 +154,8 @@ def run(args) -> int:
     out = args.out if args.out is not None else Path(f"{scene.output.dir}_stability")
     out = prepare_output_dir(out, force=args.force)
     mw = not args.no_mass_weighting
+    if args.cont:
+        return _continue(scene, args, out, *parse_continue(args.cont))
     if sweep_spec is None:
         return _single(scene, args, out, mw)
     return _sweep(scene, args, out, mw, *sweep_spec)

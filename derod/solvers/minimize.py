@@ -85,10 +85,16 @@ def minimize(
                     d = d + np.sign(-(g @ v) or 1.0) * scale * v
                     slope = float(g @ d)
             alpha = 1.0
+            e_tol = 1e-13 * max(abs(ev.energy), 1.0)  # energy round-off
             for _ in range(max_backtracks):
                 q_try = p.step(q, d, alpha)
-                ev_try = p.evaluate(q_try, 0)
+                ev_try = p.evaluate(q_try, 1)
                 if finite(ev_try) and ev_try.energy <= ev.energy + 1e-4 * alpha * min(slope, 0):
+                    break
+                # near a minimum the decrease is below round-off: accept a step that does not
+                # raise the energy beyond round-off and lowers the residual
+                if finite(ev_try) and ev_try.energy <= ev.energy + e_tol and \
+                        p.residual(ev_try) < 0.5 * res:
                     break
                 alpha *= 0.5
             else:
