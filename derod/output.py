@@ -152,9 +152,10 @@ def write_run(out: Path, result: RelaxResult, boundary: Boundary, helix: Lancret
     comparison = compare(result.rod, helix, boundary) if helix is not None else None
     report = build_report(result, comparison, scene_raw, argv, seed)
     save_state(out / "state.npz", result.rod, boundary, scene_raw, report["status"])
-    if meshes and np.isfinite(result.rod.nodes).all():
+    atomic_write_json(out / "report.json", report)  # before the meshes: never lost to them
+    if meshes and np.isfinite(result.rod.nodes).all() and np.isfinite(result.energy):
         report["files"] = [p.name for p in write_meshes(out, result.rod, helix)]
-    atomic_write_json(out / "report.json", report)
+        atomic_write_json(out / "report.json", report)
     return report
 
 

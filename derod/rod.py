@@ -209,11 +209,13 @@ class Rod:
         The material frame, the energy and θ are unchanged; derivatives taken afterwards are
         those with respect to perturbations of the current configuration.
         """
-        kf.refresh_frames(self.nodes, self.ref_tangents, self.ref_directors,
-                          self.ref_tangents, self.ref_directors)
+        u = np.empty_like(self.ref_tangents)
+        a = np.empty_like(self.ref_directors)
+        kf.refresh_frames(self.nodes, self.ref_tangents, self.ref_directors, u, a)
         new = np.empty_like(self.ref_twist)
-        kf.reference_twists(self.ref_tangents, self.ref_directors, self.ref_twist, new)
-        self.ref_twist = new
+        kf.reference_twists(u, a, self.ref_twist, new)
+        # assigned together at the end, so an interrupt never leaves them inconsistent
+        self.ref_tangents, self.ref_directors, self.ref_twist = u, a, new
 
     def material_frame(self) -> tuple[np.ndarray, np.ndarray]:
         """Material directors (d1, d2), each (N, 3)."""

@@ -26,8 +26,9 @@ MESSAGES: dict[Status, str] = {
     Status.SUCCESS: "converged: the largest residual force is below tol",
     Status.MAX_ITER: "not converged: maximum number of iterations reached "
     "(raise max_iter, start from a smaller perturbation, or run `dynamics` first)",
-    Status.NOT_FINITE: "failed: energy or forces became NaN or infinite "
-    "(the start may be too far from an equilibrium: reduce the perturbation, use more edges)",
+    Status.NOT_FINITE: "failed: energy or forces became NaN or infinite; the rod returned is "
+    "the last finite state (the start may be too far from an equilibrium: reduce the "
+    "perturbation, use more edges)",
     Status.LINE_SEARCH: "failed: the line search found no decrease "
     "(the tolerance may be below round-off for this rod: raise tol; or start closer)",
     Status.SINGULAR: "failed: the Hessian is singular on the free unknowns "

@@ -86,10 +86,13 @@ def dynamics(
             qn = p.rod.q
             ev = p.evaluate(qn, 1)
             if not finite(ev):
+                p.restore_finite()
+                ev = p.evaluate(p.rod.q, 1)
                 return p.result("dynamics", Status.NOT_FINITE, residuals or [np.nan], ev, step,
                                 frames=frames, energy_history=np.asarray(energies))
             res = p.residual(ev)
             residuals.append(res)
+            p.keep_finite()
             kinetic = 0.5 * float(v @ (mass * v))
             energies.append((float(ev.energy), kinetic))
             if callback is not None:

@@ -60,9 +60,12 @@ def minimize(
             q = p.rod.q
             ev = p.evaluate(q, 2)
             if not finite(ev):
+                p.restore_finite()
+                ev = p.evaluate(p.rod.q, 1)
                 return p.result("minimize", Status.NOT_FINITE, residuals or [np.nan], ev, it)
             res = p.residual(ev)
             residuals.append(res)
+            p.keep_finite()
             if callback is not None:
                 callback(it, res)
             H = p.reduced_hessian(ev)

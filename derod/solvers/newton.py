@@ -51,9 +51,12 @@ def newton(
                     p.energy.rod = p.rod
                     relaxed = watchdog + 1
                     continue
+                p.restore_finite()
+                ev = p.evaluate(p.rod.q, 1)
                 return p.result("newton", Status.NOT_FINITE, residuals or [np.nan], ev, it)
             res = p.residual(ev)
             residuals.append(res)
+            p.keep_finite()
             if callback is not None:
                 callback(it, res)
             d, pd = p.newton_direction(ev)

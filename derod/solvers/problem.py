@@ -41,6 +41,16 @@ class Problem:
         self.lo, self.hi = boundary.free_range(self.rod.n_edges)
         self.n_evaluations = 0
         self.t0 = time.perf_counter()
+        self.last_finite = self.rod.copy()  # returned instead of a state that became NaN/inf
+
+    def keep_finite(self) -> None:
+        """Remember the current state as the last finite one."""
+        self.last_finite = self.rod.copy()
+
+    def restore_finite(self) -> None:
+        """Make the last finite state the working rod (after NaN/inf)."""
+        self.rod = self.last_finite.copy()
+        self.energy.rod = self.rod
 
     def evaluate(self, q: np.ndarray, want: int) -> Evaluation:
         self.n_evaluations += 1
@@ -88,7 +98,7 @@ class Problem:
             rod=self.rod, method=method, status=status, message=message,
             residual_floor=floor,
             iterations=iterations, residual=res,
-            residual_relative=res / r0 if r0 > 0 else 0.0,
+            residual_relative=(res / r0 if r0 > 0 else 0.0) if np.isfinite(r0) else float("nan"),
             residual_history=np.asarray(residuals), energy=float(ev.energy),
             energy_parts={"bend": float(ev.bend), "twist": float(ev.twist),
                           "stretch": float(ev.stretch), "load": float(ev.work),
