@@ -65,7 +65,9 @@ if not DISABLED:
 
 def jit(fn=None, **kwargs):
     """``numba.njit(cache=True, error_model="numpy")`` unless JIT is disabled."""
-    options = {"cache": True, "error_model": "numpy", "fastmath": False}
+    # fastmath without nnan/ninf: NaN and inf checks keep working
+    options = {"cache": True, "error_model": "numpy",
+               "fastmath": {"contract", "reassoc", "arcp", "nsz"}}
     options.update(kwargs)
 
     def wrap(f):
