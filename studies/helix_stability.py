@@ -125,17 +125,18 @@ def plot(out: Path, docs: Path) -> None:
     save_figure(fig, docs / "stability_length.png")
     fig = Figure(figsize=(6, 4))
     ax = fig.add_subplot(1, 1, 1)
-    for c, d in sorted(data.items()):
-        f = [k["fraction"] for k in d["intrinsic"]]
-        lc = [k["first_critical"] if k["first_critical"] is not None else np.nan
-              for k in d["intrinsic"]]
-        ax.plot(f, lc, "o-", label=f"({c}) {d['scene']}")
-        for fx, lx in zip(f, lc, strict=True):
-            if np.isnan(lx):
-                ax.annotate("stable to 130", (fx, 125), fontsize=7, rotation=90, ha="center")
+    for i, (c, d) in enumerate(sorted(data.items())):
+        f = np.array([k["fraction"] for k in d["intrinsic"]])
+        lc = np.array([k["first_critical"] if k["first_critical"] is not None else np.nan
+                       for k in d["intrinsic"]])
+        ax.plot(f, lc, "o-", color=f"C{i}", label=f"({c}) {d['scene']}")
+        none = np.isnan(lc)
+        ax.plot(f[none], np.full(none.sum(), 130.0 + 1.5 * i), "^", color=f"C{i}", mfc="none",
+                ms=8)
+    ax.plot([], [], "^", color="gray", mfc="none", label="stable up to L = 130")
     ax.set_xlabel("intrinsic curvature K0 / (kF(0) B(0))")
     ax.set_ylabel("first critical length (scaled units)")
-    ax.set_ylim(0, 135)
+    ax.set_ylim(0, 140)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     ax.set_title("clamped Lancret helix: intrinsic curvature and stability", fontsize=9)
