@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-import scipy.linalg as sla
+from scipy.linalg import lapack
 
 from derod.kernels.assemble import band_upper_to_general
 
@@ -25,22 +25,29 @@ def shift_band(hband: np.ndarray, shift: float | np.ndarray) -> np.ndarray:
 
 
 def cholesky_solve(hband: np.ndarray, rhs: np.ndarray) -> np.ndarray | None:
-    """Solve H x = rhs by banded Cholesky; None if H is not positive definite."""
-    try:
-        return sla.solveh_banded(hband, rhs, check_finite=False)
-    except sla.LinAlgError:
+    """Solve H x = rhs by banded Cholesky (LAPACK dpbtrf/dpbtrs on one Fortran copy of the
+    band); None if H is not positive definite."""
+    ab = np.asfortranarray(hband)
+    if ab is hband:
+        ab = ab.copy(order="F")
+    c, info = lapack.dpbtrf(ab, lower=0, overwrite_ab=1)
+    if info != 0:
         return None
+    x, info = lapack.dpbtrs(c, rhs, lower=0)
+    if info != 0 or not np.isfinite(x).all():
+        return None
+    return x
 
 
 def lu_solve(hband: np.ndarray, rhs: np.ndarray) -> np.ndarray | None:
-    """Solve H x = rhs by banded LU with partial pivoting; None if singular."""
+    """Solve H x = rhs by banded LU with partial pivoting (LAPACK dgbsv, in place on one
+    Fortran work array); None if singular."""
     ku = hband.shape[0] - 1
-    general = band_upper_to_general(hband, np.empty((2 * ku + 1, hband.shape[1])))
-    try:
-        x = sla.solve_banded((ku, ku), general, rhs, check_finite=False)
-    except (sla.LinAlgError, ValueError):
-        return None
-    if not np.isfinite(x).all():
+    n = hband.shape[1]
+    ab = np.zeros((3 * ku + 1, n), order="F")  # ku rows of fill-in space on top
+    band_upper_to_general(hband, ab[ku:])
+    _, _, x, info = lapack.dgbsv(ku, ku, ab, rhs, overwrite_ab=1)
+    if info != 0 or not np.isfinite(x).all():
         return None
     return x
 
