@@ -5,8 +5,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import lapack
 
-from derod.kernels.assemble import band_matvec, band_upper_to_general
-from derod.kernels.ldlt import band_ldlt_factor, band_ldlt_solve
+from derod.kernels.assemble import band_upper_to_general
 
 
 def reduce_band(hband: np.ndarray, lo: int, hi: int) -> np.ndarray:
@@ -51,26 +50,6 @@ def lu_solve(hband: np.ndarray, rhs: np.ndarray) -> np.ndarray | None:
     if info != 0 or not np.isfinite(x).all():
         return None
     return x
-
-
-def ldlt_solve(hband: np.ndarray, rhs: np.ndarray, rtol: float = 1e-8
-               ) -> tuple[np.ndarray | None, int]:
-    """Solve H x = rhs by a banded LDLᵀ without pivoting (O(n ku²), as cheap as Cholesky, also
-    for indefinite H). Returns (x, number of negative pivots); x is None when a pivot vanishes
-    or the residual |H x − rhs| exceeds rtol·|rhs| (no pivoting: then use :func:`lu_solve`)."""
-    n = hband.shape[1]
-    Lb = np.empty_like(hband)
-    d = np.empty(n)
-    neg, zero = band_ldlt_factor(np.ascontiguousarray(hband), Lb, d)
-    if zero:
-        return None, int(neg)
-    x = band_ldlt_solve(Lb, d, np.ascontiguousarray(rhs, dtype=float), np.empty(n))
-    if not np.isfinite(x).all():
-        return None, int(neg)
-    r = band_matvec(hband, x, np.empty(n)) - rhs
-    if float(np.max(np.abs(r))) > rtol * max(float(np.max(np.abs(rhs))), 1e-300):
-        return None, int(neg)
-    return x, int(neg)
 
 
 def solve_symmetric(hband: np.ndarray, rhs: np.ndarray) -> tuple[np.ndarray | None, bool]:

@@ -8,7 +8,7 @@ import numpy as np
 
 from derod.boundary import Boundary
 from derod.energy import Evaluation, RodEnergy
-from derod.linalg import cholesky_solve, ldlt_solve, lu_solve, reduce_band, shift_band
+from derod.linalg import cholesky_solve, lu_solve, reduce_band, shift_band
 from derod.rod import Rod
 from derod.solvers.base import MESSAGES, RelaxResult, Status
 
@@ -67,23 +67,18 @@ class Problem:
         return reduce_band(ev.hband, self.lo, self.hi)
 
     def newton_direction(self, ev: Evaluation) -> tuple[np.ndarray | None, bool]:
-        """Solve H d = −g on the free unknowns; (d, positive definite). d None: singular.
-
-        A banded LDLᵀ (no pivoting, the cost of a Cholesky) gives d and the definiteness in one
-        pass; where it is inaccurate (tiny pivots) banded LU with partial pivoting takes over.
-        """
+        """Solve H d = −g on the free unknowns; (d, positive definite). d None: singular."""
         H = self.reduced_hessian(ev)
         g = self.free(ev.grad)
-        d, neg = ldlt_solve(H, -g)
+        d = cholesky_solve(H, -g)
         if d is not None:
-            return d, neg == 0
-        pd = cholesky_solve(H, -g) is not None if neg == 0 else False
+            return d, True
         d = lu_solve(H, -g)
         if d is None:
             # exactly singular (e.g. a symmetric zero mode): a tiny Levenberg shift
             scale = max(float(np.max(np.abs(H[-1]))), 1e-300)
             d = lu_solve(shift_band(H, 1e-12 * scale), -g)
-        return d, pd
+        return d, False
 
     def step(self, q: np.ndarray, d: np.ndarray, alpha: float) -> np.ndarray:
         out = q.copy()
