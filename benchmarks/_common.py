@@ -17,7 +17,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from derod.boundary import Boundary
-from derod.kernels.assemble import assemble
+from derod.kernels.assemble import assemble_auto as assemble
 from derod.kernels.layout import HALF_BANDWIDTH, n_dofs
 from derod.linalg import reduce_band
 from derod.rod import Rod

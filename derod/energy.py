@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from derod.boundary import Boundary
-from derod.kernels.assemble import assemble, band_matvec
+from derod.kernels.assemble import assemble_auto, band_matvec
 from derod.kernels.layout import HALF_BANDWIDTH
 from derod.rod import Rod
 
@@ -70,7 +70,7 @@ class RodEnergy:
     def evaluate(self, q: np.ndarray, want: int = 2) -> Evaluation:
         """want: 0 energy, 1 + gradient, 2 + Hessian. Arrays are reused between calls."""
         r = self.rod
-        e = assemble(
+        e = assemble_auto(
             q, r.ref_tangents, r.ref_directors, r.ref_twist, r.rest_lengths, r.B, r.C, r.EA,
             r.rest_kappa, r.rest_twist, want, self._grad, self._hband, self._ref, self._parts,
         )

@@ -7,6 +7,7 @@ Banded storage is LAPACK's symmetric upper form used by ``scipy.linalg.solveh_ba
 from __future__ import annotations
 
 import numpy as np
+from numba import prange
 
 from .bend_twist import bend_twist_energy_local, bend_twist_grad_hess_local
 from .jit import jit
@@ -135,3 +136,114 @@ def band_matvec(hband, x, out):
             if d > 0:
                 out[c] += h * x[r]
     return out
+
+
+@jit(parallel=True)
+def assemble_parallel(q, u, a, ref_old, rest_len, B, C, EA, kbar, mbar, want, grad, hband,
+                      ref_out, parts):
+    """:func:`assemble` on all cores: stencils are coloured so that those of one colour share
+    no unknowns (edges j, j+2 for stretching; vertices i, i+3 for bending–twisting), and each
+    colour is split into chunks processed in parallel with their own scratch arrays."""
+    n_edges = rest_len.shape[0]
+    n = q.shape[0]
+    nchunk = 64
+    if want >= 1:
+        for k in prange(n):
+            grad[k] = 0.0
+    if want >= 2:
+        for c in prange(n):
+            for r in range(hband.shape[0]):
+                hband[r, c] = 0.0
+    acc = np.zeros((nchunk, 3))
+    for color in range(2):  # stretching
+        m = (n_edges - color + 1) // 2
+        for ch in prange(nchunk):
+            e = np.empty(3)
+            ge = np.empty(3)
+            He = np.empty((3, 3))
+            lo = ch * m // nchunk
+            hi = (ch + 1) * m // nchunk
+            for t in range(lo, hi):
+                j = color + 2 * t
+                o0 = 4 * j
+                o1 = 4 * j + 4
+                for k in range(3):
+                    e[k] = q[o1 + k] - q[o0 + k]
+                if want == 0:
+                    acc[ch, 2] += stretch_energy_local(e, rest_len[j], EA[j])
+                    continue
+                acc[ch, 2] += stretch_grad_hess_local(e, rest_len[j], EA[j], ge, He, want >= 2)
+                for k in range(3):
+                    grad[o0 + k] -= ge[k]
+                    grad[o1 + k] += ge[k]
+                if want >= 2:
+                    for r in range(3):
+                        for cc in range(3):
+                            h = He[r, cc]
+                            if r <= cc:
+                                hband[KU + r - cc, o0 + cc] += h
+                                hband[KU + r - cc, o1 + cc] += h
+                            hband[KU + (o0 + r) - (o1 + cc), o1 + cc] -= h
+    for color in range(3):  # bending and twisting at vertices i = 1 + color + 3t
+        m = (n_edges - 1 - color + 2) // 3
+        for ch in prange(nchunk):
+            V = np.empty((64, 3))
+            M = np.empty((16, 3, 3))
+            W = np.empty((16, 3, 3))
+            g8 = np.empty(8)
+            H8 = np.empty((8, 8))
+            gf = np.empty(8)
+            Hf = np.empty((8, 8))
+            g11 = np.empty(11)
+            H11 = np.empty((11, 11))
+            pp = np.zeros(3)
+            lo = ch * m // nchunk
+            hi = (ch + 1) * m // nchunk
+            for t in range(lo, hi):
+                i = 1 + color + 3 * t
+                if i >= n_edges:
+                    continue
+                s0 = 4 * i - 4
+                q11 = q[s0 : s0 + 11]
+                lbar = 0.5 * (rest_len[i - 1] + rest_len[i])
+                cbar = 0.5 * (C[i - 1] + C[i])
+                if want == 0:
+                    ref_out[i - 1] = bend_twist_energy_local(
+                        q11, u[i - 1], a[i - 1], u[i], a[i], ref_old[i - 1], B[i - 1], B[i],
+                        cbar, lbar, kbar[i - 1], mbar[i - 1], V, pp,
+                    )
+                    continue
+                ref_out[i - 1] = bend_twist_grad_hess_local(
+                    q11, u[i - 1], a[i - 1], u[i], a[i], ref_old[i - 1], B[i - 1], B[i], cbar,
+                    lbar, kbar[i - 1], mbar[i - 1], g11, H11, want >= 2, V, M, W, g8, H8, gf,
+                    Hf, pp,
+                )
+                for k in range(11):
+                    grad[s0 + k] += g11[k]
+                if want >= 2:
+                    for c in range(11):
+                        for r in range(c + 1):
+                            hband[KU + r - c, s0 + c] += H11[r, c]
+            acc[ch, 0] += pp[0]
+            acc[ch, 1] += pp[1]
+    parts[0] = 0.0
+    parts[1] = 0.0
+    parts[2] = 0.0
+    for ch in range(nchunk):
+        parts[0] += acc[ch, 0]
+        parts[1] += acc[ch, 1]
+        parts[2] += acc[ch, 2]
+    return parts[0] + parts[1] + parts[2]
+
+
+PARALLEL_MIN_EDGES = 4000
+"""Below this many edges the threads cost more than they save."""
+
+
+def assemble_auto(q, u, a, ref_old, rest_len, B, C, EA, kbar, mbar, want, grad, hband,
+                  ref_out, parts):
+    """:func:`assemble_parallel` for long rods, :func:`assemble` otherwise (same results to
+    round-off). Threads: numba's (``NUMBA_NUM_THREADS``; sweeps pin it to 1 per worker)."""
+    fn = assemble_parallel if rest_len.shape[0] >= PARALLEL_MIN_EDGES else assemble
+    return fn(q, u, a, ref_old, rest_len, B, C, EA, kbar, mbar, want, grad, hband, ref_out,
+              parts)

@@ -535,3 +535,30 @@ def test_bad_boundary_input():
     with pytest.raises(ValueError, match=r"at least 4 edges, got 3"):
         RodEnergy(rod3, Boundary.clamped())
     RodEnergy(rod3, Boundary(End("clamp"), End("free")))  # one clamp: 3 edges are enough
+
+
+@pytest.mark.parametrize("n_edges", [4, 5, 6, 7, 50, 301])
+@pytest.mark.parametrize("want", [0, 1, 2])
+def test_parallel_assembly_equals_serial(make_random_rod, make_perturbed, n_edges, want):
+    from derod.kernels.assemble import assemble, assemble_parallel
+
+    rng = np.random.default_rng(n_edges)
+    rod = make_perturbed(make_random_rod(rng, n_edges), rng, 0.2)
+    args = (rod.q, rod.ref_tangents, rod.ref_directors, rod.ref_twist, rod.rest_lengths,
+            rod.B, rod.C, rod.EA, rod.rest_kappa, rod.rest_twist, want)
+    out = []
+    for fn in (assemble, assemble_parallel):
+        g = np.full(rod.n_dofs, np.nan)
+        H = np.full((11, rod.n_dofs), np.nan)
+        ref = np.zeros(n_edges - 1)
+        parts = np.zeros(3)
+        e = fn(*args, g, H, ref, parts)
+        out.append((e, g, H, ref, parts))
+    (e1, g1, H1, r1, p1), (e2, g2, H2, r2, p2) = out
+    assert abs(e1 - e2) <= 1e-13 * abs(e1)
+    np.testing.assert_allclose(p2, p1, rtol=1e-13, atol=1e-300)
+    np.testing.assert_array_equal(r1, r2)
+    if want >= 1:
+        np.testing.assert_allclose(g2, g1, rtol=0, atol=1e-13 * np.abs(g1).max())
+    if want >= 2:
+        np.testing.assert_allclose(H2, H1, rtol=0, atol=1e-13 * np.abs(H1).max())
