@@ -16,6 +16,35 @@ from .stretch import stretch_energy_local, stretch_grad_hess_local
 KU = 10  # half-bandwidth (see layout.HALF_BANDWIDTH)
 
 
+@jit(inline="always")
+def _scatter_stretch(grad, hband, o0, o1, ge, He, want):
+    """Add one edge's stretching gradient/Hessian (nodes at q[o0:o0+3], q[o1:o1+3])."""
+    for k in range(3):
+        grad[o0 + k] -= ge[k]
+        grad[o1 + k] += ge[k]
+    if want >= 2:
+        for r in range(3):
+            for c in range(3):
+                h = He[r, c]
+                # (o0+r, o0+c), (o1+r, o1+c): upper parts; (o0+r, o1+c): −h
+                if r <= c:
+                    hband[KU + r - c, o0 + c] += h
+                    hband[KU + r - c, o1 + c] += h
+                hband[KU + (o0 + r) - (o1 + c), o1 + c] -= h
+
+
+@jit(inline="always")
+def _scatter_stencil(grad, hband, s0, g11, H11, want):
+    """Add one bend–twist stencil's gradient/Hessian (unknowns q[s0:s0+11])."""
+    for k in range(11):
+        grad[s0 + k] += g11[k]
+    if want >= 2:
+        for c in range(11):
+            for r in range(c + 1):
+                hband[KU + r - c, s0 + c] += H11[r, c]
+
+
+
 @jit
 def assemble(q, u, a, ref_old, rest_len, B, C, EA, kbar, mbar, want, grad, hband, ref_out, parts):
     """Energy (returned), gradient and banded Hessian of a rod.
@@ -61,18 +90,7 @@ def assemble(q, u, a, ref_old, rest_len, B, C, EA, kbar, mbar, want, grad, hband
             es += stretch_energy_local(e, rest_len[j], EA[j])
             continue
         es += stretch_grad_hess_local(e, rest_len[j], EA[j], ge, He, want >= 2)
-        for k in range(3):
-            grad[o0 + k] -= ge[k]
-            grad[o1 + k] += ge[k]
-        if want >= 2:
-            for r in range(3):
-                for c in range(3):
-                    h = He[r, c]
-                    # (o0+r, o0+c), (o1+r, o1+c): upper parts; (o0+r, o1+c): −h
-                    if r <= c:
-                        hband[KU + r - c, o0 + c] += h
-                        hband[KU + r - c, o1 + c] += h
-                    hband[KU + (o0 + r) - (o1 + c), o1 + c] -= h
+        _scatter_stretch(grad, hband, o0, o1, ge, He, want)
     parts[2] = es
     # bending and twisting, per interior vertex i: unknowns 4i-4 .. 4i+6
     for i in range(1, n_edges):
@@ -90,12 +108,7 @@ def assemble(q, u, a, ref_old, rest_len, B, C, EA, kbar, mbar, want, grad, hband
             q11, u[i - 1], a[i - 1], u[i], a[i], ref_old[i - 1], B[i - 1], B[i], cbar, lbar,
             kbar[i - 1], mbar[i - 1], g11, H11, want >= 2, V, M, W, g8, H8, gf, Hf, parts,
         )
-        for k in range(11):
-            grad[s0 + k] += g11[k]
-        if want >= 2:
-            for c in range(11):
-                for r in range(c + 1):
-                    hband[KU + r - c, s0 + c] += H11[r, c]
+        _scatter_stencil(grad, hband, s0, g11, H11, want)
     return parts[0] + parts[1] + parts[2]
 
 
@@ -173,17 +186,7 @@ def assemble_parallel(q, u, a, ref_old, rest_len, B, C, EA, kbar, mbar, want, gr
                     acc[ch, 2] += stretch_energy_local(e, rest_len[j], EA[j])
                     continue
                 acc[ch, 2] += stretch_grad_hess_local(e, rest_len[j], EA[j], ge, He, want >= 2)
-                for k in range(3):
-                    grad[o0 + k] -= ge[k]
-                    grad[o1 + k] += ge[k]
-                if want >= 2:
-                    for r in range(3):
-                        for cc in range(3):
-                            h = He[r, cc]
-                            if r <= cc:
-                                hband[KU + r - cc, o0 + cc] += h
-                                hband[KU + r - cc, o1 + cc] += h
-                            hband[KU + (o0 + r) - (o1 + cc), o1 + cc] -= h
+                _scatter_stretch(grad, hband, o0, o1, ge, He, want)
     for color in range(3):  # bending and twisting at vertices i = 1 + color + 3t
         m = (n_edges - 1 - color + 2) // 3
         for ch in prange(nchunk):
@@ -218,12 +221,7 @@ def assemble_parallel(q, u, a, ref_old, rest_len, B, C, EA, kbar, mbar, want, gr
                     lbar, kbar[i - 1], mbar[i - 1], g11, H11, want >= 2, V, M, W, g8, H8, gf,
                     Hf, pp,
                 )
-                for k in range(11):
-                    grad[s0 + k] += g11[k]
-                if want >= 2:
-                    for c in range(11):
-                        for r in range(c + 1):
-                            hband[KU + r - c, s0 + c] += H11[r, c]
+                _scatter_stencil(grad, hband, s0, g11, H11, want)
             acc[ch, 0] += pp[0]
             acc[ch, 1] += pp[1]
     parts[0] = 0.0
