@@ -19,7 +19,9 @@ Outside the main thread (where signal handlers cannot be installed), or where SI
 both leave SIGINT alone.
 
 For tests, if the environment variable ``DEROD_TEST_SIGNAL_READY`` names a file, the wrapped
-callback creates it once the solver loop has started, so a test knows when to send SIGINT.
+callback creates it once the solver loop has started, so a test knows when to send SIGINT; and
+``DEROD_TEST_ITERATION_DELAY`` (seconds) slows every iteration down, so that a fast solve is
+still running when the signal arrives (interrupt tests must not race the solver).
 """
 
 from __future__ import annotations
@@ -29,11 +31,13 @@ import os
 import signal
 import sys
 import threading
+import time
 from collections.abc import Callable, Iterator
 
 READY_ENV = "DEROD_TEST_SIGNAL_READY"
+DELAY_ENV = "DEROD_TEST_ITERATION_DELAY"
 
-__all__ = ["READY_ENV", "SolverInterrupt", "deferred_sigint"]
+__all__ = ["DELAY_ENV", "READY_ENV", "SolverInterrupt", "deferred_sigint"]
 
 
 def _can_handle_signals() -> bool:
@@ -55,6 +59,7 @@ class SolverInterrupt:
         self._previous = None
         self._installed = False
         self._ready = os.environ.get(READY_ENV) or None
+        self._delay = float(os.environ.get(DELAY_ENV) or 0.0)
 
     def _handler(self, signum, frame) -> None:
         if self.requested:  # second Ctrl-C: do not wait for the next iteration
@@ -88,6 +93,8 @@ class SolverInterrupt:
                     fh.write(f"{os.getpid()}\n")
             if callback is not None:
                 callback(it, res)
+            if self._delay > 0:
+                time.sleep(self._delay)
             self.check()
 
         return wrapped

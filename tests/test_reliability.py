@@ -369,7 +369,9 @@ def spawn():
     started: list[subprocess.Popen] = []
 
     def start(args: list[str], cwd: Path, ready: Path) -> subprocess.Popen:
-        env = dict(os.environ, **{READY_ENV: str(ready)})
+        # the delay keeps a fast solve (newton at round-off stops by itself) running until
+        # the signal arrives, on any machine
+        env = dict(os.environ, **{READY_ENV: str(ready), "DEROD_TEST_ITERATION_DELAY": "0.05"})
         proc = subprocess.Popen([sys.executable, "-m", "derod.cli.main", "relax", *args],
                                 cwd=cwd, env=env, stdout=subprocess.PIPE,
                                 stderr=subprocess.PIPE, text=True)
