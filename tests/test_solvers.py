@@ -387,3 +387,25 @@ def test_input_rod_is_not_modified(method, problem):
     for name in _ARRAY_FIELDS:
         assert np.array_equal(getattr(rod, name), getattr(before, name)), name
     assert rod.meta == before.meta
+
+
+@pytest.mark.parametrize("axis", ["bending", "twisting"])
+def test_dead_end_couple_gives_uniform_curvature_or_twist(axis):
+    """A small dead couple on the free end of a clamped rod: pure bending with curvature M/B
+    (transverse couple), or uniform twist M/C (axial couple) — the couple model is exact to
+    first order in the end rotation."""
+    n, M = 40, 1e-3
+    B, C = 2.0, 0.7
+    rod = Rod.straight(1.0, n, B, C)
+    couple = (0.0, M, 0.0) if axis == "bending" else (0.0, 0.0, M)
+    b = Boundary(End("clamp"), End("free", couple=couple))
+    res = relax(rod, b, "newton", tol=1e-10)
+    assert res.success, res.message
+    if axis == "bending":
+        kappa = res.rod.curvature()
+        np.testing.assert_allclose(kappa, M / B, rtol=1e-3)
+        # bent in the x-z plane by a couple about +y
+        assert np.abs(res.rod.nodes[:, 1]).max() < 1e-12
+    else:
+        np.testing.assert_allclose(res.rod.twist_density(), M / C, rtol=1e-6)
+        assert np.abs(res.rod.nodes[:, :2]).max() < 1e-12
