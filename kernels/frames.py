@@ -32,6 +32,17 @@ def transport(u, t, v, out):
     out[2] = c * v[2] + (b0 * v[1] - b1 * v[0]) + f * b2
 
 
+@jit(inline="always")
+def edge_tangent(x, j, out):
+    """out = unit tangent of edge j of the nodes x (N+1, 3); returns the edge length."""
+    for k in range(3):
+        out[k] = x[j + 1, k] - x[j, k]
+    ln = norm3(out)
+    for k in range(3):
+        out[k] /= ln
+    return ln
+
+
 @jit
 def signed_angle(a, b, axis):
     """Angle (rad, in (-π, π]) rotating unit vector a onto b about the unit axis."""
@@ -51,11 +62,7 @@ def space_parallel_frames(x, a_first, out_t, out_a):
     n_edges = x.shape[0] - 1
     tmp = np.empty(3)
     for j in range(n_edges):
-        for k in range(3):
-            out_t[j, k] = x[j + 1, k] - x[j, k]
-        ln = norm3(out_t[j])
-        for k in range(3):
-            out_t[j, k] /= ln
+        edge_tangent(x, j, out_t[j])
     d = dot3(a_first, out_t[0])
     for k in range(3):
         out_a[0, k] = a_first[k] - d * out_t[0, k]
@@ -97,11 +104,7 @@ def refresh_frames(x, u, a, out_u, out_a):
     t = np.empty(3)
     tmp = np.empty(3)
     for j in range(x.shape[0] - 1):
-        for k in range(3):
-            t[k] = x[j + 1, k] - x[j, k]
-        ln = norm3(t)
-        for k in range(3):
-            t[k] /= ln
+        edge_tangent(x, j, t)
         transport(u[j], t, a[j], tmp)
         d = dot3(tmp, t)
         for k in range(3):
@@ -119,11 +122,7 @@ def material_directors(x, theta, u, a, out_d1, out_d2):
     A = np.empty(3)
     A2 = np.empty(3)
     for j in range(x.shape[0] - 1):
-        for k in range(3):
-            t[k] = x[j + 1, k] - x[j, k]
-        ln = norm3(t)
-        for k in range(3):
-            t[k] /= ln
+        edge_tangent(x, j, t)
         transport(u[j], t, a[j], A)
         cross3(t, A, A2)
         c = np.cos(theta[j])

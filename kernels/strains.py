@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .frames import signed_angle, transport
+from .frames import edge_tangent, signed_angle, transport
 from .jit import jit
 from .linalg3 import cross3, dot3, norm3
 
@@ -24,11 +24,7 @@ def vertex_strains(x, theta, u, a, ref_old, out_kappa, out_twist, out_kb):
     m1 = np.empty((n_edges, 3))
     m2 = np.empty((n_edges, 3))
     for j in range(n_edges):
-        for k in range(3):
-            t[j, k] = x[j + 1, k] - x[j, k]
-        ln = norm3(t[j])
-        for k in range(3):
-            t[j, k] /= ln
+        edge_tangent(x, j, t[j])
         transport(u[j], t[j], a[j], A[j])
         cross3(t[j], A[j], A2)
         c = np.cos(theta[j])

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import random_curve  # the shared test helper (tests/ is on sys.path)
 
 from derod.boundary import Boundary
 from derod.energy import RodEnergy
@@ -38,21 +39,6 @@ def _load_reference():
 npder = _load_reference()
 
 
-def _random_curve(rng: np.random.Generator, n_edges: int, max_turn: float = 0.8) -> np.ndarray:
-    """Nodes of a random space curve: edge lengths in [0.5, 1.5], turning angles ≤ max_turn."""
-    t = rng.standard_normal(3)
-    t /= np.linalg.norm(t)
-    x = [rng.standard_normal(3)]
-    for _ in range(n_edges):
-        x.append(x[-1] + rng.uniform(0.5, 1.5) * t)
-        w = rng.standard_normal(3)
-        w -= (w @ t) * t
-        w /= np.linalg.norm(w)
-        phi = rng.uniform(0.0, max_turn)
-        t = np.cos(phi) * t + np.sin(phi) * w
-    return np.array(x)
-
-
 def random_rod(rng: np.random.Generator, n_edges: int, move: float = 0.3) -> Rod:
     """A random rod whose configuration is away from the state of its stored frames.
 
@@ -60,7 +46,7 @@ def random_rod(rng: np.random.Generator, n_edges: int, move: float = 0.3) -> Rod
     (random material frame); the nodes are then moved by up to ``move`` times the shortest edge
     and the angles drawn at random, without refreshing the frames.
     """
-    x0 = _random_curve(rng, n_edges)
+    x0 = random_curve(rng, n_edges)
     rod = Rod.from_nodes(
         x0, rng.uniform(0.3, 3.0, n_edges), rng.uniform(0.3, 3.0, n_edges),
         rng.uniform(0.3, 3.0, n_edges), d1=rng.standard_normal((n_edges, 3)), rest="initial",
