@@ -16,11 +16,11 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
-from derod.boundary import Boundary
+from derod.energy.banded import reduce_band
 from derod.kernels.assemble import assemble_auto as assemble
 from derod.kernels.layout import HALF_BANDWIDTH, n_dofs
-from derod.linalg import reduce_band
-from derod.rod import Rod
+from derod.model.boundary import Boundary
+from derod.model.rod import Rod
 
 SEED = 20240601
 EDGES_PER_TURN = 100

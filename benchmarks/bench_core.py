@@ -4,7 +4,7 @@ Assembly: ``derod.kernels.assemble.assemble(..., want=2, ...)`` on a seeded pert
 (stored frames from the unperturbed state, so the derivatives are taken away from the reference
 state). Solve: the Newton direction of a clamped helix, ``reduce_band`` + ``solveh_banded``
 (banded Cholesky) on the stress-free helix (positive definite). For information the table also
-shows ``want=0`` / ``want=1`` assemblies and ``derod.linalg.solve_symmetric`` on the perturbed
+shows ``want=0`` / ``want=1`` assemblies and ``banded.solve_symmetric`` on the perturbed
 helix, whose clamped Hessian is indefinite (Cholesky fails early, then banded LU).
 
 All cases are timed round-robin (every round times every case; medians over the rounds) after a
@@ -33,7 +33,7 @@ from _common import (  # noqa: E402
     solve_reduced,
 )
 
-from derod.linalg import reduce_band, solve_symmetric  # noqa: E402
+from derod.energy.banded import reduce_band, solve_symmetric  # noqa: E402
 
 SIZES = (1_000, 10_000, 100_000)
 ROUNDS = 7
@@ -74,7 +74,7 @@ def main() -> None:
     print(f"# JIT warm-up (cache load or compile): {t_jit:.2f} s; {ROUNDS} interleaved rounds")
     print("# ms, medians. E / E+g / E+g+H: assemble want = 0 / 1 / 2 on a perturbed helix;")
     print("# solve = reduce_band + solveh_banded (clamped stress-free helix, SPD);")
-    print("# solve_sym = derod.linalg.solve_symmetric on the perturbed helix (indefinite: LU)")
+    print("# solve_sym = banded.solve_symmetric on the perturbed helix (indefinite: LU)")
     print(f"{'N':>8} {'E':>9} {'E+g':>9} {'E+g+H':>9} {'ns/stencil':>10} {'solve':>9} "
           f"{'asm+solve':>10} {'solve_sym':>10}")
     for n in SIZES:

@@ -41,7 +41,7 @@ from _common import (  # noqa: E402
     solve_reduced,
 )
 
-from derod.boundary import Boundary  # noqa: E402
+from derod.model.boundary import Boundary  # noqa: E402
 from derod.solvers.problem import Problem  # noqa: E402
 
 SIZES = (1_000, 3_000, 10_000, 30_000, 100_000, 300_000, 1_000_000)

@@ -12,10 +12,10 @@ import time
 
 import numpy as np
 
-from derod.problem_setup import setup
-from derod.scene import load_scene
-from derod.solve import relax
-from derod.stability import spectrum
+from derod.analysis.spectrum import spectrum
+from derod.scene.schema import load_scene
+from derod.scene.setup import setup
+from derod.solvers.relax import relax
 
 
 def main() -> None:

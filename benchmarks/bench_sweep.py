@@ -20,7 +20,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from derod.sweeps import default_workers, run_sweep, sweep_from_dict, warmup
+from derod.sweep.sweeps import default_workers, run_sweep, sweep_from_dict, warmup
 
 
 def spec_for(results: Path, edges: int, n: int, m: int):

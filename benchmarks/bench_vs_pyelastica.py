@@ -41,10 +41,10 @@ except ImportError:
           "(pip install pyelastica, or pip install -e '.[bench]')")
     sys.exit(0)
 
-from derod.compare import compare
-from derod.problem_setup import Setup, setup
-from derod.scene import load_scene
-from derod.solve import relax
+from derod.analysis.compare import compare
+from derod.scene.schema import load_scene
+from derod.scene.setup import Setup, setup
+from derod.solvers.relax import relax
 
 N = 100
 LENGTHS = (20.0, 30.0)

@@ -354,7 +354,7 @@ def assemble_numpy(q, u, a, ref_old, rest_len, B, C, EA, kbar, mbar, want=2):
 
 
 def assemble_rod(rod, q=None, want=2):
-    """:func:`assemble_numpy` on a :class:`derod.rod.Rod` (its stored frames and parameters)."""
+    """:func:`assemble_numpy` on a :class:`~derod.model.rod.Rod` (stored frames, parameters)."""
     q = rod.q if q is None else q
     return assemble_numpy(q, rod.ref_tangents, rod.ref_directors, rod.ref_twist,
                           rod.rest_lengths, rod.B, rod.C, rod.EA, rod.rest_kappa,

@@ -7,19 +7,24 @@ export, scene, state, cli).
 
 from __future__ import annotations
 
-__version__ = "0.1.0"
+from importlib.metadata import PackageNotFoundError, version
 
-from derod.boundary import Boundary, End
-from derod.compare import compare
-from derod.discretize import perturb, rod_on_helix
+try:
+    __version__ = version("derod")  # one owner: pyproject.toml
+except PackageNotFoundError:  # running from a source tree that was never installed
+    __version__ = "0+unknown"
+
+from derod.analysis.compare import compare
+from derod.analysis.spectrum import spectrum
 from derod.errors import DerodError, DerodWarning, ExpressionError, SceneError
-from derod.lancret import LancretHelix, straight_rod_M3
-from derod.problem_setup import setup
-from derod.rod import Rod
-from derod.scene import load_scene
-from derod.solve import relax
+from derod.model.boundary import Boundary, End
+from derod.model.discretize import perturb, rod_on_helix
+from derod.model.lancret import LancretHelix, straight_rod_M3
+from derod.model.rod import Rod
+from derod.scene.schema import load_scene
+from derod.scene.setup import setup
 from derod.solvers import RelaxResult, Status
-from derod.stability import spectrum
+from derod.solvers.relax import relax
 
 __all__ = [
     "Boundary", "DerodError", "DerodWarning", "End", "ExpressionError", "LancretHelix",

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from derod.rod import Rod
+from derod.model.rod import Rod
 
 
 def random_curve(rng: np.random.Generator, n_edges: int, max_turn: float = 0.8) -> np.ndarray:

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from derod.cli.main import main
-from derod.lancret import LancretHelix
-from derod.state import load_state
+from derod.model.lancret import LancretHelix
+from derod.output.state import load_state
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 #: 500, not 200: all three paper helices are unstable (saddles) with both ends clamped, and
@@ -127,14 +127,14 @@ def test_paper_summary(paper_run):
 
 def test_paper_reports_unconverged_relax(tmp_path, monkeypatch):
     """A relaxation stopped early must fail loudly: exit 1, stderr, summary flags, no errors."""
-    import derod.paper
+    import derod.studies.paper
 
-    real_relax = derod.paper.relax
+    real_relax = derod.studies.paper.relax
 
     def two_iterations(rod, boundary, method, **options):
         return real_relax(rod, boundary, method, **{**options, "max_iter": 2})
 
-    monkeypatch.setattr(derod.paper, "relax", two_iterations)
+    monkeypatch.setattr(derod.studies.paper, "relax", two_iterations)
     out = tmp_path / "out"
     rc, stdout, stderr = run_cli(["paper", "--out", out, "--edges", 100])
     assert rc == 1

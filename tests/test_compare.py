@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from derod.boundary import Boundary
-from derod.compare import compare, observed_orders
-from derod.discretize import perturb, rod_on_helix
-from derod.lancret import LancretHelix
-from derod.problem_setup import setup
-from derod.scene import load_scene
-from derod.solve import relax
+from derod.analysis.compare import compare, observed_orders
+from derod.model.boundary import Boundary
+from derod.model.discretize import perturb, rod_on_helix
+from derod.model.lancret import LancretHelix
+from derod.scene.schema import load_scene
+from derod.scene.setup import setup
+from derod.solvers.relax import relax
 
 B1B = lambda s: 1 + 0.007 * s  # noqa: E731 - paper case (b)
 

@@ -1,4 +1,4 @@
-"""Tests of derod.export (VTK files through meshio) and derod.render (PNG pictures).
+"""Tests of derod.output.vtk (VTK files through meshio) and derod.output.render (PNG pictures).
 
 Every file written is read back twice: with meshio and with VTK's own readers.
 """
@@ -16,7 +16,8 @@ import pytest
 import vtk
 from vtk.util.numpy_support import vtk_to_numpy
 
-from derod.export import (
+from derod.output.render import render_tube_png
+from derod.output.vtk import (
     STRIPE_HALF_WIDTH,
     centerline_mesh,
     edge_to_node,
@@ -28,7 +29,6 @@ from derod.export import (
     write_mesh,
     write_series,
 )
-from derod.render import render_tube_png
 
 VTK_LINE = 3
 VTK_TRIANGLE = 5

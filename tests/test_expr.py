@@ -13,7 +13,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from derod.errors import DerodError, ExpressionError
-from derod.expr import Expression, parse_expression
+from derod.scene.expressions import Expression, parse_expression
 
 S = np.linspace(0.0, 130.0, 17)
 L = 130.0

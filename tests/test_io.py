@@ -1,4 +1,4 @@
-"""Tests of derod.io: atomic writes and the output-directory rule."""
+"""Tests of derod.output.files: atomic writes and the output-directory rule."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from derod.errors import DerodError
-from derod.io import (
+from derod.output.files import (
     atomic_savez,
     atomic_write,
     atomic_write_json,

@@ -13,14 +13,14 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from derod.boundary import Boundary, End
-from derod.energy import RodEnergy, dense_from_band
+from derod.energy.banded import reduce_band
+from derod.energy.rod_energy import RodEnergy, dense_from_band
 from derod.kernels.assemble import band_matvec, band_upper_to_general
 from derod.kernels.bend_twist import bend_twist_energy_local, bend_twist_grad_hess_local
 from derod.kernels.layout import HALF_BANDWIDTH, n_dofs
 from derod.kernels.stretch import stretch_energy_local, stretch_grad_hess_local
-from derod.linalg import reduce_band
-from derod.rod import Rod
+from derod.model.boundary import Boundary, End
+from derod.model.rod import Rod
 
 SETTINGS = settings(max_examples=100, deadline=None)
 SEEDS = st.integers(0, 2**32 - 1)

@@ -1,4 +1,4 @@
-"""Tests of the closed-form Lancret helix (derod.lancret) against formulas and the paper.
+"""Tests of the closed-form Lancret helix (derod.model.lancret) against formulas and the paper.
 
 Reference values are computed here from the paper's formulas (Eqs. X0, lambda, kf_1, tf_1,
 xilinha, lincons) or are the paper's/brief's published numbers; strains and moments are
@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from derod.lancret import LancretHelix, straight_rod_M3
+from derod.model.lancret import LancretHelix, straight_rod_M3
 
 L = 130.0
 M3 = 0.05

@@ -19,11 +19,11 @@ import numpy as np
 import pytest
 from conftest import random_curve  # the shared test helper (tests/ is on sys.path)
 
-from derod.boundary import Boundary
-from derod.energy import RodEnergy
+from derod.energy.rod_energy import RodEnergy
 from derod.kernels.assemble import assemble
 from derod.kernels.layout import HALF_BANDWIDTH, n_dofs
-from derod.rod import Rod
+from derod.model.boundary import Boundary
+from derod.model.rod import Rod
 
 REF_PATH = Path(__file__).resolve().parents[1] / "benchmarks" / "numpy_der.py"
 TOL = 1e-12

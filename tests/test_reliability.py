@@ -34,10 +34,10 @@ import pytest
 
 import derod.cli.relax as cli_relax
 from derod.cli.main import build_parser, main
-from derod.interrupt import READY_ENV
-from derod.problem_setup import setup
-from derod.scene import load_scene
-from derod.state import load_state
+from derod.output.state import load_state
+from derod.scene.schema import load_scene
+from derod.scene.setup import setup
+from derod.solvers.interrupt import READY_ENV
 
 DATA = Path(__file__).parent / "data" / "bad"
 RUNTIME = DATA / "runtime"
@@ -281,7 +281,7 @@ def test_nan_during_the_run_keeps_the_last_finite_state(method, tmp_path, monkey
     """The rod becomes NaN in the middle of a run (a frame refresh poisoned at its 4th call):
     the solver reports not_finite with the NaN rod; relax writes a finite state instead, which
     can be resumed, and no meshes."""
-    from derod.rod import Rod
+    from derod.model.rod import Rod
 
     monkeypatch.chdir(tmp_path)
     original, real_relax = Rod.refresh_frames, cli_relax.relax
@@ -478,7 +478,7 @@ def test_resume_from_the_scene_start_state(tmp_path, monkeypatch, capsys):
 def _signal_self_in_fsync(monkeypatch, times: int) -> None:
     """Send SIGINT ``times`` times to this process when the first result file is fsynced,
     i.e. while it is only a temporary file."""
-    import derod.io as io
+    import derod.output.files as io
 
     original = io._fsync_file
     sent = []

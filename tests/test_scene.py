@@ -12,8 +12,8 @@ import pytest
 
 from derod.cli.main import main
 from derod.errors import DerodError, SceneError
-from derod.rod import DEFAULT_RADIUS
-from derod.scene import (
+from derod.model.rod import DEFAULT_RADIUS
+from derod.scene.schema import (
     BoundarySpec,
     LancretSpec,
     Scene,

@@ -16,11 +16,11 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from derod.boundary import Boundary, End
-from derod.energy import RodEnergy, end_reactions
-from derod.rod import _ARRAY_FIELDS, Rod
-from derod.solve import relax
+from derod.energy.rod_energy import RodEnergy, end_reactions
+from derod.model.boundary import Boundary, End
+from derod.model.rod import _ARRAY_FIELDS, Rod
 from derod.solvers import Status
+from derod.solvers.relax import relax
 
 METHODS = ("newton", "minimize", "dynamics")
 PHI = 1.0  # end rotation (rad); M3 L / B ≈ 1 ≪ 8.99 (first buckling), the straight rod is stable

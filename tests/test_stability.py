@@ -9,12 +9,12 @@ from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq, minimize_scalar
 
-from derod.boundary import Boundary
-from derod.discretize import rod_on_helix
-from derod.energy import dense_from_band
-from derod.lancret import LancretHelix
+from derod.analysis.spectrum import inertia, reduced_hessian, spectrum
+from derod.energy.rod_energy import dense_from_band
+from derod.model.boundary import Boundary
+from derod.model.discretize import rod_on_helix
+from derod.model.lancret import LancretHelix
 from derod.solvers.dynamics import lumped_mass
-from derod.stability import inertia, reduced_hessian, spectrum
 
 MU_CRIT = 8.9868  # tan(μ/2) = μ/2, PHYSICS.md §6
 
@@ -143,9 +143,9 @@ def test_inhomogeneous_bending_threshold_against_independent_ode_solution():
 
 
 def test_dynamics_confirms_the_spectrum_of_clamped_helices():
-    from derod.scene import load_scene
-    from derod.stability import dynamic_confirmation
-    from derod.study import equilibrium_at
+    from derod.analysis.critical import equilibrium_at
+    from derod.analysis.spectrum import dynamic_confirmation
+    from derod.scene.schema import load_scene
 
     scene = load_scene("fig1a")
     for length, stable in ((20.0, True), (35.0, False)):
@@ -184,8 +184,8 @@ def test_stability_cli_writes_report_and_modes(tmp_path):
 
 
 def test_continuation_in_end_rotation_finds_the_threshold_and_switches_branch():
-    from derod.continuation import continue_branch
-    from derod.rod import Rod
+    from derod.analysis.continuation import continue_branch
+    from derod.model.rod import Rod
 
     n = 80
     rod = Rod.straight(1.0, n, 1.0, 1.0)

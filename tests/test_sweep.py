@@ -1,4 +1,4 @@
-"""Parameter sweeps (derod.sweeps, ``derod sweep``): parsing and validation, serial runs,
+"""Parameter sweeps (derod.sweep.sweeps, ``derod sweep``): parsing and validation, serial runs,
 failing cases, results-file repair, CSV/plot export, and a sweep on a 2-worker LocalCluster
 killed partway and resumed (in a subprocess).
 
@@ -18,9 +18,9 @@ from pathlib import Path
 
 import pytest
 
-import derod.sweeps as sweeps
+import derod.sweep.sweeps as sweeps
 from derod.cli.main import main
-from derod.sweeps import SweepError, load_sweep, read_results, run_sweep, sweep_from_dict
+from derod.sweep.sweeps import SweepError, load_sweep, read_results, run_sweep, sweep_from_dict
 
 TINY = """
 base = "fig1a"
@@ -219,16 +219,16 @@ def test_serial_sweep_writes_one_record_per_case_and_skips_them_on_rerun(tmp_pat
 
 
 def test_failing_and_raising_cases_are_recorded_and_the_sweep_goes_on(tmp_path, monkeypatch):
-    import derod.problem_setup
+    import derod.scene.setup
 
-    real_setup = derod.problem_setup.setup
+    real_setup = derod.scene.setup.setup
 
     def setup(scene):
         if scene.rod.length == 11.0:
             raise RuntimeError("boom")
         return real_setup(scene)
 
-    monkeypatch.setattr(derod.problem_setup, "setup", setup)
+    monkeypatch.setattr(derod.scene.setup, "setup", setup)
     path = write(tmp_path, TINY + """
 [[case]]
 "rod.length" = 10.0
@@ -245,7 +245,7 @@ def test_failing_and_raising_cases_are_recorded_and_the_sweep_goes_on(tmp_path, 
     assert recs[11.0]["status"] == "error" and recs[11.0]["message"] == "RuntimeError: boom"
     assert recs[12.0]["status"] == "converged"
     # --retry-errors runs the error again (and only it)
-    monkeypatch.setattr(derod.problem_setup, "setup", real_setup)
+    monkeypatch.setattr(derod.scene.setup, "setup", real_setup)
     summary = run_sweep(load_sweep(path), workers=0, progress=False, retry_errors=True)
     assert summary.skipped == 2
     assert [r["status"] for r in summary.records] == ["failed", "converged", "converged"]

@@ -1,6 +1,6 @@
 """``derod export STATE.npz --out DIR``: convert a saved state to VTK files.
 
-Writes ``DIR/rod.vtu`` (centerline with the point fields of :func:`derod.output.rod_fields`),
+Writes ``DIR/rod.vtu`` (centerline with the point fields of :func:`derod.output.report.rod_fields`),
 ``DIR/tube.vtu`` and, when the state's scene has a ``[lancret]`` section, ``DIR/closed_form.vtu``
 (the closed-form centerline rebuilt from that scene).
 """
@@ -13,12 +13,12 @@ from pathlib import Path
 import numpy as np
 
 from derod.errors import DerodError
-from derod.io import prepare_output_dir
-from derod.lancret import LancretHelix
-from derod.output import write_meshes
-from derod.problem_setup import closed_form
-from derod.scene import scene_from_dict
-from derod.state import load_state
+from derod.model.lancret import LancretHelix
+from derod.output.files import prepare_output_dir
+from derod.output.report import write_meshes
+from derod.output.state import load_state
+from derod.scene.schema import scene_from_dict
+from derod.scene.setup import closed_form
 
 
 def add_args(p: argparse.ArgumentParser) -> None:

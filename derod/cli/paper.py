@@ -21,8 +21,8 @@ import time
 from pathlib import Path
 
 from derod.errors import DerodError
-from derod.io import atomic_write_json, atomic_write_text, prepare_output_dir
-from derod.paper import (
+from derod.output.files import atomic_write_json, atomic_write_text, prepare_output_dir
+from derod.studies.paper import (
     CaseResult,
     csv_text,
     figure_centerlines,

@@ -1,7 +1,7 @@
 """``derod show STATE.npz --png FILE``: a PNG of a saved rod, coloured by a point field.
 
-The rod is drawn as a shaded tube (:func:`derod.render.render_tube_png`, matplotlib Agg) coloured
-by one scalar point field of :func:`derod.output.rod_fields` (``--field``, default ``B``), with the
+The rod is drawn as a shaded tube (`render_tube_png`, matplotlib Agg) coloured
+by one scalar point field of `rod_fields` (``--field``, default ``B``), with the
 closed-form centerline drawn over it as a thin black line when the state's scene has a
 ``[lancret]`` section. A state whose run did not converge is labelled so in the title.
 """
@@ -16,9 +16,9 @@ import numpy as np
 
 from derod.cli.export import state_closed_form
 from derod.errors import DerodError
-from derod.output import rod_fields
-from derod.render import render_tube_png
-from derod.state import load_state
+from derod.output.render import render_tube_png
+from derod.output.report import rod_fields
+from derod.output.state import load_state
 
 DEFAULT_FIELD = "B"
 DPI = 110

@@ -14,18 +14,18 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from derod.continuation import continue_branch
+from derod.analysis.continuation import continue_branch
+from derod.analysis.critical import SWEEPABLE, locate_crossings, sweep
+from derod.analysis.spectrum import dynamic_confirmation, spectrum
 from derod.errors import DerodError
-from derod.export import centerline_mesh, mode_meshes, write_mesh, write_series
-from derod.io import atomic_write_json, prepare_output_dir
-from derod.output import provenance
-from derod.plots import plot_continuation, plot_sweep
-from derod.problem_setup import setup
-from derod.scene import load_scene, parse_override
-from derod.solve import relax
-from derod.stability import dynamic_confirmation, spectrum
-from derod.state import save_state
-from derod.study import SWEEPABLE, locate_crossings, sweep
+from derod.output.figures import plot_continuation, plot_sweep
+from derod.output.files import atomic_write_json, prepare_output_dir
+from derod.output.report import provenance
+from derod.output.state import save_state
+from derod.output.vtk import centerline_mesh, mode_meshes, write_mesh, write_series
+from derod.scene.schema import load_scene, parse_override
+from derod.scene.setup import setup
+from derod.solvers.relax import relax
 
 
 def add_args(p: argparse.ArgumentParser) -> None:

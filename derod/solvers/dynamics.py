@@ -14,11 +14,11 @@ from collections.abc import Callable
 
 import numpy as np
 
-from derod.boundary import Boundary
-from derod.linalg import cholesky_solve, lu_solve, shift_band
-from derod.rod import DEFAULT_RADIUS, Rod
-from derod.solvers.base import RelaxResult, Status
+from derod.energy.banded import cholesky_solve, lu_solve, shift_band
+from derod.model.boundary import Boundary
+from derod.model.rod import DEFAULT_RADIUS, Rod
 from derod.solvers.problem import Problem, finite, roundoff_floor
+from derod.solvers.result import RelaxResult, Status
 
 
 def lumped_mass(rod: Rod, density: float, rot_inertia: float) -> np.ndarray:

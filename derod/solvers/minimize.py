@@ -8,11 +8,11 @@ from collections.abc import Callable
 
 import numpy as np
 
-from derod.boundary import Boundary
-from derod.linalg import cholesky_solve, shift_band
-from derod.rod import Rod
-from derod.solvers.base import RelaxResult, Status
+from derod.energy.banded import cholesky_solve, shift_band
+from derod.model.boundary import Boundary
+from derod.model.rod import Rod
 from derod.solvers.problem import Problem, finite
+from derod.solvers.result import RelaxResult, Status
 
 
 def _shifted_cholesky_direction(H, g, max_tries: int = 60):

@@ -18,10 +18,10 @@ from collections.abc import Callable
 
 import numpy as np
 
-from derod.boundary import Boundary
-from derod.rod import Rod
-from derod.solvers.base import RelaxResult, Status
+from derod.model.boundary import Boundary
+from derod.model.rod import Rod
 from derod.solvers.problem import Problem, finite
+from derod.solvers.result import RelaxResult, Status
 
 
 def newton(

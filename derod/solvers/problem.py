@@ -6,11 +6,11 @@ import time
 
 import numpy as np
 
-from derod.boundary import Boundary
-from derod.energy import Evaluation, RodEnergy
-from derod.linalg import cholesky_solve, lu_solve, reduce_band, shift_band
-from derod.rod import Rod
-from derod.solvers.base import MESSAGES, RelaxResult, Status
+from derod.energy.banded import cholesky_solve, lu_solve, reduce_band, shift_band
+from derod.energy.rod_energy import Evaluation, RodEnergy
+from derod.model.boundary import Boundary
+from derod.model.rod import Rod
+from derod.solvers.result import MESSAGES, RelaxResult, Status
 
 
 def apply_end_rotations(rod: Rod, boundary: Boundary) -> Rod:

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from derod.boundary import Boundary
-from derod.rod import Rod
+from derod.model.boundary import Boundary
+from derod.model.rod import Rod
 from derod.solvers import METHODS, RelaxResult
 
 

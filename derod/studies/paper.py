@@ -11,7 +11,7 @@ For each case :func:`run_case` evaluates the closed form on a grid (:func:`close
 kF, τF, radius R, pitch P and gλ of Eq. (Glamb)), counts the turns of the centerline
 (:func:`count_turns`), and relaxes the discrete rod with Newton's method from the scene's
 perturbed start, clamped at the closed form, then compares it with the closed form
-(:func:`derod.compare.compare`). The functions here return data; :func:`figure_centerlines`,
+(`compare`). The functions here return data; :func:`figure_centerlines`,
 :func:`figure_projections` and :func:`figure_glambda` draw the paper's figures on matplotlib
 ``Figure`` objects (Agg canvas, no pyplot state) and :func:`save_figure` writes them atomically.
 The ``derod paper`` command (:mod:`derod.cli.paper`) writes it all to a directory.
@@ -34,13 +34,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from derod.compare import compare
-from derod.io import atomic_write
-from derod.lancret import LancretHelix
-from derod.problem_setup import setup
-from derod.scene import load_scene
-from derod.solve import relax
-from derod.solvers.base import RelaxResult
+from derod.analysis.compare import compare
+from derod.model.lancret import LancretHelix
+from derod.output.files import atomic_write
+from derod.scene.schema import load_scene
+from derod.scene.setup import setup
+from derod.solvers.relax import relax
+from derod.solvers.result import RelaxResult
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -429,5 +429,5 @@ def figure_glambda(results: Sequence[CaseResult]) -> Figure:
 
 
 def save_figure(fig: Figure, path: str | os.PathLike[str], dpi: int = FIG_DPI) -> Path:
-    """Write ``fig`` as a PNG atomically (derod.io.atomic_write)."""
+    """Write ``fig`` as a PNG atomically (derod.output.files.atomic_write)."""
     return atomic_write(path, lambda tmp: fig.savefig(tmp, format="png", dpi=dpi))

@@ -20,11 +20,11 @@ from pathlib import Path
 
 import numpy as np
 
-from derod.io import atomic_write_json
-from derod.lancret import LancretHelix
-from derod.problem_setup import closed_form
-from derod.scene import load_scene, scene_from_dict
-from derod.study import locate_crossings, sweep
+from derod.analysis.critical import locate_crossings, sweep
+from derod.model.lancret import LancretHelix
+from derod.output.files import atomic_write_json
+from derod.scene.schema import load_scene, scene_from_dict
+from derod.scene.setup import closed_form
 
 SCENES = {"a": "fig1a", "b": "fig1b", "c": "fig1c"}
 FRACTIONS = (0.0, 0.25, 0.5, 0.75, 0.9, 1.0)
@@ -97,7 +97,7 @@ def run_case(case: str, out: Path) -> dict:
 def plot(out: Path, docs: Path) -> None:
     from matplotlib.figure import Figure
 
-    from derod.plots import save_figure
+    from derod.output.figures import save_figure
 
     data = {c: json.loads((out / f"stability_{c}.json").read_text()) for c in SCENES
             if (out / f"stability_{c}.json").exists()}

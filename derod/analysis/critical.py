@@ -14,10 +14,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from derod.problem_setup import setup
-from derod.scene import Scene, scene_from_dict
-from derod.solve import relax
-from derod.stability import Spectrum, spectrum
+from derod.analysis.spectrum import Spectrum, spectrum
+from derod.scene.schema import Scene, scene_from_dict
+from derod.scene.setup import setup
+from derod.solvers.relax import relax
 
 SWEEPABLE = ("rod.length", "lancret.kappa0", "lancret.M3", "lancret.K0")
 

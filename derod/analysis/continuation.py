@@ -19,12 +19,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from derod.boundary import Boundary, End
-from derod.energy import RodEnergy
-from derod.linalg import lu_solve, reduce_band
-from derod.rod import Rod
-from derod.solve import relax
-from derod.stability import spectrum
+from derod.analysis.spectrum import spectrum
+from derod.energy.banded import lu_solve, reduce_band
+from derod.energy.rod_energy import RodEnergy
+from derod.model.boundary import Boundary, End
+from derod.model.rod import Rod
+from derod.solvers.relax import relax
 
 PARAMS = ("end_rotation", "end_force")
 

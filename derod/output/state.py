@@ -30,10 +30,10 @@ from pathlib import Path
 
 import numpy as np
 
-from derod.boundary import Boundary, End
 from derod.errors import DerodError
-from derod.io import atomic_savez, to_jsonable
-from derod.rod import Rod
+from derod.model.boundary import Boundary, End
+from derod.model.rod import Rod
+from derod.output.files import atomic_savez, to_jsonable
 
 FORMAT_VERSION = 1
 _ROD_KEYS = ("nodes", "theta", "B", "C", "EA", "rest_lengths", "rest_kappa", "rest_twist",

@@ -7,7 +7,7 @@ from enum import IntEnum
 
 import numpy as np
 
-from derod.rod import Rod
+from derod.model.rod import Rod
 
 
 class Status(IntEnum):

@@ -17,13 +17,13 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse.linalg as spla
 
-from derod.boundary import Boundary
-from derod.energy import RodEnergy
+from derod.energy.banded import reduce_band
+from derod.energy.rod_energy import RodEnergy
 from derod.errors import DerodWarning
 from derod.kernels.assemble import band_matvec, band_upper_to_general
 from derod.kernels.ldlt import band_ldlt_inertia
-from derod.linalg import reduce_band
-from derod.rod import DEFAULT_RADIUS, Rod
+from derod.model.boundary import Boundary
+from derod.model.rod import DEFAULT_RADIUS, Rod
 from derod.solvers.dynamics import lumped_mass
 
 

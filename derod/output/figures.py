@@ -8,7 +8,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from derod.io import atomic_write
+from derod.output.files import atomic_write
 
 
 def save_figure(fig: Figure, path: Path, dpi: int = 110) -> Path:

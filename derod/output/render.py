@@ -13,8 +13,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike
 
-from derod.export import tube_geometry, tube_triangles
-from derod.io import atomic_write
+from derod.output.files import atomic_write
+from derod.output.vtk import tube_geometry, tube_triangles
 
 if TYPE_CHECKING:
     from mpl_toolkits.mplot3d.axes3d import Axes3D
@@ -49,7 +49,7 @@ def render_tube_png(
     """Render the rod as a shaded tube coloured by ``field`` and write a PNG atomically.
 
     ``x`` ``(N+1, 3)`` nodes, ``d1`` ``(N, 3)`` directors (they orient the rings, see
-    :func:`derod.export.tube_geometry`), ``field`` ``(N+1,)`` node values; each triangle gets the
+    `tube_geometry`), ``field`` ``(N+1,)`` node values; each triangle gets the
     mean of its vertices' values (NaN values are drawn grey). ``radius``: float or ``(N+1,)``;
     default 1% of the rod length capped at 2% of the bounding-box diagonal. ``overlay`` is an
     optional ``(m, 3)`` polyline (e.g. the closed-form solution) drawn as a thin black line.

@@ -12,10 +12,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from derod.boundary import Boundary
-from derod.energy import end_reactions
-from derod.lancret import LancretHelix
-from derod.rod import Rod
+from derod.energy.rod_energy import end_reactions
+from derod.model.boundary import Boundary
+from derod.model.lancret import LancretHelix
+from derod.model.rod import Rod
 
 ERROR_KEYS = ("curvature", "torsion", "twist", "centerline", "clamp_force", "clamp_moment",
               "max_strain")

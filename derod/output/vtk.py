@@ -9,7 +9,7 @@ Conventions (all arrays are float64 numpy arrays, lengths in the rod's length un
 * node fields have shape ``(N+1,)`` (scalars) or ``(N+1, k)`` (vectors, usually ``k = 3``);
   edge (cell) fields have shape ``(N,)`` or ``(N, k)``.
 
-Files are written atomically (:func:`derod.io.atomic_write`); ``.vtu`` is VTK XML, binary,
+Files are written atomically (:func:`derod.output.files.atomic_write`); ``.vtu`` is VTK XML, binary,
 zlib-compressed, readable by ParaView and ``vtkXMLUnstructuredGridReader``; ``.vtk`` is the
 legacy binary format (meshio writes version 5.1, which needs VTK >= 9.1 to read).
 """
@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from derod.errors import DerodError
-from derod.io import atomic_write, atomic_write_text
+from derod.output.files import atomic_write, atomic_write_text
 
 __all__ = [
     "centerline_mesh",

@@ -6,11 +6,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from derod.boundary import Boundary, End
-from derod.discretize import perturb, rod_on_helix
-from derod.lancret import LancretHelix
-from derod.rod import Rod
-from derod.scene import Scene
+from derod.model.boundary import Boundary, End
+from derod.model.discretize import perturb, rod_on_helix
+from derod.model.lancret import LancretHelix
+from derod.model.rod import Rod
+from derod.scene.schema import Scene
 
 
 @dataclass

@@ -10,8 +10,8 @@ from __future__ import annotations
 import numpy as np
 
 from derod.kernels.frames import transport
-from derod.lancret import LancretHelix
-from derod.rod import DEFAULT_RADIUS, Rod
+from derod.model.lancret import LancretHelix
+from derod.model.rod import DEFAULT_RADIUS, Rod
 
 
 def _chord_directors(t_mid: np.ndarray, d1_mid: np.ndarray, x: np.ndarray) -> np.ndarray:

@@ -11,14 +11,14 @@ import numba
 import numpy as np
 
 import derod
-from derod.boundary import Boundary
-from derod.compare import Comparison, compare
-from derod.export import centerline_mesh, edge_to_node, tube_mesh, tube_radius, write_mesh
-from derod.io import atomic_write_json
-from derod.lancret import LancretHelix
-from derod.rod import Rod
-from derod.solvers.base import RelaxResult, Status
-from derod.state import save_state
+from derod.analysis.compare import Comparison, compare
+from derod.model.boundary import Boundary
+from derod.model.lancret import LancretHelix
+from derod.model.rod import Rod
+from derod.output.files import atomic_write_json
+from derod.output.state import save_state
+from derod.output.vtk import centerline_mesh, edge_to_node, tube_mesh, tube_radius, write_mesh
+from derod.solvers.result import RelaxResult, Status
 
 
 def _vertex_to_node(v: np.ndarray) -> np.ndarray:
@@ -165,7 +165,7 @@ def write_frames(out: Path, result: RelaxResult, helix: LancretHelix | None = No
 
     Each frame is a centerline with point data ``s`` and the node-averaged ``d1``.
     """
-    from derod.export import write_series
+    from derod.output.vtk import write_series
 
     meshes, times = [], []
     s = result.rod.arclength_nodes()

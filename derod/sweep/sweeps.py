@@ -26,9 +26,9 @@ A sweep file (TOML) names a base scene, the scene keys to vary and what to run p
     modes = 4                 # lowest eigenvalues kept (default 4)
     mass_weighted = true      # H v = λ M v (default) or the plain Hessian
     critical = { param = "rod.length", range = [5.0, 130.0, 26] }
-                              # per case: derod.study.sweep of param over the range, then the
+                              # per case: critical.sweep of param over the range, then the
                               #   first change of the Morse index located by
-                              #   derod.study.locate_crossings (param: rod.length,
+                              #   derod.analysis.critical.locate_crossings (param: rod.length,
                               #   lancret.kappa0, lancret.M3, lancret.K0; along rod.length the
                               #   edge length of the case is kept); optional keys: values = [...]
                               #   instead of range, xtol = 1e-6, all = false (all crossings)
@@ -89,8 +89,8 @@ import numpy as np
 
 from derod import __version__
 from derod.errors import DerodError, SceneError
-from derod.io import atomic_write, atomic_write_text, to_jsonable
-from derod.scene import (
+from derod.output.files import atomic_write, atomic_write_text, to_jsonable
+from derod.scene.schema import (
     SCHEMA,
     Scene,
     list_scenes,
@@ -567,7 +567,7 @@ class _Builder:
                      '{ param = "rod.length", range = [5.0, 130.0, 26] }')
             return opts
         self.unknown(cr, _CRITICAL_KEYS, "stability.critical.")
-        from derod.study import SWEEPABLE
+        from derod.analysis.critical import SWEEPABLE
 
         param = cr.get("param")
         if param not in SWEEPABLE:
@@ -606,7 +606,7 @@ class _Builder:
 
     def critical_ends(self, scene: Scene, st: StabilityOptions) -> None:
         """Validate the scene at both ends of the critical sweep (raises SceneError)."""
-        from derod.study import edges_for
+        from derod.analysis.critical import edges_for
 
         for v in (st.critical_values[0], st.critical_values[-1]):
             n = edges_for(scene, st.critical_param, v)
@@ -716,13 +716,13 @@ def run_case(task: Mapping[str, Any]) -> dict:
 
 
 def _compute(task: Mapping[str, Any]) -> dict:
+    from derod.analysis.compare import compare
+    from derod.analysis.spectrum import spectrum
     from derod.cli.relax import solver_options
-    from derod.compare import compare
-    from derod.output import build_report, run_status, write_meshes
-    from derod.problem_setup import setup
-    from derod.solve import relax
-    from derod.stability import spectrum
-    from derod.state import load_state, save_state
+    from derod.output.report import build_report, run_status, write_meshes
+    from derod.output.state import load_state, save_state
+    from derod.scene.setup import setup
+    from derod.solvers.relax import relax
 
     scene = scene_from_dict(task["scene"], task["source"])
     su = setup(scene)
@@ -797,7 +797,7 @@ def _compute(task: Mapping[str, Any]) -> dict:
 
 def _critical(scene: Scene, opts: Mapping[str, Any], k: int, mw: bool) -> dict:
     """study.sweep along the parameter, then the first (or every) Morse-index change."""
-    from derod.study import locate_crossings, sweep
+    from derod.analysis.critical import locate_crossings, sweep
 
     param = opts["param"]
     values = [float(v) for v in opts["values"]]
@@ -848,9 +848,9 @@ def _critical(scene: Scene, opts: Mapping[str, Any], k: int, mw: bool) -> dict:
 
 def warmup() -> dict:
     """A tiny relax + spectrum so the worker loads the Numba kernels before the first case."""
-    from derod.problem_setup import setup
-    from derod.solve import relax
-    from derod.stability import spectrum
+    from derod.analysis.spectrum import spectrum
+    from derod.scene.setup import setup
+    from derod.solvers.relax import relax
 
     scene = scene_from_dict({"rod": {"length": 1.0, "edges": 8, "bending": 1.0,
                                      "twisting": 0.9},
@@ -1198,7 +1198,7 @@ def plot_results(records: Iterable[Mapping], x: str, y: str, out: str | os.PathL
     converge are drawn as crosses. Written atomically (matplotlib Figure + Agg canvas)."""
     from matplotlib.figure import Figure
 
-    from derod.plots import save_figure
+    from derod.output.figures import save_figure
 
     recs = list(latest_records(records).values())
     if not recs:

@@ -88,8 +88,8 @@ from typing import Any
 import numpy as np
 
 from derod.errors import DerodError, ExpressionError, SceneError
-from derod.expr import parse_expression
-from derod.rod import DEFAULT_RADIUS
+from derod.model.rod import DEFAULT_RADIUS
+from derod.scene.expressions import parse_expression
 
 __all__ = [
     "BOUNDARY_KINDS",

@@ -10,10 +10,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from derod.boundary import Boundary
 from derod.kernels.assemble import assemble_auto, band_matvec
 from derod.kernels.layout import HALF_BANDWIDTH
-from derod.rod import Rod
+from derod.model.boundary import Boundary
+from derod.model.rod import Rod
 
 
 @dataclass
