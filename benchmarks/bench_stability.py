@@ -13,7 +13,7 @@ import time
 import numpy as np
 
 from derod.analysis.spectrum import spectrum
-from derod.scene.schema import load_scene
+from derod.scene import load_scene
 from derod.scene.setup import setup
 from derod.solvers.relax import relax
 

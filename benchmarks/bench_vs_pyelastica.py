@@ -42,7 +42,7 @@ except ImportError:
     sys.exit(0)
 
 from derod.analysis.compare import compare
-from derod.scene.schema import load_scene
+from derod.scene import load_scene
 from derod.scene.setup import Setup, setup
 from derod.solvers.relax import relax
 

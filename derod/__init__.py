@@ -21,7 +21,7 @@ from derod.model.boundary import Boundary, End
 from derod.model.discretize import perturb, rod_on_helix
 from derod.model.lancret import LancretHelix, straight_rod_M3
 from derod.model.rod import Rod
-from derod.scene.schema import load_scene
+from derod.scene import load_scene
 from derod.scene.setup import setup
 from derod.solvers import RelaxResult, Status
 from derod.solvers.relax import relax

@@ -23,7 +23,7 @@ import numpy as np
 from derod.analysis.critical import locate_crossings, sweep
 from derod.model.lancret import LancretHelix
 from derod.output.files import atomic_write_json
-from derod.scene.schema import load_scene, scene_from_dict
+from derod.scene import load_scene, scene_from_dict
 from derod.scene.setup import closed_form
 
 SCENES = {"a": "fig1a", "b": "fig1b", "c": "fig1c"}

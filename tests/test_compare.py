@@ -9,7 +9,7 @@ from derod.analysis.compare import compare, observed_orders
 from derod.model.boundary import Boundary
 from derod.model.discretize import perturb, rod_on_helix
 from derod.model.lancret import LancretHelix
-from derod.scene.schema import load_scene
+from derod.scene import load_scene
 from derod.scene.setup import setup
 from derod.solvers.relax import relax
 

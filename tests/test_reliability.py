@@ -35,7 +35,7 @@ import pytest
 import derod.cli.relax as cli_relax
 from derod.cli.main import build_parser, main
 from derod.output.state import load_state
-from derod.scene.schema import load_scene
+from derod.scene import load_scene
 from derod.scene.setup import setup
 from derod.solvers.interrupt import READY_ENV
 

@@ -13,7 +13,7 @@ import pytest
 from derod.cli.main import main
 from derod.errors import DerodError, SceneError
 from derod.model.rod import DEFAULT_RADIUS
-from derod.scene.schema import (
+from derod.scene import (
     BoundarySpec,
     LancretSpec,
     Scene,

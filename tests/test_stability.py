@@ -145,7 +145,7 @@ def test_inhomogeneous_bending_threshold_against_independent_ode_solution():
 def test_dynamics_confirms_the_spectrum_of_clamped_helices():
     from derod.analysis.critical import equilibrium_at
     from derod.analysis.spectrum import dynamic_confirmation
-    from derod.scene.schema import load_scene
+    from derod.scene import load_scene
 
     scene = load_scene("fig1a")
     for length, stable in ((20.0, True), (35.0, False)):

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from derod.analysis.spectrum import Spectrum, spectrum
-from derod.scene.schema import Scene, scene_from_dict
+from derod.scene import Scene, scene_from_dict
 from derod.scene.setup import setup
 from derod.solvers.relax import relax
 

@@ -17,7 +17,7 @@ from derod.model.lancret import LancretHelix
 from derod.output.files import prepare_output_dir
 from derod.output.report import write_meshes
 from derod.output.state import load_state
-from derod.scene.schema import scene_from_dict
+from derod.scene import scene_from_dict
 from derod.scene.setup import closed_form
 
 

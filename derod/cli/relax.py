@@ -25,7 +25,7 @@ from derod.errors import DerodError
 from derod.output.files import atomic_write_json, prepare_output_dir
 from derod.output.report import write_frames, write_run
 from derod.output.state import load_state
-from derod.scene.schema import load_scene, parse_override
+from derod.scene import load_scene, parse_override
 from derod.scene.setup import setup
 from derod.solvers.interrupt import SolverInterrupt, deferred_sigint
 from derod.solvers.relax import relax
@@ -173,7 +173,7 @@ def _convergence(scene, out: Path, quiet: bool) -> None:
     """N, 2N, 4N from the unperturbed closed-form start; table and convergence.json."""
     if scene.lancret is None:
         raise ValueError("--convergence needs a scene with [lancret] (a closed form)")
-    from derod.scene.schema import scene_from_dict
+    from derod.scene import scene_from_dict
 
     n0 = scene.rod.edges
     ns = [n0, 2 * n0, 4 * n0]

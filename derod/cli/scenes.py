@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from derod.scene.schema import list_scenes
+from derod.scene import list_scenes
 
 
 def add_args(parser: argparse.ArgumentParser) -> None:

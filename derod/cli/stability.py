@@ -23,7 +23,7 @@ from derod.output.files import atomic_write_json, prepare_output_dir
 from derod.output.report import provenance
 from derod.output.state import save_state
 from derod.output.vtk import centerline_mesh, mode_meshes, write_mesh, write_series
-from derod.scene.schema import load_scene, parse_override
+from derod.scene import load_scene, parse_override
 from derod.scene.setup import setup
 from derod.solvers.relax import relax
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import argparse
 
-from derod.scene.schema import Scene, load_scene, parse_override
+from derod.scene import Scene, load_scene, parse_override
 
 
 def add_args(parser: argparse.ArgumentParser) -> None:

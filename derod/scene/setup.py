@@ -10,7 +10,7 @@ from derod.model.boundary import Boundary, End
 from derod.model.discretize import perturb, rod_on_helix
 from derod.model.lancret import LancretHelix
 from derod.model.rod import Rod
-from derod.scene.schema import Scene
+from derod.scene.spec import Scene
 
 
 @dataclass

@@ -37,7 +37,7 @@ import numpy as np
 from derod.analysis.compare import compare
 from derod.model.lancret import LancretHelix
 from derod.output.files import atomic_write
-from derod.scene.schema import load_scene
+from derod.scene import load_scene
 from derod.scene.setup import setup
 from derod.solvers.relax import relax
 from derod.solvers.result import RelaxResult

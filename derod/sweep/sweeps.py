@@ -90,7 +90,7 @@ import numpy as np
 from derod import __version__
 from derod.errors import DerodError, SceneError
 from derod.output.files import atomic_write, atomic_write_text, to_jsonable
-from derod.scene.schema import (
+from derod.scene import (
     SCHEMA,
     Scene,
     list_scenes,

@@ -1,0 +1,294 @@
+"""From a scene's tables to a validated :class:`~derod.scene.spec.Scene`, a section at a time.
+
+Each ``_section`` builder reads its table through the :class:`~derod.scene.checker.Checker`
+(which collects every problem) and returns the section's spec and its resolved ``raw`` table
+(every default filled in, file paths absolute); :func:`build` raises one
+:class:`~derod.errors.SceneError` listing all problems before any spec is made.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from derod.errors import ExpressionError, SceneError
+from derod.scene.checker import Checker, num, show
+from derod.scene.schema import (
+    ARRAY_SUFFIXES,
+    BOUNDARY_KINDS,
+    MAX_EDGES,
+    REQUIRED,
+    SOLVER_METHODS,
+    default,
+)
+from derod.scene.spec import (
+    BoundarySpec,
+    LancretSpec,
+    OutputSpec,
+    RodSpec,
+    Scene,
+    SolverSpec,
+    StartSpec,
+    scene_name,
+)
+
+
+def table(data: Mapping[str, Any], section: str) -> dict | None:
+    value = data.get(section)
+    return dict(value) if isinstance(value, Mapping) else None
+
+
+def readonly(arr: np.ndarray) -> np.ndarray:
+    arr = np.ascontiguousarray(arr, dtype=np.float64).copy()
+    arr.setflags(write=False)
+    return arr
+
+
+def build(data: Mapping[str, Any], source: str, checker: Checker) -> Scene:
+    """The scene of ``data`` (overrides already applied, unknown keys already reported)."""
+    name = scene_name(source)
+    title = data.get("title", name)
+    if not isinstance(title, str):
+        checker.add(f"title: expected a string, got {show(title)}")
+        title = name
+    has_lancret = "lancret" in data
+    rod = _rod(data, checker, has_lancret)
+    lancret = _lancret(data, checker, rod) if has_lancret else None
+    boundary = _boundary(data, checker, has_lancret, rod.get("edges"))
+    start = _start(data, checker)
+    solver = _solver(data, checker)
+    output = _output(data, checker, name)
+    if checker.problems:
+        raise SceneError("\n".join(checker.problems))
+
+    rod_spec = RodSpec(
+        length=rod["length"], edges=rod["edges"], bending=readonly(rod["bending"]),
+        twisting=readonly(rod["twisting"]), stretching=readonly(rod["stretching"]),
+        radius=rod["radius"], shape=None if rod["shape"] is None else readonly(rod["shape"]),
+        rest=rod["rest"], bending_fn=rod["bending_fn"], twisting_fn=rod["twisting_fn"],
+    )
+    raw_rod: dict[str, Any] = {k: rod["raw"][k] for k in ("length", "edges", "bending",
+                                                          "twisting")}
+    if rod["raw"]["stretching"] is not None:
+        raw_rod["stretching"] = rod["raw"]["stretching"]
+    raw_rod["radius"] = rod["radius"]
+    if lancret is None:
+        raw_rod["shape"] = rod["raw"]["shape"]
+        raw_rod["rest"] = rod["rest"]
+    raw: dict[str, Any] = {"title": title, "rod": raw_rod}
+    if lancret is not None:
+        raw["lancret"] = {"M3": lancret.M3, "kappa0": lancret.kappa0, "K0": lancret.K0}
+    raw["boundary"] = {k: (list(v) if isinstance(v, tuple) else v)
+                       for k, v in vars(boundary).items()}
+    raw["start"] = {"perturbation": start.perturbation, "seed": start.seed}
+    if start.state is not None:
+        raw["start"]["state"] = str(start.state)
+    raw["solver"] = dict(vars(solver))
+    raw["output"] = {"dir": str(output.dir)}
+    return Scene(title=title, source=source, rod=rod_spec, lancret=lancret, boundary=boundary,
+                 start=start, solver=solver, output=output, raw=raw)
+
+
+def _rod(data: Mapping[str, Any], checker: Checker, has_lancret: bool) -> dict[str, Any]:
+    """The [rod] values (None where missing or invalid) and their ``raw`` forms."""
+    out: dict[str, Any] = dict.fromkeys(
+        ("length", "edges", "radius", "bending", "twisting", "stretching", "bending_fn",
+         "twisting_fn", "shape"))
+    out["rest"] = "straight"
+    out["raw"] = {"length": None, "edges": None, "bending": None, "twisting": None,
+                  "stretching": None, "shape": "straight"}
+    rod = table(data, "rod")
+    if "rod" not in data:
+        required = ", ".join(f"rod.{k}" for k in REQUIRED["rod"])
+        checker.add(f"missing section [rod] (required keys: {required})")
+    if rod is None:
+        return out
+    length = checker.real(rod, "rod", "length", positive=True)
+    edges = checker.integer(rod, "rod", "edges", minimum=3)
+    if edges is not None and edges > MAX_EDGES:
+        checker.add(f"rod.edges: at most {MAX_EDGES} edges, got {edges}")
+        edges = None
+    radius = checker.real(rod, "rod", "radius", default("rod.radius"), positive=True)
+    out.update(length=length, edges=edges, radius=radius)
+    out["raw"].update(length=length, edges=edges)
+    for key in ("bending", "twisting", "stretching"):
+        arr, fn, raw = checker.stiffness(rod, key, length, edges, key != "stretching")
+        out[key] = arr
+        out["raw"][key] = raw
+        if key != "stretching":
+            out[f"{key}_fn"] = fn
+    if has_lancret:
+        for key in ("shape", "rest"):
+            if key in rod:
+                checker.add(
+                    f"rod.{key} conflicts with [lancret] (the Lancret helix sets the "
+                    f"initial and rest shapes): remove one of them"
+                )
+    _shape(rod, checker, edges, out)
+    out["rest"] = checker.choice(rod, "rod", "rest", default("rod.rest"), ("straight", "initial"))
+    shape = out["shape"]
+    if out["rest"] == "initial" and shape is not None and length is not None:
+        polyline = float(np.sum(np.linalg.norm(np.diff(shape, axis=0), axis=1)))
+        if abs(polyline - length) > 1e-6 * length:
+            checker.add(
+                f"rod.length = {num(length)} differs from the length {num(polyline)} of "
+                "rod.shape, which is the rest shape (rod.rest = 'initial')"
+            )
+    if (out["stretching"] is None and out["bending"] is not None and radius is not None
+            and out["raw"]["stretching"] is None):
+        out["stretching"] = 4.0 * out["bending"] / radius**2  # docs/physics.md §3: EA = 4B/r²
+    return out
+
+
+def _shape(rod: Mapping, checker: Checker, edges: int | None, out: dict[str, Any]) -> None:
+    """``rod.shape``: "straight" or a file of (edges + 1, 3) node coordinates."""
+    value = rod.get("shape", default("rod.shape"))
+    if isinstance(value, str) and value == "straight":
+        return
+    if not (isinstance(value, str) and value.strip().lower().endswith(ARRAY_SUFFIXES)):
+        checker.add('rod.shape: expected "straight" or the path of a .npy/.csv file, '
+                    f"got {show(value)}")
+        return
+    shown = value.strip()
+    path = checker.path("rod", "shape", shown)
+    arr = checker.read_array("rod.shape", shown, path)
+    if arr is None:
+        return
+    if arr.ndim != 2 or arr.shape[1] != 3:
+        checker.add(f"rod.shape: '{shown}' must hold an (edges + 1, 3) array of node "
+                    f"coordinates, got shape {arr.shape}")
+    elif edges is not None and arr.shape[0] != edges + 1:
+        checker.add(f"rod.shape: '{shown}' holds {arr.shape[0]} nodes, expected edges + 1 = "
+                    f"{edges + 1}")
+    elif not np.all(np.isfinite(arr)):
+        checker.add(f"rod.shape: '{shown}' holds non-finite values")
+    else:
+        seg = np.linalg.norm(np.diff(arr, axis=0), axis=1)
+        if np.any(seg == 0):
+            i = int(np.flatnonzero(seg == 0)[0])
+            checker.add(f"rod.shape: nodes {i} and {i + 1} of '{shown}' coincide")
+        else:
+            out["shape"] = arr
+            out["raw"]["shape"] = str(path)
+
+
+def _lancret(data: Mapping[str, Any], checker: Checker, rod: dict[str, Any]
+             ) -> LancretSpec | None:
+    lt = table(data, "lancret")
+    if lt is None:
+        return None
+    M3 = checker.real(lt, "lancret", "M3", nonzero=True)
+    kappa0 = checker.real(lt, "lancret", "kappa0", nonnegative=True)
+    K0 = checker.real(lt, "lancret", "K0", default("lancret.K0"), nonnegative=True)
+    length, edges = rod["length"], rod["edges"]
+    bending, twisting = rod["bending"], rod["twisting"]
+    B0 = None
+    if length is not None and edges is not None:
+        nodes = np.linspace(0.0, length, edges + 1)
+        for key, fn, arr in (("bending", rod["bending_fn"], bending),
+                             ("twisting", rod["twisting_fn"], twisting)):
+            if fn is None or arr is None:
+                continue  # no closed-form profile, or already reported
+            try:
+                vals = fn(nodes)
+            except ExpressionError as exc:
+                checker.add(f"{exc} (the closed form samples the nodes)")
+                continue
+            bad = np.flatnonzero(~(vals > 0))
+            if bad.size:
+                i = int(bad[0])
+                checker.add(
+                    f"rod.{key} must be positive everywhere, got {num(vals[i])} at "
+                    f"s={num(nodes[i])} (node {i}, the closed form samples the nodes)"
+                )
+            elif key == "bending":
+                B0 = float(vals[0])
+        if rod["bending_fn"] is None and bending is not None:
+            B0 = float(bending[0])
+    if None not in (K0, kappa0, B0) and K0 > 0:
+        bound = kappa0 * B0
+        if K0 > bound * (1 + 1e-12):
+            checker.add(f"lancret.K0: must be <= kappa0*B(0) = {num(bound)}, got {show(K0)}")
+        elif bending is not None and twisting is not None:
+            ratio = twisting / bending
+            if np.ptp(ratio) > 1e-9 * abs(ratio[0]):
+                checker.add(
+                    "lancret.K0: intrinsic curvature needs C/B constant along the rod, but "
+                    f"rod.twisting/rod.bending varies from {num(ratio.min())} to "
+                    f"{num(ratio.max())}"
+                )
+    if None in (M3, kappa0, K0):
+        return None
+    return LancretSpec(M3=M3, kappa0=kappa0, K0=K0)
+
+
+def _boundary(data: Mapping[str, Any], checker: Checker, has_lancret: bool,
+              edges: int | None) -> BoundarySpec | None:
+    bnd = table(data, "boundary") or {}
+    default_end = "clamp" if has_lancret else "free"
+    kinds = {side: checker.choice(bnd, "boundary", side, default_end, BOUNDARY_KINDS)
+             for side in ("start", "end")}
+    values: dict[str, Any] = dict(kinds)
+    for side, kind in kinds.items():
+        rot = checker.real(bnd, "boundary", f"{side}_rotation",
+                           default(f"boundary.{side}_rotation"))
+        if rot is not None and rot != 0.0 and kind is not None and kind != "clamp":
+            checker.add(
+                f"boundary.{side}_rotation: a prescribed rotation needs a clamped {side}, but "
+                f"boundary.{side} = '{kind}'"
+            )
+        values[f"{side}_rotation"] = rot
+        for what in ("force", "couple"):
+            vec = checker.vector(bnd, "boundary", f"{side}_{what}")
+            if vec is not None and any(vec) and kind == "clamp":
+                checker.add(
+                    f"boundary.{side}_{what}: a {what} on a clamped {side} conflicts with the "
+                    f"clamp (the support would take it up): set boundary.{side} to "
+                    f"{'free' if what == 'force' else 'free or pin'}, or remove it"
+                )
+            values[f"{side}_{what}"] = vec
+    if kinds["start"] == "clamp" and kinds["end"] == "clamp" and edges is not None and edges < 4:
+        checker.add(f"rod.edges: at least 4 edges are needed with both ends clamped, got {edges}")
+    if any(v is None for v in values.values()):
+        return None
+    return BoundarySpec(**values)
+
+
+def _start(data: Mapping[str, Any], checker: Checker) -> StartSpec | None:
+    st = table(data, "start") or {}
+    perturbation = checker.real(st, "start", "perturbation", default("start.perturbation"),
+                                nonnegative=True)
+    seed = checker.integer(st, "start", "seed", default("start.seed"), minimum=0)
+    state_value = checker.string(st, "start", "state", None)
+    state = None
+    if state_value is not None:
+        state = checker.path("start", "state", state_value)
+        if not state.is_file():
+            checker.add(f"start.state: cannot read '{state_value}' ({state}): file not found")
+    return StartSpec(perturbation=perturbation, seed=seed, state=state)
+
+
+def _solver(data: Mapping[str, Any], checker: Checker) -> SolverSpec:
+    sv = table(data, "solver") or {}
+
+    def real(key: str, **kw):
+        return checker.real(sv, "solver", key, default(f"solver.{key}"), **kw)
+
+    def integer(key: str, minimum: int):
+        return checker.integer(sv, "solver", key, default(f"solver.{key}"), minimum=minimum)
+
+    return SolverSpec(
+        method=checker.choice(sv, "solver", "method", default("solver.method"), SOLVER_METHODS),
+        tol=real("tol", positive=True), max_iter=integer("max_iter", 1),
+        dt=real("dt", positive=True), damping=real("damping", nonnegative=True),
+        density=real("density", positive=True), frame_every=integer("frame_every", 0),
+    )
+
+
+def _output(data: Mapping[str, Any], checker: Checker, name: str) -> OutputSpec:
+    out_t = table(data, "output") or {}
+    out_dir = checker.string(out_t, "output", "dir", f"results/{name}")
+    return OutputSpec(dir=Path(out_dir if out_dir is not None else f"results/{name}"))

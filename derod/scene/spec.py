@@ -1,0 +1,110 @@
+"""The validated scene: one frozen dataclass per section (built by :mod:`derod.scene.build`)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from derod.scene.schema import midpoints
+
+
+@dataclass(frozen=True, eq=False)
+class RodSpec:
+    """The rod: stiffness per edge (float64 arrays of length ``edges``, read-only)."""
+
+    length: float
+    edges: int
+    bending: np.ndarray
+    twisting: np.ndarray
+    stretching: np.ndarray
+    radius: float
+    shape: np.ndarray | None  # (edges + 1, 3) nodes; None: straight, or the Lancret helix
+    rest: str  # "straight" | "initial"
+    bending_fn: Callable[[np.ndarray], np.ndarray] | None  # continuous B(s); None for arrays
+    twisting_fn: Callable[[np.ndarray], np.ndarray] | None
+
+    @property
+    def n_edges(self) -> int:
+        return self.edges
+
+    @property
+    def n_nodes(self) -> int:
+        return self.edges + 1
+
+    def midpoints(self) -> np.ndarray:
+        """Arc lengths of the edge midpoints, where the stiffness arrays are sampled."""
+        return midpoints(self.length, self.edges)
+
+
+@dataclass(frozen=True)
+class LancretSpec:
+    M3: float
+    kappa0: float
+    K0: float = 0.0
+
+
+@dataclass(frozen=True)
+class BoundarySpec:
+    start: str
+    end: str
+    start_rotation: float
+    end_rotation: float
+    start_force: tuple[float, float, float]
+    end_force: tuple[float, float, float]
+    start_couple: tuple[float, float, float]
+    end_couple: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class StartSpec:
+    perturbation: float
+    seed: int
+    state: Path | None
+
+
+@dataclass(frozen=True)
+class SolverSpec:
+    method: str
+    tol: float
+    max_iter: int
+    dt: float
+    damping: float
+    density: float
+    frame_every: int
+
+
+@dataclass(frozen=True)
+class OutputSpec:
+    dir: Path
+
+
+@dataclass(frozen=True, eq=False)
+class Scene:
+    """A validated scene. ``raw`` is the resolved scene as a TOML-compatible dict with every
+    default filled in (file paths made absolute); ``scene_from_dict(scene.raw)`` rebuilds it."""
+
+    title: str
+    source: str
+    rod: RodSpec
+    lancret: LancretSpec | None
+    boundary: BoundarySpec
+    start: StartSpec
+    solver: SolverSpec
+    output: OutputSpec
+    raw: dict
+
+    @property
+    def name(self) -> str:
+        """The scene name: the file name without ``.toml`` (``"scene"`` for a dict)."""
+        return scene_name(self.source)
+
+
+
+def scene_name(source: str) -> str:
+    """The scene name of a source: the file name without ``.toml`` (``"scene"`` for a dict)."""
+    if source.startswith("<"):
+        return "scene"
+    return Path(source).stem or "scene"
