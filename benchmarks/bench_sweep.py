@@ -20,7 +20,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from derod.sweep.sweeps import default_workers, run_sweep, sweep_from_dict, warmup
+from derod.sweep.case import warmup
+from derod.sweep.parse import sweep_from_dict
+from derod.sweep.run import default_workers, run_sweep
 
 
 def spec_for(results: Path, edges: int, n: int, m: int):

@@ -1,4 +1,4 @@
-"""Parameter sweeps (derod.sweep.sweeps, ``derod sweep``): parsing and validation, serial runs,
+"""Parameter sweeps (derod.sweep, ``derod sweep``): parsing and validation, serial runs,
 failing cases, results-file repair, CSV/plot export, and a sweep on a 2-worker LocalCluster
 killed partway and resumed (in a subprocess).
 
@@ -18,9 +18,9 @@ from pathlib import Path
 
 import pytest
 
-import derod.sweep.sweeps as sweeps
 from derod.cli.main import main
-from derod.sweep.sweeps import SweepError, load_sweep, read_results, run_sweep, sweep_from_dict
+from derod.errors import DerodError
+from derod.sweep import SweepError, load_sweep, read_results, run_sweep, sweep_from_dict
 
 TINY = """
 base = "fig1a"
@@ -129,7 +129,9 @@ def test_case_id_covers_scene_run_and_version(tmp_path, monkeypatch):
     assert ids({"run": ["relax", "stability"]}) != a
     assert ids({"set": {"rod.edges": 41}}) != a
     assert ids({"output": {"meshes": True}}) != a
-    monkeypatch.setattr(sweeps, "__version__", "999.0")
+    import derod.sweep.spec as sweep_spec
+
+    monkeypatch.setattr(sweep_spec, "__version__", "999.0")
     assert ids({}) != a
 
 
@@ -272,7 +274,7 @@ def test_truncated_last_line_is_dropped_and_the_file_rewritten(tmp_path):
     assert results.read_text(encoding="utf-8") == good + json.dumps(first[1]) + "\n"
     # a broken line in the middle is not guessed at
     results.write_text(good + "{oops\n" + good, encoding="utf-8")
-    with pytest.raises(sweeps.DerodError, match="line 2 is not a JSON record"):
+    with pytest.raises(DerodError, match="line 2 is not a JSON record"):
         read_results(results)
 
 

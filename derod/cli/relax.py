@@ -72,15 +72,6 @@ def _overrides(args) -> dict:
     return ov
 
 
-def solver_options(scene) -> dict:
-    sv = scene.solver
-    opts = {"tol": sv.tol, "max_iter": sv.max_iter}
-    if sv.method == "dynamics":
-        opts.update(dt=sv.dt, damping=sv.damping, density=sv.density,
-                    frame_every=sv.frame_every)
-    return opts
-
-
 def _fmt(v) -> str:
     if v is None:
         return "—"
@@ -130,7 +121,7 @@ def run(args) -> int:
                 f"{scene.name} {scene.solver.method}", scene.solver.max_iter, scene.solver.tol,
                 disable=args.quiet) as cb:
             result = relax(start, su.boundary, scene.solver.method, callback=stop.wrap(cb),
-                           **solver_options(scene))
+                           **scene.solver.options())
         result = last_good(result, start)
         argv = getattr(args, "_argv", None) or ["derod", *sys.argv[1:]]
         # a NaN/overflowing rod: no meshes (they need finite geometry), no floating-point noise

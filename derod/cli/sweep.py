@@ -4,7 +4,7 @@
     derod sweep plot RESULTS.jsonl --x PARAM --y FIELD [--hue PARAM] --out F.png
     derod sweep csv RESULTS.jsonl --out F.csv
 
-The sweep file format is described in :mod:`derod.sweep.sweeps`. Results are JSON Lines, one record
+The sweep file format is described in :mod:`derod.sweep.spec`. Results are JSON Lines, one record
 per finished case, appended as each case finishes; re-running a sweep skips finished cases.
 Exit status: 0 when every case converged, 1 when some failed or raised (all are recorded).
 """
@@ -78,7 +78,7 @@ def run(args) -> int:
 
 
 def _read(path: Path) -> list[dict]:
-    from derod.sweep.sweeps import read_results
+    from derod.sweep import read_results
 
     if not path.is_file():
         raise DerodError(f"results file '{path}' not found")
@@ -89,7 +89,7 @@ def _read(path: Path) -> list[dict]:
 
 
 def _plot(args) -> int:
-    from derod.sweep.sweeps import plot_results
+    from derod.sweep import plot_results
 
     if not args.x or not args.y or args.out is None:
         raise DerodError("derod sweep plot: --x, --y and --out are required")
@@ -103,7 +103,7 @@ def _plot(args) -> int:
 
 
 def _csv(args) -> int:
-    from derod.sweep.sweeps import latest_records, write_csv
+    from derod.sweep import latest_records, write_csv
 
     if args.out is None:
         raise DerodError("derod sweep csv: --out is required")
@@ -133,7 +133,7 @@ def _sigterm_as_interrupt():
 
 
 def _sweep(args) -> int:
-    from derod.sweep.sweeps import latest_records, load_sweep, read_results, run_sweep, write_csv
+    from derod.sweep import latest_records, load_sweep, read_results, run_sweep, write_csv
 
     spec = load_sweep(Path(args.target), results=args.out)
     if args.dry_run:

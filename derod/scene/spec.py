@@ -75,6 +75,14 @@ class SolverSpec:
     density: float
     frame_every: int
 
+    def options(self) -> dict:
+        """Keyword options of :func:`derod.relax` for this method."""
+        opts = {"tol": self.tol, "max_iter": self.max_iter}
+        if self.method == "dynamics":
+            opts.update(dt=self.dt, damping=self.damping, density=self.density,
+                        frame_every=self.frame_every)
+        return opts
+
 
 @dataclass(frozen=True)
 class OutputSpec:

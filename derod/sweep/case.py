@@ -1,0 +1,220 @@
+"""One sweep case, run in a worker: relax and/or stability of its scene, as a record."""
+
+from __future__ import annotations
+
+import itertools
+import os
+import socket
+import time
+import warnings
+from collections.abc import Mapping
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from derod import __version__
+from derod.errors import DerodError
+from derod.output.files import to_jsonable
+from derod.scene import (
+    Scene,
+    scene_from_dict,
+)
+from derod.sweep.spec import BLAS_ENV
+
+# --------------------------------------------------------------------------------------------
+# one case (runs on a worker)
+
+
+def run_case(task: Mapping[str, Any]) -> dict:
+    """Run one case described by :meth:`SweepSpec.task`; returns its record (plain JSON types).
+
+    Never raises for a bad case: exceptions become ``status = "error"`` with the message, and
+    warnings are recorded in ``warnings``.
+    """
+    t0 = time.perf_counter()
+    rec: dict[str, Any] = {"case_id": task["case_id"], "index": task["index"],
+                           "params": dict(task["params"]), "run": list(task["run"]),
+                           "status": "error", "message": ""}
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            rec.update(_compute(task))
+        except Exception as exc:  # noqa: BLE001 - a failing case is recorded, never raised
+            rec["status"] = "error"
+            rec["message"] = f"{type(exc).__name__}: {exc}".strip()
+    seen: list[str] = []
+    for w in caught:
+        text = f"{w.category.__name__}: {w.message}"
+        if text not in seen:
+            seen.append(text)
+    rec["warnings"] = seen[:20]
+    rec["case_wall_s"] = time.perf_counter() - t0
+    rec["computed_at"] = datetime.now(UTC).isoformat(timespec="milliseconds")
+    rec["worker"] = f"{socket.gethostname()}:{os.getpid()}"
+    rec["run_id"] = task.get("run_id", "")
+    rec["derod"] = __version__
+    rec["scene"] = task["scene"]
+    return to_jsonable(rec)
+
+
+def _compute(task: Mapping[str, Any]) -> dict:
+    from derod.analysis.compare import compare
+    from derod.analysis.spectrum import spectrum
+    from derod.output.report import build_report, run_status, write_meshes
+    from derod.output.state import load_state, save_state
+    from derod.scene.setup import setup
+    from derod.solvers.relax import relax
+
+    scene = scene_from_dict(task["scene"], task["source"])
+    su = setup(scene)
+    run = task["run"]
+    out: dict[str, Any] = {}
+    start = None
+    if scene.start.state is not None:
+        start, _, _ = load_state(scene.start.state)
+        if start.n_edges != su.rod.n_edges:
+            raise DerodError(f"start.state: the state has {start.n_edges} edges, the scene "
+                             f"{su.rod.n_edges}")
+    status, message = "converged", ""
+    eq_rod = None
+    if "relax" in run:
+        result = relax(start if start is not None else su.start, su.boundary,
+                       scene.solver.method, **scene.solver.options())
+        comparison = None
+        if su.helix is not None and np.isfinite(result.rod.nodes).all():
+            comparison = compare(result.rod, su.helix, su.boundary)
+        report = build_report(result, comparison, None, None, scene.start.seed)
+        report.pop("provenance", None)
+        out.update(report)
+        if not result.success:
+            status = "failed"
+        message = result.message
+        eq_rod = result.rod
+    if "stability" in run:
+        opts = task["stability"] or {}
+        st: dict[str, Any] = {}
+        if eq_rod is None:
+            res = relax(start if start is not None else su.rod, su.boundary, "newton",
+                        tol=scene.solver.tol, max_iter=scene.solver.max_iter)
+            st["relax_status"] = run_status(res)
+            st["relax_iterations"] = res.iterations
+            st["relax_residual"] = res.residual
+            if not (res.success or res.residual <= 10 * res.residual_floor):
+                status = "failed"
+            message = res.message
+            eq_rod = res.rod
+        t1 = time.perf_counter()
+        mw = bool(opts.get("mass_weighted", True))
+        k = int(opts.get("modes", 4))
+        if np.isfinite(eq_rod.nodes).all():
+            sp = spectrum(eq_rod, su.boundary, k=k, mass_weighted=mw,
+                          density=scene.solver.density, vectors=False, warn=False)
+            st.update(eigenvalues=sp.eigenvalues, morse_index=sp.morse_index,
+                      negative_eigenvalues=sp.negative_eigenvalues,
+                      inertia_consistent=sp.inertia_consistent, singular=sp.singular,
+                      residual=sp.residual, equilibrium=sp.equilibrium, stable=sp.stable)
+        else:
+            st.update(eigenvalues=None, morse_index=None, equilibrium=False, stable=False)
+        st["mass_weighted"] = mw
+        st["edges"] = eq_rod.n_edges
+        if opts.get("critical"):
+            crit = _critical(scene, opts["critical"], k, mw)
+            note = crit.pop("_message")
+            st.update(crit)
+            message = note if status == "converged" or not message else f"{message}; {note}"
+        st["wall_s"] = time.perf_counter() - t1
+        out["stability"] = st
+    if task.get("mesh_dir") and eq_rod is not None:
+        d = Path(task["mesh_dir"]) / task["case_id"][:16]
+        d.mkdir(parents=True, exist_ok=True)
+        save_state(d / "state.npz", eq_rod, su.boundary, scene.raw, status)
+        if np.isfinite(eq_rod.nodes).all():
+            write_meshes(d, eq_rod, su.helix)
+        out["files"] = str(d)
+    out["status"] = status
+    out["message"] = message
+    return out
+
+
+def _critical(scene: Scene, opts: Mapping[str, Any], k: int, mw: bool) -> dict:
+    """study.sweep along the parameter, then the first (or every) Morse-index change."""
+    from derod.analysis.critical import locate_crossings, sweep
+
+    param = opts["param"]
+    values = [float(v) for v in opts["values"]]
+    sopts = {"mass_weighted": mw, "density": scene.solver.density}
+    pts = sweep(scene, param, values, k=k, **sopts)
+    good = [p for p in pts if p.converged]
+    pairs = [(a, b) for a, b in itertools.pairwise(good) if a.morse_index != b.morse_index]
+    out: dict[str, Any] = {
+        "critical_param": param,
+        "sweep": {"values": [p.value for p in pts], "edges": [p.edges for p in pts],
+                  "morse_index": [p.morse_index for p in pts],
+                  "lowest_eigenvalue": [float(p.eigenvalues[0]) for p in pts],
+                  "converged": [p.converged for p in pts]},
+        "critical": None, "critical_bracket": None, "critical_resolved": None,
+        "critical_edges": None, "critical_direction": None, "critical_morse": None,
+        "critical_sweep_bracket": None,
+    }
+    if not pairs:
+        out["_message"] = (f"no change of the Morse index for {param} in "
+                           f"[{values[0]:g}, {values[-1]:g}]")
+        return out
+    a, b = pairs[0]
+    out["critical_sweep_bracket"] = [a.value, b.value]
+    xtol = float(opts.get("xtol", 1e-6))
+    if opts.get("all"):
+        crossings = locate_crossings(scene, param, pts, xtol=xtol, **sopts)
+    else:
+        crossings = locate_crossings(scene, param, [a, b], xtol=xtol, **sopts)
+    if opts.get("all"):
+        out["crossings"] = [{"value": c.value, "edges": c.edges, "bracket": list(c.bracket),
+                             "resolved": c.resolved, "eigenvalue_index": c.index,
+                             "direction": c.direction, "morse_before": c.morse_before,
+                             "morse_after": c.morse_after} for c in crossings]
+    first = next((c for c in crossings if c.bracket[0] >= a.value - 1e-12 * abs(a.value)
+                  and c.bracket[1] <= b.value + 1e-12 * abs(b.value)), None)
+    if first is None:
+        out["_message"] = (f"the Morse index changes between {param} = {a.value:g} and "
+                           f"{b.value:g} but the crossing could not be located")
+        return out
+    out.update(critical=first.value, critical_bracket=list(first.bracket),
+               critical_resolved=first.resolved, critical_edges=first.edges,
+               critical_direction=first.direction,
+               critical_morse=[first.morse_before, first.morse_after])
+    note = "" if first.resolved else " (unresolved: the discrete branch folds)"
+    out["_message"] = f"first critical {param} = {first.value:.8g}{note}"
+    return out
+
+
+def warmup() -> dict:
+    """A tiny relax + spectrum so the worker loads the Numba kernels before the first case."""
+    from derod.analysis.spectrum import spectrum
+    from derod.scene.setup import setup
+    from derod.solvers.relax import relax
+
+    scene = scene_from_dict({"rod": {"length": 1.0, "edges": 8, "bending": 1.0,
+                                     "twisting": 0.9},
+                             "boundary": {"start": "clamp", "end": "clamp", "end_rotation": 1.0},
+                             "start": {"perturbation": 0.01}}, "<warm-up>")
+    su = setup(scene)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = relax(su.start, su.boundary, "newton", tol=1e-9, max_iter=20)
+        spectrum(res.rod, su.boundary, k=2, vectors=False, warn=False)
+    return {"pid": os.getpid(), "env": {k: os.environ.get(k) for k in BLAS_ENV}}
+
+
+def _error_record(task: Mapping[str, Any], exc: BaseException) -> dict:
+    return to_jsonable({
+        "case_id": task["case_id"], "index": task["index"], "params": dict(task["params"]),
+        "run": list(task["run"]), "status": "error",
+        "message": f"{type(exc).__name__}: {exc}".strip(), "warnings": [],
+        "case_wall_s": None, "computed_at": datetime.now(UTC).isoformat(timespec="milliseconds"),
+        "worker": None, "run_id": task.get("run_id", ""), "derod": __version__,
+        "scene": task["scene"],
+    })
+
+

@@ -1,0 +1,158 @@
+"""Running a sweep: the pending cases on dask.distributed (a LocalCluster or --scheduler)."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import uuid
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from derod.errors import DerodError
+from derod.sweep.case import _error_record, run_case, warmup
+from derod.sweep.spec import BLAS_ENV, SweepSpec
+from derod.sweep.store import ResultsWriter, latest_records
+
+# --------------------------------------------------------------------------------------------
+# running a sweep
+
+
+@dataclass
+class SweepSummary:
+    results: Path
+    total: int
+    skipped: int
+    counts: dict[str, int] = field(default_factory=dict)
+    records: list[dict] = field(default_factory=list)  # this sweep's cases, in case order
+    repaired: bool = False
+    run_id: str = ""
+    workers: int = 0
+
+    @property
+    def ok(self) -> bool:
+        return all(r.get("status") == "converged" for r in self.records)
+
+
+def default_workers() -> int:
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def run_sweep(spec: SweepSpec, workers: int | None = None, scheduler: str | None = None,
+              progress: bool = True, retry_errors: bool = False,
+              on_record: Callable[[dict], None] | None = None) -> SweepSummary:
+    """Run every case of ``spec`` that has no record yet in ``spec.results``.
+
+    ``workers=0`` runs serially in this process; otherwise on a new ``LocalCluster`` with
+    ``workers`` single-threaded worker processes (default: one per core), or on the existing
+    cluster at ``scheduler``. ``retry_errors`` also re-runs cases whose last record has status
+    ``error``. Records are appended as each case finishes.
+    """
+    if workers is not None and workers < 0:
+        raise DerodError(f"--workers must be >= 0, got {workers}")
+    if scheduler is not None and workers is not None:
+        raise DerodError("give either --workers or --scheduler, not both")
+    run_id = uuid.uuid4().hex[:12]
+    writer = ResultsWriter(spec.results)
+    try:
+        done = latest_records(writer.records)
+        todo = []
+        for case in spec.cases:
+            prev = done.get(case.case_id)
+            if prev is None or (retry_errors and prev.get("status") == "error"):
+                todo.append(case)
+        summary = SweepSummary(results=spec.results, total=len(spec.cases),
+                               skipped=len(spec.cases) - len(todo), repaired=writer.repaired,
+                               run_id=run_id)
+        tasks = [spec.task(c, run_id) for c in todo]
+
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(tasks), desc=f"sweep {spec.title}"[:40], unit="case",
+                   disable=True if not progress else None, dynamic_ncols=True)
+
+        def record(rec: dict) -> None:
+            writer.append(rec)
+            done[rec["case_id"]] = rec
+            bar.update(1)
+            if rec.get("status") != "converged":
+                bad = sum(1 for c in todo if done.get(c.case_id, {}).get("status")
+                          not in (None, "converged"))
+                bar.set_postfix_str(f"{bad} not converged", refresh=False)
+            if on_record is not None:
+                on_record(rec)
+
+        try:
+            if not tasks:
+                pass
+            elif workers == 0:
+                summary.workers = 0
+                for t in tasks:
+                    record(run_case(t))
+            else:
+                summary.workers = _run_distributed(tasks, workers, scheduler, record, run_id)
+        finally:
+            bar.close()
+        summary.records = [done[c.case_id] for c in spec.cases if c.case_id in done]
+        for r in summary.records:
+            summary.counts[r.get("status", "?")] = summary.counts.get(r.get("status", "?"), 0) + 1
+        return summary
+    finally:
+        writer.close()
+
+
+def _run_distributed(tasks: list[dict], workers: int | None, scheduler: str | None,
+                     record: Callable[[dict], None], run_id: str) -> int:
+    import logging
+
+    from distributed import Client, LocalCluster, as_completed
+
+    cluster = None
+    if scheduler is not None:
+        try:
+            client = Client(scheduler, timeout="20s")
+        except (OSError, TimeoutError) as exc:
+            raise DerodError(f"cannot connect to the dask scheduler at {scheduler}: {exc}"
+                             ) from None
+    else:
+        n = min(workers or default_workers(), len(tasks))
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                               dashboard_address=None, env=dict(BLAS_ENV),
+                               silence_logs=logging.ERROR)
+        client = Client(cluster)
+    futures: dict = {}
+    try:
+        if scheduler is not None:
+            try:
+                client.wait_for_workers(1, timeout=60)
+            except TimeoutError:
+                raise DerodError(f"no dask worker connected to {scheduler} within 60 s") from None
+        addrs = list(client.nthreads())
+        warm = [client.submit(warmup, key=f"derod-warmup-{run_id}-{i}", workers=[a],
+                              allow_other_workers=False, pure=False)
+                for i, a in enumerate(addrs)]
+        client.gather(warm)
+        for t in tasks:
+            fut = client.submit(run_case, t, key=f"derod-case-{t['case_id'][:16]}-{run_id}",
+                                pure=False)
+            futures[fut] = t
+        for fut in as_completed(list(futures)):
+            t = futures.pop(fut)
+            try:
+                rec = fut.result()
+            except Exception as exc:  # noqa: BLE001 - e.g. a worker died: record, go on
+                rec = _error_record(t, exc)
+            fut.release()
+            record(rec)
+        return len(addrs)
+    finally:
+        with contextlib.suppress(Exception):
+            client.cancel(list(futures))
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
