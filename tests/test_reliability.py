@@ -33,6 +33,7 @@ import numpy as np
 import pytest
 
 import derod.cli.relax as cli_relax
+import derod.studies.relax_run as relax_run
 from derod.cli.main import build_parser, main
 from derod.output.state import load_state
 from derod.scene import load_scene
@@ -97,7 +98,7 @@ def no_compute(monkeypatch):
         raise AssertionError("computation started before the input was checked")
 
     monkeypatch.setattr(cli_relax, "setup", forbidden)
-    monkeypatch.setattr(cli_relax, "relax", forbidden)
+    monkeypatch.setattr(relax_run, "relax", forbidden)
 
 
 # --------------------------------------------------------------------------------------------
@@ -151,7 +152,7 @@ def test_a_start_state_with_the_wrong_number_of_edges_is_a_user_error(tmp_path, 
     monkeypatch.chdir(tmp_path)
     rc, _, err = run_cli(capsys, "relax", "cantilever", "--quiet", "--out", "a")
     assert rc == 0, err
-    monkeypatch.setattr(cli_relax, "relax", lambda *a, **k: pytest.fail("relax was called"))
+    monkeypatch.setattr(relax_run, "relax", lambda *a, **k: pytest.fail("relax was called"))
     rc, _, err = run_cli(capsys, "relax", "cantilever", "--edges", "20", "--start",
                          "a/state.npz", "--out", "b")
     assert rc == 2
@@ -284,7 +285,7 @@ def test_nan_during_the_run_keeps_the_last_finite_state(method, tmp_path, monkey
     from derod.model.rod import Rod
 
     monkeypatch.chdir(tmp_path)
-    original, real_relax = Rod.refresh_frames, cli_relax.relax
+    original, real_relax = Rod.refresh_frames, relax_run.relax
     calls = []
 
     def poisoned(self):
@@ -298,7 +299,7 @@ def test_nan_during_the_run_keeps_the_last_finite_state(method, tmp_path, monkey
             m.setattr(Rod, "refresh_frames", poisoned)
             return real_relax(*args, **kwargs)
 
-    monkeypatch.setattr(cli_relax, "relax", relax_poisoned)
+    monkeypatch.setattr(relax_run, "relax", relax_poisoned)
     args = ["relax", "cantilever", "--quiet", "--method", method, "--out", "o"]
     rc, _, err = run_cli(capsys, *args)
     assert rc == 1, err
@@ -307,7 +308,7 @@ def test_nan_during_the_run_keeps_the_last_finite_state(method, tmp_path, monkey
     assert "last finite state" in report["message"]
     assert "files" not in report
     assert report["iterations"] == 3
-    monkeypatch.setattr(cli_relax, "relax", real_relax)
+    monkeypatch.setattr(relax_run, "relax", real_relax)
     rc, _, err = run_cli(capsys, "relax", "cantilever", "--quiet", "--start", "o/state.npz",
                          "--out", "again")
     assert rc == 0, err

@@ -152,7 +152,7 @@ def continue_branch(
     loaded.apply(r, start)
     b0 = loaded.boundary(start)
     res = relax(r, b0, "newton", tol=tol, max_iter=60)
-    if not (res.success or res.residual <= 10 * res.residual_floor):
+    if not res.accepted:
         return Continuation(param, [], [], "failed", f"no equilibrium at the start: {res.message}")
     r = res.rod
     sign = 1.0 if stop >= start else -1.0

@@ -58,7 +58,7 @@ def equilibrium_at(scene: Scene, param: str, value: float, edges: int | None = N
 def point(scene: Scene, param: str, value: float, k: int = 4, edges: int | None = None,
           keep_spectrum: bool = False, **spectrum_options) -> StudyPoint:
     su, res = equilibrium_at(scene, param, value, edges)
-    converged = res.success or res.residual <= 10 * res.residual_floor
+    converged = res.accepted
     sp = spectrum(res.rod, su.boundary, k=k, vectors=keep_spectrum, warn=False,
                   **spectrum_options)
     return StudyPoint(value=float(value), edges=res.rod.n_edges, eigenvalues=sp.eigenvalues,

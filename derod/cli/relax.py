@@ -14,12 +14,11 @@ from __future__ import annotations
 
 import argparse
 import sys
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from derod.analysis.compare import ERROR_KEYS, compare, observed_orders
+from derod.analysis.compare import ERROR_KEYS
 from derod.cli.progress import progress_callback
 from derod.errors import DerodError
 from derod.output.files import atomic_write_json, prepare_output_dir
@@ -28,8 +27,9 @@ from derod.output.state import load_state
 from derod.scene import load_scene, parse_override
 from derod.scene.setup import setup
 from derod.solvers.interrupt import SolverInterrupt, deferred_sigint
-from derod.solvers.relax import relax
-from derod.solvers.result import RelaxResult, Status
+from derod.solvers.result import Status
+from derod.studies.convergence import check_convergence_scene, convergence_study
+from derod.studies.relax_run import relax_scene
 
 DEFAULT_SCENE = "fig1b"
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports a Ctrl-C
@@ -78,31 +78,12 @@ def _fmt(v) -> str:
     return f"{v:.3e}"
 
 
-def _finite_rod(rod) -> bool:
-    """All the arrays that define the state (positions, angles, reference frames) are finite."""
-    return all(np.isfinite(a).all() for a in (rod.nodes, rod.theta, rod.ref_tangents,
-                                              rod.ref_directors, rod.ref_twist))
-
-
-def last_good(result: RelaxResult, start) -> RelaxResult:
-    """``result``, with the start rod instead of the final one if that is not finite.
-
-    The solvers never accept a non-finite step, but they return the rod they found non-finite
-    (e.g. a start that overflows); the state written must be one that can be resumed.
-    """
-    if _finite_rod(result.rod):
-        return result
-    return replace(result, rod=start.copy(),
-                   message=result.message + "; the final rod was not finite, so the state "
-                   "written is the start of this run (the last finite state)")
-
-
 def _load_start(path: Path, edges: int):
     rod, _, _ = load_state(path)
     if rod.n_edges != edges:
         raise DerodError(f"start state '{path}' has {rod.n_edges} edges, the scene {edges} "
                          "(set --edges to match)")
-    if not _finite_rod(rod):
+    if not rod.is_finite():
         raise DerodError(f"start state '{path}': the rod has NaN or infinite values")
     return rod
 
@@ -112,6 +93,8 @@ def run(args) -> int:
     state_path = args.start if args.start is not None else scene.start.state
     resumed = None if state_path is None else _load_start(Path(state_path), scene.rod.edges)
     out = args.out if args.out is not None else Path(scene.output.dir)
+    if args.convergence:
+        check_convergence_scene(scene)
     out = prepare_output_dir(out, force=args.force)  # before any computation
     su = setup(scene)
     start = su.start if resumed is None else resumed
@@ -120,15 +103,14 @@ def run(args) -> int:
         with SolverInterrupt() as stop, progress_callback(
                 f"{scene.name} {scene.solver.method}", scene.solver.max_iter, scene.solver.tol,
                 disable=args.quiet) as cb:
-            result = relax(start, su.boundary, scene.solver.method, callback=stop.wrap(cb),
-                           **scene.solver.options())
-        result = last_good(result, start)
+            run_ = relax_scene(scene, start, callback=stop.wrap(cb), su=su)
+        result = run_.result
         argv = getattr(args, "_argv", None) or ["derod", *sys.argv[1:]]
         # a NaN/overflowing rod: no meshes (they need finite geometry), no floating-point noise
         sane = bool(np.isfinite(result.energy)) and result.status != Status.NOT_FINITE
         with np.errstate(**({} if sane else {"all": "ignore"})):
-            report = write_run(out, result, su.boundary, su.helix, scene.raw, argv,
-                               scene.start.seed, meshes=sane and not args.no_meshes)
+            report = write_run(out, result, su.boundary, su.helix, run_.comparison, scene.raw,
+                               argv, scene.start.seed, meshes=sane and not args.no_meshes)
             if result.frames and not args.no_meshes:
                 write_frames(out, result, su.helix)
     if not args.quiet:
@@ -139,9 +121,10 @@ def run(args) -> int:
               f"in {state} (resume with --start {state}, and --force or another --out)",
               file=sys.stderr)
         return EXIT_INTERRUPTED
+    ok = result.accepted
     if args.convergence:
-        _convergence(scene, out, args.quiet)
-    return 0 if result.success else 1
+        ok = _convergence(scene, out, args.quiet) and ok
+    return 0 if ok else 1
 
 
 def _print_summary(scene, report: dict, out: Path) -> None:
@@ -160,35 +143,20 @@ def _print_summary(scene, report: dict, out: Path) -> None:
     print(f"  written to {out}/")
 
 
-def _convergence(scene, out: Path, quiet: bool) -> None:
-    """N, 2N, 4N from the unperturbed closed-form start; table and convergence.json."""
-    if scene.lancret is None:
-        raise ValueError("--convergence needs a scene with [lancret] (a closed form)")
-    from derod.scene import scene_from_dict
-
-    n0 = scene.rod.edges
-    ns = [n0, 2 * n0, 4 * n0]
-    rows = []
-    for n in ns:
-        sc = scene_from_dict(scene.raw, scene.source, overrides={"rod.edges": n})
-        su = setup(sc)
-        res = relax(su.rod, su.boundary, "newton", tol=max(sc.solver.tol, 0.0),
-                    max_iter=sc.solver.max_iter)
-        if not res.success and res.residual > 10 * res.residual_floor:
-            raise RuntimeError(f"convergence study: N={n} did not converge: {res.message}")
-        rows.append(compare(res.rod, su.helix, su.boundary).errors)
-    orders = observed_orders(ns, rows)
+def _convergence(scene, out: Path, quiet: bool) -> bool:
+    """N, 2N, 4N from the unperturbed closed-form start; table and convergence.json.
+    False if a level did not converge (reported, not raised: non-convergence is a result)."""
+    study = convergence_study(scene)
     if not quiet:
-        keys = [k for k in ERROR_KEYS]
+        keys = list(ERROR_KEYS)
         print("  convergence (unperturbed start):")
         print("    " + "N".rjust(6) + "".join(k.rjust(14) for k in keys))
-        for n, r in zip(ns, rows, strict=True):
+        for n, r in zip(study.edges, study.errors, strict=True):
             print("    " + str(n).rjust(6) + "".join(_fmt(r[k]).rjust(14) for k in keys))
-        for a, b, o in zip(ns[:-1], ns[1:], orders, strict=True):
+        for a, b, o in zip(study.edges[:-1], study.edges[1:], study.orders, strict=True):
             print("    " + f"{a}→{b}".rjust(6) + "".join(
                 ("—" if o[k] is None else f"{o[k]:.2f}").rjust(14) for k in keys))
-    atomic_write_json(out / "convergence.json",
-                      {"edges": ns, "errors": rows, "orders": orders,
-                       "ratios": [{k: (None if (a[k] in (None, 0) or b[k] in (None, 0))
-                                      else float(a[k] / b[k])) for k in a}
-                                  for a, b in zip(rows[:-1], rows[1:], strict=True)]})
+    if study.failed:
+        print(f"derod: convergence study stopped: {study.failed}", file=sys.stderr)
+    atomic_write_json(out / "convergence.json", study.as_dict())
+    return study.failed is None

@@ -124,7 +124,8 @@ def _continue(scene, args, out: Path, param: str, lo: float, hi: float) -> int:
         last = [p for p in c.points if p.branch == b][-1]
         s = last.rod.arclength_nodes()
         write_mesh(out / f"branch_{b}_end.vtu", centerline_mesh(last.rod.nodes, {"s": s}))
-        save_state(out / f"branch_{b}_end.npz", last.rod, su.boundary, scene.raw, c.status)
+        # every point of a branch is a corrector-converged equilibrium
+        save_state(out / f"branch_{b}_end.npz", last.rod, su.boundary, scene.raw, "converged")
     if not args.quiet:
         print(f"{scene.title}: continuation in {param} from {lo:g} to {hi:g}: {c.status} "
               f"({c.message}), {len(c.points)} points")
@@ -168,13 +169,13 @@ def _single(scene, args, out: Path, mw: bool) -> int:
     sp = spectrum(res.rod, su.boundary, k=args.modes, mass_weighted=mw,
                   density=scene.solver.density, warn=False)
     report = {
-        "scene": scene.name, "edges": res.rod.n_edges, "relax_status": res.status.name.lower(),
+        "scene": scene.name, "edges": res.rod.n_edges, "relax_status": res.outcome,
         "residual": sp.residual, "equilibrium": sp.equilibrium,
         "eigenvalues": sp.eigenvalues, "morse_index": sp.morse_index,
         "inertia_consistent": sp.inertia_consistent, "stable": sp.stable,
         "mass_weighted": mw, "provenance": provenance(scene.raw, None, None),
     }
-    save_state(out / "state.npz", res.rod, su.boundary, scene.raw, res.status.name.lower())
+    save_state(out / "state.npz", res.rod, su.boundary, scene.raw, res.outcome)
     s = res.rod.arclength_nodes()
     for j in range(min(args.modes, 3)):
         dx = sp.mode_displacement(res.rod, j)
@@ -194,7 +195,7 @@ def _single(scene, args, out: Path, mw: bool) -> int:
         write_series(out / "dynamic.pvd", meshes, [float(f[0]) for f in dc.frames])
     atomic_write_json(out / "stability.json", report)
     if not args.quiet:
-        print(f"{scene.title}: {res.rod.n_edges} edges, relax {res.status.name.lower()}, "
+        print(f"{scene.title}: {res.rod.n_edges} edges, relax {res.outcome}, "
               f"residual {sp.residual:.2e}")
         kind = "mass-weighted " if mw else ""
         print(f"  lowest {kind}eigenvalues: " + "  ".join(f"{v:.6e}" for v in sp.eigenvalues))

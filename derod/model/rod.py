@@ -197,6 +197,11 @@ class Rod:
         self.theta[:] = q4[:, 3]
         self.nodes[n] = q[4 * n :]
 
+    def is_finite(self) -> bool:
+        """All arrays that define the state (positions, angles, reference frames) are finite."""
+        return all(bool(np.isfinite(a).all()) for a in (
+            self.nodes, self.theta, self.ref_tangents, self.ref_directors, self.ref_twist))
+
     def copy(self) -> Rod:
         return replace(
             self, **{k: np.array(getattr(self, k)) for k in _ARRAY_FIELDS}, meta=dict(self.meta)

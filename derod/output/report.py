@@ -11,14 +11,14 @@ import numba
 import numpy as np
 
 import derod
-from derod.analysis.compare import Comparison, compare
+from derod.analysis.compare import Comparison
 from derod.model.boundary import Boundary
 from derod.model.lancret import LancretHelix
 from derod.model.rod import Rod
 from derod.output.files import atomic_write_json
 from derod.output.state import save_state
 from derod.output.vtk import centerline_mesh, edge_to_node, tube_mesh, tube_radius, write_mesh
-from derod.solvers.result import RelaxResult, Status
+from derod.solvers.result import RelaxResult
 
 
 def _vertex_to_node(v: np.ndarray) -> np.ndarray:
@@ -103,14 +103,6 @@ def provenance(scene_raw: dict | None, argv: list[str] | None, seed: int | None)
     }
 
 
-def run_status(result: RelaxResult) -> str:
-    if result.status == Status.SUCCESS:
-        return "converged"
-    if result.status == Status.INTERRUPTED:
-        return "interrupted"
-    return "failed"
-
-
 def build_report(result: RelaxResult, comparison: Comparison | None, scene_raw: dict | None,
                  argv: list[str] | None, seed: int | None) -> dict:
     """The content of ``report.json`` (keys documented in the README)."""
@@ -124,8 +116,8 @@ def build_report(result: RelaxResult, comparison: Comparison | None, scene_raw: 
         clamp_moment = comparison.clamp_moment
         cf_moment = comparison.closed_form_moment
     return {
-        "converged": bool(result.success),
-        "status": run_status(result),
+        "converged": result.accepted,
+        "status": result.outcome,
         "reason": result.status.name.lower(),
         "message": result.message,
         "method": result.method,
@@ -146,12 +138,12 @@ def build_report(result: RelaxResult, comparison: Comparison | None, scene_raw: 
 
 
 def write_run(out: Path, result: RelaxResult, boundary: Boundary, helix: LancretHelix | None,
-              scene_raw: dict | None, argv: list[str] | None = None, seed: int | None = None,
+              comparison: Comparison | None, scene_raw: dict | None,
+              argv: list[str] | None = None, seed: int | None = None,
               meshes: bool = True) -> dict:
     """Write state.npz, report.json and the meshes of a finished (or failed) run."""
-    comparison = compare(result.rod, helix, boundary) if helix is not None else None
     report = build_report(result, comparison, scene_raw, argv, seed)
-    save_state(out / "state.npz", result.rod, boundary, scene_raw, report["status"])
+    save_state(out / "state.npz", result.rod, boundary, scene_raw, result.outcome)
     atomic_write_json(out / "report.json", report)  # before the meshes: never lost to them
     if meshes and np.isfinite(result.rod.nodes).all() and np.isfinite(result.energy):
         report["files"] = [p.name for p in write_meshes(out, result.rod, helix)]

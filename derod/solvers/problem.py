@@ -10,7 +10,7 @@ from derod.energy.banded import cholesky_solve, lu_solve, reduce_band, shift_ban
 from derod.energy.rod_energy import Evaluation, RodEnergy
 from derod.model.boundary import Boundary
 from derod.model.rod import Rod
-from derod.solvers.result import MESSAGES, RelaxResult, Status
+from derod.solvers.result import MESSAGES, ROUNDOFF_FACTOR, RelaxResult, Status
 
 
 def apply_end_rotations(rod: Rod, boundary: Boundary) -> Rod:
@@ -91,7 +91,7 @@ class Problem:
         r0 = residuals[0] if residuals else float("nan")
         floor = roundoff_floor(self.rod)
         message = MESSAGES[status]
-        if status in (Status.MAX_ITER, Status.LINE_SEARCH) and res <= 10.0 * floor:
+        if status in (Status.MAX_ITER, Status.LINE_SEARCH) and res <= ROUNDOFF_FACTOR * floor:
             message += (f"; the residual {res:.2e} has reached the round-off floor (about "
                         f"{floor:.1e}) of this rod: a smaller tol cannot be met, raise it")
         return RelaxResult(

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 from derod.model.boundary import Boundary
 from derod.model.rod import Rod
 from derod.solvers import METHODS, RelaxResult
@@ -12,9 +14,18 @@ def relax(rod: Rod, boundary: Boundary, method: str = "newton", **options) -> Re
 
     Options go to the method (``tol``, ``max_iter``, ``callback``; dynamics: ``dt``,
     ``damping``, ``density``, ``rot_inertia``, ``frame_every``). The input rod is not changed.
+
+    The rod of the result is always finite: the solvers return their last finite state, and
+    where even that is not finite (a start that overflows) the start itself is returned, with
+    a note in the message.
     """
     try:
         fn = METHODS[method]
     except KeyError:
         raise ValueError(f"method must be one of {sorted(METHODS)}, got {method!r}") from None
-    return fn(rod, boundary, **options)
+    result = fn(rod, boundary, **options)
+    if result.rod.is_finite():
+        return result
+    return replace(result, rod=rod.copy(),
+                   message=result.message + "; the final rod was not finite, so the rod returned "
+                   "is the start of this run (the last finite state)")

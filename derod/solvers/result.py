@@ -1,4 +1,11 @@
-"""What every solver returns: a frozen result with a status from one table of messages."""
+"""What every solver returns: a frozen result with a status from one table of messages, and
+the one vocabulary of outcomes that every writer uses.
+
+A solver's :class:`Status` says how it stopped. The *outcome* of a result is one of
+:data:`OUTCOMES`; it is decided here, by :attr:`RelaxResult.accepted`, and nowhere else:
+``report.json``, ``state.npz``, ``stability.json``, sweep records and ``derod show`` all take
+the word from :attr:`RelaxResult.outcome`.
+"""
 
 from __future__ import annotations
 
@@ -8,6 +15,16 @@ from enum import IntEnum
 import numpy as np
 
 from derod.model.rod import Rod
+
+#: outcome word -> meaning (documented in the README's "Exit statuses and outcomes")
+OUTCOMES: dict[str, str] = {
+    "converged": "an accepted equilibrium: the residual is below tol, or within "
+                 "ROUNDOFF_FACTOR of the round-off floor",
+    "failed": "no equilibrium was reached; the rod is the last finite state",
+    "interrupted": "stopped by a signal; the rod is the last state and can be resumed",
+}
+#: a residual within this factor of the round-off floor is as converged as the rod allows
+ROUNDOFF_FACTOR = 10.0
 
 
 class Status(IntEnum):
@@ -67,6 +84,24 @@ class RelaxResult:
     @property
     def success(self) -> bool:
         return self.status == Status.SUCCESS
+
+    @property
+    def accepted(self) -> bool:
+        """An equilibrium: converged to tol, or stopped within ``ROUNDOFF_FACTOR`` × the
+        round-off floor (a finite state; never after an interrupt or a NaN)."""
+        if self.success:
+            return True
+        if self.status in (Status.INTERRUPTED, Status.NOT_FINITE):
+            return False
+        return bool(np.isfinite(self.residual)
+                    and self.residual <= ROUNDOFF_FACTOR * self.residual_floor)
+
+    @property
+    def outcome(self) -> str:
+        """One of :data:`OUTCOMES`."""
+        if self.accepted:
+            return "converged"
+        return "interrupted" if self.status == Status.INTERRUPTED else "failed"
 
     def __repr__(self) -> str:
         return (

@@ -60,12 +60,12 @@ def run_case(task: Mapping[str, Any]) -> dict:
 
 
 def _compute(task: Mapping[str, Any]) -> dict:
-    from derod.analysis.compare import compare
     from derod.analysis.spectrum import spectrum
-    from derod.output.report import build_report, run_status, write_meshes
+    from derod.output.report import build_report, write_meshes
     from derod.output.state import load_state, save_state
     from derod.scene.setup import setup
     from derod.solvers.relax import relax
+    from derod.studies.relax_run import relax_scene
 
     scene = scene_from_dict(task["scene"], task["source"])
     su = setup(scene)
@@ -80,15 +80,12 @@ def _compute(task: Mapping[str, Any]) -> dict:
     status, message = "converged", ""
     eq_rod = None
     if "relax" in run:
-        result = relax(start if start is not None else su.start, su.boundary,
-                       scene.solver.method, **scene.solver.options())
-        comparison = None
-        if su.helix is not None and np.isfinite(result.rod.nodes).all():
-            comparison = compare(result.rod, su.helix, su.boundary)
-        report = build_report(result, comparison, None, None, scene.start.seed)
+        run_ = relax_scene(scene, start, su=su)
+        result = run_.result
+        report = build_report(result, run_.comparison, None, None, scene.start.seed)
         report.pop("provenance", None)
         out.update(report)
-        if not result.success:
+        if not result.accepted:
             status = "failed"
         message = result.message
         eq_rod = result.rod
@@ -98,10 +95,10 @@ def _compute(task: Mapping[str, Any]) -> dict:
         if eq_rod is None:
             res = relax(start if start is not None else su.rod, su.boundary, "newton",
                         tol=scene.solver.tol, max_iter=scene.solver.max_iter)
-            st["relax_status"] = run_status(res)
+            st["relax_status"] = res.outcome
             st["relax_iterations"] = res.iterations
             st["relax_residual"] = res.residual
-            if not (res.success or res.residual <= 10 * res.residual_floor):
+            if not res.accepted:
                 status = "failed"
             message = res.message
             eq_rod = res.rod

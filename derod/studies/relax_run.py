@@ -1,0 +1,40 @@
+"""One relaxation of a scene, the path every front end takes: scene → rod → solver → result,
+compared with the closed form where the scene has one."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from derod.analysis.compare import Comparison, compare
+from derod.model.rod import Rod
+from derod.scene.setup import Setup, setup
+from derod.scene.spec import Scene
+from derod.solvers.relax import relax
+from derod.solvers.result import RelaxResult
+
+
+@dataclass(frozen=True)
+class RelaxRun:
+    """The set-up of a scene, the solver's result from its start, and the comparison with the
+    closed form (None without ``[lancret]``)."""
+
+    setup: Setup
+    result: RelaxResult
+    comparison: Comparison | None
+
+
+def relax_scene(scene: Scene, start: Rod | None = None,
+                callback: Callable[[int, float], object] | None = None,
+                su: Setup | None = None) -> RelaxRun:
+    """Relax ``scene`` from ``start`` (default: its perturbed start) with its solver spec."""
+    su = setup(scene) if su is None else su
+    result = relax(su.start if start is None else start, su.boundary, scene.solver.method,
+                   callback=callback, **scene.solver.options())
+    comparison = None
+    # a state that overflowed (finite coordinates, infinite energy) has nothing to compare
+    if su.helix is not None and result.rod.is_finite() and np.isfinite(result.energy):
+        comparison = compare(result.rod, su.helix, su.boundary)
+    return RelaxRun(setup=su, result=result, comparison=comparison)
