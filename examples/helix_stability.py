@@ -24,6 +24,7 @@ from derod.analysis.critical import locate_crossings, sweep
 from derod.model.lancret import LancretHelix
 from derod.output.files import atomic_write_json
 from derod.scene import load_scene, scene_from_dict
+from derod.scene.family import scene_family
 from derod.scene.setup import closed_form
 
 SCENES = {"a": "fig1a", "b": "fig1b", "c": "fig1c"}
@@ -47,8 +48,8 @@ def run_case(case: str, out: Path) -> dict:
     t0 = time.perf_counter()
     base = load_scene(SCENES[case])
     lengths = np.arange(5.0, 130.0 + 1e-9, 2.5)
-    pts = sweep(base, "rod.length", lengths, k=4)
-    cr = locate_crossings(base, "rod.length", pts, xtol=1e-6)
+    pts = sweep(scene_family(base, "rod.length"), lengths, k=4)
+    cr = locate_crossings(scene_family(base, "rod.length"), pts, xtol=1e-6)
     result: dict = {
         "case": case, "scene": SCENES[case], "edge_length": base.rod.length / base.rod.edges,
         "lengths": [p.value for p in pts], "edges": [p.edges for p in pts],
@@ -66,8 +67,8 @@ def run_case(case: str, out: Path) -> dict:
         for factor in (1, 2, 4):
             sc = scene_from_dict(base.raw, base.source,
                                  overrides={"rod.edges": base.rod.edges * factor})
-            p2 = sweep(sc, "rod.length", [lc - 1.5, lc + 1.5], k=2)
-            c2 = locate_crossings(sc, "rod.length", p2, xtol=1e-7)
+            p2 = sweep(scene_family(sc, "rod.length"), [lc - 1.5, lc + 1.5], k=2)
+            c2 = locate_crossings(scene_family(sc, "rod.length"), p2, xtol=1e-7)
             conv.append({"edges_at_130": base.rod.edges * factor,
                          "critical": c2[0].value if c2 else None,
                          "resolved": c2[0].resolved if c2 else None,
@@ -80,8 +81,8 @@ def run_case(case: str, out: Path) -> dict:
     for f in FRACTIONS:
         sc = scene_from_dict(base.raw, base.source, overrides={"lancret.K0": f * k0max})
         lk = np.arange(5.0, 130.0 + 1e-9, 5.0)
-        pk = sweep(sc, "rod.length", lk, k=2)
-        ck = locate_crossings(sc, "rod.length", pk, xtol=1e-6)
+        pk = sweep(scene_family(sc, "rod.length"), lk, k=2)
+        ck = locate_crossings(scene_family(sc, "rod.length"), pk, xtol=1e-6)
         kstudy.append({"fraction": f, "K0": f * k0max,
                        "first_critical": ck[0].value if ck else None,
                        "critical": crossings_json(ck),

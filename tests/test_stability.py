@@ -146,14 +146,15 @@ def test_dynamics_confirms_the_spectrum_of_clamped_helices():
     from derod.analysis.critical import equilibrium_at
     from derod.analysis.spectrum import dynamic_confirmation
     from derod.scene import load_scene
+    from derod.scene.family import scene_family
 
-    scene = load_scene("fig1a")
+    family = scene_family(load_scene("fig1a"), "rod.length")
     for length, stable in ((20.0, True), (35.0, False)):
-        su, res = equilibrium_at(scene, "rod.length", length)
+        boundary, res = equilibrium_at(family, length)
         assert res.success
-        sp = spectrum(res.rod, su.boundary, k=2)
+        sp = spectrum(res.rod, boundary, k=2)
         assert sp.stable == stable
-        dc = dynamic_confirmation(res.rod, su.boundary, sp, steps=200)
+        dc = dynamic_confirmation(res.rod, boundary, sp, steps=200)
         assert dc.returned == stable and dc.departed == (not stable)
 
 

@@ -1,25 +1,29 @@
-"""Parameter studies of stability along a scene key (PHYSICS.md §6).
+"""Parameter studies of stability along a family of rods (docs/physics.md §6).
 
-At each parameter value the scene is set up on its closed form (unperturbed), relaxed by
-Newton to the nearby discrete equilibrium (which may be unstable), and its spectrum taken.
-Sign changes of the lowest eigenvalue are then located by Brent's method on the discrete
-equilibrium branch, with the number of edges frozen inside each bracket so the branch is
-smooth in the parameter. Along ``rod.length`` the edge length is kept (N = round(L/h)).
+A *family* maps a parameter value (and optionally a number of edges) to a rod near the
+equilibrium at that value and its boundary conditions: ``family(value, edges) -> (rod,
+boundary)``. :func:`derod.scene.family.scene_family` makes one from a scene key; any function
+of a rod built in Python serves as well. At each value the rod is relaxed by Newton to the
+nearby discrete equilibrium (which may be unstable) and its spectrum taken. Sign changes of
+an eigenvalue are then located by a safeguarded (Illinois) secant search on the discrete
+equilibrium branch, with the number of edges frozen inside each bracket so that the branch
+is smooth in the parameter.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
 from derod.analysis.spectrum import Spectrum, spectrum
-from derod.scene import Scene, scene_from_dict
-from derod.scene.setup import setup
+from derod.model.boundary import Boundary
+from derod.model.rod import Rod
 from derod.solvers.relax import relax
 
-SWEEPABLE = ("rod.length", "lancret.kappa0", "lancret.M3", "lancret.K0")
+#: value, edges (None: the family's own choice) -> (rod near the equilibrium, boundary)
+Family = Callable[[float, "int | None"], tuple[Rod, Boundary]]
 
 
 @dataclass(frozen=True)
@@ -33,45 +37,31 @@ class StudyPoint:
     spectrum: Spectrum | None = field(default=None, repr=False)
 
 
-def edges_for(scene: Scene, param: str, value: float) -> int:
-    """Edges at ``value``: the scene's, or (for rod.length) those keeping its edge length."""
-    if param != "rod.length":
-        return scene.rod.edges
-    h = scene.rod.length / scene.rod.edges
-    return max(4, int(round(value / h)))
+def equilibrium_at(family: Family, value: float, edges: int | None = None,
+                   tol: float = 1e-9, max_iter: int = 50):
+    """(boundary, Newton result) of ``family`` at ``value``."""
+    rod, boundary = family(float(value), edges)
+    return boundary, relax(rod, boundary, "newton", tol=tol, max_iter=max_iter)
 
 
-def equilibrium_at(scene: Scene, param: str, value: float, edges: int | None = None,
-                   tol: float | None = None, max_iter: int = 50):
-    """(setup, relax result) of ``scene`` with ``param = value`` from the exact closed form."""
-    if param not in SWEEPABLE:
-        raise ValueError(f"cannot sweep {param!r}: choose one of {', '.join(SWEEPABLE)}")
-    n = edges if edges is not None else edges_for(scene, param, value)
-    sc = scene_from_dict(scene.raw, scene.source,
-                         overrides={param: float(value), "rod.edges": n,
-                                    "start.perturbation": 0.0})
-    su = setup(sc)
-    res = relax(su.rod, su.boundary, "newton", tol=tol or sc.solver.tol, max_iter=max_iter)
-    return su, res
-
-
-def point(scene: Scene, param: str, value: float, k: int = 4, edges: int | None = None,
-          keep_spectrum: bool = False, **spectrum_options) -> StudyPoint:
-    su, res = equilibrium_at(scene, param, value, edges)
-    converged = res.accepted
-    sp = spectrum(res.rod, su.boundary, k=k, vectors=keep_spectrum, warn=False,
+def point(family: Family, value: float, k: int = 4, edges: int | None = None,
+          tol: float = 1e-9, keep_spectrum: bool = False, **spectrum_options) -> StudyPoint:
+    """The equilibrium of ``family`` at ``value`` and its ``k`` lowest eigenvalues."""
+    boundary, res = equilibrium_at(family, value, edges, tol=tol)
+    sp = spectrum(res.rod, boundary, k=k, vectors=keep_spectrum, warn=False,
                   **spectrum_options)
     return StudyPoint(value=float(value), edges=res.rod.n_edges, eigenvalues=sp.eigenvalues,
-                      morse_index=sp.morse_index, residual=res.residual, converged=converged,
-                      spectrum=sp if keep_spectrum else None)
+                      morse_index=sp.morse_index, residual=res.residual,
+                      converged=res.accepted, spectrum=sp if keep_spectrum else None)
 
 
-def sweep(scene: Scene, param: str, values, k: int = 4,
-          callback: Callable[[StudyPoint], None] | None = None,
+def sweep(family: Family, values, k: int = 4,
+          callback: Callable[[StudyPoint], None] | None = None, tol: float = 1e-9,
           **spectrum_options) -> list[StudyPoint]:
+    """:func:`point` at every value, in order."""
     out = []
     for v in values:
-        p = point(scene, param, float(v), k=k, **spectrum_options)
+        p = point(family, float(v), k=k, tol=tol, **spectrum_options)
         out.append(p)
         if callback is not None:
             callback(p)
@@ -98,9 +88,17 @@ class Crossing:
     morse_before: int
     morse_after: int
 
+    def as_dict(self) -> dict:
+        """JSON-ready (stability.json, sweep records)."""
+        d = asdict(self)
+        d["bracket"] = list(self.bracket)
+        d["eigenvalue_index"] = d.pop("index")
+        return d
 
-def locate_crossings(scene: Scene, param: str, points: list[StudyPoint], xtol: float = 1e-6,
-                     max_steps: int = 60, **spectrum_options) -> list[Crossing]:
+
+def locate_crossings(family: Family, points: list[StudyPoint], xtol: float = 1e-6,
+                     max_steps: int = 60, tol: float = 1e-9,
+                     **spectrum_options) -> list[Crossing]:
     """Every change of the Morse index between consecutive converged sweep points (points where
     the relaxation failed are skipped, so a bracket may span them), located
     by a safeguarded secant (Illinois) search on the eigenvalue that changes sign, with the
@@ -115,7 +113,7 @@ def locate_crossings(scene: Scene, param: str, points: list[StudyPoint], xtol: f
 
         def f(v, n=n, j=j):
             try:
-                p = point(scene, param, v, k=j + 1, edges=n, **spectrum_options)
+                p = point(family, v, k=j + 1, edges=n, tol=tol, **spectrum_options)
             except (ValueError, FloatingPointError, np.linalg.LinAlgError):
                 return None
             return float(p.eigenvalues[j]) if p.converged else None
@@ -126,9 +124,9 @@ def locate_crossings(scene: Scene, param: str, points: list[StudyPoint], xtol: f
             continue
         resolved = False
         side = 0
-        tol = xtol * max(1.0, abs(xa))
+        width = xtol * max(1.0, abs(xa))
         for _ in range(max_steps):
-            if abs(xb - xa) <= tol:
+            if abs(xb - xa) <= width:
                 resolved = True
                 break
             xm = (xa * fb - xb * fa) / (fb - fa)

@@ -15,7 +15,7 @@ import numpy as np
 from tqdm import tqdm
 
 from derod.analysis.continuation import continue_branch
-from derod.analysis.critical import SWEEPABLE, locate_crossings, sweep
+from derod.analysis.critical import locate_crossings, sweep
 from derod.analysis.spectrum import dynamic_confirmation, spectrum
 from derod.errors import DerodError
 from derod.output.figures import plot_continuation, plot_sweep
@@ -24,6 +24,7 @@ from derod.output.report import provenance
 from derod.output.state import save_state
 from derod.output.vtk import centerline_mesh, mode_meshes, write_mesh, write_series
 from derod.scene import load_scene, parse_override
+from derod.scene.family import SWEEPABLE, scene_family
 from derod.scene.setup import setup
 from derod.solvers.relax import relax
 
@@ -219,9 +220,11 @@ def _sweep(scene, args, out: Path, mw: bool, param: str, values: np.ndarray) -> 
     opts = {"mass_weighted": mw, "density": scene.solver.density}
     bar = tqdm(total=len(values), desc=f"sweep {param}", disable=True if args.quiet else None,
                leave=False)
-    pts = sweep(scene, param, values, k=k, callback=lambda p: bar.update(1), **opts)
+    family = scene_family(scene, param)
+    pts = sweep(family, values, k=k, callback=lambda p: bar.update(1), tol=scene.solver.tol,
+                **opts)
     bar.close()
-    crossings = locate_crossings(scene, param, pts, xtol=args.xtol, **opts)
+    crossings = locate_crossings(family, pts, xtol=args.xtol, tol=scene.solver.tol, **opts)
     report = {
         "scene": scene.name, "mass_weighted": mw,
         "sweep": {
@@ -231,10 +234,7 @@ def _sweep(scene, args, out: Path, mw: bool, param: str, values: np.ndarray) -> 
             "morse_index": [p.morse_index for p in pts],
             "residual": [p.residual for p in pts], "converged": [p.converged for p in pts],
         },
-        "critical": [{"value": c.value, "edges": c.edges, "bracket": list(c.bracket),
-                      "resolved": c.resolved, "eigenvalue_index": c.index,
-                      "direction": c.direction, "morse_before": c.morse_before,
-                      "morse_after": c.morse_after} for c in crossings],
+        "critical": [c.as_dict() for c in crossings],
         "provenance": provenance(scene.raw, None, None),
     }
     atomic_write_json(out / "stability.json", report)

@@ -136,13 +136,16 @@ def _compute(task: Mapping[str, Any]) -> dict:
 
 
 def _critical(scene: Scene, opts: Mapping[str, Any], k: int, mw: bool) -> dict:
-    """study.sweep along the parameter, then the first (or every) Morse-index change."""
+    """critical.sweep along the parameter, then the first (or every) Morse-index change."""
     from derod.analysis.critical import locate_crossings, sweep
+    from derod.scene.family import scene_family
 
     param = opts["param"]
     values = [float(v) for v in opts["values"]]
     sopts = {"mass_weighted": mw, "density": scene.solver.density}
-    pts = sweep(scene, param, values, k=k, **sopts)
+    family = scene_family(scene, param)
+    sopts = {**sopts, "tol": scene.solver.tol}
+    pts = sweep(family, values, k=k, **sopts)
     good = [p for p in pts if p.converged]
     pairs = [(a, b) for a, b in itertools.pairwise(good) if a.morse_index != b.morse_index]
     out: dict[str, Any] = {
@@ -163,14 +166,11 @@ def _critical(scene: Scene, opts: Mapping[str, Any], k: int, mw: bool) -> dict:
     out["critical_sweep_bracket"] = [a.value, b.value]
     xtol = float(opts.get("xtol", 1e-6))
     if opts.get("all"):
-        crossings = locate_crossings(scene, param, pts, xtol=xtol, **sopts)
+        crossings = locate_crossings(family, pts, xtol=xtol, **sopts)
     else:
-        crossings = locate_crossings(scene, param, [a, b], xtol=xtol, **sopts)
+        crossings = locate_crossings(family, [a, b], xtol=xtol, **sopts)
     if opts.get("all"):
-        out["crossings"] = [{"value": c.value, "edges": c.edges, "bracket": list(c.bracket),
-                             "resolved": c.resolved, "eigenvalue_index": c.index,
-                             "direction": c.direction, "morse_before": c.morse_before,
-                             "morse_after": c.morse_after} for c in crossings]
+        out["crossings"] = [c.as_dict() for c in crossings]
     first = next((c for c in crossings if c.bracket[0] >= a.value - 1e-12 * abs(a.value)
                   and c.bracket[1] <= b.value + 1e-12 * abs(b.value)), None)
     if first is None:
