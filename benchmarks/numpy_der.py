@@ -1,7 +1,7 @@
 """The derod energy, gradient and banded Hessian in vectorized NumPy (the reference of
 ``bench_vs_numpy.py`` and ``tests/test_numpy_reference.py``).
 
-Same function as :func:`derod.kernels.assemble.assemble` (PHYSICS.md §3): stretching
+Same function as :func:`derod.kernels.assemble.assemble` (docs/physics.md §3): stretching
 ``EA/2 (|e|/|ē| − 1)² |ē|`` per edge; at each interior vertex the bending energy
 ``Σ_j B_j |ω^(j) − ω̄^(j)|² / (4 l̄)`` with ``κb = 2 e0 × e1 / (|e0||e1| + e0·e1)``,
 ``ω^(j) = (κb·m2^j, −κb·m1^j)``, and the twisting energy ``C̄ (ψ − m̄)² / (2 l̄)``,

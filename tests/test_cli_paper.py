@@ -22,7 +22,7 @@ PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 #: stops at max_iter); at 500 edges each case converges in 5-7 iterations.
 PAPER_EDGES = 500
 M3, LENGTH = 0.05, 130.0
-#: the paper's cases: B(s), C(s), kF(0) (PHYSICS.md §2)
+#: the paper's cases: B(s), C(s), kF(0) (docs/physics.md §2)
 CASES = {
     "a": (1.0, 0.9, 0.24),
     "b": (lambda s: 1.0 + 0.007 * s, lambda s: 0.9 * (1.0 + 0.007 * s), 0.24),

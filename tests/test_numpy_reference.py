@@ -5,7 +5,7 @@ random angles, stored reference frames and reference twists from a different con
 the latter shifted by random multiples of 2π) the energy, its parts, the reference twists, the
 gradient and the banded Hessian of both must agree to 1e-12 relative to their largest entry.
 The NumPy reference itself is checked against central finite differences, so that the agreement
-is one between two independent implementations of PHYSICS.md §3, not a copy of one another.
+is one between two independent implementations of docs/physics.md §3, not a copy of one another.
 
 Not skippable: the reference is loaded from its file; a missing or broken file is an error.
 """

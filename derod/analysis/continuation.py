@@ -59,6 +59,10 @@ class Continuation:
     status: str
     message: str
 
+    def __repr__(self) -> str:
+        return (f"Continuation(param={self.param!r}, points={len(self.points)}, "
+                f"critical={len(self.critical)}, status={self.status!r})")
+
 
 class _Loaded:
     """Apply the parameter λ to a rod/boundary and give ∂g/∂λ on the free unknowns."""

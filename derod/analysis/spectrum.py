@@ -38,7 +38,7 @@ class Spectrum:
     """
 
     eigenvalues: np.ndarray  # (k,) ascending
-    modes: np.ndarray | None  # (hi - lo, k)
+    modes: np.ndarray | None = field(repr=False)  # (hi - lo, k)
     morse_index: int
     negative_eigenvalues: int
     inertia_consistent: bool

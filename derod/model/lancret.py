@@ -278,6 +278,10 @@ class LancretHelix:
         self._phi_grid: tuple[Array, Array] | None = None
 
     # -- integration helpers -------------------------------------------------------------
+    def __repr__(self) -> str:
+        return (f"LancretHelix(M3={self.M3:.6g}, kappa0={self.kappa0:.6g}, "
+                f"length={self.length:.6g}, K0={self.K0:.6g}, r0={self.r0:.6g})")
+
     def _integrate(self, rhs: Callable[[float, Array], Array], y0: Array):
         res = solve_ivp(
             rhs,

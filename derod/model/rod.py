@@ -17,6 +17,7 @@ import numpy as np
 from derod.kernels import frames as kf
 from derod.kernels import strains as ks
 from derod.kernels.layout import n_dofs
+from derod.model.summary import span
 
 DEFAULT_RADIUS = 0.05
 """Section radius used for the default stretching stiffness EA = 4 B / r² (thin solid disk)."""
@@ -196,6 +197,10 @@ class Rod:
         self.nodes[:n] = q4[:, :3]
         self.theta[:] = q4[:, 3]
         self.nodes[n] = q[4 * n :]
+
+    def __repr__(self) -> str:
+        return (f"Rod(edges={self.n_edges}, length={float(np.sum(self.rest_lengths)):.6g}, "
+                f"B={span(self.B)}, C={span(self.C)}, EA={span(self.EA)})")
 
     def is_finite(self) -> bool:
         """All arrays that define the state (positions, angles, reference frames) are finite."""

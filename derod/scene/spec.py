@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from derod.model.summary import span
 from derod.scene.schema import midpoints
 
 
@@ -25,6 +26,10 @@ class RodSpec:
     rest: str  # "straight" | "initial"
     bending_fn: Callable[[np.ndarray], np.ndarray] | None  # continuous B(s); None for arrays
     twisting_fn: Callable[[np.ndarray], np.ndarray] | None
+
+    def __repr__(self) -> str:
+        return (f"RodSpec(edges={self.edges}, length={self.length:.6g}, B={span(self.bending)}, "
+                f"C={span(self.twisting)}, EA={span(self.stretching)})")
 
     @property
     def n_edges(self) -> int:
@@ -103,6 +108,11 @@ class Scene:
     solver: SolverSpec
     output: OutputSpec
     raw: dict
+
+    def __repr__(self) -> str:
+        return (f"Scene({self.name!r}, edges={self.rod.edges}, length={self.rod.length:.6g}, "
+                f"lancret={self.lancret}, ends={self.boundary.start}/{self.boundary.end}, "
+                f"method={self.solver.method!r})")
 
     @property
     def name(self) -> str:

@@ -1,6 +1,6 @@
 """Reproduction of da Fonseca & Malta, "Lancret helices", Figs. 1-3 (data and figures).
 
-The three paper cases (PHYSICS.md §2) are the packaged scenes ``fig1a``, ``fig1b``, ``fig1c``:
+The three paper cases (docs/physics.md §2) are the packaged scenes ``fig1a``, ``fig1b``, ``fig1c``:
 M3 = 0.05, L = 130, C = 0.9 B, and
 
 - (a) B = 1, kF(0) = 0.24: circular helix, r0 ≈ 4;
