@@ -1,4 +1,4 @@
-"""Tests of derod.output.vtk (VTK files through meshio) and derod.output.render (PNG pictures).
+"""Tests of derod.output.vtk (VTK files through meshio) and derod.output.figures (PNG pictures).
 
 Every file written is read back twice: with meshio and with VTK's own readers.
 """
@@ -16,7 +16,7 @@ import pytest
 import vtk
 from vtk.util.numpy_support import vtk_to_numpy
 
-from derod.output.render import render_tube_png
+from derod.output.figures import render_tube_png
 from derod.output.vtk import (
     STRIPE_HALF_WIDTH,
     centerline_mesh,

@@ -21,6 +21,7 @@ import time
 from pathlib import Path
 
 from derod.errors import DerodError
+from derod.output.figures import save_figure
 from derod.output.files import atomic_write_json, atomic_write_text, prepare_output_dir
 from derod.studies.paper import (
     CaseResult,
@@ -29,7 +30,6 @@ from derod.studies.paper import (
     figure_glambda,
     figure_projections,
     reproduce,
-    save_figure,
     summary,
 )
 

@@ -16,7 +16,7 @@ import numpy as np
 
 from derod.cli.export import state_closed_form
 from derod.errors import DerodError
-from derod.output.render import render_tube_png
+from derod.output.figures import render_tube_png
 from derod.output.report import rod_fields
 from derod.output.state import load_state
 

@@ -13,7 +13,8 @@ kF, τF, radius R, pitch P and gλ of Eq. (Glamb)), counts the turns of the cent
 perturbed start, clamped at the closed form, then compares it with the closed form
 (`compare`). The functions here return data; :func:`figure_centerlines`,
 :func:`figure_projections` and :func:`figure_glambda` draw the paper's figures on matplotlib
-``Figure`` objects (Agg canvas, no pyplot state) and :func:`save_figure` writes them atomically.
+``Figure`` objects (Agg canvas, no pyplot state); :func:`derod.output.figures.save_figure`
+writes them atomically.
 The ``derod paper`` command (:mod:`derod.cli.paper`) writes it all to a directory.
 
 Pitch. P(s) is the z-rise of the full turn that starts at s. Turns that start near the end of
@@ -25,18 +26,15 @@ integrated to 2 L, ``LancretHelix(extend=1)``), so P and gλ are defined on all 
 from __future__ import annotations
 
 import math
-import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from derod.analysis.compare import compare
 from derod.model.lancret import LancretHelix
-from derod.output.files import atomic_write
 from derod.scene import load_scene
 from derod.scene.setup import setup
 from derod.solvers.relax import relax
@@ -59,7 +57,6 @@ __all__ = [
     "figure_projections",
     "reproduce",
     "run_case",
-    "save_figure",
     "summary",
 ]
 
@@ -428,6 +425,3 @@ def figure_glambda(results: Sequence[CaseResult]) -> Figure:
     return fig
 
 
-def save_figure(fig: Figure, path: str | os.PathLike[str], dpi: int = FIG_DPI) -> Path:
-    """Write ``fig`` as a PNG atomically (derod.output.files.atomic_write)."""
-    return atomic_write(path, lambda tmp: fig.savefig(tmp, format="png", dpi=dpi))
