@@ -388,3 +388,32 @@ def test_cli_validate_errors_are_one_line(capsys, tmp_path):
     assert "; two.toml: " in err  # the problems, one after the other
     assert main(["validate", "no_such_scene"]) == 2
     assert "unknown scene 'no_such_scene'" in capsys.readouterr().err
+
+
+def test_readme_scene_format_names_every_key_of_the_schema():
+    """The README's scene-format example is valid TOML holding exactly the schema's keys, so
+    the schema (the one source of keys and defaults) and the documentation cannot drift."""
+    import re
+    import tomllib
+    from pathlib import Path
+
+    from derod.scene.schema import SCHEMA
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    section = readme.split("## Scene format", 1)[1]
+    block = re.search(r"```toml\n(.*?)```", section, re.S).group(1)
+    doc = tomllib.loads(block)
+    documented = {f"{sec}.{k}" for sec, table in doc.items() if isinstance(table, dict)
+                  for k in table}
+    schema = {f"{sec}.{k}" for sec, keys in SCHEMA.items() for k in keys}
+    assert documented == schema, (sorted(schema - documented), sorted(documented - schema))
+
+
+def test_validate_keys_prints_the_schema(capsys):
+    from derod.scene.schema import SCHEMA
+
+    assert main(["validate", "--keys"]) == 0
+    out = capsys.readouterr().out
+    for sec, keys in SCHEMA.items():
+        for k in keys:
+            assert f"`{sec}.{k}`" in out

@@ -9,11 +9,16 @@ from __future__ import annotations
 
 import argparse
 
+from derod.errors import DerodError
 from derod.scene import Scene, load_scene, parse_override
+from derod.scene.schema import describe
 
 
 def add_args(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("scene", metavar="SCENE", help="a packaged scene name or a .toml file")
+    parser.add_argument("scene", metavar="SCENE", nargs="?",
+                        help="a packaged scene name or a .toml file")
+    parser.add_argument("--keys", action="store_true",
+                        help="print every scene key with its meaning and default, and exit")
     parser.add_argument(
         "--set",
         dest="overrides",
@@ -56,6 +61,11 @@ def summary(scene: Scene) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.keys:
+        print(describe())
+        return 0
+    if args.scene is None:
+        raise DerodError("validate: give a SCENE (a packaged name or a .toml file), or --keys")
     overrides = dict(parse_override(item) for item in args.overrides)
     scene = load_scene(args.scene, overrides or None)
     print(f"{args.scene}: ok ({summary(scene)})")

@@ -1,0 +1,70 @@
+"""The package as users get it: a wheel built from the repository holds every module of
+derod/ and kernels/ and every packaged scene; the version comes from the package metadata."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import zipfile
+from importlib.metadata import version
+from pathlib import Path
+
+import pytest
+
+import derod
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def expected_members() -> set[str]:
+    """Paths inside the wheel of every module and scene of the source tree."""
+    out = {p.relative_to(ROOT).as_posix() for p in (ROOT / "derod").rglob("*.py")
+           if "__pycache__" not in p.parts}
+    out |= {f"derod/kernels/{p.name}" for p in (ROOT / "kernels").glob("*.py")}
+    out |= {f"derod/scenes/{p.name}" for p in (ROOT / "scenes").iterdir()
+            if p.suffix in (".toml", ".py", ".csv", ".npy")}
+    return out
+
+
+@pytest.mark.slow
+def test_wheel_holds_every_module_and_scene(tmp_path):
+    proc = subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--quiet", "-w", str(tmp_path),
+         str(ROOT)], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    (wheel,) = tmp_path.glob("derod-*.whl")
+    names = set(zipfile.ZipFile(wheel).namelist())
+    missing = sorted(expected_members() - names)
+    assert not missing, f"not in the wheel: {missing}"
+
+
+def test_version_is_the_package_metadata():
+    assert derod.__version__ == version("derod")
+
+
+def test_layers_import_one_way():
+    """No module imports a layer above its own (cli → studies/sweep → scene/output → analysis
+    → solvers → energy → model → kernels)."""
+    import ast
+
+    rank = {"model": 0, "energy": 1, "solvers": 2, "analysis": 3, "scene": 4, "output": 4,
+            "studies": 5, "sweep": 5, "cli": 6}
+    bad = []
+    for path in (ROOT / "derod").rglob("*.py"):
+        rel = path.relative_to(ROOT / "derod").parts
+        if len(rel) < 2 or rel[0] not in rank:
+            continue
+        own = rank[rel[0]]
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.ImportFrom) and node.module:
+                mods = [node.module]
+            elif isinstance(node, ast.Import):
+                mods = [a.name for a in node.names]
+            else:
+                continue
+            for m in mods:
+                parts = m.split(".")
+                if parts[0] == "derod" and len(parts) > 1 and parts[1] in rank:
+                    if rank[parts[1]] > own:
+                        bad.append(f"{'/'.join(rel)} imports {m}")
+    assert not bad, bad
