@@ -10,13 +10,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import numpy as np
-
 from derod.errors import DerodError
 from derod.model.lancret import LancretHelix
 from derod.output.files import prepare_output_dir
 from derod.output.report import write_meshes
-from derod.output.state import load_state
+from derod.output.state import read_state
 from derod.scene.schema import scene_from_dict
 from derod.scene.setup import closed_form
 
@@ -46,10 +44,8 @@ def state_closed_form(path: Path, scene_dict: dict, n_edges: int) -> LancretHeli
 
 
 def run(args: argparse.Namespace) -> int:
-    rod, _, scene_dict = load_state(args.state)  # a bad file fails before anything is written
-    if not np.isfinite(rod.nodes).all():
-        raise DerodError(f"state file '{args.state}': the rod has NaN or infinite node "
-                         "positions (from a failed run?); nothing to export")
+    state = read_state(args.state)  # validated (finite, sizes) before anything is written
+    rod, scene_dict = state.rod, state.scene
     helix = state_closed_form(args.state, scene_dict, rod.n_edges)
     out = prepare_output_dir(args.out, force=args.force)
     written = write_meshes(out, rod, helix)

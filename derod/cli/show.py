@@ -18,7 +18,7 @@ from derod.cli.export import state_closed_form
 from derod.errors import DerodError
 from derod.output.render import render_tube_png
 from derod.output.report import rod_fields
-from derod.output.state import load_state
+from derod.output.state import read_state
 
 DEFAULT_FIELD = "B"
 DPI = 110
@@ -48,15 +48,6 @@ def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cmap", default="viridis", help="matplotlib colormap (default viridis)")
 
 
-def _state_status(path: Path) -> str:
-    """The ``status`` string saved with a state ("" if absent)."""
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            return str(data["status"]) if "status" in data else ""
-    except (OSError, ValueError) as exc:  # pragma: no cover - load_state read it already
-        raise DerodError(f"cannot read state file '{path}': {exc}") from None
-
-
 def _check_cmap(name: str) -> None:
     from matplotlib import colormaps
 
@@ -73,10 +64,8 @@ def run(args: argparse.Namespace) -> int:
     if not png.parent.is_dir():
         raise DerodError(f"--png: directory '{png.parent}' does not exist")
     _check_cmap(args.cmap)
-    rod, _, scene_dict = load_state(args.state)
-    if not np.isfinite(rod.nodes).all():
-        raise DerodError(f"state file '{args.state}': the rod has NaN or infinite node "
-                         "positions (from a failed run?); nothing to draw")
+    state = read_state(args.state)  # validated: finite, every array of the right size
+    rod, scene_dict = state.rod, state.scene
     helix = state_closed_form(args.state, scene_dict, rod.n_edges)
     pd, _ = rod_fields(rod, helix)
     scalar = {k: np.asarray(v) for k, v in pd.items() if np.ndim(v) == 1}
@@ -87,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
     if helix is not None:
         overlay = helix.centerline(np.linspace(0.0, helix.length, max(4 * rod.n_edges, 400) + 1))
     d1, _ = rod.material_frame()
-    status = _state_status(args.state)
+    status = state.status
     title = str(scene_dict.get("title") or args.state.name)
     lines = [title, f"{rod.n_edges} edges, coloured by {args.field}; x, y, z in scaled units"]
     if helix is not None:

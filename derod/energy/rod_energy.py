@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from derod.errors import DerodError
 from derod.kernels.assemble import assemble_auto, band_matvec
 from derod.kernels.layout import HALF_BANDWIDTH
 from derod.model.boundary import Boundary
@@ -30,10 +31,37 @@ class Evaluation:
     ref_twist: np.ndarray
 
 
+def check_kernel_sizes(rod: Rod, q: np.ndarray | None = None) -> None:
+    """DerodError unless every array the kernels index is float64 of the size they assume.
+
+    The kernels do not check bounds: a short ``ref_twist`` or ``C`` would be read and written
+    past its end. For N = ``rod.n_edges``: per edge (N,), per interior vertex (N-1,) or
+    (N-1, 4), frames (N, 3), and ``q`` (4N+3,).
+    """
+    n = rod.n_edges
+    if rod.nodes.ndim != 2 or rod.nodes.shape[1] != 3 or n < 1:
+        raise DerodError(f"rod arrays: nodes must have shape (N+1, 3), got {rod.nodes.shape}")
+    want = {"nodes": (n + 1, 3), "theta": (n,), "B": (n,), "C": (n,), "EA": (n,),
+            "rest_lengths": (n,), "rest_kappa": (n - 1, 4), "rest_twist": (n - 1,),
+            "ref_tangents": (n, 3), "ref_directors": (n, 3), "ref_twist": (n - 1,)}
+    arrays = {k: getattr(rod, k) for k in want}
+    if q is not None:
+        want["q"] = (rod.n_dofs,)
+        arrays["q"] = q
+    for key, shape in want.items():
+        a = arrays[key]
+        if not isinstance(a, np.ndarray) or a.dtype != np.float64 or a.shape != shape:
+            got = (f"{a.dtype} {a.shape}" if isinstance(a, np.ndarray)
+                   else type(a).__name__)
+            raise DerodError(f"rod arrays: {key} must be float64 of shape {shape} for "
+                             f"{n} edges, got {got}")
+
+
 class RodEnergy:
     """Total potential energy of ``rod`` under ``boundary`` (elastic energy + dead loads)."""
 
     def __init__(self, rod: Rod, boundary: Boundary):
+        check_kernel_sizes(rod)
         boundary.check(rod.n_edges)
         self.rod = rod
         self.boundary = boundary
@@ -70,6 +98,10 @@ class RodEnergy:
     def evaluate(self, q: np.ndarray, want: int = 2) -> Evaluation:
         """want: 0 energy, 1 + gradient, 2 + Hessian. Arrays are reused between calls."""
         r = self.rod
+        check_kernel_sizes(r, q)
+        if self._grad.shape != q.shape:
+            raise DerodError(f"rod arrays: the rod has {r.n_edges} edges but this energy was "
+                             f"built for {(self._grad.size - 3) // 4}")
         e = assemble_auto(
             q, r.ref_tangents, r.ref_directors, r.ref_twist, r.rest_lengths, r.B, r.C, r.EA,
             r.rest_kappa, r.rest_twist, want, self._grad, self._hband, self._ref, self._parts,

@@ -11,10 +11,12 @@ bad output directory is reported at once instead of after a long run.
 
 from __future__ import annotations
 
+import errno
 import json
 import math
 import os
 import secrets
+import stat
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
@@ -31,6 +33,7 @@ __all__ = [
     "atomic_savez",
     "to_jsonable",
     "prepare_output_dir",
+    "open_regular_file",
 ]
 
 _TMP_ATTEMPTS = 100
@@ -222,3 +225,45 @@ def prepare_output_dir(path: str | os.PathLike[str], force: bool = False) -> Pat
             f"output directory '{name}' is not writable: {exc.strerror or exc}"
         ) from exc
     return out
+
+
+def open_regular_file(path: str | os.PathLike[str], what: str = "file"):
+    """Open ``path`` for binary reading if it is a regular file; DerodError otherwise.
+
+    A missing file, a directory, a symbolic-link loop, a FIFO, socket or device each get a
+    one-line message naming ``what`` and the path. The file is opened non-blocking and checked
+    again on the open descriptor, so a FIFO swapped in after the check cannot block the read.
+    Returns a binary file object (the caller closes it).
+    """
+    name = os.fspath(path)
+    try:
+        st = os.stat(name)
+    except FileNotFoundError:
+        raise DerodError(f"cannot read {what} '{name}': it does not exist") from None
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            raise DerodError(f"cannot read {what} '{name}': it is a loop of symbolic links"
+                             ) from None
+        raise DerodError(f"cannot read {what} '{name}': {exc.strerror or exc}") from None
+    _require_regular(st, what, name)
+    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_BINARY", 0)
+    try:
+        fd = os.open(name, flags)
+    except OSError as exc:
+        raise DerodError(f"cannot read {what} '{name}': {exc.strerror or exc}") from None
+    try:
+        _require_regular(os.fstat(fd), what, name)
+    except BaseException:
+        os.close(fd)
+        raise
+    return os.fdopen(fd, "rb")
+
+
+def _require_regular(st: os.stat_result, what: str, name: str) -> None:
+    if stat.S_ISREG(st.st_mode):
+        return
+    if stat.S_ISDIR(st.st_mode):
+        raise DerodError(f"cannot read {what} '{name}': it is a directory, not a file")
+    kind = ("a FIFO (named pipe)" if stat.S_ISFIFO(st.st_mode) else
+            "a socket" if stat.S_ISSOCK(st.st_mode) else "a device")
+    raise DerodError(f"cannot read {what} '{name}': it is {kind}, not a regular file")

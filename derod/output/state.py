@@ -21,23 +21,77 @@ key                       shape      meaning
 ``scene``                 () str     JSON of the resolved scene (may be ``{}``)
 ``status``                () str     status of the run that wrote it
 ========================  =========  ==============================================
+
+Reading is strict (:func:`read_state`): the file must be a regular file holding an ``.npz``
+archive; every array must be present, of a real numeric dtype (no objects, so nothing is
+unpickled) castable to float64 without loss, of the shape above for the N of ``nodes``, and
+finite; B, C, EA and the rest lengths positive; the boundary conditions valid for N edges.
+Array headers are checked before the data are read, so a hostile shape allocates nothing.
+Any failure is one :class:`~derod.errors.DerodError` line naming the file and the array.
+
+A state is a start, not a scene: :func:`load_start` takes the configuration (positions,
+angles, reference frames) from a state and the stiffness and rest shape from a scene's rod.
 """
 
 from __future__ import annotations
 
 import json
+import os
+import zipfile
+import zlib
+from dataclasses import dataclass
 from pathlib import Path
+from typing import IO, Any
 
 import numpy as np
+import numpy.lib.format as npy_format
 
 from derod.errors import DerodError
 from derod.model.boundary import Boundary, End
 from derod.model.rod import Rod
-from derod.output.files import atomic_savez, to_jsonable
+from derod.output.files import atomic_savez, open_regular_file, to_jsonable
+
+__all__ = ["FORMAT_VERSION", "StateFile", "boundary_from_dict", "boundary_to_dict",
+           "load_start", "load_state", "read_state", "save_state"]
 
 FORMAT_VERSION = 1
+MAX_EDGES = 10_000_000  # as rod.edges in a scene
 _ROD_KEYS = ("nodes", "theta", "B", "C", "EA", "rest_lengths", "rest_kappa", "rest_twist",
              "ref_tangents", "ref_directors", "ref_twist")
+#: the configuration a start takes from a state (the rest from the scene's rod)
+_START_KEYS = ("nodes", "theta", "ref_tangents", "ref_directors", "ref_twist")
+_POSITIVE = ("B", "C", "EA", "rest_lengths")
+_TEXT_KEYS = ("format", "boundary", "scene", "status")
+_MAX_TEXT = 1 << 30  # characters of a JSON string member (a scene with 10^7 per-edge values)
+_UNIT_TOL = 1e-6  # reference tangents and directors: unit length, orthogonal
+
+
+def _shapes(n: int) -> dict[str, tuple[tuple[int, ...], str]]:
+    """Expected shape and its meaning of each numeric array, for N = n edges."""
+    edge, vertex = (n,), (n - 1,)
+    return {
+        "theta": (edge, "one per edge"), "B": (edge, "one per edge"),
+        "C": (edge, "one per edge"), "EA": (edge, "one per edge"),
+        "rest_lengths": (edge, "one per edge"),
+        "rest_kappa": ((n - 1, 4), "4 per interior vertex"),
+        "rest_twist": (vertex, "one per interior vertex"),
+        "ref_tangents": ((n, 3), "a vector per edge"),
+        "ref_directors": ((n, 3), "a vector per edge"),
+        "ref_twist": (vertex, "one per interior vertex"),
+        "applied_rotation": ((2,), "one per end"),
+    }
+
+
+@dataclass(frozen=True)
+class StateFile:
+    """A validated ``state.npz``: the rod, its boundary, the resolved scene, the run status."""
+
+    path: Path
+    rod: Rod
+    boundary: Boundary
+    scene: dict
+    status: str
+    version: int
 
 
 def boundary_to_dict(b: Boundary) -> dict:
@@ -47,9 +101,17 @@ def boundary_to_dict(b: Boundary) -> dict:
 
 
 def boundary_from_dict(d: dict) -> Boundary:
-    return Boundary(*(End(d[side]["kind"], float(d[side]["rotation"]),
-                          tuple(d[side]["force"]), tuple(d[side]["couple"]))
-                      for side in ("start", "end")))
+    """Boundary from :func:`boundary_to_dict` output; ValueError/TypeError/KeyError if bad."""
+    if not isinstance(d, dict):
+        raise TypeError(f"expected a JSON object, got {type(d).__name__}")
+    ends = []
+    for side in ("start", "end"):
+        e = d[side]
+        if not isinstance(e, dict):
+            raise TypeError(f"'{side}' must be a JSON object, got {type(e).__name__}")
+        ends.append(End(str(e["kind"]), float(e["rotation"]), tuple(e["force"]),
+                        tuple(e["couple"])))
+    return Boundary(*ends)
 
 
 def save_state(path: str | Path, rod: Rod, boundary: Boundary, scene: dict | None = None,
@@ -65,27 +127,204 @@ def save_state(path: str | Path, rod: Rod, boundary: Boundary, scene: dict | Non
     )
 
 
-def load_state(path: str | Path) -> tuple[Rod, Boundary, dict]:
-    """(rod, boundary, resolved scene dict) from a ``state.npz``; DerodError if unreadable."""
-    path = Path(path)
+class _Archive:
+    """The members of an ``.npz`` archive, read one by one with their headers checked first."""
+
+    def __init__(self, name: str, fh: IO[bytes]) -> None:
+        self.name = name
+        try:
+            self.zf = zipfile.ZipFile(fh)
+            self.members = {i.filename: i for i in self.zf.infolist()}
+        except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError,
+                NotImplementedError) as exc:
+            raise self.error(f"is damaged or truncated (not a readable .npz archive: "
+                             f"{_short(exc)})") from None
+
+    def error(self, what: str, key: str | None = None) -> DerodError:
+        where = f"state file '{self.name}'" + ("" if key is None else f": array '{key}'")
+        return DerodError(f"{where} {what}" if key is None else f"{where}: {what}")
+
+    def header(self, key: str) -> tuple[tuple[int, ...], np.dtype]:
+        info = self.members.get(f"{key}.npy")
+        if info is None:
+            raise self.error("is missing (the file is not a complete derod state)", key)
+        try:
+            with self.zf.open(info) as m:
+                version = npy_format.read_magic(m)
+                if version == (1, 0):
+                    shape, _, dtype = npy_format.read_array_header_1_0(m)
+                elif version == (2, 0):
+                    shape, _, dtype = npy_format.read_array_header_2_0(m)
+                else:
+                    raise ValueError(f"unsupported .npy format version {version}")
+        except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError, TypeError,
+                SyntaxError, NotImplementedError) as exc:
+            raise self.error(f"cannot be read ({_short(exc)})", key) from None
+        if dtype.hasobject:
+            raise self.error("holds Python objects (a pickle), which derod never loads", key)
+        return tuple(shape), dtype
+
+    def read(self, key: str, shape: tuple[int, ...], dtype: np.dtype) -> np.ndarray:
+        info = self.members[f"{key}.npy"]
+        need = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
+        if need > info.file_size:  # a header that claims more data than the member holds
+            raise self.error(f"claims {need} bytes of data but the archive holds "
+                             f"{info.file_size}", key)
+        try:
+            with self.zf.open(info) as m:
+                return npy_format.read_array(m, allow_pickle=False)
+        except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError,
+                NotImplementedError) as exc:
+            raise self.error(f"cannot be read (damaged file: {_short(exc)})", key) from None
+
+    def numeric(self, key: str, shape: tuple[int, ...] | None, meaning: str = "") -> np.ndarray:
+        """A finite float64 array of ``shape`` (any 2-D (m, 3) shape for ``None``)."""
+        got, dtype = self.header(key)
+        if dtype.kind not in "iuf" or not np.can_cast(dtype, np.float64, "safe"):
+            raise self.error(f"has dtype {dtype}, expected float64 (or a real type that "
+                             "converts to it exactly)", key)
+        if shape is None:
+            ok = len(got) == 2 and got[1] == 3
+            want = "(N+1, 3)"
+        else:
+            ok = got == shape
+            want = f"{shape} ({meaning})" if meaning else f"{shape}"
+        if not ok:
+            raise self.error(f"has shape {got}, expected {want}", key)
+        arr = np.ascontiguousarray(self.read(key, got, dtype), dtype=np.float64)
+        bad = ~np.isfinite(arr)
+        if bad.any():
+            i = np.unravel_index(int(np.argmax(bad)), arr.shape)
+            raise self.error(f"has a non-finite value {arr[i]!r} at index "
+                             f"{tuple(int(j) for j in i)}", key)
+        return arr
+
+    def text(self, key: str) -> str:
+        got, dtype = self.header(key)
+        if dtype.kind != "U" or got != ():
+            raise self.error(f"must be a text scalar, got dtype {dtype} and shape {got}", key)
+        if dtype.itemsize // 4 > _MAX_TEXT:
+            raise self.error(f"is {dtype.itemsize // 4} characters long, at most {_MAX_TEXT}",
+                             key)
+        return str(self.read(key, got, dtype)[()])
+
+    def json(self, key: str) -> Any:
+        try:
+            return json.loads(self.text(key))
+        except (json.JSONDecodeError, RecursionError) as exc:
+            raise self.error(f"is not valid JSON ({_short(exc)})", key) from None
+
+
+def _short(exc: BaseException) -> str:
+    return " ".join(str(exc).split()) or type(exc).__name__
+
+
+def _sniff(name: str, fh: IO[bytes]) -> None:
+    """Refuse an empty file, a plain ``.npy`` and anything that is not a zip archive."""
+    magic = fh.read(6)
+    fh.seek(0)
+    if not magic:
+        raise DerodError(f"state file '{name}' is empty")
+    if magic == b"\x93NUMPY":
+        raise DerodError(f"state file '{name}' is a single .npy array, not a derod state "
+                         "(.npz archive)")
+    if not magic.startswith(b"PK"):
+        raise DerodError(f"state file '{name}' is not a derod state file (not an .npz archive)")
+
+
+def read_state(path: str | os.PathLike[str]) -> StateFile:
+    """Read and validate a ``state.npz`` completely; one-line DerodError naming the array."""
+    name = os.fspath(path)
+    with open_regular_file(name, "state file") as fh:
+        _sniff(name, fh)
+        a = _Archive(name, fh)
+        with a.zf:
+            return _validate(a, Path(name))
+
+
+def _validate(a: _Archive, path: Path) -> StateFile:
+    if "format.npy" not in a.members:
+        raise a.error("is not a derod state file (it has no 'format' array)")
+    if a.text("format") != "derod-state":
+        raise a.error("is not a derod state file (its 'format' is not 'derod-state')")
+    got, dtype = a.header("format_version")
+    if dtype.kind not in "iu" or got != ():
+        raise a.error(f"must be an integer scalar, got dtype {dtype} and shape {got}",
+                      "format_version")
+    version = int(a.read("format_version", got, dtype)[()])
+    if version != FORMAT_VERSION:
+        raise a.error(f"has state format version {version}, which is not supported (this "
+                      f"derod reads version {FORMAT_VERSION})")
+    nodes = a.numeric("nodes", None)
+    n = nodes.shape[0] - 1
+    if not 3 <= n <= MAX_EDGES:
+        raise a.error(f"has {n} edges (shape {nodes.shape}), expected 3 to {MAX_EDGES}",
+                      "nodes")
+    with np.errstate(over="ignore"):  # |x| ~ 1e200 (a start that overflowed): lengths inf
+        lengths = np.linalg.norm(np.diff(nodes, axis=0), axis=1)
+    if not (lengths > 0.0).all():  # coincident nodes: no tangent (the kernels divide by 0)
+        j = int(np.argmin(lengths))
+        raise a.error(f"nodes {j} and {j + 1} coincide (edge length {float(lengths[j]):g})",
+                      "nodes")
+    arrays: dict[str, np.ndarray] = {"nodes": nodes}
+    for key, (shape, meaning) in _shapes(n).items():
+        arrays[key] = a.numeric(key, shape, meaning)
+    for key in _POSITIVE:
+        v = arrays[key]
+        if not (v > 0).all():
+            j = int(np.argmax(~(v > 0)))
+            raise a.error(f"must be positive on every edge, got {float(v[j]):g} at edge {j}",
+                          key)
+    for key in ("ref_tangents", "ref_directors"):
+        norm = np.linalg.norm(arrays[key], axis=1)
+        if not (np.abs(norm - 1.0) <= _UNIT_TOL).all():
+            j = int(np.argmax(np.abs(norm - 1.0)))
+            raise a.error(f"must hold unit vectors, got length {float(norm[j]):g} at edge {j}",
+                          key)
+    dots = np.abs(np.sum(arrays["ref_tangents"] * arrays["ref_directors"], axis=1))
+    if not (dots <= _UNIT_TOL).all():
+        j = int(np.argmax(dots))
+        raise a.error(f"must be normal to ref_tangents, got |a·t| = {float(dots[j]):g} at edge "
+                      f"{j}", "ref_directors")
+    raw_boundary = a.json("boundary")
     try:
-        with np.load(path, allow_pickle=False) as data:
-            if str(data.get("format", "")) != "derod-state":
-                raise DerodError(f"{path}: not a derod state file")
-            version = int(data["format_version"])
-            if version != FORMAT_VERSION:
-                raise DerodError(f"{path}: state format version {version} is not supported "
-                                 f"(this derod reads version {FORMAT_VERSION})")
-            arrays = {k: np.ascontiguousarray(data[k], dtype=float) for k in _ROD_KEYS}
-            boundary = boundary_from_dict(json.loads(str(data["boundary"])))
-            scene = json.loads(str(data["scene"]))
-            applied = tuple(float(v) for v in data["applied_rotation"])
-    except DerodError:
-        raise
-    except (OSError, ValueError, KeyError, json.JSONDecodeError) as exc:
-        raise DerodError(f"cannot read state file '{path}': {exc}") from None
+        boundary = boundary_from_dict(raw_boundary)
+        boundary.check(n)
+    except (ValueError, TypeError, KeyError) as exc:
+        detail = f"missing key {exc}" if isinstance(exc, KeyError) else _short(exc)
+        raise a.error(f"is not a valid boundary ({detail})", "boundary") from None
+    scene = a.json("scene")
+    if not isinstance(scene, dict):
+        raise a.error(f"must be a JSON object, got {type(scene).__name__}", "scene")
+    status = a.text("status")
+    applied = tuple(float(v) for v in arrays.pop("applied_rotation"))
     rod = Rod(**arrays, meta={"applied_rotation": applied})
-    n = rod.n_edges
-    if rod.theta.shape != (n,) or rod.rest_kappa.shape != (n - 1, 4):
-        raise DerodError(f"{path}: inconsistent array shapes in the state file")
-    return rod, boundary, scene
+    return StateFile(path=path, rod=rod, boundary=boundary, scene=scene, status=status,
+                     version=version)
+
+
+def load_state(path: str | Path) -> tuple[Rod, Boundary, dict]:
+    """(rod, boundary, resolved scene dict) from a validated ``state.npz`` (see
+    :func:`read_state`); DerodError naming the file and the array if it is not valid."""
+    st = read_state(path)
+    return st.rod, st.boundary, st.scene
+
+
+def load_start(path: str | Path | StateFile, rod: Rod) -> Rod:
+    """A start for ``rod``: its stiffness and rest shape, the state's configuration.
+
+    Positions, twist angles, reference frames (and the end rotations already applied) come
+    from the state at ``path`` (or an already read :class:`StateFile`); B, C, EA, rest
+    lengths, curvatures and twists from ``rod`` (the scene's, with any overrides). DerodError
+    if the state is invalid or has a different number of edges.
+    """
+    st = path if isinstance(path, StateFile) else read_state(path)
+    if st.rod.n_edges != rod.n_edges:
+        raise DerodError(f"start state '{os.fspath(st.path)}' has {st.rod.n_edges} edges, the "
+                         f"scene's rod {rod.n_edges} (set rod.edges / --edges to match)")
+    start = rod.copy()
+    for key in _START_KEYS:
+        setattr(start, key, np.array(getattr(st.rod, key)))
+    start.meta = dict(rod.meta)
+    start.meta["applied_rotation"] = st.rod.meta["applied_rotation"]
+    return start
