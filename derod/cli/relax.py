@@ -5,14 +5,17 @@ With no scene it runs ``fig1b``, the embedded default. Options override the scen
 Everything the user gave is checked before any computation (the scene, the ``--start`` state,
 the output directory). A finished run writes ``state.npz`` (the last state, always finite: if
 the solver ended on a NaN rod, the start), ``report.json`` and the meshes, and exits 0 if it
-converged and 1 if it did not. Ctrl-C stops the solver at the next iteration; the last state and
-a report with status ``interrupted`` are written (a second Ctrl-C aborts at once) and the exit
-status is 130; ``--start results/.../state.npz`` resumes from it.
+converged and 1 if it did not. Ctrl-C (SIGINT), SIGTERM and SIGHUP stop the solver at the next
+iteration; the last state and a report with status ``interrupted`` are written (a second signal
+aborts at once) and the exit status is 128 + the signal: 130 (SIGINT), 143 (SIGTERM), 129
+(SIGHUP); ``--start results/.../state.npz`` resumes from it. A start state gives the positions,
+angles and frames only: stiffness and rest shape are the scene's (with ``--set``).
 """
 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from dataclasses import replace
 from pathlib import Path
@@ -24,15 +27,15 @@ from derod.cli.progress import progress_callback
 from derod.errors import DerodError
 from derod.output.files import atomic_write_json, prepare_output_dir
 from derod.output.report import write_frames, write_run
-from derod.output.state import load_state
+from derod.output.state import StateFile, load_start, read_state
 from derod.scene.schema import load_scene, parse_override
 from derod.scene.setup import setup
-from derod.solvers.interrupt import SolverInterrupt, deferred_sigint
+from derod.solvers.interrupt import Interrupted, SolverInterrupt, deferred_sigint
 from derod.solvers.relax import relax
 from derod.solvers.result import RelaxResult, Status
 
 DEFAULT_SCENE = "fig1b"
-EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports a Ctrl-C
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports a Ctrl-C (143 SIGTERM, 129 SIGHUP)
 
 
 def add_args(p: argparse.ArgumentParser) -> None:
@@ -106,14 +109,13 @@ def last_good(result: RelaxResult, start) -> RelaxResult:
                    "written is the start of this run (the last finite state)")
 
 
-def _load_start(path: Path, edges: int):
-    rod, _, _ = load_state(path)
-    if rod.n_edges != edges:
-        raise DerodError(f"start state '{path}' has {rod.n_edges} edges, the scene {edges} "
+def _load_start(path: Path, edges: int) -> StateFile:
+    """The validated state for ``--start`` (read before any computation)."""
+    state = read_state(path)
+    if state.rod.n_edges != edges:
+        raise DerodError(f"start state '{path}' has {state.rod.n_edges} edges, the scene {edges} "
                          "(set --edges to match)")
-    if not _finite_rod(rod):
-        raise DerodError(f"start state '{path}': the rod has NaN or infinite values")
-    return rod
+    return state
 
 
 def run(args) -> int:
@@ -123,8 +125,32 @@ def run(args) -> int:
     out = args.out if args.out is not None else Path(scene.output.dir)
     out = prepare_output_dir(out, force=args.force)  # before any computation
     su = setup(scene)
-    start = su.start if resumed is None else resumed
-    # Ctrl-C: while solving, stop at the next iteration; from then on, finish the writing
+    # a state is a start, not a scene: stiffness and rest shape are the scene's
+    start = su.start if resumed is None else load_start(resumed, su.rod)
+    # signals: while solving, stop at the next iteration; from then on, finish the writing
+    try:
+        report, result, interrupted_status = _solve_and_write(args, scene, su, start, out)
+    except Interrupted as exc:  # a signal while the results were written
+        if exc.signum == signal.SIGINT:
+            raise  # derod.cli.main: "derod: interrupted", 130
+        print(f"derod: interrupted ({signal.Signals(exc.signum).name})", file=sys.stderr)
+        return exc.exit_status
+    if not args.quiet:
+        _print_summary(scene, report, out)
+    if report["status"] == "interrupted":
+        state = out / "state.npz"
+        print(f"derod: interrupted after {report['iterations']} iterations; the last state is "
+              f"in {state} (resume with --start {state}, and --force or another --out)",
+              file=sys.stderr)
+        return interrupted_status
+    if args.convergence:
+        _convergence(scene, out, args.quiet)
+    return 0 if result.success else 1
+
+
+def _solve_and_write(args, scene, su, start, out: Path) -> tuple[dict, RelaxResult, int]:
+    """Relax under :class:`SolverInterrupt` and write the results with signals deferred;
+    (report, result, the exit status if the run was interrupted: 128 + the signal)."""
     with deferred_sigint():
         with SolverInterrupt() as stop, progress_callback(
                 f"{scene.name} {scene.solver.method}", scene.solver.max_iter, scene.solver.tol,
@@ -140,17 +166,7 @@ def run(args) -> int:
                                scene.start.seed, meshes=sane and not args.no_meshes)
             if result.frames and not args.no_meshes:
                 write_frames(out, result, su.helix)
-    if not args.quiet:
-        _print_summary(scene, report, out)
-    if report["status"] == "interrupted":
-        state = out / "state.npz"
-        print(f"derod: interrupted after {report['iterations']} iterations; the last state is "
-              f"in {state} (resume with --start {state}, and --force or another --out)",
-              file=sys.stderr)
-        return EXIT_INTERRUPTED
-    if args.convergence:
-        _convergence(scene, out, args.quiet)
-    return 0 if result.success else 1
+    return report, result, stop.exit_status()
 
 
 def _print_summary(scene, report: dict, out: Path) -> None:

@@ -1,27 +1,33 @@
-"""Ctrl-C (SIGINT) during long runs: stop at a safe point, and finish writing the results.
+"""Ctrl-C, SIGTERM and SIGHUP during long runs: stop at a safe point, finish writing results.
 
-Python raises :class:`KeyboardInterrupt` wherever the main thread happens to be when SIGINT
-arrives, e.g. between updating a rod's reference frames and its reference twists. Two context
-managers make the outcome predictable:
+SIGINT (Ctrl-C), SIGTERM (what batch schedulers and ``kill`` send) and SIGHUP (the terminal
+went away) are handled alike. Python raises :class:`KeyboardInterrupt` wherever the main
+thread happens to be when SIGINT arrives, e.g. between updating a rod's reference frames and
+its reference twists (and SIGTERM/SIGHUP would kill the process). Two context managers make
+the outcome predictable:
 
 :class:`SolverInterrupt`
-    While a solver runs, the first SIGINT only sets a flag; :meth:`SolverInterrupt.wrap` gives a
-    solver callback that raises ``KeyboardInterrupt`` at the top of the next iteration, where the
-    rod is consistent and its energy was just found finite. The solvers turn that into an
-    ``INTERRUPTED`` result holding the current state. A second SIGINT raises at once.
+    While a solver runs, the first signal only sets a flag; :meth:`SolverInterrupt.wrap` gives
+    a solver callback that raises :class:`Interrupted` (a ``KeyboardInterrupt``) at the top of
+    the next iteration, where the rod is consistent and its energy was just found finite. The
+    solvers turn that into an ``INTERRUPTED`` result holding the current state. A second signal
+    raises at once. :meth:`SolverInterrupt.exit_status` is 128 + the signal number: 130
+    (SIGINT), 143 (SIGTERM), 129 (SIGHUP), as a shell reports a process killed by it.
 
 :func:`deferred_sigint`
-    While the results are written, SIGINT is recorded and raised when the block ends, so that
-    ``state.npz`` and ``report.json`` are both written; a second SIGINT raises at once (every
-    file is written atomically, so that leaves each file complete or absent, never partial).
+    While the results are written, the signals are recorded and :class:`Interrupted` is raised
+    when the block ends, so that ``state.npz`` and ``report.json`` are both written; a second
+    signal raises at once (every file is written atomically, so that leaves each file complete
+    or absent, never partial).
 
-Outside the main thread (where signal handlers cannot be installed), or where SIGINT is ignored,
-both leave SIGINT alone.
+Outside the main thread (where signal handlers cannot be installed) both leave the signals
+alone, and a signal that is ignored (SIGINT of a background job, SIGHUP under ``nohup``)
+stays ignored.
 
 For tests, if the environment variable ``DEROD_TEST_SIGNAL_READY`` names a file, the wrapped
-callback creates it once the solver loop has started, so a test knows when to send SIGINT; and
-``DEROD_TEST_ITERATION_DELAY`` (seconds) slows every iteration down, so that a fast solve is
-still running when the signal arrives (interrupt tests must not race the solver).
+callback creates it once the solver loop has started, so a test knows when to send a signal;
+and ``DEROD_TEST_ITERATION_DELAY`` (seconds) slows every iteration down, so that a fast solve
+is still running when the signal arrives (interrupt tests must not race the solver).
 """
 
 from __future__ import annotations
@@ -37,50 +43,83 @@ from collections.abc import Callable, Iterator
 READY_ENV = "DEROD_TEST_SIGNAL_READY"
 DELAY_ENV = "DEROD_TEST_ITERATION_DELAY"
 
-__all__ = ["DELAY_ENV", "READY_ENV", "SolverInterrupt", "deferred_sigint"]
+#: the signals handled like Ctrl-C (those this platform has)
+SIGNALS: tuple[int, ...] = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP")
+                                 if hasattr(signal, name))
+
+__all__ = ["DELAY_ENV", "READY_ENV", "SIGNALS", "Interrupted", "SolverInterrupt",
+           "deferred_signals", "deferred_sigint", "exit_status"]
 
 
-def _can_handle_signals() -> bool:
-    """In the main thread, and SIGINT not ignored (e.g. a background job of a shell)."""
+class Interrupted(KeyboardInterrupt):
+    """Raised for a handled signal; ``signum`` says which (SIGINT for a plain Ctrl-C)."""
+
+    def __init__(self, signum: int = signal.SIGINT) -> None:
+        self.signum = int(signum)
+        super().__init__(signal.Signals(self.signum).name)
+
+    @property
+    def exit_status(self) -> int:
+        return exit_status(self.signum)
+
+
+def exit_status(signum: int | None) -> int:
+    """128 + the signal number (130 for SIGINT or ``None``), as a shell reports it."""
+    return 128 + int(signal.SIGINT if signum is None else signum)
+
+
+def _install(handler) -> dict[int, object]:
+    """Install ``handler`` for every signal of :data:`SIGNALS` that is not ignored; the previous
+    handlers. Nothing outside the main thread."""
     if threading.current_thread() is not threading.main_thread():
-        return False
-    return signal.getsignal(signal.SIGINT) is not signal.SIG_IGN
+        return {}
+    previous = {}
+    for sig in SIGNALS:
+        if signal.getsignal(sig) is not signal.SIG_IGN:
+            previous[sig] = signal.signal(sig, handler)
+    return previous
 
 
-def _restore(previous) -> None:
-    signal.signal(signal.SIGINT, signal.default_int_handler if previous is None else previous)
+def _restore(previous: dict[int, object]) -> None:
+    for sig, old in previous.items():
+        if old is None:  # installed from C: the Python default
+            old = signal.default_int_handler if sig == signal.SIGINT else signal.SIG_DFL
+        signal.signal(sig, old)
 
 
 class SolverInterrupt:
-    """Context manager turning SIGINT into a request checked by the solver callback."""
+    """Context manager turning SIGINT/SIGTERM/SIGHUP into a request checked by the solver
+    callback; ``signum`` is the first signal received (None if none)."""
 
     def __init__(self) -> None:
         self.requested = False
-        self._previous = None
-        self._installed = False
+        self.signum: int | None = None
+        self._previous: dict[int, object] = {}
         self._ready = os.environ.get(READY_ENV) or None
         self._delay = float(os.environ.get(DELAY_ENV) or 0.0)
 
     def _handler(self, signum, frame) -> None:
-        if self.requested:  # second Ctrl-C: do not wait for the next iteration
-            raise KeyboardInterrupt
+        if self.requested:  # second signal: do not wait for the next iteration
+            raise Interrupted(signum)
         self.requested = True
+        self.signum = signum
 
     def __enter__(self) -> SolverInterrupt:
-        if _can_handle_signals():
-            self._previous = signal.signal(signal.SIGINT, self._handler)
-            self._installed = True
+        self._previous = _install(self._handler)
         return self
 
     def __exit__(self, *exc) -> None:
-        if self._installed:
-            _restore(self._previous)
-            self._installed = False
+        _restore(self._previous)
+        self._previous = {}
+
+    def exit_status(self) -> int:
+        """128 + the signal received (130 if none, e.g. a KeyboardInterrupt from elsewhere)."""
+        return exit_status(self.signum)
 
     def check(self) -> None:
-        """Raise ``KeyboardInterrupt`` if SIGINT arrived since the block started."""
+        """Raise :class:`Interrupted` if a signal arrived since the block started."""
         if self.requested:
-            raise KeyboardInterrupt
+            raise Interrupted(signal.SIGINT if self.signum is None else self.signum)
 
     def wrap(self, callback: Callable[[int, float], None] | None
              ) -> Callable[[int, float], None]:
@@ -102,22 +141,24 @@ class SolverInterrupt:
 
 @contextlib.contextmanager
 def deferred_sigint(note: str = "finishing writing the results") -> Iterator[None]:
-    """Hold back SIGINT during the block; raise ``KeyboardInterrupt`` after it if one came."""
-    if not _can_handle_signals():
-        yield
-        return
-    received = []
+    """Hold back SIGINT/SIGTERM/SIGHUP during the block; raise :class:`Interrupted` after it
+    if one came (at once for a second one)."""
+    received: list[int] = []
 
     def handler(signum, frame) -> None:
         if received:
-            raise KeyboardInterrupt
+            raise Interrupted(signum)
         received.append(signum)
-        print(f"derod: {note} (press Ctrl-C again to abort)", file=sys.stderr, flush=True)
+        again = "press Ctrl-C" if signum == signal.SIGINT else "send it"
+        print(f"derod: {note} ({again} again to abort)", file=sys.stderr, flush=True)
 
-    previous = signal.signal(signal.SIGINT, handler)
+    previous = _install(handler)
     try:
         yield
     finally:
         _restore(previous)
     if received:
-        raise KeyboardInterrupt
+        raise Interrupted(received[0])
+
+
+deferred_signals = deferred_sigint
