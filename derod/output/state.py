@@ -67,17 +67,16 @@ _UNIT_TOL = 1e-6  # reference tangents and directors: unit length, orthogonal
 
 
 def _shapes(n: int) -> dict[str, tuple[tuple[int, ...], str]]:
-    """Expected shape and its meaning of each numeric array, for N = n edges."""
-    edge, vertex = (n,), (n - 1,)
+    """Expected shape of each numeric array and what it holds, for N = n edges."""
+    edge, vertex = f"one per edge; 'nodes' has {n} edges", f"one per interior vertex of {n} edges"
     return {
-        "theta": (edge, "one per edge"), "B": (edge, "one per edge"),
-        "C": (edge, "one per edge"), "EA": (edge, "one per edge"),
-        "rest_lengths": (edge, "one per edge"),
-        "rest_kappa": ((n - 1, 4), "4 per interior vertex"),
-        "rest_twist": (vertex, "one per interior vertex"),
-        "ref_tangents": ((n, 3), "a vector per edge"),
-        "ref_directors": ((n, 3), "a vector per edge"),
-        "ref_twist": (vertex, "one per interior vertex"),
+        "theta": ((n,), edge), "B": ((n,), edge), "C": ((n,), edge), "EA": ((n,), edge),
+        "rest_lengths": ((n,), edge),
+        "rest_kappa": ((n - 1, 4), f"4 per interior vertex of {n} edges"),
+        "rest_twist": ((n - 1,), vertex),
+        "ref_tangents": ((n, 3), f"a vector per edge; 'nodes' has {n} edges"),
+        "ref_directors": ((n, 3), f"a vector per edge; 'nodes' has {n} edges"),
+        "ref_twist": ((n - 1,), vertex),
         "applied_rotation": ((2,), "one per end"),
     }
 
@@ -159,7 +158,7 @@ class _Archive:
                     raise ValueError(f"unsupported .npy format version {version}")
         except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError, TypeError,
                 SyntaxError, NotImplementedError) as exc:
-            raise self.error(f"cannot be read ({_short(exc)})", key) from None
+            raise self.error(f"cannot be read (damaged file: {_short(exc)})", key) from None
         if dtype.hasobject:
             raise self.error("holds Python objects (a pickle), which derod never loads", key)
         return tuple(shape), dtype
