@@ -625,3 +625,35 @@ def test_sigterm_and_sighup_write_the_state_and_an_interrupted_report(signame, s
     assert report["status"] == "interrupted" and report["iterations"] > 0
     st = read_state(tmp_path / "out" / "state.npz")
     assert st.status == "interrupted"
+
+
+# --------------------------------------------------------------------------------------------
+# 5. the closed form's integration is bounded
+
+
+def test_closed_form_refuses_an_overflowing_or_endless_integration(monkeypatch):
+    import derod.model.lancret as lancret
+
+    with pytest.raises(DerodError, match="overflows"):
+        lancret.LancretHelix(1.0, 0.9, 0.05, 0.24, 1e308)
+    with pytest.raises(DerodError, match=r"would take about .* steps .* more than the limit"):
+        lancret.LancretHelix(1.0, 0.9, 0.05, 0.24, 1e6)
+    lancret.LancretHelix(1.0, 0.9, 0.05, 0.24, 130.0)  # fig1a: well within the bound
+    # the hard bound inside the integration, whatever the estimate says
+    monkeypatch.setattr(lancret.LancretHelix, "_check_steps", lambda self, *a: None)
+    monkeypatch.setattr(lancret, "MAX_STEPS", 100)
+    with pytest.raises(DerodError, match="did not finish within 100 steps"):
+        lancret.LancretHelix(1.0, 0.9, 0.05, 0.24, 130.0)
+
+
+def test_relax_with_an_enormous_length_exits_2_at_once(tmp_path):
+    """Before issue 17, ``length = 1e308`` with [lancret] integrated effectively forever (a
+    child process with a timeout, so that a regression cannot hang the suite)."""
+    for length in ("1e308", "1e7"):
+        proc = subprocess.run(
+            [sys.executable, "-m", "derod.cli.main", "relax", "fig1a", "--set",
+             f"rod.length={length}", "--quiet", "--out", "o"],
+            cwd=tmp_path, capture_output=True, text=True, timeout=300)
+        assert proc.returncode == 2, proc.stderr
+        lines = proc.stderr.splitlines()
+        assert len(lines) == 1 and lines[0].startswith("derod: error: closed form:"), lines

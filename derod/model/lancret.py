@@ -62,6 +62,16 @@ Stiffness = Callable[[Array], ArrayLike] | ArrayLike | float
 
 _TWO_PI = 2.0 * np.pi
 
+#: most DOP853 steps one closed-form integration may take (about 1.3 kB of dense output and
+#: 0.3 ms each: 10^6 steps are about 1.3 GB and 5 minutes)
+MAX_STEPS = 1_000_000
+_STEPS_PER_RADIAN = 6.0  # DOP853 at rtol = 1e-12 takes about 5.3 steps per radian the frame turns
+_EVALS_PER_STEP = 16  # 12 stages per step, 3 more for the dense output, and rejected steps
+
+
+class _StepLimit(Exception):
+    """Raised from the right-hand side when an integration exceeds its step budget."""
+
 
 def _real(name: str, value: float) -> float:
     """``value`` as a finite float, else a ``DerodError`` naming ``name``."""
@@ -221,6 +231,9 @@ class LancretHelix:
         self.length = length
         self.extend = extend
         self.span = length * (1.0 + extend)
+        if not np.isfinite(self.span):
+            raise DerodError(f"closed form: the integration range length * (1 + extend) = "
+                             f"{length!r} * {1.0 + extend!r} overflows; use a shorter rod.length")
         self.M3 = M3
         self.kappa0 = kappa0
         self._B = _Stiffness(bending, "bending", length)
@@ -261,6 +274,8 @@ class LancretHelix:
             if stiff.spacing is not None:
                 self._max_step = min(self._max_step, stiff.spacing / 2.0)
 
+        self._check_steps(grid, kb0, M3)
+
         B, C = self._B, self._C
         m3 = self.m3
 
@@ -278,17 +293,50 @@ class LancretHelix:
         self._phi_grid: tuple[Array, Array] | None = None
 
     # -- integration helpers -------------------------------------------------------------
+    def _check_steps(self, grid: Array, kb0: float, M3: float) -> None:
+        """Refuse up front an integration that would take more than :data:`MAX_STEPS` steps.
+
+        Estimate: the larger of span / max_step and ~6 steps per radian that the Frenet frame
+        and the twist angle turn, int (sqrt(kF^2 + tauF^2) + |xi'|) ds (on the stiffness grid).
+        """
+        b, c = self._B(grid), self._C(grid)
+        rate = np.hypot(kb0 / b, M3 / b) + np.abs(self.m3 / c - M3 / b)
+        with np.errstate(over="ignore"):
+            turned = float(np.sum(0.5 * (rate[1:] + rate[:-1]) * np.diff(grid)))
+            need = max(self.span / self._max_step, _STEPS_PER_RADIAN * turned)
+        if not need <= MAX_STEPS:
+            raise DerodError(
+                f"closed form: integrating over [0, {self.span:g}] would take about "
+                f"{need:.3g} steps (the frame turns {turned / _TWO_PI:.3g} times), more than the "
+                f"limit of {MAX_STEPS}; use a shorter rod.length, a smaller kappa0 or M3, or "
+                "fewer per-edge stiffness values")
+
     def _integrate(self, rhs: Callable[[float, Array], Array], y0: Array):
-        res = solve_ivp(
-            rhs,
-            (0.0, self.span),
-            y0,
-            method="DOP853",
-            rtol=self.rtol,
-            atol=self.atol,
-            dense_output=True,
-            max_step=self._max_step,
-        )
+        calls, limit = 0, _EVALS_PER_STEP * MAX_STEPS
+
+        def counted(s: float, y: Array) -> Array:  # a hard bound, whatever the estimate said
+            nonlocal calls
+            calls += 1
+            if calls > limit:
+                raise _StepLimit
+            return rhs(s, y)
+
+        try:
+            res = solve_ivp(
+                counted,
+                (0.0, self.span),
+                y0,
+                method="DOP853",
+                rtol=self.rtol,
+                atol=self.atol,
+                dense_output=True,
+                max_step=self._max_step,
+            )
+        except _StepLimit:
+            raise DerodError(
+                f"closed form: the integration over [0, {self.span:g}] did not finish within "
+                f"{MAX_STEPS} steps; use a shorter rod.length or a smaller kappa0 or M3"
+            ) from None
         if not res.success:  # pragma: no cover - DOP853 on a smooth linear system
             raise RuntimeError(f"Frenet-Serret integration failed: {res.message}")
         return res.sol
