@@ -597,6 +597,36 @@ def test_relax_refuses_a_start_with_another_edge_count(tmp_path, monkeypatch, ca
 # 4. SIGTERM and SIGHUP
 
 
+def _default_signals() -> None:
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, signal.SIG_DFL)
+
+
+def test_solver_interrupt_handles_the_three_signals_and_leaves_ignored_ones_alone():
+    from derod.solvers.interrupt import Interrupted, SolverInterrupt, deferred_sigint
+
+    before = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    hup = signal.signal(signal.SIGHUP, signal.SIG_IGN)  # as under nohup
+    try:
+        with SolverInterrupt() as stop:
+            assert signal.getsignal(signal.SIGHUP) is signal.SIG_IGN
+            assert signal.getsignal(signal.SIGTERM) is not before[signal.SIGTERM]
+            os.kill(os.getpid(), signal.SIGTERM)
+            assert stop.requested and stop.signum == signal.SIGTERM
+            with pytest.raises(Interrupted) as info:
+                stop.check()
+            assert info.value.exit_status == 143 and stop.exit_status() == 143
+        assert {sig: signal.getsignal(sig) for sig in before} == before
+        with pytest.raises(Interrupted) as info:
+            with deferred_sigint():
+                os.kill(os.getpid(), signal.SIGTERM)  # held back until the block ends
+                written = True
+        assert written and info.value.signum == signal.SIGTERM
+        assert {sig: signal.getsignal(sig) for sig in before} == before
+    finally:
+        signal.signal(signal.SIGHUP, hup)
+
+
 @pytest.mark.parametrize("signame, status", [("SIGTERM", 143), ("SIGHUP", 129)])
 def test_sigterm_and_sighup_write_the_state_and_an_interrupted_report(signame, status, tmp_path):
     ready = tmp_path / "ready"
@@ -605,7 +635,8 @@ def test_sigterm_and_sighup_write_the_state_and_an_interrupted_report(signame, s
     proc = subprocess.Popen(
         [sys.executable, "-m", "derod.cli.main", "relax", "fig1b", "--edges", "40", "--tol",
          "1e-30", "--max-iter", "10000000", "--quiet", "--out", "out"],
-        cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        preexec_fn=_default_signals)  # even if this suite runs under nohup
     try:
         t_end = time.monotonic() + 120
         while not ready.exists():
