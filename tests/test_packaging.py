@@ -3,6 +3,7 @@ derod/ and kernels/ and every packaged scene; the version comes from the package
 
 from __future__ import annotations
 
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -28,9 +29,14 @@ def expected_members() -> set[str]:
 
 @pytest.mark.slow
 def test_wheel_holds_every_module_and_scene(tmp_path):
+    # build from a copy: a build writes build/ and *.egg-info/ next to the sources
+    src = tmp_path / "src"
+    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(
+        ".git", "build", "*.egg-info", ".*venv*", "__pycache__", "results", ".hypothesis",
+        ".pytest_cache", ".ruff_cache"))
     proc = subprocess.run(
         [sys.executable, "-m", "pip", "wheel", "--no-deps", "--quiet", "-w", str(tmp_path),
-         str(ROOT)], capture_output=True, text=True, timeout=600)
+         str(src)], capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-2000:]
     (wheel,) = tmp_path.glob("derod-*.whl")
     names = set(zipfile.ZipFile(wheel).namelist())
