@@ -346,7 +346,7 @@ results = "kill.jsonl"
         if proc.poll() is None:
             proc.kill()
             proc.communicate()
-    assert proc.returncode == 130, err
+    assert proc.returncode == 143, err  # 128 + SIGTERM
     first = results.read_text(encoding="utf-8")
     first_recs = lines(results)
     assert 1 <= len(first_recs) < 8, "the sweep was not interrupted partway"

@@ -14,6 +14,7 @@ import sys
 import traceback
 
 from derod import __version__
+from derod.solvers.interrupt import signals_raise
 
 EXIT_INTERNAL = 1  # also: a relaxation that did not converge
 EXIT_USAGE = 2
@@ -83,12 +84,13 @@ def main(argv: list[str] | None = None) -> int:
             print("derod: error: a command is required (see 'derod --help')", file=sys.stderr)
             return EXIT_USAGE
         args._argv = ["derod", *argv]
-        return int(args._run(args) or 0)
-    except KeyboardInterrupt:
+        with signals_raise():
+            return int(args._run(args) or 0)
+    except KeyboardInterrupt as exc:
         if debug:
             traceback.print_exc()
         print("derod: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return getattr(exc, "exit_status", EXIT_INTERRUPTED)
     except (ValueError, OSError) as exc:  # DerodError is a ValueError
         if debug:
             traceback.print_exc()

@@ -12,8 +12,6 @@ Exit status: 0 when every case converged, 1 when some failed or raised (all are 
 from __future__ import annotations
 
 import argparse
-import contextlib
-import signal
 from pathlib import Path
 
 from derod.errors import DerodError
@@ -114,24 +112,6 @@ def _csv(args) -> int:
     return 0
 
 
-@contextlib.contextmanager
-def _sigterm_as_interrupt():
-    """SIGTERM raises KeyboardInterrupt, so the cluster is shut down and the file closed."""
-
-    def handler(signum, frame):
-        raise KeyboardInterrupt
-
-    try:
-        previous = signal.signal(signal.SIGTERM, handler)
-    except ValueError:  # not the main thread
-        yield
-        return
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-
-
 def _sweep(args) -> int:
     from derod.sweep import latest_records, load_sweep, read_results, run_sweep, write_csv
 
@@ -145,9 +125,9 @@ def _sweep(args) -> int:
             state = "to run" if prev is None else f"done ({prev.get('status')})"
             print(f"  {c.label()}: {state}  [{c.case_id[:12]}]")
         return 0
-    with _sigterm_as_interrupt():
-        summary = run_sweep(spec, workers=args.workers, scheduler=args.scheduler,
-                            progress=not args.quiet, retry_errors=args.retry_errors)
+    # SIGINT/SIGTERM/SIGHUP raise (derod.cli.main): the cluster is shut down, the file closed
+    summary = run_sweep(spec, workers=args.workers, scheduler=args.scheduler,
+                        progress=not args.quiet, retry_errors=args.retry_errors)
     if args.csv is not None:
         write_csv(summary.records, args.csv)
     if not args.quiet:

@@ -48,7 +48,7 @@ SIGNALS: tuple[int, ...] = tuple(getattr(signal, name) for name in ("SIGINT", "S
                                  if hasattr(signal, name))
 
 __all__ = ["DELAY_ENV", "READY_ENV", "SIGNALS", "Interrupted", "SolverInterrupt",
-           "deferred_signals", "deferred_sigint", "exit_status"]
+           "deferred_signals", "deferred_sigint", "exit_status", "signals_raise"]
 
 
 class Interrupted(KeyboardInterrupt):
@@ -85,6 +85,22 @@ def _restore(previous: dict[int, object]) -> None:
         if old is None:  # installed from C: the Python default
             old = signal.default_int_handler if sig == signal.SIGINT else signal.SIG_DFL
         signal.signal(sig, old)
+
+
+@contextlib.contextmanager
+def signals_raise() -> Iterator[None]:
+    """SIGINT, SIGTERM and SIGHUP raise :class:`Interrupted` (a ``KeyboardInterrupt``) while
+    inside; the CLI wraps every command in it, so a batch scheduler's SIGTERM unwinds like a
+    Ctrl-C (sweeps shut their cluster down, files stay whole) and exits 128 + the signal."""
+
+    def handler(signum, frame) -> None:
+        raise Interrupted(signum)
+
+    previous = _install(handler)
+    try:
+        yield
+    finally:
+        _restore(previous)
 
 
 class SolverInterrupt:

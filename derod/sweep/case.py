@@ -15,7 +15,6 @@ from typing import Any
 import numpy as np
 
 from derod import __version__
-from derod.errors import DerodError
 from derod.output.files import to_jsonable
 from derod.scene import (
     Scene,
@@ -62,7 +61,7 @@ def run_case(task: Mapping[str, Any]) -> dict:
 def _compute(task: Mapping[str, Any]) -> dict:
     from derod.analysis.spectrum import spectrum
     from derod.output.report import build_report, write_meshes
-    from derod.output.state import load_state, save_state
+    from derod.output.state import load_start, save_state
     from derod.scene.setup import setup
     from derod.solvers.relax import relax
     from derod.studies.relax_run import relax_scene
@@ -72,11 +71,8 @@ def _compute(task: Mapping[str, Any]) -> dict:
     run = task["run"]
     out: dict[str, Any] = {}
     start = None
-    if scene.start.state is not None:
-        start, _, _ = load_state(scene.start.state)
-        if start.n_edges != su.rod.n_edges:
-            raise DerodError(f"start.state: the state has {start.n_edges} edges, the scene "
-                             f"{su.rod.n_edges}")
+    if scene.start.state is not None:  # a start, not a scene: stiffness stays the case's
+        start = load_start(scene.start.state, su.rod)
     status, message = "converged", ""
     eq_rod = None
     if "relax" in run:
