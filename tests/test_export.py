@@ -381,6 +381,7 @@ def test_tube_without_stripe_and_caps(rod: Rod) -> None:
         n_sides=6,
         stripe=False,
         caps=False,
+        normals=False,
         point_data={"s": rod.node_fields["s"]},
     )
     assert mesh.points.shape == ((rod.n + 1) * 6, 3)

@@ -1,6 +1,6 @@
 """``derod export STATE.npz --out DIR``: convert a saved state to VTK files.
 
-Writes ``DIR/rod.vtu`` (centerline with the point fields of :func:`derod.output.report.rod_fields`),
+Writes ``DIR/rod.vtu`` (centerline with the fields of :mod:`derod.output.rod_vtk`),
 ``DIR/tube.vtu`` and, when the state's scene has a ``[lancret]`` section, ``DIR/closed_form.vtu``
 (the closed-form centerline rebuilt from that scene).
 """
@@ -10,10 +10,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from derod.cli.arguments import positive_float
 from derod.errors import DerodError
 from derod.model.lancret import LancretHelix
 from derod.output.files import prepare_output_dir
-from derod.output.report import write_meshes
+from derod.output.rod_vtk import write_vtk
 from derod.output.state import read_state
 from derod.scene import scene_from_dict
 from derod.scene.setup import closed_form
@@ -24,6 +25,15 @@ def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, required=True, help="output directory")
     p.add_argument("--force", action="store_true",
                    help="allow writing into a non-empty output directory")
+    p.add_argument("--tube-radius", type=positive_float, metavar="R",
+                   help="radius of tube.vtu (default: the scene's output.tube_radius, else its "
+                        "rod.radius)")
+
+
+def _scene_radius(scene: dict) -> float | None:
+    """The tube radius a saved scene asks for (None: the default section radius)."""
+    out = (scene.get("output") or {}).get("tube_radius")
+    return out if out is not None else (scene.get("rod") or {}).get("radius")
 
 
 def state_closed_form(path: Path, scene_dict: dict, n_edges: int) -> LancretHelix | None:
@@ -48,6 +58,7 @@ def run(args: argparse.Namespace) -> int:
     rod, scene_dict = state.rod, state.scene
     helix = state_closed_form(args.state, scene_dict, rod.n_edges)
     out = prepare_output_dir(args.out, force=args.force)
-    written = write_meshes(out, rod, helix)
+    radius = args.tube_radius if args.tube_radius is not None else _scene_radius(scene_dict)
+    written = write_vtk(rod, out, helix, state.boundary, tube_radius=radius)
     print(f"wrote {', '.join(p.name for p in written)} to {out}/")
     return 0

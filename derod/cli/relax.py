@@ -22,10 +22,12 @@ from pathlib import Path
 import numpy as np
 
 from derod.analysis.compare import ERROR_KEYS
+from derod.cli.arguments import positive_float
 from derod.cli.progress import progress_callback
 from derod.errors import DerodError
 from derod.output.files import atomic_write_json, prepare_output_dir
-from derod.output.report import write_frames, write_run
+from derod.output.report import write_run
+from derod.output.rod_vtk import write_frames
 from derod.output.state import StateFile, load_start, read_state
 from derod.scene import load_scene, parse_override
 from derod.scene.setup import setup
@@ -56,6 +58,8 @@ def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--convergence", action="store_true",
                    help="also run N, 2N, 4N edges and print the observed orders")
     p.add_argument("--no-meshes", action="store_true", help="do not write the VTK files")
+    p.add_argument("--tube-radius", type=positive_float, metavar="R",
+                   help="radius of tube.vtu (output.tube_radius; default rod.radius)")
     p.add_argument("--force", action="store_true",
                    help="allow writing into a non-empty output directory")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no table")
@@ -65,7 +69,8 @@ def _overrides(args) -> dict:
     ov = {}
     for key, attr in (("rod.edges", "edges"), ("solver.method", "method"),
                       ("start.perturbation", "perturbation"), ("start.seed", "seed"),
-                      ("solver.tol", "tol"), ("solver.max_iter", "max_iter")):
+                      ("solver.tol", "tol"), ("solver.max_iter", "max_iter"),
+                      ("output.tube_radius", "tube_radius")):
         value = getattr(args, attr)
         if value is not None:
             ov[key] = value
@@ -137,9 +142,11 @@ def _solve_and_write(args, scene, su, start, out: Path) -> tuple[dict, RelaxResu
         sane = bool(np.isfinite(result.energy)) and result.status != Status.NOT_FINITE
         with np.errstate(**({} if sane else {"all": "ignore"})):
             report = write_run(out, result, su.boundary, su.helix, run_.comparison, scene.raw,
-                               argv, scene.start.seed, meshes=sane and not args.no_meshes)
+                               argv, scene.start.seed, meshes=sane and not args.no_meshes,
+                               tube_radius=scene.output.tube_radius,
+                               morse_index=run_.morse_index)
             if result.frames and not args.no_meshes:
-                write_frames(out, result, su.helix)
+                write_frames(out, result)
     return report, result, stop.exit_status()
 
 
@@ -151,11 +158,23 @@ def _print_summary(scene, report: dict, out: Path) -> None:
           f"{report['wall_s']:.2f} s, {report['edges']} edges")
     if report["status"] != "converged":
         print(f"  {report['message']}")
+    if report["morse_index"]:
+        print(f"  a saddle: the equilibrium is unstable (Morse index {report['morse_index']}: "
+              "negative directions of the Hessian; see `derod stability`)")
     en = report["energy"]
     print(f"  energy: bend {en['bend']:.8g}  twist {en['twist']:.8g}  "
-          f"stretch {en['stretch']:.3g}  total {en['total']:.10g}")
-    print("  errors vs closed form: " + "  ".join(f"{k} {_fmt(e.get(k))}" for k in
-          ("curvature", "torsion", "twist", "centerline", "clamp_force", "max_strain")))
+          f"stretch {en['stretch']:.3g}  load {en['load']:.8g}  total {en['total']:.10g}")
+    tip = report["tip"]
+    print(f"  tip (last node): ({tip[0]:.6g}, {tip[1]:.6g}, {tip[2]:.6g})")
+    for side, r in report["reactions"].items():
+        f, m = r["force"], r["moment"]
+        print(f"  {side} {r['kind']} reaction: force ({f[0]:.4g}, {f[1]:.4g}, {f[2]:.4g})  "
+              f"moment ({m[0]:.4g}, {m[1]:.4g}, {m[2]:.4g})")
+    if scene.lancret is not None:
+        print("  errors vs closed form: " + "  ".join(f"{k} {_fmt(e.get(k))}" for k in
+              ("curvature", "torsion", "twist", "centerline", "clamp_force", "max_strain")))
+    else:
+        print(f"  max strain {_fmt(e.get('max_strain'))} (no closed form to compare with)")
     print(f"  written to {out}/")
 
 

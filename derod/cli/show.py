@@ -1,7 +1,7 @@
 """``derod show STATE.npz --png FILE``: a PNG of a saved rod, coloured by a point field.
 
-The rod is drawn as a shaded tube (`render_tube_png`, matplotlib Agg) coloured
-by one scalar point field of `rod_fields` (``--field``, default ``B``), with the
+The rod is drawn as a shaded tube (:func:`derod.output.rod_plot.plot_rod`, matplotlib Agg)
+coloured by one field (``--field``, default ``B``; cell fields and vector magnitudes too), with the
 closed-form centerline drawn over it as a thin black line when the state's scene has a
 ``[lancret]`` section. A state whose run did not converge is labelled so in the title.
 """
@@ -12,30 +12,14 @@ import argparse
 import difflib
 from pathlib import Path
 
-import numpy as np
-
 from derod.cli.export import state_closed_form
 from derod.errors import DerodError
-from derod.output.figures import render_tube_png
-from derod.output.report import rod_fields
+from derod.output.figures import save_figure
+from derod.output.rod_plot import plot_rod
 from derod.output.state import read_state
 
 DEFAULT_FIELD = "B"
 DPI = 110
-_INV_LENGTH = "1/length, scaled units"
-#: units of the known point fields (for the colour-bar label)
-UNITS = {
-    "s": "arclength, scaled units",
-    "curvature": _INV_LENGTH,
-    "torsion": _INV_LENGTH,
-    "twist": _INV_LENGTH,
-    "B": "bending stiffness, scaled units",
-    "C": "twisting stiffness, scaled units",
-    "centerline_error": "|x - X(s)|, length, scaled units",
-}
-for _q in ("curvature", "torsion", "twist"):
-    UNITS[f"{_q}_closed_form"] = _INV_LENGTH
-    UNITS[f"{_q}_error"] = f"discrete - closed form, {_INV_LENGTH}"
 
 
 def add_args(p: argparse.ArgumentParser) -> None:
@@ -43,9 +27,15 @@ def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--png", type=Path, required=True, metavar="FILE",
                    help="the PNG file to write (its directory must exist)")
     p.add_argument("--field", default=DEFAULT_FIELD, metavar="NAME",
-                   help="point field to colour by (default B): s, curvature, torsion, twist, B, "
-                        "C and, with a closed form, *_closed_form, *_error, centerline_error")
+                   help="field to colour by (default B): s, curvature, torsion, twist, B, C, "
+                        "strain, edge_length, force, moment (magnitudes), d1_x … d2_z and, "
+                        "with a closed form, *_closed_form, *_error, centerline_error")
     p.add_argument("--cmap", default="viridis", help="matplotlib colormap (default viridis)")
+    p.add_argument("--dpi", type=int, default=DPI, help=f"resolution (default {DPI})")
+    p.add_argument("--size", type=float, nargs=2, default=(8.0, 6.0), metavar=("W", "H"),
+                   help="figure size in inches (default 8 6)")
+    p.add_argument("--view", type=float, nargs=2, default=(20.0, -60.0),
+                   metavar=("ELEV", "AZIM"), help="view angles in degrees (default 20 -60)")
 
 
 def _check_cmap(name: str) -> None:
@@ -59,6 +49,10 @@ def _check_cmap(name: str) -> None:
 
 def run(args: argparse.Namespace) -> int:
     png = args.png
+    if args.dpi < 10 or args.dpi > 2000:
+        raise DerodError(f"--dpi must be between 10 and 2000, got {args.dpi}")
+    if not all(0.5 <= v <= 100 for v in args.size):
+        raise DerodError(f"--size must be between 0.5 and 100 inches, got {args.size}")
     if png.suffix.lower() != ".png":
         raise DerodError(f"--png must name a .png file, got '{png}'")
     if not png.parent.is_dir():
@@ -67,15 +61,6 @@ def run(args: argparse.Namespace) -> int:
     state = read_state(args.state)  # validated: finite, every array of the right size
     rod, scene_dict = state.rod, state.scene
     helix = state_closed_form(args.state, scene_dict, rod.n_edges)
-    pd, _ = rod_fields(rod, helix)
-    scalar = {k: np.asarray(v) for k, v in pd.items() if np.ndim(v) == 1}
-    if args.field not in scalar:
-        raise DerodError(f"unknown field {args.field!r} for this state; valid fields: "
-                         f"{', '.join(scalar)}")
-    overlay = None
-    if helix is not None:
-        overlay = helix.centerline(np.linspace(0.0, helix.length, max(4 * rod.n_edges, 400) + 1))
-    d1, _ = rod.material_frame()
     status = state.status
     title = str(scene_dict.get("title") or args.state.name)
     lines = [title, f"{rod.n_edges} edges, coloured by {args.field}; x, y, z in scaled units"]
@@ -83,8 +68,8 @@ def run(args: argparse.Namespace) -> int:
         lines[1] += "; black line: closed form"
     if status and status != "converged":
         lines.append(f"run status: {status.upper()} (not a converged equilibrium)")
-    label = f"{args.field} ({UNITS[args.field]})" if args.field in UNITS else args.field
-    render_tube_png(png, rod.nodes, d1, scalar[args.field], label, title="\n".join(lines),
-                    cmap=args.cmap, overlay=overlay, dpi=DPI)
+    fig = plot_rod(rod, args.field, helix, state.boundary, title="\n".join(lines),
+                   cmap=args.cmap, view=tuple(args.view), size=tuple(args.size), dpi=args.dpi)
+    save_figure(fig, png, dpi=args.dpi, bbox_inches="tight")
     print(f"wrote {png}")
     return 0

@@ -133,12 +133,12 @@ def dense_from_band(hband: np.ndarray) -> np.ndarray:
 
 
 def end_reactions(rod: Rod, boundary: Boundary) -> dict[str, np.ndarray]:
-    """Force and moment that each clamped end exerts on the rod (elastic forces only).
+    """Force and moment that each supported end exerts on the rod (elastic forces only).
 
-    At a clamp the reaction on a fixed node is R_k = ∂E/∂x_k (equilibrium of that node), and
-    on the fixed angle the moment ∂E/∂θ about the edge tangent. Returns ``start_force``,
-    ``start_moment`` (about node 0), ``end_force``, ``end_moment`` (about node N); NaN
-    vectors for ends that are not clamped. For a rod in equilibrium the end values are the
+    At a support the reaction on a fixed node is R_k = ∂E/∂x_k (equilibrium of that node), and
+    on a clamp's fixed angle the moment ∂E/∂θ about the edge tangent; a pin takes no moment.
+    Returns ``start_force``, ``start_moment`` (about node 0), ``end_force``, ``end_moment``
+    (about node N); NaN vectors for free ends. For a rod in equilibrium the end values are the
     internal force and moment at s = L, the start values minus those at s = 0.
     """
     rod = rod.copy()
@@ -152,9 +152,14 @@ def end_reactions(rod: Rod, boundary: Boundary) -> dict[str, np.ndarray]:
         ("start", boundary.start, (0, 1), 3, 0, 0),
         ("end", boundary.end, (n - 1, n), 4 * n - 1, n - 1, n),
     ):
-        if end.kind != "clamp":
+        if end.kind == "free":
             out[f"{name}_force"] = np.full(3, np.nan)
             out[f"{name}_moment"] = np.full(3, np.nan)
+            continue
+        if end.kind == "pin":
+            k = nodes[0] if name == "start" else nodes[1]
+            out[f"{name}_force"] = g[4 * k : 4 * k + 3].copy()
+            out[f"{name}_moment"] = np.zeros(3)
             continue
         force = np.zeros(3)
         moment = g[theta] * t[edge]

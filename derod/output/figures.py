@@ -96,8 +96,7 @@ def _default_radius(x: np.ndarray) -> float:
     return r if r > 0 else 1.0
 
 
-def render_tube_png(
-    path: str | os.PathLike[str],
+def tube_figure(
     x: ArrayLike,
     d1: ArrayLike,
     field: ArrayLike,
@@ -111,8 +110,9 @@ def render_tube_png(
     n_sides: int = 16,
     dpi: int = 120,
     max_rings: int = 1200,
-) -> Path:
-    """Render the rod as a shaded tube coloured by ``field`` and write a PNG atomically.
+    size: tuple[float, float] = (8.0, 6.0),
+) -> Figure:
+    """The rod as a shaded tube coloured by ``field``, on a matplotlib ``Figure``.
 
     ``x`` ``(N+1, 3)`` nodes, ``d1`` ``(N, 3)`` directors (they orient the rings, see
     `tube_geometry`), ``field`` ``(N+1,)`` node values; each triangle gets the
@@ -122,8 +122,7 @@ def render_tube_png(
     ``elev``/``azim`` are the view angles in degrees. Axes have equal scale; the colour bar is
     labelled ``field_name``. ``n_sides`` points per ring; rods with more than ``max_rings`` nodes
     are subsampled evenly (both ends kept) for the picture: 1000 edges × 16 sides (32k
-    triangles) take about 0.6 s. ``dpi`` sets the resolution of the 8×6 in figure. Returns the
-    path.
+    triangles) take about 0.6 s. ``size`` is the figure size in inches, ``dpi`` its resolution.
     """
     from matplotlib import colormaps
     from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -165,7 +164,7 @@ def render_tube_png(
     colormap = colormaps[cmap].with_extremes(bad="0.6")
     face_colors = colormap(norm(np.ma.masked_invalid(face_values)))
 
-    fig = Figure(figsize=(8.0, 6.0), dpi=dpi)
+    fig = Figure(figsize=size, dpi=dpi)
     FigureCanvasAgg(fig)
     ax = fig.add_subplot(projection="3d")
     poly = Poly3DCollection(
@@ -198,6 +197,13 @@ def render_tube_png(
     mappable.set_array(finite)
     fig.colorbar(mappable, ax=ax, shrink=0.7, pad=0.1, label=field_name)
 
+    return fig
+
+
+def render_tube_png(path: str | os.PathLike[str], x: ArrayLike, d1: ArrayLike,
+                    field: ArrayLike, field_name: str, dpi: int = 120, **options) -> Path:
+    """:func:`tube_figure` written as a PNG atomically; the path."""
+    fig = tube_figure(x, d1, field, field_name, dpi=dpi, **options)
     return save_figure(fig, path, dpi=dpi, bbox_inches="tight")
 
 

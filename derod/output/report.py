@@ -1,4 +1,4 @@
-"""What a run writes: mesh fields of a rod, its VTK files, ``report.json`` and ``state.npz``."""
+"""What a run writes: ``report.json`` and ``state.npz``, then the VTK files (:mod:`.rod_vtk`)."""
 
 from __future__ import annotations
 
@@ -12,86 +12,13 @@ import numpy as np
 
 import derod
 from derod.analysis.compare import Comparison
+from derod.energy.rod_energy import end_reactions
 from derod.model.boundary import Boundary
 from derod.model.lancret import LancretHelix
-from derod.model.rod import Rod
 from derod.output.files import atomic_write_json
+from derod.output.rod_vtk import write_vtk
 from derod.output.state import save_state
-from derod.output.vtk import centerline_mesh, edge_to_node, tube_mesh, tube_radius, write_mesh
 from derod.solvers.result import RelaxResult
-
-
-def _vertex_to_node(v: np.ndarray) -> np.ndarray:
-    """Interior-vertex values (N-1,) as node values (N+1,), NaN at the two end nodes."""
-    return np.concatenate([[np.nan], v, [np.nan]])
-
-
-def rod_fields(rod: Rod, helix: LancretHelix | None = None) -> tuple[dict, dict]:
-    """(point data, cell data) for the centerline and tube meshes.
-
-    Point data: ``s``, ``curvature``, ``torsion``, ``twist`` (NaN where undefined: end nodes),
-    ``B``, ``C`` (node averages), ``d1``, ``d2`` (node-averaged material frame), and with a
-    closed form ``*_closed_form`` and ``*_error`` for curvature, torsion and twist plus
-    ``centerline_error`` (|x − X(s)|). Cell data per edge: ``edge_length``, ``strain``, ``B``,
-    ``C``.
-    """
-    n = rod.n_edges
-    s = rod.arclength_nodes()
-    d1, d2 = rod.material_frame()
-    tors_edges = np.concatenate([[np.nan], rod.torsion(), [np.nan]])
-    pd = {
-        "s": s,
-        "curvature": _vertex_to_node(rod.curvature()),
-        "torsion": edge_to_node(tors_edges),
-        "twist": _vertex_to_node(rod.twist_density()),
-        "B": edge_to_node(rod.B),
-        "C": edge_to_node(rod.C),
-        "d1": edge_to_node(d1),
-        "d2": edge_to_node(d2),
-    }
-    if helix is not None:
-        L = helix.length
-        sn = np.linspace(0.0, L, n + 1)
-        kf = helix.kF(sn)
-        pd["curvature_closed_form"] = kf
-        pd["curvature_error"] = pd["curvature"] - kf
-        if helix.kappa0 > 0:
-            tf = helix.tauF(sn)
-            pd["torsion_closed_form"] = tf
-            pd["torsion_error"] = pd["torsion"] - tf
-        k3 = helix.k3(sn)
-        pd["twist_closed_form"] = k3
-        pd["twist_error"] = pd["twist"] - k3
-        pd["centerline_error"] = np.linalg.norm(rod.nodes - helix.centerline(sn), axis=1)
-    cd = {
-        "edge_length": np.linalg.norm(np.diff(rod.nodes, axis=0), axis=1),
-        "strain": rod.strain(),
-        "B": rod.B,
-        "C": rod.C,
-    }
-    return pd, cd
-
-
-def write_meshes(out: Path, rod: Rod, helix: LancretHelix | None = None,
-                 tube_r0: float | None = None) -> list[Path]:
-    """``rod.vtu`` (centerline), ``tube.vtu`` and, with a closed form, ``closed_form.vtu``."""
-    pd, cd = rod_fields(rod, helix)
-    written = [write_mesh(out / "rod.vtu", centerline_mesh(rod.nodes, pd, cd))]
-    d1, _ = rod.material_frame()
-    radius = tube_radius(pd["B"], tube_r0, x=rod.nodes)
-    tube_pd = {k: v for k, v in pd.items() if v.ndim == 1 or k in ("d1", "d2")}
-    tube = tube_mesh(rod.nodes, d1, radius, point_data=tube_pd)
-    written.append(write_mesh(out / "tube.vtu", tube))
-    if helix is not None:
-        m = max(4 * rod.n_edges, 400)
-        sc = np.linspace(0.0, helix.length, m + 1)
-        X = helix.centerline(sc)
-        cf = {"s": sc, "curvature": helix.kF(sc), "twist": helix.k3(sc)}
-        if helix.kappa0 > 0:
-            cf["torsion"] = helix.tauF(sc)
-            cf["g_lambda"] = helix.g_lambda(sc)
-        written.append(write_mesh(out / "closed_form.vtu", centerline_mesh(X, cf)))
-    return written
 
 
 def provenance(scene_raw: dict | None, argv: list[str] | None, seed: int | None) -> dict:
@@ -104,9 +31,23 @@ def provenance(scene_raw: dict | None, argv: list[str] | None, seed: int | None)
 
 
 def build_report(result: RelaxResult, comparison: Comparison | None, scene_raw: dict | None,
-                 argv: list[str] | None, seed: int | None) -> dict:
-    """The content of ``report.json`` (keys documented in the README)."""
+                 argv: list[str] | None, seed: int | None,
+                 boundary: Boundary | None = None, morse_index: int | None = None) -> dict:
+    """The content of ``report.json`` (keys documented in the README).
+
+    ``energy.total`` is the sum of its parts: bend + twist + stretch + load (the potential of
+    the dead loads, −work). ``reactions`` holds what each supported end exerts on the rod
+    (force, and moment about the end node; a pin takes none), for the ends that are supported.
+    """
     rod = result.rod
+    reactions: dict[str, dict] = {}
+    if boundary is not None and rod.is_finite():
+        with np.errstate(all="ignore"):
+            reac = end_reactions(rod, boundary)
+        for side, end in (("start", boundary.start), ("end", boundary.end)):
+            if end.kind != "free":
+                reactions[side] = {"kind": end.kind, "force": reac[f"{side}_force"],
+                                   "moment": reac[f"{side}_moment"]}
     errors = dict.fromkeys(("curvature", "torsion", "twist", "centerline", "clamp_force"))
     errors["max_strain"] = float(np.max(np.abs(rod.strain())))
     clamp_moment = None
@@ -126,9 +67,13 @@ def build_report(result: RelaxResult, comparison: Comparison | None, scene_raw: 
         "residual_relative": result.residual_relative,
         "residual_floor": result.residual_floor,
         "positive_definite": result.positive_definite,
-        "energy": {k: result.energy_parts[k] for k in ("bend", "twist", "stretch", "total")},
+        "morse_index": morse_index,
+        "energy": {k: result.energy_parts[k]
+                   for k in ("bend", "twist", "stretch", "load", "total")},
         "wall_s": result.wall_s,
         "edges": rod.n_edges,
+        "tip": rod.nodes[-1],
+        "reactions": reactions,
         "errors": errors,
         "clamp_moment": clamp_moment,
         "closed_form_moment": cf_moment,
@@ -140,28 +85,15 @@ def build_report(result: RelaxResult, comparison: Comparison | None, scene_raw: 
 def write_run(out: Path, result: RelaxResult, boundary: Boundary, helix: LancretHelix | None,
               comparison: Comparison | None, scene_raw: dict | None,
               argv: list[str] | None = None, seed: int | None = None,
-              meshes: bool = True) -> dict:
+              meshes: bool = True, tube_radius: float | None = None,
+              morse_index: int | None = None) -> dict:
     """Write state.npz, report.json and the meshes of a finished (or failed) run."""
-    report = build_report(result, comparison, scene_raw, argv, seed)
+    report = build_report(result, comparison, scene_raw, argv, seed, boundary, morse_index)
     save_state(out / "state.npz", result.rod, boundary, scene_raw, result.outcome)
     atomic_write_json(out / "report.json", report)  # before the meshes: never lost to them
     if meshes and np.isfinite(result.rod.nodes).all() and np.isfinite(result.energy):
-        report["files"] = [p.name for p in write_meshes(out, result.rod, helix)]
+        report["files"] = [p.name for p in write_vtk(
+            result.rod, out, helix, boundary, tube_radius=tube_radius,
+            field_data={"energy": result.energy, "residual": result.residual})]
         atomic_write_json(out / "report.json", report)
     return report
-
-
-def write_frames(out: Path, result: RelaxResult, helix: LancretHelix | None = None) -> Path:
-    """The recorded dynamics frames as a ParaView collection ``dynamics.pvd`` (frames in
-    ``dynamics_frames/``).
-
-    Each frame is a centerline with point data ``s`` and the node-averaged ``d1``.
-    """
-    from derod.output.vtk import write_series
-
-    meshes, times = [], []
-    s = result.rod.arclength_nodes()
-    for t, nodes, d1 in result.frames:
-        meshes.append(centerline_mesh(nodes, {"s": s, "d1": edge_to_node(d1)}))
-        times.append(float(t))
-    return write_series(out / "dynamics.pvd", meshes, times)

@@ -37,6 +37,7 @@ __all__ = [
     "tube_geometry",
     "tube_triangles",
     "tube_mesh",
+    "tube_normals",
     "tube_radius",
     "write_mesh",
     "write_series",
@@ -280,6 +281,7 @@ def tube_mesh(
     point_data: Mapping[str, ArrayLike] | None = None,
     stripe: bool = True,
     caps: bool = True,
+    normals: bool = True,
 ) -> meshio.Mesh:
     """A triangulated tube (``"triangle"`` cells) around the centerline, for ParaView.
 
@@ -293,6 +295,10 @@ def tube_mesh(
     ``"stripe"`` is added: 1.0 on ring points within ±π/8 of ``d1`` (a band 1/8 of the
     circumference wide, centered on ``θ = 0``), 0.0 elsewhere and on the cap centers, so that the
     twist of the material frame shows as a helical stripe.
+
+    With ``normals`` a point field ``"Normals"`` holds the unit outward normal of each point:
+    radial on the rings (``cos θk e1 + sin θk e2``), ``∓t`` at the two cap centers;
+    :func:`write_mesh` marks it as the active normals of the ``.vtu``.
     """
     pts = _nodes(x)
     n_nodes = pts.shape[0]
@@ -311,7 +317,24 @@ def tube_mesh(
         ring = (wrapped <= STRIPE_HALF_WIDTH * (1.0 + 1e-12)).astype(np.float64)
         band = np.tile(ring, n_nodes)
         pdata["stripe"] = np.concatenate([band, [0.0, 0.0]]) if caps else band
+    if normals:
+        if "Normals" in pdata:
+            raise ValueError("point field 'Normals' clashes with the normals of the tube")
+        pdata["Normals"] = tube_normals(pts, d1, n_sides, caps=caps)
     return meshio.Mesh(points, [("triangle", tris)], point_data=pdata)
+
+
+def tube_normals(x: ArrayLike, d1: ArrayLike, n_sides: int = 16, caps: bool = True
+                 ) -> FloatArray:
+    """Unit outward normals ``(P, 3)`` of the points of :func:`tube_geometry`."""
+    pts = _nodes(x)
+    t, e1, e2 = node_frames(pts, d1)
+    theta = 2.0 * np.pi * np.arange(int(n_sides)) / int(n_sides)
+    ring = (np.cos(theta)[None, :, None] * e1[:, None, :]
+            + np.sin(theta)[None, :, None] * e2[:, None, :]).reshape(-1, 3)
+    if not caps:
+        return ring
+    return np.vstack([ring, -t[:1], t[-1:]])
 
 
 def tube_radius(B: ArrayLike, r0: float | None = None, *, x: ArrayLike | None = None) -> FloatArray:
@@ -352,11 +375,56 @@ def _format(path: Path) -> str:
         ) from None
 
 
-def write_mesh(path: str | os.PathLike[str], mesh: meshio.Mesh) -> Path:
-    """Write ``mesh`` atomically; ``.vtu`` → VTK XML (binary, zlib), ``.vtk`` → legacy binary."""
+def write_mesh(path: str | os.PathLike[str], mesh: meshio.Mesh,
+               field_data: Mapping[str, float] | None = None,
+               comment: str | None = None) -> Path:
+    """Write ``mesh`` atomically; ``.vtu`` → VTK XML (binary, zlib), ``.vtk`` → legacy binary.
+
+    In ``.vtu`` files a point field ``"Normals"`` is marked as the active normals (ParaView
+    then shades the surface smoothly with no filter), ``field_data`` (numbers) is written as
+    VTK field data (``TimeValue`` is the time ParaView shows for a frame), and ``comment``
+    (e.g. the derod version) as an XML comment: string field data is left out because meshio
+    cannot read it back. meshio writes none of these, so they are added to its XML.
+    """
     target = Path(path)
     fmt = _format(target)
-    return atomic_write(target, lambda tmp: meshio.write(tmp, mesh, file_format=fmt, binary=True))
+    extra = dict(field_data or {})
+    if fmt != "vtu" and (extra or comment):
+        raise ValueError(f"field data needs a .vtu file, got '{target.name}'")
+
+    def write(tmp: Path) -> None:
+        meshio.write(tmp, mesh, file_format=fmt, binary=True)
+        if fmt == "vtu":
+            _finish_vtu(tmp, "Normals" in mesh.point_data, extra, comment)
+
+    return atomic_write(target, write)
+
+
+def _field_array(name: str, value: float) -> str:
+    v = float(value)
+    text = repr(v) if math.isfinite(v) else ("nan" if math.isnan(v) else
+                                            ("inf" if v > 0 else "-inf"))
+    return (f'<DataArray type="Float64" Name="{name}" NumberOfTuples="1" format="ascii">'
+            f"{text}</DataArray>")
+
+
+def _finish_vtu(path: Path, normals: bool, field_data: Mapping[str, float],
+                comment: str | None) -> None:
+    """Mark the active normals, add field data and a comment to a ``.vtu`` written by meshio."""
+    if not normals and not field_data and not comment:
+        return
+    data = path.read_bytes()
+    if comment:
+        text = comment.replace("--", "- -")
+        data = data.replace(b"<UnstructuredGrid>", f"<!--{text}-->\n<UnstructuredGrid>".encode(),
+                            1)
+    if normals:
+        data = data.replace(b"<PointData>", b'<PointData Normals="Normals">', 1)
+    if field_data:
+        body = "".join(_field_array(k, v) for k, v in field_data.items())
+        data = data.replace(b"<UnstructuredGrid>",
+                            f"<UnstructuredGrid>\n<FieldData>{body}</FieldData>".encode(), 1)
+    path.write_bytes(data)
 
 
 def write_series(
@@ -389,7 +457,7 @@ def write_series(
     collection = ET.SubElement(root, "Collection")
     for k, (mesh, t) in enumerate(zip(meshes, ts, strict=True)):
         frame = frames_dir / f"frame_{k:05d}.vtu"
-        write_mesh(frame, mesh)
+        write_mesh(frame, mesh, {"TimeValue": t})
         rel = f"{frames_dir.name}/{frame.name}"
         ET.SubElement(collection, "DataSet", timestep=repr(t), group="", part="0", file=rel)
     ET.indent(root)

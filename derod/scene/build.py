@@ -60,7 +60,7 @@ def build(data: Mapping[str, Any], source: str, checker: Checker) -> Scene:
     boundary = _boundary(data, checker, has_lancret, rod.get("edges"))
     start = _start(data, checker)
     solver = _solver(data, checker)
-    output = _output(data, checker, name)
+    output = _output(data, checker, name, rod["radius"])
     if checker.problems:
         raise SceneError("\n".join(checker.problems))
 
@@ -87,7 +87,7 @@ def build(data: Mapping[str, Any], source: str, checker: Checker) -> Scene:
     if start.state is not None:
         raw["start"]["state"] = str(start.state)
     raw["solver"] = dict(vars(solver))
-    raw["output"] = {"dir": str(output.dir)}
+    raw["output"] = {"dir": str(output.dir), "tube_radius": output.tube_radius}
     return Scene(title=title, source=source, rod=rod_spec, lancret=lancret, boundary=boundary,
                  start=start, solver=solver, output=output, raw=raw)
 
@@ -288,7 +288,12 @@ def _solver(data: Mapping[str, Any], checker: Checker) -> SolverSpec:
     )
 
 
-def _output(data: Mapping[str, Any], checker: Checker, name: str) -> OutputSpec:
+def _output(data: Mapping[str, Any], checker: Checker, name: str,
+            radius: float | None) -> OutputSpec:
     out_t = table(data, "output") or {}
     out_dir = checker.string(out_t, "output", "dir", f"results/{name}")
-    return OutputSpec(dir=Path(out_dir if out_dir is not None else f"results/{name}"))
+    tube = None  # with an invalid rod.radius (reported) there is no default to take
+    if "tube_radius" in out_t or radius is not None:
+        tube = checker.real(out_t, "output", "tube_radius", radius, positive=True)
+    return OutputSpec(dir=Path(out_dir if out_dir is not None else f"results/{name}"),
+                      tube_radius=tube)

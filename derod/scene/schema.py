@@ -96,7 +96,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "frame_every": Key("the frame interval", 0,
                            "dynamics: record every k-th step (0: none)"),
     },
-    "output": {"dir": Key("the output directory", None, 'default "results/<scene name>"')},
+    "output": {
+        "dir": Key("the output directory", None, 'default "results/<scene name>"'),
+        "tube_radius": Key("the radius of tube.vtu", None,
+                           "> 0; default rod.radius (scaled along the rod by (B/B(0))^(1/4))"),
+    },
 }
 REQUIRED: dict[str, tuple[str, ...]] = {
     sec: tuple(k for k, key in keys.items() if key.required) for sec, keys in SCHEMA.items()

@@ -92,6 +92,7 @@ class SolverSpec:
 @dataclass(frozen=True)
 class OutputSpec:
     dir: Path
+    tube_radius: float  # tube.vtu radius at B(0); the scene's rod.radius unless set
 
 
 @dataclass(frozen=True, eq=False)

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from derod.analysis.compare import Comparison, compare
+from derod.analysis.spectrum import inertia, reduced_hessian
 from derod.model.rod import Rod
 from derod.scene.setup import Setup, setup
 from derod.scene.spec import Scene
@@ -24,6 +25,7 @@ class RelaxRun:
     setup: Setup
     result: RelaxResult
     comparison: Comparison | None
+    morse_index: int | None = None  # negative directions of the Hessian (None: not accepted)
 
 
 def relax_scene(scene: Scene, start: Rod | None = None,
@@ -37,4 +39,8 @@ def relax_scene(scene: Scene, start: Rod | None = None,
     # a state that overflowed (finite coordinates, infinite energy) has nothing to compare
     if su.helix is not None and result.rod.is_finite() and np.isfinite(result.energy):
         comparison = compare(result.rod, su.helix, su.boundary)
-    return RelaxRun(setup=su, result=result, comparison=comparison)
+    morse = None
+    if result.accepted:  # O(N): the inertia of the banded Hessian (Sylvester, LDLᵀ)
+        hb, _, _, _ = reduced_hessian(result.rod, su.boundary)
+        morse = inertia(hb)[0]
+    return RelaxRun(setup=su, result=result, comparison=comparison, morse_index=morse)

@@ -60,7 +60,8 @@ def run_case(task: Mapping[str, Any]) -> dict:
 
 def _compute(task: Mapping[str, Any]) -> dict:
     from derod.analysis.spectrum import spectrum
-    from derod.output.report import build_report, write_meshes
+    from derod.output.report import build_report
+    from derod.output.rod_vtk import write_vtk
     from derod.output.state import load_start, save_state
     from derod.scene.setup import setup
     from derod.solvers.relax import relax
@@ -78,7 +79,8 @@ def _compute(task: Mapping[str, Any]) -> dict:
     if "relax" in run:
         run_ = relax_scene(scene, start, su=su)
         result = run_.result
-        report = build_report(result, run_.comparison, None, None, scene.start.seed)
+        report = build_report(result, run_.comparison, None, None, scene.start.seed,
+                              su.boundary)
         report.pop("provenance", None)
         out.update(report)
         if not result.accepted:
@@ -124,7 +126,7 @@ def _compute(task: Mapping[str, Any]) -> dict:
         d.mkdir(parents=True, exist_ok=True)
         save_state(d / "state.npz", eq_rod, su.boundary, scene.raw, status)
         if np.isfinite(eq_rod.nodes).all():
-            write_meshes(d, eq_rod, su.helix)
+            write_vtk(eq_rod, d, su.helix, su.boundary, tube_radius=scene.output.tube_radius)
         out["files"] = str(d)
     out["status"] = status
     out["message"] = message
