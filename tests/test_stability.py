@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import scipy.linalg as sla
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -164,13 +165,20 @@ def test_stability_cli_writes_report_and_modes(tmp_path):
     from derod.cli.main import main
 
     out = tmp_path / "st"
-    code = main(["stability", "twisted_straight", "--modes", "3", "--quiet", "--out", str(out),
+    code = main(["stability", "twisted_straight", "--modes", "4", "--quiet", "--out", str(out),
                  "--set", "rod.edges=60"])
     assert code == 0
     rep = json.loads((out / "stability.json").read_text())
     assert rep["stable"] is True and rep["morse_index"] == 0
-    assert rep["eigenvalues"] == sorted(rep["eigenvalues"]) and len(rep["eigenvalues"]) == 3
-    assert (out / "mode_0.vtu").exists() and (out / "mode_0_animation.pvd").exists()
+    assert rep["eigenvalues"] == sorted(rep["eigenvalues"]) and len(rep["eigenvalues"]) == 4
+    # --modes K writes K modes, mode_1 the lowest, each with its eigenvalue as field data
+    import meshio
+
+    for j in range(1, 5):
+        assert (out / f"mode_{j}.vtu").exists() and (out / f"mode_{j}_animation.pvd").exists()
+        lam = float(meshio.read(out / f"mode_{j}.vtu").field_data["eigenvalue"][0])
+        assert lam == pytest.approx(rep["eigenvalues"][j - 1], rel=1e-12)
+    assert not (out / "mode_0.vtu").exists() and not (out / "mode_5.vtu").exists()
     out2 = tmp_path / "sw"
     code = main(["stability", "twisted_straight", "--quiet", "--out", str(out2),
                  "--set", "rod.edges=60", "--set", "rod.twisting=1.0",

@@ -21,6 +21,7 @@ from derod.errors import DerodError
 from derod.output.figures import plot_continuation, plot_sweep
 from derod.output.files import atomic_write_json, prepare_output_dir
 from derod.output.report import provenance
+from derod.output.rod_vtk import rod_fields
 from derod.output.state import save_state
 from derod.output.vtk import centerline_mesh, mode_meshes, write_mesh, write_series
 from derod.scene import load_scene, parse_override
@@ -178,13 +179,17 @@ def _single(scene, args, out: Path, mw: bool) -> int:
     }
     save_state(out / "state.npz", res.rod, su.boundary, scene.raw, res.outcome)
     s = res.rod.arclength_nodes()
-    for j in range(min(args.modes, 3)):
+    pd, cd = rod_fields(res.rod, su.helix, su.boundary)
+    # mode_1 is the lowest: every computed eigenpair, named as the summary counts them
+    for j in range(len(sp.eigenvalues)):
         dx = sp.mode_displacement(res.rod, j)
-        write_mesh(out / f"mode_{j}.vtu", centerline_mesh(res.rod.nodes, {"s": s, "mode": dx}))
+        lam = {"eigenvalue": float(sp.eigenvalues[j])}
+        write_mesh(out / f"mode_{j + 1}.vtu",
+                   centerline_mesh(res.rod.nodes, {**pd, "mode": dx}, cd), lam)
         amp = 0.1 * (su.length_scale or 1.0)
         meshes, times = mode_meshes(res.rod.nodes, dx, amp, n_frames=24,
                                     point_data={"s": s})
-        write_series(out / f"mode_{j}_animation.pvd", meshes, times)
+        write_series(out / f"mode_{j + 1}_animation.pvd", meshes, times)
     if args.dynamic:
         dc = dynamic_confirmation(res.rod, su.boundary, sp, density=scene.solver.density)
         report["dynamic"] = {"mode": dc.mode, "eigenvalue": dc.eigenvalue,
