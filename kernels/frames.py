@@ -1,6 +1,10 @@
-"""Reference frames: parallel transport and its derivatives.
+"""Reference and material frames, and the discrete geometry they are built on.
 
-Parallel transport from unit tangent ``u`` to unit tangent ``t`` (PHYSICS.md §3):
+The one home of: parallel transport, the edge tangent, the signed angle, the curvature
+binormal :func:`curvature_binormal`, the material frame :func:`material_frame` and the
+reference twist with its 2π unwrap :func:`reference_twist`.
+
+Parallel transport from unit tangent ``u`` to unit tangent ``t`` (docs/physics.md §3):
 ``P(v) = c v + b × v + (b·v) b / (1 + c)``, ``b = u × t``, ``c = u · t``.
 
 Each edge keeps a reference director ``a`` normal to a stored tangent ``u`` (the state at the
@@ -52,6 +56,43 @@ def signed_angle(a, b, axis):
     return np.arctan2(cx * axis[0] + cy * axis[1] + cz * axis[2], dot3(a, b))
 
 
+@jit(inline="always")
+def curvature_binormal(e0, e1, n0, n1, out):
+    """out = κb = 2 e0 × e1 / D of consecutive edges e0, e1 (3,) with |e0| = n0, |e1| = n1;
+    returns D = |e0||e1| + e0·e1 (docs/physics.md §3)."""
+    cross3(e0, e1, out)
+    den = n0 * n1 + dot3(e0, e1)
+    for k in range(3):
+        out[k] = 2.0 * out[k] / den
+    return den
+
+
+@jit(inline="always")
+def material_frame(c, s, A, A2, out_m1, out_m2):
+    """Material directors m1 = c A + s A2, m2 = −s A + c A2 with c = cos θ, s = sin θ.
+
+    Linear in (A, A2), so it also maps derivatives of the reference frame (gradients, rows of
+    Jacobians) to those of the material frame.
+    """
+    for k in range(3):
+        out_m1[k] = c * A[k] + s * A2[k]
+        out_m2[k] = -s * A[k] + c * A2[k]
+
+
+@jit(inline="always")
+def unwrap_angle(m, near):
+    """m + 2πk with the integer k that brings it nearest to ``near`` (rad)."""
+    return m + 2.0 * np.pi * np.round((near - m) / (2.0 * np.pi))
+
+
+@jit
+def reference_twist(t0, t1, A0, A1, ref_old, tmp):
+    """Reference twist at a vertex: the signed angle about t1 from P_{t0→t1}(A0) to A1,
+    unwrapped to the 2π nearest ``ref_old``. tmp: (3,) scratch."""
+    transport(t0, t1, A0, tmp)
+    return unwrap_angle(signed_angle(tmp, A1, t1), ref_old)
+
+
 @jit
 def space_parallel_frames(x, a_first, out_t, out_a):
     """Reference directors transported in space along the rod (zero reference twist).
@@ -88,10 +129,7 @@ def reference_twists(t, a, ref_twist_old, out):
     """
     pa = np.empty(3)
     for i in range(1, t.shape[0]):
-        transport(t[i - 1], t[i], a[i - 1], pa)
-        m = signed_angle(pa, a[i], t[i])
-        old = ref_twist_old[i - 1]
-        out[i - 1] = m + 2.0 * np.pi * np.round((old - m) / (2.0 * np.pi))
+        out[i - 1] = reference_twist(t[i - 1], t[i], a[i - 1], a[i], ref_twist_old[i - 1], pa)
 
 
 @jit
@@ -117,7 +155,8 @@ def refresh_frames(x, u, a, out_u, out_a):
 
 @jit
 def material_directors(x, theta, u, a, out_d1, out_d2):
-    """Material frame d1 = cos θ A + sin θ A2, d2 = −sin θ A + cos θ A2 on each edge (N, 3)."""
+    """Material frame (d1, d2) on each edge (N, 3), see :func:`material_frame`; x (N+1, 3),
+    theta (N,) rad, u, a (N, 3) stored reference tangents/directors."""
     t = np.empty(3)
     A = np.empty(3)
     A2 = np.empty(3)
@@ -125,8 +164,4 @@ def material_directors(x, theta, u, a, out_d1, out_d2):
         edge_tangent(x, j, t)
         transport(u[j], t, a[j], A)
         cross3(t, A, A2)
-        c = np.cos(theta[j])
-        s = np.sin(theta[j])
-        for k in range(3):
-            out_d1[j, k] = c * A[k] + s * A2[k]
-            out_d2[j, k] = -s * A[k] + c * A2[k]
+        material_frame(np.cos(theta[j]), np.sin(theta[j]), A, A2, out_d1[j], out_d2[j])

@@ -1,10 +1,18 @@
-"""Discrete strains of a configuration: material curvatures, twists, curvature, torsion."""
+"""Discrete strains of a configuration: material curvatures, twists, curvature, torsion
+(docs/physics.md §3)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from .frames import edge_tangent, signed_angle, transport
+from .frames import (
+    curvature_binormal,
+    edge_tangent,
+    material_frame,
+    reference_twist,
+    signed_angle,
+    transport,
+)
 from .jit import jit
 from .linalg3 import cross3, dot3, norm3
 
@@ -27,28 +35,19 @@ def vertex_strains(x, theta, u, a, ref_old, out_kappa, out_twist, out_kb):
         edge_tangent(x, j, t[j])
         transport(u[j], t[j], a[j], A[j])
         cross3(t[j], A[j], A2)
-        c = np.cos(theta[j])
-        s = np.sin(theta[j])
-        for k in range(3):
-            m1[j, k] = c * A[j, k] + s * A2[k]
-            m2[j, k] = -s * A[j, k] + c * A2[k]
+        material_frame(np.cos(theta[j]), np.sin(theta[j]), A[j], A2, m1[j], m2[j])
     pa = np.empty(3)
     for i in range(1, n_edges):
         e0 = x[i] - x[i - 1]
         e1 = x[i + 1] - x[i]
         kb = out_kb[i - 1]
-        cross3(e0, e1, kb)
-        den = norm3(e0) * norm3(e1) + dot3(e0, e1)
-        for k in range(3):
-            kb[k] = 2.0 * kb[k] / den
+        curvature_binormal(e0, e1, norm3(e0), norm3(e1), kb)
         out_kappa[i - 1, 0] = dot3(kb, m2[i - 1])
         out_kappa[i - 1, 1] = -dot3(kb, m1[i - 1])
         out_kappa[i - 1, 2] = dot3(kb, m2[i])
         out_kappa[i - 1, 3] = -dot3(kb, m1[i])
-        transport(t[i - 1], t[i], A[i - 1], pa)
-        m = signed_angle(pa, A[i], t[i])
-        m = m + 2.0 * np.pi * np.round((ref_old[i - 1] - m) / (2.0 * np.pi))
-        out_twist[i - 1] = theta[i] - theta[i - 1] + m
+        m_ref = reference_twist(t[i - 1], t[i], A[i - 1], A[i], ref_old[i - 1], pa)
+        out_twist[i - 1] = theta[i] - theta[i - 1] + m_ref
 
 
 @jit
