@@ -9,40 +9,88 @@ from __future__ import annotations
 import numpy as np
 from numba import prange
 
-from .bend_twist import bend_twist_energy_local, bend_twist_grad_hess_local
+from .bend_twist import (
+    N_PAR,
+    bend_twist_energy_local,
+    bend_twist_grad_hess_local,
+    new_scratch,
+    stencil_params,
+)
 from .jit import jit
+from .layout import HALF_BANDWIDTH, STENCIL_SIZE, node_dof, stencil_start
 from .stretch import stretch_energy_local, stretch_grad_hess_local
 
-KU = 10  # half-bandwidth (see layout.HALF_BANDWIDTH)
+
+@jit
+def _stretch_edges(j0, j1, step, q, rest_len, EA, want, grad, hband):
+    """Stretching of the edges j = j0, j0 + step, … < j1 (nodes j and j+1): adds their
+    gradient/Hessian to grad/hband (as wanted) and returns their energy.
+
+    The one body of the serial loop (all edges) and of each parallel chunk (edges of one
+    colour share no node, so chunks may write concurrently).
+    """
+    e = np.empty(3)
+    ge = np.empty(3)
+    He = np.empty((3, 3))
+    energy = 0.0
+    for j in range(j0, j1, step):
+        o0 = node_dof(j)
+        o1 = node_dof(j + 1)
+        for k in range(3):
+            e[k] = q[o1 + k] - q[o0 + k]
+        if want == 0:
+            energy += stretch_energy_local(e, rest_len[j], EA[j])
+            continue
+        energy += stretch_grad_hess_local(e, rest_len[j], EA[j], ge, He, want >= 2)
+        for k in range(3):
+            grad[o0 + k] -= ge[k]
+            grad[o1 + k] += ge[k]
+        if want >= 2:
+            for r in range(3):
+                for c in range(3):
+                    h = He[r, c]
+                    # (o0+r, o0+c), (o1+r, o1+c): upper parts; (o0+r, o1+c): −h
+                    if r <= c:
+                        hband[HALF_BANDWIDTH + r - c, o0 + c] += h
+                        hband[HALF_BANDWIDTH + r - c, o1 + c] += h
+                    hband[HALF_BANDWIDTH + (o0 + r) - (o1 + c), o1 + c] -= h
+    return energy
 
 
-@jit(inline="always")
-def _scatter_stretch(grad, hband, o0, o1, ge, He, want):
-    """Add one edge's stretching gradient/Hessian (nodes at q[o0:o0+3], q[o1:o1+3])."""
-    for k in range(3):
-        grad[o0 + k] -= ge[k]
-        grad[o1 + k] += ge[k]
-    if want >= 2:
-        for r in range(3):
-            for c in range(3):
-                h = He[r, c]
-                # (o0+r, o0+c), (o1+r, o1+c): upper parts; (o0+r, o1+c): −h
-                if r <= c:
-                    hband[KU + r - c, o0 + c] += h
-                    hband[KU + r - c, o1 + c] += h
-                hband[KU + (o0 + r) - (o1 + c), o1 + c] -= h
+@jit
+def _bend_twist_vertices(i0, i1, step, q, u, a, ref_old, rest_len, B, C, kbar, mbar, want, grad,
+                         hband, ref_out, parts):
+    """Bending and twisting at the interior vertices i = i0, i0 + step, … < i1 (unknowns
+    q[stencil_start(i) : +11]): adds their energies to parts[0:2], their gradient/Hessian to
+    grad/hband (as wanted) and stores their reference twists in ref_out[i-1].
 
-
-@jit(inline="always")
-def _scatter_stencil(grad, hband, s0, g11, H11, want):
-    """Add one bend–twist stencil's gradient/Hessian (unknowns q[s0:s0+11])."""
-    for k in range(11):
-        grad[s0 + k] += g11[k]
-    if want >= 2:
-        for c in range(11):
-            for r in range(c + 1):
-                hband[KU + r - c, s0 + c] += H11[r, c]
-
+    The one body of the serial loop (all vertices) and of each parallel chunk (with step 3,
+    stencils share no unknown, so chunks may write concurrently).
+    """
+    par = np.empty(N_PAR)
+    g11 = np.empty(STENCIL_SIZE)
+    H11 = np.empty((STENCIL_SIZE, STENCIL_SIZE))
+    V, M, Z8, Z88 = new_scratch()
+    for i in range(i0, i1, step):
+        s0 = stencil_start(i)
+        q11 = q[s0 : s0 + STENCIL_SIZE]
+        stencil_params(par, B[i - 1], B[i], 0.5 * (C[i - 1] + C[i]),
+                       0.5 * (rest_len[i - 1] + rest_len[i]), kbar[i - 1], mbar[i - 1],
+                       ref_old[i - 1])
+        if want == 0:
+            ref_out[i - 1] = bend_twist_energy_local(q11, u[i - 1 : i + 1], a[i - 1 : i + 1],
+                                                     par, V, parts)
+            continue
+        ref_out[i - 1] = bend_twist_grad_hess_local(
+            q11, u[i - 1 : i + 1], a[i - 1 : i + 1], par, want >= 2, g11, H11, V, M, Z8, Z88,
+            parts,
+        )
+        for k in range(STENCIL_SIZE):
+            grad[s0 + k] += g11[k]
+        if want >= 2:
+            for c in range(STENCIL_SIZE):
+                for r in range(c + 1):
+                    hband[HALF_BANDWIDTH + r - c, s0 + c] += H11[r, c]
 
 
 @jit
@@ -67,48 +115,9 @@ def assemble(q, u, a, ref_old, rest_len, B, C, EA, kbar, mbar, want, grad, hband
         for r in range(hband.shape[0]):
             for c in range(n):
                 hband[r, c] = 0.0
-    e = np.empty(3)
-    ge = np.empty(3)
-    He = np.empty((3, 3))
-    V = np.empty((64, 3))
-    M = np.empty((16, 3, 3))
-    W = np.empty((16, 3, 3))
-    g8 = np.empty(8)
-    H8 = np.empty((8, 8))
-    gf = np.empty(8)
-    Hf = np.empty((8, 8))
-    g11 = np.empty(11)
-    H11 = np.empty((11, 11))
-    es = 0.0
-    # stretching, per edge j: nodes j (4j..4j+2) and j+1 (4j+4..4j+6)
-    for j in range(n_edges):
-        o0 = 4 * j
-        o1 = 4 * j + 4
-        for k in range(3):
-            e[k] = q[o1 + k] - q[o0 + k]
-        if want == 0:
-            es += stretch_energy_local(e, rest_len[j], EA[j])
-            continue
-        es += stretch_grad_hess_local(e, rest_len[j], EA[j], ge, He, want >= 2)
-        _scatter_stretch(grad, hband, o0, o1, ge, He, want)
-    parts[2] = es
-    # bending and twisting, per interior vertex i: unknowns 4i-4 .. 4i+6
-    for i in range(1, n_edges):
-        s0 = 4 * i - 4
-        q11 = q[s0 : s0 + 11]
-        lbar = 0.5 * (rest_len[i - 1] + rest_len[i])
-        cbar = 0.5 * (C[i - 1] + C[i])
-        if want == 0:
-            ref_out[i - 1] = bend_twist_energy_local(
-                q11, u[i - 1], a[i - 1], u[i], a[i], ref_old[i - 1], B[i - 1], B[i], cbar,
-                lbar, kbar[i - 1], mbar[i - 1], V, parts,
-            )
-            continue
-        ref_out[i - 1] = bend_twist_grad_hess_local(
-            q11, u[i - 1], a[i - 1], u[i], a[i], ref_old[i - 1], B[i - 1], B[i], cbar, lbar,
-            kbar[i - 1], mbar[i - 1], g11, H11, want >= 2, V, M, W, g8, H8, gf, Hf, parts,
-        )
-        _scatter_stencil(grad, hband, s0, g11, H11, want)
+    parts[2] = _stretch_edges(0, n_edges, 1, q, rest_len, EA, want, grad, hband)
+    _bend_twist_vertices(1, n_edges, 1, q, u, a, ref_old, rest_len, B, C, kbar, mbar, want, grad,
+                         hband, ref_out, parts)
     return parts[0] + parts[1] + parts[2]
 
 
@@ -116,20 +125,20 @@ def assemble(q, u, a, ref_old, rest_len, B, C, EA, kbar, mbar, want, grad, hband
 def band_upper_to_general(hband, out):
     """Symmetric upper band (11, n) → general band (21, n) for ``scipy.linalg.solve_banded``.
 
-    General form: ``out[KU + r - c, c] = H[r, c]`` for |r − c| ≤ KU.
+    General form: ``out[HALF_BANDWIDTH + r - c, c] = H[r, c]`` for |r − c| ≤ HALF_BANDWIDTH.
     """
     n = hband.shape[1]
     for r in range(out.shape[0]):
         for c in range(n):
             out[r, c] = 0.0
     for c in range(n):
-        for d in range(KU + 1):
+        for d in range(HALF_BANDWIDTH + 1):
             r = c - d
             if r < 0:
                 break
-            h = hband[KU - d, c]
-            out[KU - d, c] = h  # (r, c) upper
-            out[KU + d, r] = h  # (c, r) lower: row c, column r
+            h = hband[HALF_BANDWIDTH - d, c]
+            out[HALF_BANDWIDTH - d, c] = h  # (r, c) upper
+            out[HALF_BANDWIDTH + d, r] = h  # (c, r) lower: row c, column r
     return out
 
 
@@ -140,11 +149,11 @@ def band_matvec(hband, x, out):
     for k in range(n):
         out[k] = 0.0
     for c in range(n):
-        for d in range(KU + 1):
+        for d in range(HALF_BANDWIDTH + 1):
             r = c - d
             if r < 0:
                 break
-            h = hband[KU - d, c]
+            h = hband[HALF_BANDWIDTH - d, c]
             out[r] += h * x[c]
             if d > 0:
                 out[c] += h * x[r]
@@ -168,60 +177,22 @@ def assemble_parallel(q, u, a, ref_old, rest_len, B, C, EA, kbar, mbar, want, gr
             for r in range(hband.shape[0]):
                 hband[r, c] = 0.0
     acc = np.zeros((nchunk, 3))
-    for color in range(2):  # stretching
+    for color in range(2):  # stretching of edges j = color + 2t
         m = (n_edges - color + 1) // 2
         for ch in prange(nchunk):
-            e = np.empty(3)
-            ge = np.empty(3)
-            He = np.empty((3, 3))
             lo = ch * m // nchunk
             hi = (ch + 1) * m // nchunk
-            for t in range(lo, hi):
-                j = color + 2 * t
-                o0 = 4 * j
-                o1 = 4 * j + 4
-                for k in range(3):
-                    e[k] = q[o1 + k] - q[o0 + k]
-                if want == 0:
-                    acc[ch, 2] += stretch_energy_local(e, rest_len[j], EA[j])
-                    continue
-                acc[ch, 2] += stretch_grad_hess_local(e, rest_len[j], EA[j], ge, He, want >= 2)
-                _scatter_stretch(grad, hband, o0, o1, ge, He, want)
+            acc[ch, 2] += _stretch_edges(color + 2 * lo, min(color + 2 * hi, n_edges), 2, q,
+                                         rest_len, EA, want, grad, hband)
     for color in range(3):  # bending and twisting at vertices i = 1 + color + 3t
         m = (n_edges - 1 - color + 2) // 3
         for ch in prange(nchunk):
-            V = np.empty((64, 3))
-            M = np.empty((16, 3, 3))
-            W = np.empty((16, 3, 3))
-            g8 = np.empty(8)
-            H8 = np.empty((8, 8))
-            gf = np.empty(8)
-            Hf = np.empty((8, 8))
-            g11 = np.empty(11)
-            H11 = np.empty((11, 11))
             pp = np.zeros(3)
             lo = ch * m // nchunk
             hi = (ch + 1) * m // nchunk
-            for t in range(lo, hi):
-                i = 1 + color + 3 * t
-                if i >= n_edges:
-                    continue
-                s0 = 4 * i - 4
-                q11 = q[s0 : s0 + 11]
-                lbar = 0.5 * (rest_len[i - 1] + rest_len[i])
-                cbar = 0.5 * (C[i - 1] + C[i])
-                if want == 0:
-                    ref_out[i - 1] = bend_twist_energy_local(
-                        q11, u[i - 1], a[i - 1], u[i], a[i], ref_old[i - 1], B[i - 1], B[i],
-                        cbar, lbar, kbar[i - 1], mbar[i - 1], V, pp,
-                    )
-                    continue
-                ref_out[i - 1] = bend_twist_grad_hess_local(
-                    q11, u[i - 1], a[i - 1], u[i], a[i], ref_old[i - 1], B[i - 1], B[i], cbar,
-                    lbar, kbar[i - 1], mbar[i - 1], g11, H11, want >= 2, V, M, W, g8, H8, gf,
-                    Hf, pp,
-                )
-                _scatter_stencil(grad, hband, s0, g11, H11, want)
+            _bend_twist_vertices(1 + color + 3 * lo, min(1 + color + 3 * hi, n_edges), 3, q, u,
+                                 a, ref_old, rest_len, B, C, kbar, mbar, want, grad, hband,
+                                 ref_out, pp)
             acc[ch, 0] += pp[0]
             acc[ch, 1] += pp[1]
     parts[0] = 0.0

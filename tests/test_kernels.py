@@ -16,7 +16,13 @@ from hypothesis import strategies as st
 from derod.boundary import Boundary, End
 from derod.energy import RodEnergy, dense_from_band
 from derod.kernels.assemble import band_matvec, band_upper_to_general
-from derod.kernels.bend_twist import bend_twist_energy_local, bend_twist_grad_hess_local
+from derod.kernels.bend_twist import (
+    N_PAR,
+    bend_twist_energy_local,
+    bend_twist_grad_hess_local,
+    new_scratch,
+    stencil_params,
+)
 from derod.kernels.layout import HALF_BANDWIDTH, n_dofs
 from derod.kernels.stretch import stretch_energy_local, stretch_grad_hess_local
 from derod.linalg import reduce_band
@@ -403,25 +409,22 @@ def _local_stencil(rng):
 
 def _local_fns(frames, p):
     u0, a0, u1, a1 = frames
-    V = np.empty((64, 3))
-    M = np.empty((16, 3, 3))
-    W = np.empty((16, 3, 3))
-    g8, gf = np.empty(8), np.empty(8)
-    H8, Hf = np.empty((8, 8)), np.empty((8, 8))
-    args = (u0, a0, u1, a1, p["ref_old"], p["B0"], p["B1"], p["Cbar"], p["lbar"], p["kbar"],
-            p["mbar"])
+    u, a = np.array([u0, u1]), np.array([a0, a1])
+    V, M, Z8, Z88 = new_scratch()
+    par = np.empty(N_PAR)
+    stencil_params(par, p["B0"], p["B1"], p["Cbar"], p["lbar"], p["kbar"], p["mbar"],
+                   p["ref_old"])
 
     def full(q, want_hess):
         g = np.empty(11)
         H = np.empty((11, 11))
         parts = np.zeros(3)
-        mref = bend_twist_grad_hess_local(q, *args, g, H, want_hess, V, M, W, g8, H8, gf, Hf,
-                                          parts)
+        mref = bend_twist_grad_hess_local(q, u, a, par, want_hess, g, H, V, M, Z8, Z88, parts)
         return parts[0] + parts[1], g, H, mref
 
     def energy(q):
         parts = np.zeros(3)
-        mref = bend_twist_energy_local(q, *args, V, parts)
+        mref = bend_twist_energy_local(q, u, a, par, V, parts)
         return parts[0] + parts[1], mref
 
     return full, energy
