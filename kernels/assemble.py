@@ -17,7 +17,15 @@ from .bend_twist import (
     stencil_params,
 )
 from .jit import jit
-from .layout import HALF_BANDWIDTH, STENCIL_SIZE, node_dof, stencil_start
+from .layout import (
+    HALF_BANDWIDTH,
+    PART_BEND,
+    PART_STRETCH,
+    PART_TWIST,
+    STENCIL_SIZE,
+    node_dof,
+    stencil_start,
+)
 from .stretch import stretch_energy_local, stretch_grad_hess_local
 
 
@@ -61,8 +69,9 @@ def _stretch_edges(j0, j1, step, q, rest_len, EA, want, grad, hband):
 def _bend_twist_vertices(i0, i1, step, q, u, a, ref_old, rest_len, B, C, kbar, mbar, want, grad,
                          hband, ref_out, parts):
     """Bending and twisting at the interior vertices i = i0, i0 + step, … < i1 (unknowns
-    q[stencil_start(i) : +11]): adds their energies to parts[0:2], their gradient/Hessian to
-    grad/hband (as wanted) and stores their reference twists in ref_out[i-1].
+    q[stencil_start(i) : +11]): adds their energies to parts, their gradient/Hessian to
+    grad/hband (as wanted) and stores their reference twists in ref_out[i-1]. parts: (3,)
+    energy parts (:mod:`.layout`), accumulated.
 
     The one body of the serial loop (all vertices) and of each parallel chunk (with step 3,
     stencils share no unknown, so chunks may write concurrently).
@@ -101,13 +110,14 @@ def assemble(q, u, a, ref_old, rest_len, B, C, EA, kbar, mbar, want, grad, hband
     reference twists (N-1,); rest_len, B, C, EA: per edge (N,); kbar: rest material curvatures
     (N-1, 4); mbar: rest twists (N-1,). want: 0 energy only, 1 + gradient, 2 + Hessian.
     grad (4N+3,), hband (11, 4N+3) are overwritten (untouched when not wanted); ref_out (N-1,)
-    receives the current reference twists; parts (3,) receives (bend, twist, stretch).
+    receives the current reference twists; parts (3,) receives the energy parts at
+    PART_BEND, PART_TWIST, PART_STRETCH (:mod:`.layout`).
     """
     n_edges = rest_len.shape[0]
     n = q.shape[0]
-    parts[0] = 0.0
-    parts[1] = 0.0
-    parts[2] = 0.0
+    parts[PART_BEND] = 0.0
+    parts[PART_TWIST] = 0.0
+    parts[PART_STRETCH] = 0.0
     if want >= 1:
         for k in range(n):
             grad[k] = 0.0
@@ -115,10 +125,10 @@ def assemble(q, u, a, ref_old, rest_len, B, C, EA, kbar, mbar, want, grad, hband
         for r in range(hband.shape[0]):
             for c in range(n):
                 hband[r, c] = 0.0
-    parts[2] = _stretch_edges(0, n_edges, 1, q, rest_len, EA, want, grad, hband)
+    parts[PART_STRETCH] = _stretch_edges(0, n_edges, 1, q, rest_len, EA, want, grad, hband)
     _bend_twist_vertices(1, n_edges, 1, q, u, a, ref_old, rest_len, B, C, kbar, mbar, want, grad,
                          hband, ref_out, parts)
-    return parts[0] + parts[1] + parts[2]
+    return parts[PART_BEND] + parts[PART_TWIST] + parts[PART_STRETCH]
 
 
 @jit
@@ -182,8 +192,9 @@ def assemble_parallel(q, u, a, ref_old, rest_len, B, C, EA, kbar, mbar, want, gr
         for ch in prange(nchunk):
             lo = ch * m // nchunk
             hi = (ch + 1) * m // nchunk
-            acc[ch, 2] += _stretch_edges(color + 2 * lo, min(color + 2 * hi, n_edges), 2, q,
-                                         rest_len, EA, want, grad, hband)
+            acc[ch, PART_STRETCH] += _stretch_edges(
+                color + 2 * lo, min(color + 2 * hi, n_edges), 2, q, rest_len, EA, want, grad, hband
+            )
     for color in range(3):  # bending and twisting at vertices i = 1 + color + 3t
         m = (n_edges - 1 - color + 2) // 3
         for ch in prange(nchunk):
@@ -193,16 +204,15 @@ def assemble_parallel(q, u, a, ref_old, rest_len, B, C, EA, kbar, mbar, want, gr
             _bend_twist_vertices(1 + color + 3 * lo, min(1 + color + 3 * hi, n_edges), 3, q, u,
                                  a, ref_old, rest_len, B, C, kbar, mbar, want, grad, hband,
                                  ref_out, pp)
-            acc[ch, 0] += pp[0]
-            acc[ch, 1] += pp[1]
-    parts[0] = 0.0
-    parts[1] = 0.0
-    parts[2] = 0.0
+            acc[ch, PART_BEND] += pp[PART_BEND]
+            acc[ch, PART_TWIST] += pp[PART_TWIST]
+    parts[PART_BEND] = 0.0
+    parts[PART_TWIST] = 0.0
+    parts[PART_STRETCH] = 0.0
     for ch in range(nchunk):
-        parts[0] += acc[ch, 0]
-        parts[1] += acc[ch, 1]
-        parts[2] += acc[ch, 2]
-    return parts[0] + parts[1] + parts[2]
+        for k in range(3):
+            parts[k] += acc[ch, k]
+    return parts[PART_BEND] + parts[PART_TWIST] + parts[PART_STRETCH]
 
 
 PARALLEL_MIN_EDGES = 4000

@@ -32,7 +32,8 @@ argument                shape            content
                                          with :func:`stencil_params`
 ``want_hess``           bool             also compute the Hessian
 ``g11``, ``H11``        (11,), (11, 11)  out: gradient, Hessian (H11 only if want_hess)
-``out_parts``           (≥ 2,)           out: ``[0] +=`` bending, ``[1] +=`` twisting energy
+``out_parts``           (3,)             out: ``[PART_BEND] +=`` bending, ``[PART_TWIST] +=``
+                                         twisting energy (:mod:`.layout`)
 ``V``, ``M``            (N_V, 3),        scratch vectors / 3×3 matrices, rows named
                         (N_M, 3, 3)      ``EV_*``/``SV_*`` and ``EM_*``/``SM_*`` below
 ``Z8``, ``Z88``         (N_Z8, 8),       scratch 8-vectors / 8×8 matrices in z, rows
@@ -48,7 +49,7 @@ import numpy as np
 
 from .frames import curvature_binormal, material_frame, reference_twist, transport
 from .jit import jit
-from .layout import node_dof, theta_dof
+from .layout import PART_BEND, PART_TWIST, node_dof, theta_dof
 from .linalg3 import (
     add_skew3,
     cross3,
@@ -319,7 +320,8 @@ def _chain_hess(Q, Ht, gt, t, n, out, tmp):
 def bend_twist_energy_local(q11, u, a, par, V, out_parts):
     """Energy of one stencil (no derivatives); arguments as in the module table.
 
-    Adds bending to out_parts[0] and twisting to out_parts[1]; returns the reference twist.
+    Adds bending to out_parts[PART_BEND] and twisting to out_parts[PART_TWIST]; returns the
+    reference twist.
     """
     e0 = V[SV_E0]
     e1 = V[SV_E1]
@@ -353,8 +355,8 @@ def bend_twist_energy_local(q11, u, a, par, V, out_parts):
                            V[SV_TMP])
     psi = q11[theta_dof(1)] - q11[theta_dof(0)] + mref
     et = par[P_CBAR] * (psi - par[P_MBAR]) ** 2 / (2.0 * lbar)
-    out_parts[0] += eb
-    out_parts[1] += et
+    out_parts[PART_BEND] += eb
+    out_parts[PART_TWIST] += et
     return mref
 
 
@@ -363,7 +365,8 @@ def bend_twist_grad_hess_local(q11, u, a, par, want_hess, g11, H11, V, M, Z8, Z8
     """Energy, gradient g11 (11,) and (if want_hess) Hessian H11 (11, 11) of one stencil.
 
     Arguments as in the module table. Adds the bending and twisting energies to
-    out_parts[0:2]; returns the reference twist. See the module docstring for the formulas.
+    out_parts[PART_BEND], out_parts[PART_TWIST]; returns the reference twist. See the module
+    docstring for the formulas.
     """
     e0 = V[SV_E0]
     e1 = V[SV_E1]
@@ -534,8 +537,8 @@ def bend_twist_grad_hess_local(q11, u, a, par, want_hess, g11, H11, V, M, Z8, Z8
         for k in range(N_Z):
             for m in range(N_Z):
                 H8[k, m] += 2.0 * ct * gf[k] * gf[m]
-    out_parts[0] += eb
-    out_parts[1] += et
+    out_parts[PART_BEND] += eb
+    out_parts[PART_TWIST] += et
     _z_to_local(g8, H8, g11, H11, want_hess)
     return mref
 

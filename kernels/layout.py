@@ -25,6 +25,11 @@ HALF_BANDWIDTH = 10
 STENCIL_SIZE = 11
 """Unknowns of one bend–twist stencil: x_{i-1}, θ^{i-1}, x_i, θ^i, x_{i+1}."""
 
+# entries of the energy-parts array (3,) filled by the assembly
+PART_BEND = 0
+PART_TWIST = 1
+PART_STRETCH = 2
+
 
 @jit(inline="always")
 def n_dofs(n_edges: int) -> int:

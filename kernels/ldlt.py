@@ -1,7 +1,7 @@
 """Inertia of a symmetric banded matrix from an LDLᵀ factorization without pivoting.
 
 By Sylvester's law of inertia the numbers of negative, zero and positive pivots d_j equal
-those of the eigenvalues (PHYSICS.md §6). Input in LAPACK upper band storage
+those of the eigenvalues (docs/physics.md §6). Input in LAPACK upper band storage
 ``ab[ku + i − j, j] = A[i, j]`` (i ≤ j).
 """
 

@@ -1,4 +1,4 @@
-"""Stretching energy of one edge: ``E = EA/2 (|e|/|ē| − 1)² |ē|`` (PHYSICS.md §3)."""
+"""Stretching energy of one edge: ``E = EA/2 (|e|/|ē| − 1)² |ē|`` (docs/physics.md §3)."""
 
 from __future__ import annotations
 

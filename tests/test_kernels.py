@@ -1,7 +1,7 @@
 """Checks of the DER kernels: energy, exact gradient and Hessian, invariances, discrete
 geometry, band helpers, and input validation.
 
-Reference values come from the formulas of PHYSICS.md §3 re-implemented here in plain NumPy,
+Reference values come from the formulas of docs/physics.md §3 re-implemented here in plain NumPy,
 from finite differences, from exact properties (rigid-motion invariance, zero energy at the
 rest state), or from the closed-form helix; never from stored outputs of derod itself.
 """
@@ -45,14 +45,14 @@ def _unpack(q: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _transport(u, t, v):
-    """P_{u→t}(v) = c v + b × v + (b·v) b / (1 + c), b = u × t, c = u·t (PHYSICS.md §3)."""
+    """P_{u→t}(v) = c v + b × v + (b·v) b / (1 + c), b = u × t, c = u·t (docs/physics.md §3)."""
     b = np.cross(u, t)
     c = u @ t
     return c * v + np.cross(b, v) + (b @ v) * b / (1.0 + c)
 
 
 def reference_energy(rod: Rod, q: np.ndarray) -> float:
-    """The DER energy of PHYSICS.md §3 for the frames stored in ``rod``, in plain NumPy."""
+    """The DER energy of docs/physics.md §3 for the frames stored in ``rod``, in plain NumPy."""
     n = rod.n_edges
     x, theta = _unpack(q, n)
     e = np.diff(x, axis=0)
@@ -154,7 +154,7 @@ def _random_rotation(rng) -> np.ndarray:
 def test_energy_equals_formula_of_the_model(
     make_random_rod, make_perturbed, seed, n_edges, frac, refreshed
 ):
-    """The assembled energy is the DER energy of PHYSICS.md §3 (independent NumPy version),
+    """The assembled energy is the DER energy of docs/physics.md §3 (independent NumPy version),
     also away from the reference state of the stored frames; parts add up to the total."""
     rod, _ = _rod_state(make_random_rod, make_perturbed, seed, n_edges, frac, refreshed)
     q = rod.q
@@ -207,7 +207,7 @@ def test_gradient_and_hessian_match_finite_differences(
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_checks_reject_derivatives_of_refreshed_frames(make_random_rod, make_perturbed, seed):
-    """The known trap of PHYSICS.md §3: derivatives taken as if the frames had been refreshed
+    """The known trap of docs/physics.md §3: derivatives taken as if the frames had been refreshed
     at q (exact only at the reference state) are NOT the derivatives of E for the stored
     frames away from it. The Taylor slopes and FD checks used above reject them, so those
     tests can fail."""
@@ -540,9 +540,57 @@ def test_bad_boundary_input():
     RodEnergy(rod3, Boundary(End("clamp"), End("free")))  # one clamp: 3 edges are enough
 
 
+TERMS_PER_ENTRY = 5
+"""Most stencils adding to one gradient or Hessian entry: a node is in 2 stretching and 3
+bend–twist stencils, an angle in 2 bend–twist stencils."""
+
+
+def _abs_term_sums(rod: Rod) -> tuple[np.ndarray, np.ndarray]:
+    """Σ over stencils of |term| for each gradient entry (n,) and band entry (11, n).
+
+    The magnitude that sets the round-off of a sum: the terms are those of the local kernels
+    (each stencil's own gradient and Hessian), scattered as the assembly does.
+    """
+    n, q = rod.n_edges, rod.q
+    sg = np.zeros(rod.n_dofs)
+    sh = np.zeros((rod.n_dofs, rod.n_dofs))
+    ge, He = np.empty(3), np.empty((3, 3))
+    for j in range(n):
+        o0, o1 = 4 * j, 4 * j + 4
+        stretch_grad_hess_local(q[o1 : o1 + 3] - q[o0 : o0 + 3], rod.rest_lengths[j], rod.EA[j],
+                                ge, He, True)
+        idx = np.r_[o0 : o0 + 3, o1 : o1 + 3]
+        sg[idx] += np.abs(np.concatenate([ge, ge]))
+        sh[np.ix_(idx, idx)] += np.abs(np.block([[He, He], [He, He]]))
+    V, M, Z8, Z88 = new_scratch()
+    par = np.empty(N_PAR)
+    g11, H11 = np.empty(11), np.empty((11, 11))
+    for i in range(1, n):
+        s0 = 4 * i - 4
+        stencil_params(par, rod.B[i - 1], rod.B[i], 0.5 * (rod.C[i - 1] + rod.C[i]),
+                       0.5 * (rod.rest_lengths[i - 1] + rod.rest_lengths[i]),
+                       rod.rest_kappa[i - 1], rod.rest_twist[i - 1], rod.ref_twist[i - 1])
+        bend_twist_grad_hess_local(q[s0 : s0 + 11], rod.ref_tangents[i - 1 : i + 1],
+                                   rod.ref_directors[i - 1 : i + 1], par, True, g11, H11, V, M,
+                                   Z8, Z88, np.zeros(3))
+        sg[s0 : s0 + 11] += np.abs(g11)
+        sh[s0 : s0 + 11, s0 : s0 + 11] += np.abs(H11)
+    ku = HALF_BANDWIDTH
+    band = np.zeros((ku + 1, rod.n_dofs))
+    for d in range(ku + 1):
+        band[ku - d, d:] = np.diagonal(sh, d)  # H[c - d, c]
+    return sg, band
+
+
 @pytest.mark.parametrize("n_edges", [4, 5, 6, 7, 50, 301])
 @pytest.mark.parametrize("want", [0, 1, 2])
 def test_parallel_assembly_equals_serial(make_random_rod, make_perturbed, n_edges, want):
+    """The coloured parallel assembly adds the same stencil terms as the serial loop, in
+    another order (colour by colour). Each entry is a sum of at most T = TERMS_PER_ENTRY
+    terms t_k; summed in any order its error is ≤ (T − 1) ε Σ|t_k| (ε = machine epsilon), so
+    two orders differ by ≤ 2 (T − 1) ε Σ|t_k|. We allow 4 T ε Σ|t_k|, which also covers a few
+    ulp from fastmath contraction; a missing or doubled stencil changes an entry by one whole
+    term, orders of magnitude more."""
     from derod.kernels.assemble import assemble, assemble_parallel
 
     rng = np.random.default_rng(n_edges)
@@ -558,10 +606,15 @@ def test_parallel_assembly_equals_serial(make_random_rod, make_perturbed, n_edge
         e = fn(*args, g, H, ref, parts)
         out.append((e, g, H, ref, parts))
     (e1, g1, H1, r1, p1), (e2, g2, H2, r2, p2) = out
-    assert abs(e1 - e2) <= 1e-13 * abs(e1)
-    np.testing.assert_allclose(p2, p1, rtol=1e-13, atol=1e-300)
-    np.testing.assert_array_equal(r1, r2)
+    eps = np.finfo(float).eps
+    tol = 4.0 * TERMS_PER_ENTRY * eps
+    # energies: sums of N non-negative terms, in chunks; the sum is its own Σ|t|
+    assert abs(e1 - e2) <= 4.0 * n_edges * eps * abs(e1)
+    assert np.all(np.abs(p2 - p1) <= 4.0 * n_edges * eps * np.abs(p1))
+    # reference twists: one kernel per vertex, no sum; a few ulp of the angle at most
+    assert np.all(np.abs(r2 - r1) <= 4.0 * eps * np.maximum(np.abs(r1), np.pi))
     if want >= 1:
-        np.testing.assert_allclose(g2, g1, rtol=0, atol=1e-13 * np.abs(g1).max())
-    if want >= 2:
-        np.testing.assert_allclose(H2, H1, rtol=0, atol=1e-13 * np.abs(H1).max())
+        sg, sh = _abs_term_sums(rod)
+        assert np.all(np.abs(g2 - g1) <= tol * sg)
+        if want >= 2:
+            assert np.all(np.abs(H2 - H1) <= tol * sh)
