@@ -545,11 +545,13 @@ TERMS_PER_ENTRY = 5
 bend–twist stencils, an angle in 2 bend–twist stencils."""
 
 
-def _abs_term_sums(rod: Rod) -> tuple[np.ndarray, np.ndarray]:
-    """Σ over stencils of |term| for each gradient entry (n,) and band entry (11, n).
+def _term_magnitudes(rod: Rod) -> tuple[np.ndarray, np.ndarray]:
+    """Σ over the stencils that touch an entry of that stencil's magnitude, for each gradient
+    entry (n,) and band entry (11, n).
 
-    The magnitude that sets the round-off of a sum: the terms are those of the local kernels
-    (each stencil's own gradient and Hessian), scattered as the assembly does.
+    A stencil's magnitude is the largest entry of its local gradient (resp. Hessian): each
+    local entry is a fastmath combination of intermediates of about that size, so its
+    round-off is a few ε times it, whatever the entry's own value (cancellation).
     """
     n, q = rod.n_edges, rod.q
     sg = np.zeros(rod.n_dofs)
@@ -560,8 +562,8 @@ def _abs_term_sums(rod: Rod) -> tuple[np.ndarray, np.ndarray]:
         stretch_grad_hess_local(q[o1 : o1 + 3] - q[o0 : o0 + 3], rod.rest_lengths[j], rod.EA[j],
                                 ge, He, True)
         idx = np.r_[o0 : o0 + 3, o1 : o1 + 3]
-        sg[idx] += np.abs(np.concatenate([ge, ge]))
-        sh[np.ix_(idx, idx)] += np.abs(np.block([[He, He], [He, He]]))
+        sg[idx] += np.abs(ge).max()
+        sh[np.ix_(idx, idx)] += np.abs(He).max()
     V, M, Z8, Z88 = new_scratch()
     par = np.empty(N_PAR)
     g11, H11 = np.empty(11), np.empty((11, 11))
@@ -573,8 +575,8 @@ def _abs_term_sums(rod: Rod) -> tuple[np.ndarray, np.ndarray]:
         bend_twist_grad_hess_local(q[s0 : s0 + 11], rod.ref_tangents[i - 1 : i + 1],
                                    rod.ref_directors[i - 1 : i + 1], par, True, g11, H11, V, M,
                                    Z8, Z88, np.zeros(3))
-        sg[s0 : s0 + 11] += np.abs(g11)
-        sh[s0 : s0 + 11, s0 : s0 + 11] += np.abs(H11)
+        sg[s0 : s0 + 11] += np.abs(g11).max()
+        sh[s0 : s0 + 11, s0 : s0 + 11] += np.abs(H11).max()
     ku = HALF_BANDWIDTH
     band = np.zeros((ku + 1, rod.n_dofs))
     for d in range(ku + 1):
@@ -586,11 +588,12 @@ def _abs_term_sums(rod: Rod) -> tuple[np.ndarray, np.ndarray]:
 @pytest.mark.parametrize("want", [0, 1, 2])
 def test_parallel_assembly_equals_serial(make_random_rod, make_perturbed, n_edges, want):
     """The coloured parallel assembly adds the same stencil terms as the serial loop, in
-    another order (colour by colour). Each entry is a sum of at most T = TERMS_PER_ENTRY
-    terms t_k; summed in any order its error is ≤ (T − 1) ε Σ|t_k| (ε = machine epsilon), so
-    two orders differ by ≤ 2 (T − 1) ε Σ|t_k|. We allow 4 T ε Σ|t_k|, which also covers a few
-    ulp from fastmath contraction; a missing or doubled stencil changes an entry by one whole
-    term, orders of magnitude more."""
+    another order (colour by colour), and its local kernels may be compiled differently (other
+    specializations, fastmath contraction and reassociation). Each entry is a sum of at most
+    T = TERMS_PER_ENTRY terms, each carrying a few ε times its stencil's magnitude m_s;
+    summing in another order adds (T − 1) ε Σ|t|. Hence |Δ| ≤ 4 T ε Σ_s m_s (ε: machine
+    epsilon; :func:`_term_magnitudes`). A missing or doubled stencil changes entries by whole
+    terms, ~10¹³ times more."""
     from derod.kernels.assemble import assemble, assemble_parallel
 
     rng = np.random.default_rng(n_edges)
@@ -608,13 +611,13 @@ def test_parallel_assembly_equals_serial(make_random_rod, make_perturbed, n_edge
     (e1, g1, H1, r1, p1), (e2, g2, H2, r2, p2) = out
     eps = np.finfo(float).eps
     tol = 4.0 * TERMS_PER_ENTRY * eps
-    # energies: sums of N non-negative terms, in chunks; the sum is its own Σ|t|
+    # energies: sums of N non-negative terms (so Σ|t| = the sum), in chunks
     assert abs(e1 - e2) <= 4.0 * n_edges * eps * abs(e1)
     assert np.all(np.abs(p2 - p1) <= 4.0 * n_edges * eps * np.abs(p1))
-    # reference twists: one kernel per vertex, no sum; a few ulp of the angle at most
-    assert np.all(np.abs(r2 - r1) <= 4.0 * eps * np.maximum(np.abs(r1), np.pi))
+    # reference twists: one angle per vertex from an arctan2, no sum: a few ulp of π
+    assert np.all(np.abs(r2 - r1) <= 8.0 * eps * np.pi)
     if want >= 1:
-        sg, sh = _abs_term_sums(rod)
+        sg, sh = _term_magnitudes(rod)
         assert np.all(np.abs(g2 - g1) <= tol * sg)
         if want >= 2:
             assert np.all(np.abs(H2 - H1) <= tol * sh)
