@@ -23,7 +23,17 @@ from derod.kernels.bend_twist import (
     new_scratch,
     stencil_params,
 )
-from derod.kernels.layout import HALF_BANDWIDTH, n_dofs
+from derod.kernels.layout import (
+    HALF_BANDWIDTH,
+    STENCIL_SIZE,
+    n_dofs,
+    node_dof,
+    node_slice,
+    pack_q,
+    stencil_start,
+    theta_dof,
+    unpack_q,
+)
 from derod.kernels.stretch import stretch_energy_local, stretch_grad_hess_local
 from derod.linalg import reduce_band
 from derod.rod import Rod
@@ -456,6 +466,33 @@ def test_bend_twist_local_kernel(seed):
     assert s1 > 1.8 and s2 > 1.8, (s1, s2, r1, r2)
     assert np.abs(fd_gradient(E, q11) - g0).max() <= 1e-6 * np.abs(g0).max()
     assert np.abs(fd_jacobian(g, q11) - H0).max() <= 1e-6 * np.abs(H0).max()
+
+
+# ----------------------------------------------------------------------------- 6b. layout
+def test_layout_helpers_agree_with_the_interleaved_layout():
+    """pack_q/unpack_q against _unpack (the layout written out independently above); the
+    views write through; the index helpers name the same places."""
+    rng = np.random.default_rng(5)
+    n = 6
+    nodes, theta = rng.standard_normal((n + 1, 3)), rng.standard_normal(n)
+    q = pack_q(nodes, theta)
+    assert q.shape == (n_dofs(n),)
+    x, th = _unpack(q, n)
+    assert np.array_equal(x, nodes) and np.array_equal(th, theta)
+    xv, thv = unpack_q(q)
+    assert np.array_equal(xv, nodes) and np.array_equal(thv, theta)
+    xv[2] = 7.0
+    thv[4] = -3.0
+    assert np.array_equal(q[node_slice(2)], [7.0, 7.0, 7.0]) and q[theta_dof(4)] == -3.0
+    for i in range(n + 1):
+        assert np.array_equal(q[node_dof(i) : node_dof(i) + 3], xv[i])
+    for i in range(1, n):  # stencil: x_{i-1}, θ^{i-1}, x_i, θ^i, x_{i+1}
+        s = q[stencil_start(i) : stencil_start(i) + STENCIL_SIZE]
+        assert np.array_equal(s, np.r_[xv[i - 1], thv[i - 1], xv[i], thv[i], xv[i + 1]])
+    with pytest.raises(ValueError, match="4N"):
+        unpack_q(np.zeros(8))
+    with pytest.raises(ValueError, match="shape"):
+        pack_q(nodes[:-1], theta)
 
 
 # ----------------------------------------------------------------------------- 7. band helpers
