@@ -1,7 +1,7 @@
 """Checks of the DER kernels: energy, exact gradient and Hessian, invariances, discrete
 geometry, band helpers, and input validation.
 
-Reference values come from the formulas of PHYSICS.md §3 re-implemented here in plain NumPy,
+Reference values come from the formulas of docs/physics.md §3 re-implemented here in plain NumPy,
 from finite differences, from exact properties (rigid-motion invariance, zero energy at the
 rest state), or from the closed-form helix; never from stored outputs of derod itself.
 """
@@ -16,8 +16,24 @@ from hypothesis import strategies as st
 from derod.energy.banded import reduce_band
 from derod.energy.rod_energy import RodEnergy, dense_from_band
 from derod.kernels.assemble import band_matvec, band_upper_to_general
-from derod.kernels.bend_twist import bend_twist_energy_local, bend_twist_grad_hess_local
-from derod.kernels.layout import HALF_BANDWIDTH, n_dofs
+from derod.kernels.bend_twist import (
+    N_PAR,
+    bend_twist_energy_local,
+    bend_twist_grad_hess_local,
+    new_scratch,
+    stencil_params,
+)
+from derod.kernels.layout import (
+    HALF_BANDWIDTH,
+    STENCIL_SIZE,
+    n_dofs,
+    node_dof,
+    node_slice,
+    pack_q,
+    stencil_start,
+    theta_dof,
+    unpack_q,
+)
 from derod.kernels.stretch import stretch_energy_local, stretch_grad_hess_local
 from derod.model.boundary import Boundary, End
 from derod.model.rod import Rod
@@ -39,14 +55,14 @@ def _unpack(q: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _transport(u, t, v):
-    """P_{u→t}(v) = c v + b × v + (b·v) b / (1 + c), b = u × t, c = u·t (PHYSICS.md §3)."""
+    """P_{u→t}(v) = c v + b × v + (b·v) b / (1 + c), b = u × t, c = u·t (docs/physics.md §3)."""
     b = np.cross(u, t)
     c = u @ t
     return c * v + np.cross(b, v) + (b @ v) * b / (1.0 + c)
 
 
 def reference_energy(rod: Rod, q: np.ndarray) -> float:
-    """The DER energy of PHYSICS.md §3 for the frames stored in ``rod``, in plain NumPy."""
+    """The DER energy of docs/physics.md §3 for the frames stored in ``rod``, in plain NumPy."""
     n = rod.n_edges
     x, theta = _unpack(q, n)
     e = np.diff(x, axis=0)
@@ -148,7 +164,7 @@ def _random_rotation(rng) -> np.ndarray:
 def test_energy_equals_formula_of_the_model(
     make_random_rod, make_perturbed, seed, n_edges, frac, refreshed
 ):
-    """The assembled energy is the DER energy of PHYSICS.md §3 (independent NumPy version),
+    """The assembled energy is the DER energy of docs/physics.md §3 (independent NumPy version),
     also away from the reference state of the stored frames; parts add up to the total."""
     rod, _ = _rod_state(make_random_rod, make_perturbed, seed, n_edges, frac, refreshed)
     q = rod.q
@@ -201,7 +217,7 @@ def test_gradient_and_hessian_match_finite_differences(
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_checks_reject_derivatives_of_refreshed_frames(make_random_rod, make_perturbed, seed):
-    """The known trap of PHYSICS.md §3: derivatives taken as if the frames had been refreshed
+    """The known trap of docs/physics.md §3: derivatives taken as if the frames had been refreshed
     at q (exact only at the reference state) are NOT the derivatives of E for the stored
     frames away from it. The Taylor slopes and FD checks used above reject them, so those
     tests can fail."""
@@ -403,25 +419,22 @@ def _local_stencil(rng):
 
 def _local_fns(frames, p):
     u0, a0, u1, a1 = frames
-    V = np.empty((64, 3))
-    M = np.empty((16, 3, 3))
-    W = np.empty((16, 3, 3))
-    g8, gf = np.empty(8), np.empty(8)
-    H8, Hf = np.empty((8, 8)), np.empty((8, 8))
-    args = (u0, a0, u1, a1, p["ref_old"], p["B0"], p["B1"], p["Cbar"], p["lbar"], p["kbar"],
-            p["mbar"])
+    u, a = np.array([u0, u1]), np.array([a0, a1])
+    V, M, Z8, Z88 = new_scratch()
+    par = np.empty(N_PAR)
+    stencil_params(par, p["B0"], p["B1"], p["Cbar"], p["lbar"], p["kbar"], p["mbar"],
+                   p["ref_old"])
 
     def full(q, want_hess):
         g = np.empty(11)
         H = np.empty((11, 11))
         parts = np.zeros(3)
-        mref = bend_twist_grad_hess_local(q, *args, g, H, want_hess, V, M, W, g8, H8, gf, Hf,
-                                          parts)
+        mref = bend_twist_grad_hess_local(q, u, a, par, want_hess, g, H, V, M, Z8, Z88, parts)
         return parts[0] + parts[1], g, H, mref
 
     def energy(q):
         parts = np.zeros(3)
-        mref = bend_twist_energy_local(q, *args, V, parts)
+        mref = bend_twist_energy_local(q, u, a, par, V, parts)
         return parts[0] + parts[1], mref
 
     return full, energy
@@ -453,6 +466,33 @@ def test_bend_twist_local_kernel(seed):
     assert s1 > 1.8 and s2 > 1.8, (s1, s2, r1, r2)
     assert np.abs(fd_gradient(E, q11) - g0).max() <= 1e-6 * np.abs(g0).max()
     assert np.abs(fd_jacobian(g, q11) - H0).max() <= 1e-6 * np.abs(H0).max()
+
+
+# ----------------------------------------------------------------------------- 6b. layout
+def test_layout_helpers_agree_with_the_interleaved_layout():
+    """pack_q/unpack_q against _unpack (the layout written out independently above); the
+    views write through; the index helpers name the same places."""
+    rng = np.random.default_rng(5)
+    n = 6
+    nodes, theta = rng.standard_normal((n + 1, 3)), rng.standard_normal(n)
+    q = pack_q(nodes, theta)
+    assert q.shape == (n_dofs(n),)
+    x, th = _unpack(q, n)
+    assert np.array_equal(x, nodes) and np.array_equal(th, theta)
+    xv, thv = unpack_q(q)
+    assert np.array_equal(xv, nodes) and np.array_equal(thv, theta)
+    xv[2] = 7.0
+    thv[4] = -3.0
+    assert np.array_equal(q[node_slice(2)], [7.0, 7.0, 7.0]) and q[theta_dof(4)] == -3.0
+    for i in range(n + 1):
+        assert np.array_equal(q[node_dof(i) : node_dof(i) + 3], xv[i])
+    for i in range(1, n):  # stencil: x_{i-1}, θ^{i-1}, x_i, θ^i, x_{i+1}
+        s = q[stencil_start(i) : stencil_start(i) + STENCIL_SIZE]
+        assert np.array_equal(s, np.r_[xv[i - 1], thv[i - 1], xv[i], thv[i], xv[i + 1]])
+    with pytest.raises(ValueError, match="4N"):
+        unpack_q(np.zeros(8))
+    with pytest.raises(ValueError, match="shape"):
+        pack_q(nodes[:-1], theta)
 
 
 # ----------------------------------------------------------------------------- 7. band helpers
@@ -537,9 +577,60 @@ def test_bad_boundary_input():
     RodEnergy(rod3, Boundary(End("clamp"), End("free")))  # one clamp: 3 edges are enough
 
 
+TERMS_PER_ENTRY = 5
+"""Most stencils adding to one gradient or Hessian entry: a node is in 2 stretching and 3
+bend–twist stencils, an angle in 2 bend–twist stencils."""
+
+
+def _term_magnitudes(rod: Rod) -> tuple[np.ndarray, np.ndarray]:
+    """Σ over the stencils that touch an entry of that stencil's magnitude, for each gradient
+    entry (n,) and band entry (11, n).
+
+    A stencil's magnitude is the largest entry of its local gradient (resp. Hessian): each
+    local entry is a fastmath combination of intermediates of about that size, so its
+    round-off is a few ε times it, whatever the entry's own value (cancellation).
+    """
+    n, q = rod.n_edges, rod.q
+    sg = np.zeros(rod.n_dofs)
+    sh = np.zeros((rod.n_dofs, rod.n_dofs))
+    ge, He = np.empty(3), np.empty((3, 3))
+    for j in range(n):
+        o0, o1 = 4 * j, 4 * j + 4
+        stretch_grad_hess_local(q[o1 : o1 + 3] - q[o0 : o0 + 3], rod.rest_lengths[j], rod.EA[j],
+                                ge, He, True)
+        idx = np.r_[o0 : o0 + 3, o1 : o1 + 3]
+        sg[idx] += np.abs(ge).max()
+        sh[np.ix_(idx, idx)] += np.abs(He).max()
+    V, M, Z8, Z88 = new_scratch()
+    par = np.empty(N_PAR)
+    g11, H11 = np.empty(11), np.empty((11, 11))
+    for i in range(1, n):
+        s0 = 4 * i - 4
+        stencil_params(par, rod.B[i - 1], rod.B[i], 0.5 * (rod.C[i - 1] + rod.C[i]),
+                       0.5 * (rod.rest_lengths[i - 1] + rod.rest_lengths[i]),
+                       rod.rest_kappa[i - 1], rod.rest_twist[i - 1], rod.ref_twist[i - 1])
+        bend_twist_grad_hess_local(q[s0 : s0 + 11], rod.ref_tangents[i - 1 : i + 1],
+                                   rod.ref_directors[i - 1 : i + 1], par, True, g11, H11, V, M,
+                                   Z8, Z88, np.zeros(3))
+        sg[s0 : s0 + 11] += np.abs(g11).max()
+        sh[s0 : s0 + 11, s0 : s0 + 11] += np.abs(H11).max()
+    ku = HALF_BANDWIDTH
+    band = np.zeros((ku + 1, rod.n_dofs))
+    for d in range(ku + 1):
+        band[ku - d, d:] = np.diagonal(sh, d)  # H[c - d, c]
+    return sg, band
+
+
 @pytest.mark.parametrize("n_edges", [4, 5, 6, 7, 50, 301])
 @pytest.mark.parametrize("want", [0, 1, 2])
 def test_parallel_assembly_equals_serial(make_random_rod, make_perturbed, n_edges, want):
+    """The coloured parallel assembly adds the same stencil terms as the serial loop, in
+    another order (colour by colour), and its local kernels may be compiled differently (other
+    specializations, fastmath contraction and reassociation). Each entry is a sum of at most
+    T = TERMS_PER_ENTRY terms, each carrying a few ε times its stencil's magnitude m_s;
+    summing in another order adds (T − 1) ε Σ|t|. Hence |Δ| ≤ 4 T ε Σ_s m_s (ε: machine
+    epsilon; :func:`_term_magnitudes`). A missing or doubled stencil changes entries by whole
+    terms, ~10¹³ times more."""
     from derod.kernels.assemble import assemble, assemble_parallel
 
     rng = np.random.default_rng(n_edges)
@@ -555,10 +646,15 @@ def test_parallel_assembly_equals_serial(make_random_rod, make_perturbed, n_edge
         e = fn(*args, g, H, ref, parts)
         out.append((e, g, H, ref, parts))
     (e1, g1, H1, r1, p1), (e2, g2, H2, r2, p2) = out
-    assert abs(e1 - e2) <= 1e-13 * abs(e1)
-    np.testing.assert_allclose(p2, p1, rtol=1e-13, atol=1e-300)
-    np.testing.assert_array_equal(r1, r2)
+    eps = np.finfo(float).eps
+    tol = 4.0 * TERMS_PER_ENTRY * eps
+    # energies: sums of N non-negative terms (so Σ|t| = the sum), in chunks
+    assert abs(e1 - e2) <= 4.0 * n_edges * eps * abs(e1)
+    assert np.all(np.abs(p2 - p1) <= 4.0 * n_edges * eps * np.abs(p1))
+    # reference twists: one angle per vertex from an arctan2, no sum: a few ulp of π
+    assert np.all(np.abs(r2 - r1) <= 8.0 * eps * np.pi)
     if want >= 1:
-        np.testing.assert_allclose(g2, g1, rtol=0, atol=1e-13 * np.abs(g1).max())
-    if want >= 2:
-        np.testing.assert_allclose(H2, H1, rtol=0, atol=1e-13 * np.abs(H1).max())
+        sg, sh = _term_magnitudes(rod)
+        assert np.all(np.abs(g2 - g1) <= tol * sg)
+        if want >= 2:
+            assert np.all(np.abs(H2 - H1) <= tol * sh)
