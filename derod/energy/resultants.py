@@ -28,6 +28,7 @@ from __future__ import annotations
 import numpy as np
 
 from derod.energy.rod_energy import RodEnergy
+from derod.kernels.layout import unpack_q
 from derod.model.boundary import Boundary
 from derod.model.rod import Rod
 
@@ -40,11 +41,7 @@ def internal_resultants(rod: Rod, boundary: Boundary | None = None
     r.refresh_frames()  # ∂E/∂θ is then the torque about the current tangents
     ev = RodEnergy(r, Boundary()).evaluate(r.q, 1)
     n = r.n_edges
-    g = ev.grad
-    gx = np.empty((n + 1, 3))
-    gx[:n] = g[: 4 * n].reshape(n, 4)[:, :3]
-    gx[n] = g[4 * n :]
-    gth = g[3 : 4 * n : 4]
+    gx, gth = unpack_q(ev.grad)  # forces on the nodes, torques on the edge angles
     x = r.nodes
     t = r.tangents()
     # suffix sums: S[k] = Σ_{k' ≥ k} gx[k'], T[k] = Σ_{k' ≥ k} x_k' × gx[k']

@@ -16,7 +16,7 @@ import numpy as np
 
 from derod.kernels import frames as kf
 from derod.kernels import strains as ks
-from derod.kernels.layout import n_dofs
+from derod.kernels.layout import n_dofs, pack_q, unpack_q
 from derod.model.summary import span
 
 DEFAULT_RADIUS = 0.05
@@ -183,20 +183,12 @@ class Rod:
     @property
     def q(self) -> np.ndarray:
         """The interleaved unknowns (4N+3,) (a new array)."""
-        n = self.n_edges
-        q = np.empty(n_dofs(n))
-        q4 = q[: 4 * n].reshape(n, 4)
-        q4[:, :3] = self.nodes[:n]
-        q4[:, 3] = self.theta
-        q[4 * n :] = self.nodes[n]
-        return q
+        return pack_q(self.nodes, self.theta)
 
     def set_q(self, q: np.ndarray) -> None:
-        n = self.n_edges
-        q4 = q[: 4 * n].reshape(n, 4)
-        self.nodes[:n] = q4[:, :3]
-        self.theta[:] = q4[:, 3]
-        self.nodes[n] = q[4 * n :]
+        nodes, theta = unpack_q(q)
+        self.nodes[:] = nodes
+        self.theta[:] = theta
 
     def __repr__(self) -> str:
         return (f"Rod(edges={self.n_edges}, length={float(np.sum(self.rest_lengths)):.6g}, "
