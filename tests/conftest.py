@@ -78,3 +78,12 @@ def make_perturbed():
 def make_random_curve():
     """``make_random_curve(rng, n_edges, max_turn=0.8)`` → :func:`random_curve`."""
     return random_curve
+
+
+@pytest.fixture(autouse=True)
+def _release_output_dirs():
+    """Output directories locked by a test are released after it (as the CLI does at exit)."""
+    yield
+    from derod.output.files import release_outputs
+
+    release_outputs()

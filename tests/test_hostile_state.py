@@ -687,4 +687,6 @@ def test_relax_with_an_enormous_length_exits_2_at_once(tmp_path):
             cwd=tmp_path, capture_output=True, text=True, timeout=300)
         assert proc.returncode == 2, proc.stderr
         lines = proc.stderr.splitlines()
-        assert len(lines) == 1 and lines[0].startswith("derod: error: closed form:"), lines
+        # 1e308 is out of the scene's range of lengths; 1e7 reaches the closed form's bound
+        expect = "rod.length: must be between" if length == "1e308" else "error: closed form:"
+        assert len(lines) == 1 and expect in lines[0], lines

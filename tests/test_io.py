@@ -11,11 +11,13 @@ import pytest
 
 from derod.errors import DerodError
 from derod.output.files import (
+    LOCK_NAME,
     atomic_savez,
     atomic_write,
     atomic_write_json,
     atomic_write_text,
     prepare_output_dir,
+    release_outputs,
     to_jsonable,
 )
 
@@ -164,12 +166,38 @@ def test_prepare_output_dir_creates_new_nested_directory(tmp_path: Path) -> None
     out = prepare_output_dir(tmp_path / "a" / "b" / "c", force=False)
     assert out == tmp_path / "a" / "b" / "c"
     assert out.is_dir()
-    assert _listing(out) == []  # the probe file is gone
+    assert _listing(out) == [LOCK_NAME]  # the probe file is gone; the run's lock is held
+    release_outputs()
+    assert _listing(out) == []
+
+
+def test_two_runs_cannot_share_one_new_output_directory(tmp_path: Path) -> None:
+    """A second process is refused while the first holds the directory; a holder killed by
+    SIGKILL leaves a lock file, but the kernel dropped its lock: the next run takes over."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "shared"
+    holder = subprocess.Popen(
+        [sys.executable, "-c",
+         "import sys, time; from derod.output.files import prepare_output_dir; "
+         f"prepare_output_dir({str(out)!r}); print('held', flush=True); time.sleep(60)"],
+        stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        with pytest.raises(DerodError, match="in use by another derod run"):
+            prepare_output_dir(out, force=True)
+    finally:
+        holder.kill()
+        holder.communicate()
+    assert prepare_output_dir(out, force=False) == out  # only the stale lock file was there
+    release_outputs()
 
 
 def test_prepare_output_dir_accepts_empty_existing_directory(tmp_path: Path) -> None:
     (tmp_path / "out").mkdir()
     assert prepare_output_dir(tmp_path / "out", force=False).is_dir()
+    release_outputs()
     assert _listing(tmp_path / "out") == []
 
 
@@ -192,6 +220,7 @@ def test_prepare_output_dir_force_keeps_existing_files(tmp_path: Path) -> None:
     out.mkdir()
     (out / "old.txt").write_text("old")
     assert prepare_output_dir(out, force=True) == out
+    release_outputs()
     assert _listing(out) == ["old.txt"]
     assert (out / "old.txt").read_text() == "old"
 

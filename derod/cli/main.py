@@ -14,6 +14,7 @@ import sys
 import traceback
 
 from derod import __version__
+from derod.output.files import release_outputs
 from derod.solvers.interrupt import signals_raise
 
 EXIT_INTERNAL = 1  # also: a relaxation that did not converge
@@ -84,8 +85,11 @@ def main(argv: list[str] | None = None) -> int:
             print("derod: error: a command is required (see 'derod --help')", file=sys.stderr)
             return EXIT_USAGE
         args._argv = ["derod", *argv]
-        with signals_raise():
-            return int(args._run(args) or 0)
+        try:
+            with signals_raise():
+                return int(args._run(args) or 0)
+        finally:
+            release_outputs()
     except KeyboardInterrupt as exc:
         if debug:
             traceback.print_exc()

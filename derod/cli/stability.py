@@ -17,6 +17,7 @@ from tqdm import tqdm
 from derod.analysis.continuation import continue_branch
 from derod.analysis.critical import locate_crossings, sweep
 from derod.analysis.spectrum import dynamic_confirmation, spectrum
+from derod.cli.arguments import positive_float
 from derod.errors import DerodError
 from derod.output.figures import plot_continuation, plot_sweep
 from derod.output.files import atomic_write_json, prepare_output_dir
@@ -41,7 +42,7 @@ def add_args(p: argparse.ArgumentParser) -> None:
                         "HI, with branch switching at the first loss of stability")
     p.add_argument("--force-direction", default="1,0,0", metavar="X,Y,Z",
                    help="direction of the end force for --continue boundary.end_force")
-    p.add_argument("--xtol", type=float, default=1e-6,
+    p.add_argument("--xtol", type=positive_float, default=1e-6,
                    help="relative tolerance of the located critical values (default 1e-6)")
     p.add_argument("--edges", type=int, help="number of edges (overrides rod.edges)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
@@ -57,6 +58,9 @@ def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar and no table")
 
 
+MAX_SWEEP_POINTS = 10_000
+
+
 def parse_sweep(text: str) -> tuple[str, np.ndarray]:
     """``PARAM=LO:HI:N`` → (param, values)."""
     try:
@@ -70,6 +74,8 @@ def parse_sweep(text: str) -> tuple[str, np.ndarray]:
         raise DerodError(f"--sweep: cannot sweep {param!r} (choose one of {', '.join(SWEEPABLE)})")
     if n < 2 or not (np.isfinite(lo) and np.isfinite(hi)) or hi <= lo:
         raise DerodError(f"--sweep: need LO < HI and N >= 2, got {text!r}")
+    if n > MAX_SWEEP_POINTS:
+        raise DerodError(f"--sweep: at most {MAX_SWEEP_POINTS} values, got N = {n}")
     return param, np.linspace(lo, hi, n)
 
 

@@ -11,6 +11,7 @@ bad output directory is reported at once instead of after a long run.
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import json
 import math
@@ -172,6 +173,37 @@ def _first_existing_ancestor(path: Path) -> Path | None:
     return None
 
 
+#: a run holds an exclusive lock on this file in its output directory while it writes there,
+#: so two runs cannot share one directory; the kernel drops the lock if the process dies
+LOCK_NAME = ".derod.lock"
+#: output directories this process holds (path -> open lock descriptor); see release_outputs
+_HELD: dict[Path, int] = {}
+
+
+def _lock(out: Path, name: str) -> None:
+    import fcntl
+
+    lock = out / LOCK_NAME
+    fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o600)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        raise DerodError(f"output directory '{name}' is in use by another derod run "
+                         "(choose another --out)") from None
+    _HELD[out.resolve()] = fd
+
+
+def release_outputs() -> None:
+    """Give up the output directories this process locked (the CLI calls it at the end)."""
+    for out, fd in list(_HELD.items()):
+        with contextlib.suppress(OSError):
+            (out / LOCK_NAME).unlink()
+        with contextlib.suppress(OSError):
+            os.close(fd)
+        _HELD.pop(out, None)
+
+
 def prepare_output_dir(path: str | os.PathLike[str], force: bool = False) -> Path:
     """Check and create the output directory of a command; call it before any computation.
 
@@ -188,7 +220,7 @@ def prepare_output_dir(path: str | os.PathLike[str], force: bool = False) -> Pat
         raise DerodError(f"output directory '{name}' is a file, not a directory")
     if out.is_dir():
         try:
-            not_empty = any(out.iterdir())
+            not_empty = any(p.name != LOCK_NAME for p in out.iterdir())
         except OSError as exc:
             raise DerodError(
                 f"output directory '{name}' cannot be read: {exc.strerror or exc}"
@@ -224,6 +256,8 @@ def prepare_output_dir(path: str | os.PathLike[str], force: bool = False) -> Pat
         raise DerodError(
             f"output directory '{name}' is not writable: {exc.strerror or exc}"
         ) from exc
+    if out.resolve() not in _HELD:
+        _lock(out, name)
     return out
 
 

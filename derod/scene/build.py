@@ -16,12 +16,16 @@ import numpy as np
 
 from derod.errors import ExpressionError, SceneError
 from derod.scene.checker import Checker, num, show
+from derod.scene.resources import memory_problem
 from derod.scene.schema import (
     ARRAY_SUFFIXES,
     BOUNDARY_KINDS,
     MAX_EDGES,
     REQUIRED,
+    SCALE_MAX,
+    SCALE_MIN,
     SOLVER_METHODS,
+    STIFFNESS_MAX,
     default,
 )
 from derod.scene.spec import (
@@ -53,6 +57,9 @@ def build(data: Mapping[str, Any], source: str, checker: Checker) -> Scene:
     title = data.get("title", name)
     if not isinstance(title, str):
         checker.add(f"title: expected a string, got {show(title)}")
+        title = name
+    elif not title.isprintable():  # it is echoed to terminals: no escape sequences
+        checker.add(f"title: contains control characters, got {show(title)}")
         title = name
     has_lancret = "lancret" in data
     rod = _rod(data, checker, has_lancret)
@@ -111,7 +118,21 @@ def _rod(data: Mapping[str, Any], checker: Checker, has_lancret: bool) -> dict[s
     if edges is not None and edges > MAX_EDGES:
         checker.add(f"rod.edges: at most {MAX_EDGES} edges, got {edges}")
         edges = None
+    if edges is not None and (problem := memory_problem(edges)):
+        checker.add(problem)
+    if length is not None and not (SCALE_MIN <= length <= SCALE_MAX):
+        checker.add(f"rod.length: must be between {SCALE_MIN:g} and {SCALE_MAX:g} "
+                    f"(energies scale with powers of the edge length), got {show(length)}")
+        length = None
+    elif length is not None and edges is not None and length / edges < SCALE_MIN:
+        checker.add(f"rod.length / rod.edges = {num(length / edges)} is below {SCALE_MIN:g}: "
+                    "the edges would be too short to compute with (fewer edges, or rescale)")
+        length = None
     radius = checker.real(rod, "rod", "radius", default("rod.radius"), positive=True)
+    if radius is not None and not (SCALE_MIN <= radius <= SCALE_MAX):
+        checker.add(f"rod.radius: must be between {SCALE_MIN:g} and {SCALE_MAX:g}, "
+                    f"got {show(radius)}")
+        radius = None
     out.update(length=length, edges=edges, radius=radius)
     out["raw"].update(length=length, edges=edges)
     for key in ("bending", "twisting", "stretching"):
@@ -139,7 +160,18 @@ def _rod(data: Mapping[str, Any], checker: Checker, has_lancret: bool) -> dict[s
             )
     if (out["stretching"] is None and out["bending"] is not None and radius is not None
             and out["raw"]["stretching"] is None):
-        out["stretching"] = 4.0 * out["bending"] / radius**2  # docs/physics.md §3: EA = 4B/r²
+        with np.errstate(all="ignore"):
+            ea = 4.0 * out["bending"] / radius**2  # docs/physics.md §3: EA = 4B/r²
+        if np.all(np.isfinite(ea)) and np.max(ea) <= STIFFNESS_MAX:
+            out["stretching"] = ea
+        else:
+            checker.add(f"rod.radius = {show(radius)} makes the default EA = 4 B / radius² "
+                        f"exceed {STIFFNESS_MAX:g}: give rod.stretching, or a larger radius")
+    for key in ("bending", "twisting", "stretching"):
+        arr = out[key]
+        if arr is not None and np.max(arr) > STIFFNESS_MAX:
+            checker.add(f"rod.{key}: at most {STIFFNESS_MAX:g}, got {num(np.max(arr))}")
+            out[key] = None
     return out
 
 
@@ -283,9 +315,18 @@ def _solver(data: Mapping[str, Any], checker: Checker) -> SolverSpec:
     return SolverSpec(
         method=checker.choice(sv, "solver", "method", default("solver.method"), SOLVER_METHODS),
         tol=real("tol", positive=True), max_iter=integer("max_iter", 1),
-        dt=real("dt", positive=True), damping=real("damping", nonnegative=True),
+        dt=_scaled(checker, "solver.dt", real("dt", positive=True)),
+        damping=real("damping", nonnegative=True),
         density=real("density", positive=True), frame_every=integer("frame_every", 0),
     )
+
+
+def _scaled(checker: Checker, name: str, value: float | None) -> float | None:
+    """``value`` if it lies in [SCALE_MIN, SCALE_MAX] (else reported)."""
+    if value is not None and not (SCALE_MIN <= value <= SCALE_MAX):
+        checker.add(f"{name}: must be between {SCALE_MIN:g} and {SCALE_MAX:g}, got {show(value)}")
+        return None
+    return value
 
 
 def _output(data: Mapping[str, Any], checker: Checker, name: str,

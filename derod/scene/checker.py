@@ -11,7 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from derod.errors import ExpressionError
+from derod.errors import DerodError, ExpressionError
+from derod.output.files import open_regular_file
 from derod.scene.expressions import parse_expression
 from derod.scene.schema import ALL_KEYS, ARRAY_SUFFIXES, MISSING, SCHEMA, midpoints
 
@@ -184,8 +185,11 @@ class Checker:
 
     def read_array(self, name: str, shown: str, path: Path) -> np.ndarray | None:
         """A real float64 array from a .npy or .csv file, or None after reporting why not."""
-        if not path.is_file():
-            self.add(f"{name}: cannot read '{shown}' ({path}): file not found")
+        try:
+            open_regular_file(path, "array file").close()
+        except DerodError as exc:  # "cannot read array file 'PATH': REASON"
+            reason = str(exc).rsplit("': ", 1)[-1]
+            self.add(f"{name}: cannot read '{shown}' ({path}): {reason}")
             return None
         try:
             with warnings.catch_warnings():

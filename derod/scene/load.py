@@ -12,10 +12,18 @@ from pathlib import Path
 from typing import Any
 
 from derod.errors import DerodError, SceneError
+from derod.output.files import open_regular_file
 from derod.scene.build import build
 from derod.scene.checker import Checker, show, suggest_key
 from derod.scene.schema import ALL_KEYS, SCHEMA
 from derod.scene.spec import Scene
+
+
+def read_toml_text(path: Path) -> str:
+    """The text of a TOML file: a regular file (a FIFO cannot block the read), UTF-8, with a
+    leading byte-order mark (as some editors write) dropped. OSError/UnicodeDecodeError."""
+    with open_regular_file(path, "scene file") as fh:
+        return fh.read().decode("utf-8-sig")
 
 
 def _packaged_dir() -> Path:
@@ -73,9 +81,11 @@ def load_scene(name_or_path: str | Path, overrides: Mapping[str, object] | None 
     path = resolve_scene_path(name_or_path)
     label = path.name
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        data = tomllib.loads(read_toml_text(path))
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(f"{label}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise SceneError(f"{label}: arrays or tables nested too deeply to read") from None
     except UnicodeDecodeError as exc:
         raise SceneError(f"{label}: not a UTF-8 text file ({exc.reason})") from None
     except OSError as exc:

@@ -22,6 +22,9 @@ from derod.model.rod import DEFAULT_RADIUS
 BOUNDARY_KINDS = ("clamp", "pin", "free")
 SOLVER_METHODS = ("newton", "minimize", "dynamics")
 MAX_EDGES = 10_000_000
+#: lengths, radii and time steps: energies involve B/|e|³ and EA/|e|, which must stay finite
+SCALE_MIN, SCALE_MAX = 1e-100, 1e100
+STIFFNESS_MAX = 1e100
 ARRAY_SUFFIXES = (".npy", ".csv")
 MISSING = object()  # "no default": the key is required where its section is given
 

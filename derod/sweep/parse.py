@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from derod.errors import SceneError
+from derod.errors import DerodError, SceneError
 from derod.scene import (
     SCHEMA,
     Scene,
@@ -25,6 +25,7 @@ from derod.scene import (
     resolve_scene_path,
     scene_from_dict,
 )
+from derod.scene.load import read_toml_text
 from derod.sweep.spec import (
     _CRITICAL_KEYS,
     _MAX_CASE_PROBLEMS,
@@ -34,6 +35,8 @@ from derod.sweep.spec import (
     _SCENE_KEYS,
     _STABILITY_KEYS,
     _TOP_KEYS,
+    MAX_CASES,
+    MAX_TEMPLATE_WIDTH,
     RECORD_FIELDS,
     RUN_KINDS,
     Case,
@@ -54,11 +57,17 @@ def load_sweep(path: str | os.PathLike[str], results: str | os.PathLike[str] | N
     path = Path(path)
     label = path.name
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        if not path.exists():
+            raise FileNotFoundError
+        data = tomllib.loads(read_toml_text(path))
     except FileNotFoundError:
         raise SweepError(f"sweep file '{path}' not found") from None
     except tomllib.TOMLDecodeError as exc:
         raise SweepError(f"{label}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise SweepError(f"{label}: arrays or tables nested too deeply to read") from None
+    except DerodError as exc:
+        raise SweepError(str(exc).replace("scene file", "sweep file")) from None
     except UnicodeDecodeError as exc:
         raise SweepError(f"{label}: not a UTF-8 text file ({exc.reason})") from None
     except OSError as exc:
@@ -149,6 +158,9 @@ class _Builder:
             return None
         if n < 2:
             self.add(f"{where}: the count n must be >= 2, got {n}")
+            return None
+        if n > MAX_CASES:
+            self.add(f"{where}: at most {MAX_CASES} values, got n = {n}")
             return None
         if not lo < hi:
             self.add(f"{where}: need lo < hi, got lo = {lo!r}, hi = {hi!r}")
@@ -284,6 +296,11 @@ class _Builder:
         names: list[str] = [name for name, _ in dims]
         for c in case_tables:
             names.extend(k for k in c if k not in names)
+        n_grid = math.prod(len(vals) for _, vals in dims) * max(len(case_tables), 1)
+        if n_grid > MAX_CASES:
+            self.add(f"the sweep has {n_grid} cases (the grid times the [[case]] tables), "
+                     f"more than {MAX_CASES}: split it into several sweeps")
+            self.fail()
         grid = list(itertools.product(*[vals for _, vals in dims]))
         index = 0
         seen: dict[str, Case] = {}
@@ -447,6 +464,12 @@ class _Builder:
             except ValueError as exc:
                 self.add(f"{where}: bad template {value!r}: {exc} (write {{{{ and }}}} for "
                          "literal braces)")
+                continue
+            specs = [s for _, _, s, _ in string.Formatter().parse(value) if s]
+            widths = [int(w) for s in specs for w in re.findall(r"\d+", s)]
+            if widths and max(widths) > MAX_TEMPLATE_WIDTH:
+                self.add(f"{where}: a format width or precision above {MAX_TEMPLATE_WIDTH} "
+                         f"in {_show(value)}")
                 continue
             for f in fields:
                 base = re.split(r"[.\[!:]", f, maxsplit=1)[0]

@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from derod.errors import DerodError
+from derod.scene.resources import check_memory
 from derod.sweep.case import _error_record, run_case, warmup
 from derod.sweep.spec import BLAS_ENV, SweepSpec
 from derod.sweep.store import ResultsWriter, latest_records
@@ -55,7 +56,13 @@ def run_sweep(spec: SweepSpec, workers: int | None = None, scheduler: str | None
         raise DerodError(f"--workers must be >= 0, got {workers}")
     if scheduler is not None and workers is not None:
         raise DerodError("give either --workers or --scheduler, not both")
+    if spec.cases:  # every case's scene fits; now the ones that run at once
+        copies = 1 if workers == 0 or scheduler is not None else (workers or default_workers())
+        biggest = max(int(c.scene_raw["rod"]["edges"]) for c in spec.cases)
+        check_memory(biggest, copies=min(copies, len(spec.cases)),
+                     what="the largest case's rod.edges")
     run_id = uuid.uuid4().hex[:12]
+    existed = Path(spec.results).exists()
     writer = ResultsWriter(spec.results)
     try:
         done = latest_records(writer.records)
@@ -102,6 +109,9 @@ def run_sweep(spec: SweepSpec, workers: int | None = None, scheduler: str | None
         return summary
     finally:
         writer.close()
+        path = Path(spec.results)
+        if not existed and path.exists() and path.stat().st_size == 0:
+            path.unlink()  # nothing ran (e.g. no scheduler): leave no empty results file
 
 
 def _run_distributed(tasks: list[dict], workers: int | None, scheduler: str | None,

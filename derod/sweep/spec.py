@@ -100,6 +100,10 @@ RECORD_FIELDS = (
     "worker", "run_id", "derod", "scene",
 )
 _MAX_CASE_PROBLEMS = 12
+#: bounds checked before anything runs: cases per sweep (and values per range), and the
+#: width/precision of a template field ("{eps:.6f}")
+MAX_CASES = 100_000
+MAX_TEMPLATE_WIDTH = 100
 
 
 class SweepError(DerodError):

@@ -45,7 +45,11 @@ def flatten_record(record: Mapping) -> dict:
     resolved ``scene`` is left out (it stays in the JSON Lines file)."""
     row: dict[str, object] = {k: record.get(k) for k in ("case_id", "index", "status",
                                                          "message")}
-    for k, v in (record.get("params") or {}).items():
+    params = record.get("params") or {}
+    if not isinstance(params, Mapping):
+        raise DerodError(f"record {record.get('index')} ({record.get('case_id')}): 'params' "
+                         f"must be a table, got {type(params).__name__}")
+    for k, v in params.items():
         row[k] = v
 
     def walk(prefix: str, value: object) -> None:

@@ -1,0 +1,172 @@
+"""Hostile and damaged inputs beyond state files (those are in test_hostile_state.py): every
+one is a one-line user error (exit 2) before any computation, nothing hangs, nothing is
+written; resources are checked up front."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from derod.cli.main import main
+
+CANTILEVER = """
+[rod]
+length = 1.0
+edges = 20
+bending = 1.0
+twisting = 1.0
+[boundary]
+start = "clamp"
+end = "free"
+end_force = [0.5, 0.0, 0.0]
+"""
+
+
+def one_line_error(capsys, argv, *fragments) -> str:
+    rc = main([str(a) for a in argv])
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in err and "internal error" not in err, err
+    for f in fragments:
+        assert f in lines[0], lines[0]
+    return lines[0]
+
+
+@pytest.mark.parametrize("key, value, fragment", [
+    ("rod.length", "1e-300", "rod.length: must be between"),
+    ("rod.length", "1e300", "rod.length: must be between"),
+    ("rod.radius", "1e-200", "rod.radius: must be between"),
+    ("rod.radius", "1e-60", "makes the default EA"),
+    ("rod.bending", "1e200", "rod.bending: at most"),
+    ("solver.dt", "1e-320", "solver.dt: must be between"),
+    ("rod.edges", "10000000", "needs about"),
+    ("title", '"evil \\u001b[31mred"', "title: contains control characters"),
+])
+def test_out_of_range_scenes_are_refused_by_validate_and_relax(tmp_path, monkeypatch, capsys,
+                                                               key, value, fragment):
+    monkeypatch.chdir(tmp_path)
+    # the memory check against a machine of this project's size, whatever runs the test
+    monkeypatch.setattr("derod.scene.resources.available_bytes", lambda: 24 * 2**30)
+    (tmp_path / "s.toml").write_text(CANTILEVER)
+    for argv in (["validate", "s.toml", "--set", f"{key}={value}"],
+                 ["relax", "s.toml", "--set", f"{key}={value}", "--out", "o", "--quiet"]):
+        line = one_line_error(capsys, argv, fragment)
+        assert "\x1b" not in line
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_byte_order_mark_is_accepted(tmp_path, capsys):
+    (tmp_path / "bom.toml").write_bytes(b"\xef\xbb\xbf" + CANTILEVER.encode())
+    assert main(["validate", str(tmp_path / "bom.toml")]) == 0
+
+
+def test_deeply_nested_toml_is_a_user_error(tmp_path, capsys):
+    depth = 5000
+    (tmp_path / "deep.toml").write_text(CANTILEVER + "x = " + "[" * depth + "]" * depth + "\n")
+    one_line_error(capsys, ["validate", tmp_path / "deep.toml"], "deep.toml", "nested")
+    sweep = tmp_path / "deep_sweep.toml"
+    sweep.write_text('base = "fig1b"\nx = ' + "[" * depth + "]" * depth + "\n")
+    one_line_error(capsys, ["sweep", sweep, "--workers", "0"], "nested")
+
+
+def _fifo(path: Path) -> Path:
+    os.mkfifo(path)
+    return path
+
+
+@pytest.mark.parametrize("kind", ["fifo", "directory"])
+def test_an_array_file_that_is_not_a_regular_file(tmp_path, monkeypatch, capsys, kind):
+    monkeypatch.chdir(tmp_path)
+    target = tmp_path / "B.npy"
+    _fifo(target) if kind == "fifo" else target.mkdir()
+    (tmp_path / "s.toml").write_text(CANTILEVER.replace("bending = 1.0", 'bending = "B.npy"'))
+    signal.alarm(30)  # a regression that blocks on the FIFO fails instead of hanging
+    try:
+        line = one_line_error(capsys, ["validate", "s.toml"], "rod.bending", "B.npy")
+    finally:
+        signal.alarm(0)
+    assert ("FIFO" in line or "pipe" in line) if kind == "fifo" else "directory" in line
+
+
+def test_a_scene_file_that_is_a_fifo_does_not_block(tmp_path, capsys):
+    scene = _fifo(tmp_path / "s.toml")
+    signal.alarm(30)
+    try:
+        one_line_error(capsys, ["validate", scene], "s.toml")
+    finally:
+        signal.alarm(0)
+
+
+def test_negative_xtol_and_huge_stability_sweeps_are_refused(tmp_path, capsys):
+    one_line_error(capsys, ["stability", "fig1a", "--xtol", "-1", "--out", tmp_path / "a"],
+                   "--xtol")
+    one_line_error(capsys, ["stability", "fig1a", "--sweep", "rod.length=5:130:1000000000",
+                            "--out", tmp_path / "b"], "at most")
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+
+
+@pytest.mark.parametrize("body, fragment", [
+    ('[vary]\n"rod.length" = { range = [1.0, 2.0, 1000000000] }\n', "at most 100000 values"),
+    ('[vary]\n"rod.length" = { range = [1.0, 2.0, 1000] }\n'
+     '"lancret.M3" = { range = [0.01, 0.02, 1000] }\n', "more than 100000"),
+    ('[template]\neps = [0.1]\n[set]\n"rod.bending" = "1 + {eps:4000000000}*s"\n',
+     "format width"),
+])
+def test_sweeps_are_bounded_before_anything_runs(tmp_path, capsys, body, fragment):
+    path = tmp_path / "big.toml"
+    path.write_text('base = "fig1b"\n' + body)
+    one_line_error(capsys, ["sweep", path, "--workers", "0"], fragment)
+    assert not (tmp_path / "big.jsonl").exists()
+
+
+def test_an_unreachable_scheduler_leaves_no_results_file(tmp_path, capsys):
+    path = tmp_path / "s.toml"
+    path.write_text('base = "fig1b"\n[set]\n"rod.edges" = 40\n[vary]\n"rod.length" = [10.0]\n')
+    one_line_error(capsys, ["sweep", path, "--scheduler", "tcp://127.0.0.1:9"],
+                   "cannot connect")
+    assert not (tmp_path / "s.jsonl").exists()
+
+
+def test_sweep_csv_of_records_whose_params_is_not_a_table(tmp_path, capsys):
+    res = tmp_path / "r.jsonl"
+    res.write_text(json.dumps({"case_id": "x", "index": 0, "status": "converged",
+                               "params": [1, 2]}) + "\n")
+    one_line_error(capsys, ["sweep", "csv", res, "--out", tmp_path / "r.csv"],
+                   "'params' must be a table")
+
+
+def test_a_sweep_whose_cases_carry_a_damaged_state_records_them_as_errors(tmp_path):
+    """Validated per case: the damaged start is an `error` record naming the array, the
+    sweep goes on, and no worker crashes (the cases run in a child process here)."""
+    import numpy as np
+
+    assert main(["relax", "fig1b", "--edges", "40", "--quiet", "--out", str(tmp_path / "r"),
+                 "--max-iter", "1"]) in (0, 1)
+    with np.load(tmp_path / "r" / "state.npz") as data:
+        arrays = dict(data)
+    arrays["ref_twist"] = arrays["ref_twist"][:5]  # the short array that corrupted memory
+    np.savez(tmp_path / "bad.npz", **arrays)
+    (tmp_path / "s.toml").write_text(textwrap.dedent(f"""
+        base = "fig1b"
+        [set]
+        "rod.edges" = 40
+        "start.state" = "{tmp_path / 'bad.npz'}"
+        [vary]
+        "rod.length" = [100.0, 130.0]
+    """))
+    proc = subprocess.run([sys.executable, "-m", "derod.cli.main", "sweep",
+                           str(tmp_path / "s.toml"), "--workers", "0", "--quiet"],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 1, proc.stderr  # recorded, not converged
+    recs = [json.loads(x) for x in (tmp_path / "s.jsonl").read_text().splitlines()]
+    assert len(recs) == 2
+    for r in recs:
+        assert r["status"] == "error" and "ref_twist" in r["message"], r["message"]
