@@ -21,8 +21,8 @@ def helix_b(L=20.0, K0=0.0, bend=B1B):
 
 
 def sampled(helix, n, bend=B1B):
-    sm = (np.arange(n) + 0.5) * helix.length / n
-    return rod_on_helix(helix, n, bend(sm), 0.9 * bend(sm))
+    # B, C sampled at the rod's own edge midpoints (the clamp edges are centred on the ends)
+    return rod_on_helix(helix, n, bend, lambda s: 0.9 * bend(s))
 
 
 def relaxed_errors(helix, n, amplitude=0.0, bend=B1B):

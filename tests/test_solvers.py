@@ -198,8 +198,9 @@ def test_end_reactions_balance_globally():
     rod, bc = _bent_twisted_equilibrium()
     R = end_reactions(rod, bc)
     fs, fe = R["start_force"], R["end_force"]
-    total_m = (R["start_moment"] + np.cross(rod.nodes[0], fs)
-               + R["end_moment"] + np.cross(rod.nodes[-1], fe))
+    # moments are about the clamp points (the midpoints of the centred clamp edges)
+    c0, c1 = 0.5 * (rod.nodes[0] + rod.nodes[1]), 0.5 * (rod.nodes[-2] + rod.nodes[-1])
+    total_m = R["start_moment"] + np.cross(c0, fs) + R["end_moment"] + np.cross(c1, fe)
     scale = np.abs(R["end_moment"]).max()
     assert np.abs(fs).max() > 0.1 and scale > 0.1  # genuinely loaded
     assert np.abs(fs + fe).max() <= 1e-9 * np.abs(fs).max()

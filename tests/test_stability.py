@@ -27,8 +27,7 @@ def twisted_rod(n: int, M3: float, B=1.0, C=1.0, L: float = 1.0):
     Bf = B if callable(B) else (lambda s: 0 * s + B)
     Cf = C if callable(C) else (lambda s: 0 * s + C)
     h = LancretHelix(Bf, Cf, M3, 0.0, L)
-    sm = (np.arange(n) + 0.5) * L / n
-    return rod_on_helix(h, n, Bf(sm), Cf(sm))
+    return rod_on_helix(h, n, Bf, Cf)  # B, C sampled at the (centred-clamp) edge midpoints
 
 
 def lowest(n, M3, **kw):
@@ -94,11 +93,8 @@ def test_twist_buckling_threshold_within_1_percent_at_200_edges_and_its_order():
     err = {n: abs(m / exact - 1) for n, m in mus.items()}
     assert err[200] < 0.01
     orders = [np.log2(err[n] / err[2 * n]) for n in (50, 100, 200)]
-    # the two-node clamp shifts the free length by O(h): first order, measured
-    assert all(0.85 < o < 1.2 for o in orders), orders
-    # and the shift is one edge: (L - h) M3c / B converges at second order
-    shifted = {n: abs(m * (1 - 1 / n) / exact - 1) for n, m in mus.items()}
-    assert shifted[400] < shifted[200] / 3 < shifted[100] / 9
+    # the clamp edges are centred on the ends: second order, no L − h correction
+    assert all(o > np.log2(3.5) for o in orders), orders
 
 
 def _shooting_sigma(M3, Bf, dBf, L):
@@ -138,8 +134,8 @@ def test_inhomogeneous_bending_threshold_against_independent_ode_solution():
     m200 = critical_M3(200, 0.9 * exact, 1.1 * exact, B=Bf)
     m400 = critical_M3(400, 0.9 * exact, 1.1 * exact, B=Bf)
     e200, e400 = abs(m200 / exact - 1), abs(m400 / exact - 1)
-    assert e200 < 0.01
-    assert 1.7 < e200 / e400 < 2.3  # first order, converging to the ODE's value
+    assert e200 < 0.005
+    assert e200 / e400 > 3.5  # second order, converging to the ODE's value
 
 
 def test_dynamics_confirms_the_spectrum_of_clamped_helices():
@@ -178,8 +174,8 @@ def test_stability_cli_writes_report_and_modes(tmp_path):
     rep = json.loads((out2 / "stability.json").read_text())
     assert rep["sweep"]["morse_index"][0] == 0 and rep["sweep"]["morse_index"][-1] == 2
     (c,) = rep["critical"]
-    # M3 L / B at 60 edges: first order above 8.9868 by about one edge (L/(L - h))
-    assert abs(c["value"] * 10 * (1 - 1 / 60) - MU_CRIT) < 0.01 * MU_CRIT
+    # M3 L / B at 60 edges (centred clamps: second order, no L − h correction)
+    assert abs(c["value"] * 10 - MU_CRIT) < 0.01 * MU_CRIT
     assert (out2 / "sweep.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 

@@ -1,5 +1,8 @@
 """Comparison of a discrete rod with the closed form (PHYSICS.md §5), and convergence orders.
 
+The closed form is sampled at the rod's own arclengths (:meth:`Rod.arclength_nodes`: with
+centred clamps the interior vertices sit at s = h/2, 3h/2, …, L − h/2).
+
 All errors are maxima over the interior vertices (or interior edges for torsion), relative to
 the maximum of the closed-form quantity (for the twist of an unstressed intrinsic helix, where
 k3 ≡ 0, relative to max sqrt(kF² + τF²)), except the centerline (relative to r0, or to L for a
@@ -34,9 +37,8 @@ class Comparison:
 def compare(rod: Rod, helix: LancretHelix, boundary: Boundary | None = None) -> Comparison:
     """Errors of ``rod`` (clamped at ``helix``, N edges) against the closed form."""
     boundary = boundary or Boundary.clamped()
-    n = rod.n_edges
     L = helix.length
-    s = np.linspace(0.0, L, n + 1)
+    s = rod.arclength_nodes()  # the rod's own placement (centred clamps: s_0 = −h/2)
     si = s[1:-1]
     straight = helix.kappa0 == 0
     kf = helix.kF(si)
@@ -48,7 +50,7 @@ def compare(rod: Rod, helix: LancretHelix, boundary: Boundary | None = None) -> 
         errs["torsion"] = None
     else:
         errs["curvature"] = float(np.max(np.abs(kappa - kf)) / np.max(np.abs(kf)))
-        sm = (np.arange(1, n - 1) + 0.5) * L / n
+        sm = rod.arclength_edges()[1:-1]
         tau = helix.tauF(sm)
         errs["torsion"] = float(np.max(np.abs(rod.torsion() - tau)) / np.max(np.abs(tau)))
     k3_scale = float(np.max(np.abs(k3)))
@@ -56,8 +58,9 @@ def compare(rod: Rod, helix: LancretHelix, boundary: Boundary | None = None) -> 
         k3_scale = float(np.max(np.hypot(kf, helix.tauF(si))))
     errs["twist"] = float(np.max(np.abs(rod.twist_density() - k3)) / k3_scale)
     scale = L if straight else helix.r0
-    errs["centerline"] = float(np.max(np.linalg.norm(rod.nodes - helix.centerline(s), axis=1))
-                               / scale)
+    inside = (s >= 0.0) & (s <= helix.span)  # the outer clamp nodes lie beyond [0, L]
+    errs["centerline"] = float(np.max(np.linalg.norm(
+        rod.nodes[inside] - helix.centerline(s[inside]), axis=1)) / scale)
     reac = end_reactions(rod, boundary)
     f_scale = abs(helix.M3) / L if straight else abs(helix.M3) * helix.kappa0
     m_cf = helix.moment

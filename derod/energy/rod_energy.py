@@ -105,7 +105,8 @@ def end_reactions(rod: Rod, boundary: Boundary) -> dict[str, np.ndarray]:
 
     At a clamp the reaction on a fixed node is R_k = ∂E/∂x_k (equilibrium of that node), and
     on the fixed angle the moment ∂E/∂θ about the edge tangent. Returns ``start_force``,
-    ``start_moment`` (about node 0), ``end_force``, ``end_moment`` (about node N); NaN
+    ``start_moment``, ``end_force``, ``end_moment``, moments about the clamp point (the
+    midpoint of the centred clamp edge, s = 0 or s = L, docs/physics.md §4); NaN
     vectors for ends that are not clamped. For a rod in equilibrium the end values are the
     internal force and moment at s = L, the start values minus those at s = 0.
     """
@@ -116,9 +117,9 @@ def end_reactions(rod: Rod, boundary: Boundary) -> dict[str, np.ndarray]:
     n = rod.n_edges
     t = rod.tangents()
     out: dict[str, np.ndarray] = {}
-    for name, end, nodes, theta, edge, ref in (
-        ("start", boundary.start, (0, 1), 3, 0, 0),
-        ("end", boundary.end, (n - 1, n), 4 * n - 1, n - 1, n),
+    for name, end, nodes, theta, edge in (
+        ("start", boundary.start, (0, 1), 3, 0),
+        ("end", boundary.end, (n - 1, n), 4 * n - 1, n - 1),
     ):
         if end.kind != "clamp":
             out[f"{name}_force"] = np.full(3, np.nan)
@@ -126,10 +127,11 @@ def end_reactions(rod: Rod, boundary: Boundary) -> dict[str, np.ndarray]:
             continue
         force = np.zeros(3)
         moment = g[theta] * t[edge]
+        point = 0.5 * (rod.nodes[nodes[0]] + rod.nodes[nodes[1]])
         for k in nodes:
             r = g[4 * k : 4 * k + 3]
             force += r
-            moment += np.cross(rod.nodes[k] - rod.nodes[ref], r)
+            moment += np.cross(rod.nodes[k] - point, r)
         out[f"{name}_force"] = force
         out[f"{name}_moment"] = moment
     return out

@@ -1,12 +1,17 @@
-"""Boundary conditions at the two ends of a rod.
+"""Boundary conditions at the two ends of a rod (docs/physics.md §4, §7).
 
-``clamp`` fixes the two end nodes and the end edge's angle (at their current values, plus an
-optional prescribed ``rotation`` of the end about its tangent); ``pin`` fixes the end node;
-``free`` fixes nothing. Dead loads on a non-clamped end: a ``force`` on the end node and a
-``couple``, applied as a twisting moment on the end angle (its component along the end
-tangent) and as a dead force pair on the end edge (the transverse part; exact for small end
-rotations). Fixed unknowns are always a prefix and a suffix of ``q``, so the free unknowns
-are one contiguous range and the reduced Hessian stays banded.
+``clamp``: the end edge is *centred on the end point* (its nodes sit at s = ∓h/2 about
+s = 0 or s = L) and is held with its angle: the clamp prescribes the position of the end
+point (the edge midpoint) and the whole end frame (d1, d2, t). Optional: an absolute
+``position`` of the clamp point, an absolute ``orientation`` of its frame, and a prescribed
+``rotation`` of the end about its tangent (relative, applied once). ``pin``: the end node
+sits at the end point and is held. ``free``: nothing is held. Loads on a non-clamped end: a
+dead ``force`` on the end node and a conservative ``couple`` (see
+:mod:`derod.energy.rod_energy`). Fixed unknowns are always a prefix and a suffix of ``q``, so
+the free unknowns are one contiguous range and the reduced Hessian stays banded.
+
+Placement: with ``c`` clamped ends, N edges of length h = L/(N − c/2) cover [0, L] plus half
+an edge beyond each clamp (:meth:`Boundary.node_arclengths`).
 """
 
 from __future__ import annotations
@@ -15,36 +20,109 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from derod.errors import DerodError
+
 KINDS = ("clamp", "pin", "free")
+
+
+def rotation_matrix(value) -> np.ndarray:
+    """A rotation matrix (3, 3) from a 3×3 matrix or an axis-angle vector (rad).
+
+    DerodError unless the matrix is orthonormal with det +1 (to 1e-9).
+    """
+    a = np.asarray(value, dtype=float)
+    if a.shape == (3,):
+        if not np.isfinite(a).all():
+            raise DerodError(f"orientation must be finite, got {value!r}")
+        return axis_angle(a)
+    if a.shape != (3, 3) or not np.isfinite(a).all():
+        raise DerodError(f"orientation must be a 3x3 rotation matrix or an axis-angle "
+                         f"3-vector, got {value!r}")
+    if np.max(np.abs(a.T @ a - np.eye(3))) > 1e-9 or np.linalg.det(a) < 0:
+        raise DerodError(f"orientation must be a rotation (orthonormal, det +1), got {value!r}")
+    return a
+
+
+def axis_angle(w) -> np.ndarray:
+    """exp of the skew matrix of the rotation vector w (3,) (Rodrigues), (3, 3)."""
+    w = np.asarray(w, dtype=float)
+    ang = float(np.linalg.norm(w))
+    if ang == 0.0:
+        return np.eye(3)
+    k = w / ang
+    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + np.sin(ang) * K + (1.0 - np.cos(ang)) * (K @ K)
+
+
+class EndError(DerodError):
+    """Bad end specification; ``field`` names the offending :class:`End` field."""
+
+    def __init__(self, field: str, message: str):
+        super().__init__(message)
+        self.field = field
+
+
+def _vec3(name: str, value) -> tuple[float, float, float]:
+    v = np.asarray(value, dtype=float)
+    if v.shape != (3,) or not np.isfinite(v).all():
+        raise EndError(name, f"{name} must be 3 finite numbers, got {value!r}")
+    return tuple(float(c) for c in v)
 
 
 @dataclass(frozen=True)
 class End:
-    """Condition at one end: ``kind`` in clamp | pin | free; loads in scaled units."""
+    """Condition at one end: ``kind`` in clamp | pin | free; loads in scaled units.
+
+    ``position`` (3,): absolute position of a clamp's end point (None: where the rod is);
+    ``orientation``: absolute clamp frame, a rotation matrix whose columns are (d1, d2, t), t
+    along the rod from start to end, or an axis-angle vector of that matrix (None: as the rod
+    is). Stored as a 3×3 tuple. Bad input raises an :class:`EndError` (a DerodError) whose
+    ``field`` names the offending field.
+    """
 
     kind: str = "free"
     rotation: float = 0.0  # rad, clamp only
     force: tuple[float, float, float] = (0.0, 0.0, 0.0)
     couple: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    position: tuple[float, float, float] | None = None
+    orientation: tuple | None = None
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
-            raise ValueError(f"end condition must be one of {KINDS}, got {self.kind!r}")
+            raise EndError("kind", f"end condition must be one of {KINDS}, got {self.kind!r}")
         if not np.isfinite(self.rotation):
-            raise ValueError(f"rotation must be finite, got {self.rotation!r}")
+            raise EndError("rotation", f"rotation must be finite, got {self.rotation!r}")
         for name in ("force", "couple"):
-            v = np.asarray(getattr(self, name), dtype=float)
-            if v.shape != (3,) or not np.isfinite(v).all():
-                raise ValueError(f"{name} must be 3 finite numbers, got {getattr(self, name)!r}")
-            object.__setattr__(self, name, tuple(float(c) for c in v))
-        if self.kind != "clamp" and self.rotation != 0.0:
-            raise ValueError(f"a prescribed rotation needs a clamped end, got {self.kind!r}")
-        if self.kind == "clamp" and (any(self.force) or any(self.couple)):
-            raise ValueError("a clamped end cannot carry a dead force or couple")
+            object.__setattr__(self, name, _vec3(name, getattr(self, name)))
+        if self.position is not None:
+            object.__setattr__(self, "position", _vec3("position", self.position))
+        if self.orientation is not None:
+            try:
+                R = rotation_matrix(self.orientation)
+            except DerodError as exc:
+                raise EndError("orientation", str(exc)) from None
+            object.__setattr__(self, "orientation", tuple(tuple(float(c) for c in r) for r in R))
+        if self.kind != "clamp":
+            for name, bad in (("rotation", self.rotation != 0.0),
+                              ("position", self.position is not None),
+                              ("orientation", self.orientation is not None)):
+                if bad:
+                    raise EndError(name, f"a prescribed {name} needs a clamped end, "
+                                         f"got {self.kind!r}")
+        else:
+            for name, what in (("force", "dead force"), ("couple", "couple")):
+                if any(getattr(self, name)):
+                    raise EndError(name, f"a clamped end cannot carry a {what} (the clamp "
+                                         f"takes it up as a reaction), got "
+                                         f"{name} = {getattr(self, name)!r}")
 
     @property
     def loaded(self) -> bool:
         return any(self.force) or any(self.couple)
+
+    @property
+    def rotation_matrix(self) -> np.ndarray | None:
+        return None if self.orientation is None else np.array(self.orientation)
 
 
 @dataclass(frozen=True)
@@ -61,7 +139,7 @@ class Boundary:
     def check(self, n_edges: int) -> None:
         need = 4 if (self.start.kind == "clamp" and self.end.kind == "clamp") else 3
         if n_edges < need:
-            raise ValueError(
+            raise DerodError(
                 f"boundary {self.start.kind}/{self.end.kind} needs at least {need} edges, "
                 f"got {n_edges}"
             )
@@ -73,3 +151,75 @@ class Boundary:
         n = 4 * n_edges + 3
         hi = {"clamp": n - 7, "pin": n - 3, "free": n}[self.end.kind]
         return lo, hi
+
+    def edge_length(self, length: float, n_edges: int) -> float:
+        """Edge length h = L/(N − c/2) for c clamped ends (each clamp edge is centred on its
+        end point, so half of it lies beyond [0, L])."""
+        c = (self.start.kind == "clamp") + (self.end.kind == "clamp")
+        return float(length) / (n_edges - 0.5 * c)
+
+    def node_arclengths(self, length: float, n_edges: int) -> np.ndarray:
+        """Arclengths of the N+1 nodes (N+1,): s_i = s_0 + i h, s_0 = −h/2 after a clamp,
+        else 0; the last node is at L (+h/2 after a clamp)."""
+        h = self.edge_length(length, n_edges)
+        s0 = -0.5 * h if self.start.kind == "clamp" else 0.0
+        # the same sum as Rod.arclength_nodes, so both agree to the last bit
+        return s0 + np.concatenate([[0.0], np.cumsum(np.full(n_edges, h))])
+
+    def edge_midpoints(self, length: float, n_edges: int) -> np.ndarray:
+        """Arclengths of the N edge midpoints (N,) (where per-edge stiffness is sampled)."""
+        s = self.node_arclengths(length, n_edges)
+        return 0.5 * (s[:-1] + s[1:])
+
+
+# ---------------------------------------------------------------------- clamp placement
+def clamp_edge(n_edges: int, side: str) -> tuple[int, int, int]:
+    """(first node, second node, edge index) of the clamped edge at ``side``."""
+    return (0, 1, 0) if side == "start" else (n_edges - 1, n_edges, n_edges - 1)
+
+
+def clamp_frame(rod, side: str) -> tuple[np.ndarray, np.ndarray]:
+    """(end point (3,), frame (3, 3) with columns d1, d2, t) of the clamped edge at ``side``."""
+    i, k, j = clamp_edge(rod.n_edges, side)
+    d1, d2 = rod.material_frame()
+    e = rod.nodes[k] - rod.nodes[i]
+    t = e / np.linalg.norm(e)
+    return 0.5 * (rod.nodes[i] + rod.nodes[k]), np.column_stack([d1[j], d2[j], t])
+
+
+def _angle_near(rod, j: int, d1: np.ndarray, near: float) -> float:
+    """The angle θ^j (near ``near``, unwrapped) that gives edge j the material director d1
+    at its current tangent (reference director transported in time from the last refresh)."""
+    from derod.kernels.frames import transport
+
+    e = rod.nodes[j + 1] - rod.nodes[j]
+    t = e / np.linalg.norm(e)
+    a = np.empty(3)
+    transport(np.ascontiguousarray(rod.ref_tangents[j]), t,
+              np.ascontiguousarray(rod.ref_directors[j]), a)
+    raw = float(np.arctan2(d1 @ np.cross(t, a), d1 @ a))
+    return near + float(np.mod(raw - near + np.pi, 2.0 * np.pi) - np.pi)
+
+
+def place_clamp(rod, side: str, position=None, frame=None, ramp: bool = True) -> None:
+    """Move the clamped edge at ``side`` in place to end point ``position`` (3,) and frame
+    ``frame`` (3, 3, columns d1, d2, t); None keeps the current one. The edge keeps its
+    length; the angle is chosen nearest its current value (so steps below π keep the winding).
+    ``ramp``: the free nodes follow the end point's displacement linearly in the node index
+    (a better start for a translated clamp)."""
+    n = rod.n_edges
+    i, k, j = clamp_edge(n, side)
+    c, R = clamp_frame(rod, side)
+    pos = c if position is None else np.asarray(position, dtype=float)
+    Rn = R if frame is None else np.asarray(frame, dtype=float)
+    half = 0.5 * float(np.linalg.norm(rod.nodes[k] - rod.nodes[i]))
+    shift = pos - c
+    if ramp and np.any(shift != 0.0):
+        w = np.arange(n + 1) / n
+        w = 1.0 - w if side == "start" else w
+        rod.nodes += w[:, None] * shift[None, :]
+    rod.nodes[i] = pos - half * Rn[:, 2]
+    rod.nodes[k] = pos + half * Rn[:, 2]
+    rod.refresh_frames()  # θ and the material frames of the other edges are unchanged
+    if frame is not None:
+        rod.theta[j] = _angle_near(rod, j, Rn[:, 0], float(rod.theta[j]))

@@ -1,8 +1,9 @@
 """Discrete rods sampled from the closed form, and perturbed starts.
 
-Nodes ``x_i = X(s_i)`` at ``s_i = i L/N``; the material director of edge j is the closed-form
-``d1`` at the edge midpoint transported (minimal rotation) from the closed-form tangent onto the
-chord (PHYSICS.md §4). Rest lengths are ``L/N`` (the continuum rod is inextensible).
+Nodes ``x_i = X(s_i)`` at the arclengths of the boundary's placement (a clamped end edge is
+centred on its end point, docs/physics.md §4); the material director of edge j is the
+closed-form ``d1`` at the edge midpoint transported (minimal rotation) from the closed-form
+tangent onto the chord. Rest lengths are h (the continuum rod is inextensible).
 """
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from derod.kernels.frames import transport
+from derod.model.boundary import Boundary
 from derod.model.lancret import LancretHelix
 from derod.model.rod import DEFAULT_RADIUS, Rod
 
@@ -25,35 +27,118 @@ def _chord_directors(t_mid: np.ndarray, d1_mid: np.ndarray, x: np.ndarray) -> np
     return out
 
 
+def _stiffness_outside(helix: LancretHelix, which: str, s: float) -> float:
+    """B or C at an arclength outside the integrated range (the profile's own continuation
+    where it is finite and positive, else its value at the nearest end)."""
+    prof = helix._B if which == "B" else helix._C
+    try:
+        v = float(prof(np.array([s]))[0])
+    except (ValueError, ArithmeticError):
+        v = float("nan")
+    if np.isfinite(v) and v > 0:
+        return v
+    return float(prof(np.array([min(max(s, 0.0), helix.span)]))[0])
+
+
+def _continued_nodes(helix: LancretHelix, s: np.ndarray, rest: bool) -> np.ndarray:
+    """Closed-form (or rest) centerline at arclengths outside [0, L(1 + extend)], (m, 3):
+    the Frenet–Serret equations of the closed form integrated from the nearest end (analytic
+    continuation past the clamps, for the nodes of a centred clamp edge)."""
+    from scipy.integrate import solve_ivp
+
+    kb0 = helix.kappa0 * helix.B0
+    out = np.empty((s.size, 3))
+    for k, sk in enumerate(s):
+        s_end = 0.0 if sk < 0 else helix.span
+        if rest:
+            d1, d2, t = helix.rest_material_frame(np.array([s_end]))
+            xi = helix.xi(np.array([s_end]))[0]
+            c, sn = np.cos(xi), np.sin(xi)
+            n_ = c * d1[0] - sn * d2[0]
+            b_ = sn * d1[0] + c * d2[0]
+            y0 = np.concatenate([t[0], n_, b_, helix.rest_centerline(np.array([s_end]))[0]])
+        else:
+            t, n_, b_ = helix.frenet(np.array([s_end]))
+            y0 = np.concatenate([t[0], n_[0], b_[0], helix.centerline(np.array([s_end]))[0]])
+
+        def rhs(si, y):
+            bs = _stiffness_outside(helix, "B", si)
+            if rest:
+                kf = helix.K0 / bs
+                tf = helix.M3 / bs - helix.m3 / _stiffness_outside(helix, "C", si)
+            else:
+                kf, tf = kb0 / bs, helix.M3 / bs
+            t_, n__, b__ = y[0:3], y[3:6], y[6:9]
+            return np.concatenate((kf * n__, tf * b__ - kf * t_, -tf * n__, t_))
+
+        sol = solve_ivp(rhs, (s_end, float(sk)), y0, method="DOP853", rtol=1e-12, atol=1e-13)
+        out[k] = sol.y[9:12, -1]
+    return out
+
+
+def _centerline(helix: LancretHelix, s: np.ndarray, rest: bool = False) -> np.ndarray:
+    inside = (s >= 0.0) & (s <= helix.span)
+    x = np.empty((s.size, 3))
+    x[inside] = (helix.rest_centerline if rest else helix.centerline)(s[inside])
+    if (~inside).any():
+        x[~inside] = _continued_nodes(helix, s[~inside], rest)
+    return x
+
+
+def _per_edge_values(value, helix_profile, sm: np.ndarray):
+    """Per-edge values: sampled at the midpoints ``sm`` if callable or None, else as given."""
+    if value is None:
+        return helix_profile(sm)
+    if callable(value):
+        return np.asarray(value(sm), dtype=float)
+    return value
+
+
 def rod_on_helix(
     helix: LancretHelix,
     n_edges: int,
-    B: np.ndarray,
-    C: np.ndarray,
-    EA: np.ndarray | None = None,
+    B=None,
+    C=None,
+    EA=None,
     radius: float = DEFAULT_RADIUS,
+    *,
+    boundary: Boundary | None = None,
 ) -> Rod:
     """The closed-form helix sampled as a discrete rod with per-edge B, C, EA (N,).
 
+    Placement for ``boundary`` (default: both ends clamped): nodes at the arclengths of
+    :meth:`Boundary.node_arclengths` — a clamped end edge is centred on its end point, its
+    outer node on the analytic continuation of the closed form beyond the rod
+    (docs/physics.md §4). ``B``, ``C``, ``EA``: per-edge arrays, or callables of s sampled at
+    the edge midpoints; ``B``/``C`` None take the closed form's own B(s), C(s) there.
     Rest state: straight and untwisted for K0 = 0; for K0 > 0 the closed-form rest helix with
-    its twist-free material frame, sampled the same way. Rest lengths are L/N in both cases.
+    its twist-free material frame, sampled the same way. Rest lengths are h (the continuum
+    rod is inextensible).
     """
+    boundary = boundary or Boundary.clamped()
+    boundary.check(n_edges)
     L = helix.length
-    s = np.linspace(0.0, L, n_edges + 1)
+    s = boundary.node_arclengths(L, n_edges)
     sm = 0.5 * (s[:-1] + s[1:])
-    x = helix.centerline(s)
+    h = float(s[1] - s[0])
+    B = _per_edge_values(B, helix.bending, sm)
+    C = _per_edge_values(C, helix.twisting, sm)
+    if EA is not None and callable(EA):
+        EA = np.asarray(EA(sm), dtype=float)
+    x = _centerline(helix, s)
     t_mid, _, _ = helix.frenet(sm)
     d1_mid, _, _ = helix.material_frame(sm)
     rod = Rod.from_nodes(x, B, C, EA, d1=_chord_directors(t_mid, d1_mid, x), rest="straight",
                          radius=radius)
     if helix.K0 > 0:
-        xr = helix.rest_centerline(s)
+        xr = _centerline(helix, s, rest=True)
         tr, _, _ = _rest_tangents(helix, sm)
         d1r, _, _ = helix.rest_material_frame(sm)
         rest = Rod.from_nodes(xr, B, C, EA, d1=_chord_directors(tr, d1r, xr), rest="straight",
                               radius=radius)
         rod.set_rest_from(rest)
-    rod.rest_lengths = np.full(n_edges, L / n_edges)
+    rod.rest_lengths = np.full(n_edges, h)
+    rod.s_start = float(s[0])
     rod.meta["lancret"] = {"M3": helix.M3, "kappa0": helix.kappa0, "K0": helix.K0,
                            "length": L}
     return rod

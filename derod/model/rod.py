@@ -85,6 +85,8 @@ class Rod:
     ref_directors: np.ndarray  # (N, 3) reference directors at those tangents
     ref_twist: np.ndarray  # (N-1,) reference twists at the last refresh
     meta: dict = field(default_factory=dict)
+    radius: float = DEFAULT_RADIUS  # section radius (EA default, rotational inertia ρr²/2)
+    s_start: float = 0.0  # rest arclength of node 0 (−h/2 after a centred clamp)
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -130,11 +132,13 @@ class Rod:
             a /= na[:, None]
         ref = np.zeros(n - 1)
         kf.reference_twists(t, a, np.zeros(n - 1), ref)
+        if not (np.isfinite(radius) and radius > 0):
+            raise ValueError(f"radius must be positive, got {radius!r}")
         rod = cls(
             nodes=x.copy(), theta=np.zeros(n), B=Bv, C=Cv, EA=EAv,
             rest_lengths=np.linalg.norm(np.diff(x, axis=0), axis=1),
             rest_kappa=np.zeros((n - 1, 4)), rest_twist=np.zeros(n - 1),
-            ref_tangents=t, ref_directors=a, ref_twist=ref,
+            ref_tangents=t, ref_directors=a, ref_twist=ref, radius=float(radius),
         )
         if isinstance(rest, Rod):
             rod.set_rest_from(rest)
@@ -146,16 +150,33 @@ class Rod:
 
     @classmethod
     def straight(cls, length: float, n_edges: int, B, C, EA=None, *,
-                 radius: float = DEFAULT_RADIUS) -> Rod:
-        """A straight, untwisted, stress-free rod along +z from the origin."""
+                 radius: float = DEFAULT_RADIUS, boundary=None) -> Rod:
+        """A straight, untwisted, stress-free rod along +z, the continuum rod on [0, L] with
+        s = z.
+
+        ``boundary`` (a :class:`~derod.model.boundary.Boundary`) places the nodes for its end
+        conditions (:meth:`~derod.model.boundary.Boundary.node_arclengths`: a clamped end edge
+        is centred on its end point, docs/physics.md §4). Without it the nodes sit at
+        s_i = i L/N (right for pinned and free ends only). ``B``, ``C``, ``EA`` may be callables
+        of s, sampled at the edge midpoints.
+        """
         if not (np.isfinite(length) and length > 0):
             raise ValueError(f"length must be positive, got {length!r}")
         if int(n_edges) != n_edges or n_edges < 3:
             raise ValueError(f"n_edges must be an integer >= 3, got {n_edges!r}")
-        z = np.linspace(0.0, length, int(n_edges) + 1)
+        n = int(n_edges)
+        if boundary is None:
+            z = np.linspace(0.0, length, n + 1)
+        else:
+            boundary.check(n)
+            z = boundary.node_arclengths(length, n)
+        sm = 0.5 * (z[:-1] + z[1:])
+        B, C, EA = (v(sm) if callable(v) else v for v in (B, C, EA))
         x = np.column_stack([np.zeros_like(z), np.zeros_like(z), z])
-        return cls.from_nodes(x, B, C, EA, d1_first=(1.0, 0.0, 0.0), rest="straight",
-                              radius=radius)
+        rod = cls.from_nodes(x, B, C, EA, d1_first=(1.0, 0.0, 0.0), rest="straight",
+                             radius=radius)
+        rod.s_start = float(z[0])
+        return rod
 
     def set_rest_from(self, rest: Rod) -> None:
         """Take rest lengths, curvatures and twists from the configuration of ``rest``."""
@@ -265,8 +286,18 @@ class Rod:
         return np.linalg.norm(np.diff(self.nodes, axis=0), axis=1) / self.rest_lengths - 1.0
 
     def arclength_nodes(self) -> np.ndarray:
-        """Rest arclength of each node (N+1,)."""
-        return np.concatenate([[0.0], np.cumsum(self.rest_lengths)])
+        """Rest arclength of each node (N+1,), from ``s_start`` (−h/2 after a centred clamp,
+        so that the clamp point is s = 0)."""
+        return self.s_start + np.concatenate([[0.0], np.cumsum(self.rest_lengths)])
+
+    def arclength_vertices(self) -> np.ndarray:
+        """Rest arclength of the interior vertices (N-1,)."""
+        return self.arclength_nodes()[1:-1]
+
+    def arclength_edges(self) -> np.ndarray:
+        """Rest arclength of the edge midpoints (N,)."""
+        s = self.arclength_nodes()
+        return 0.5 * (s[:-1] + s[1:])
 
 
 _ARRAY_FIELDS = (

@@ -8,24 +8,32 @@ import numpy as np
 
 from derod.energy.banded import cholesky_solve, lu_solve, reduce_band, shift_band
 from derod.energy.rod_energy import Evaluation, RodEnergy
-from derod.model.boundary import Boundary
+from derod.model.boundary import Boundary, clamp_edge, place_clamp
 from derod.model.rod import Rod
 from derod.solvers.result import MESSAGES, RelaxResult, Status
 
 
 def apply_end_rotations(rod: Rod, boundary: Boundary) -> Rod:
-    """A copy of ``rod`` with the clamps' prescribed rotations applied (once).
+    """A copy of ``rod`` with the clamps' prescribed positions, orientations and rotations.
 
-    The rotation already applied is kept in ``rod.meta["applied_rotation"]`` so that a rod
-    resumed from a result is not rotated twice. The interior angles get a linear ramp between
-    the two end rotations as a better initial guess.
+    Positions and orientations are absolute (applying them twice changes nothing). The
+    rotation about the tangent is relative: the rotation already applied is kept in
+    ``rod.meta["applied_rotation"]`` so that a rod resumed from a result is not rotated twice.
+    The interior angles get a linear ramp between the two end rotations as a better initial
+    guess.
     """
     out = rod.copy()
     done = out.meta.get("applied_rotation", (0.0, 0.0))
+    n = out.n_edges
+    for side, end, k in (("start", boundary.start, 0), ("end", boundary.end, 1)):
+        if end.kind == "clamp" and (end.position is not None or end.orientation is not None):
+            j = clamp_edge(n, side)[2]
+            out.theta[j] -= done[k]  # the orientation is that of the unrotated clamp
+            place_clamp(out, side, end.position, end.rotation_matrix)
+            out.theta[j] += done[k]
     want = (boundary.start.rotation, boundary.end.rotation)
     d0, d1 = want[0] - done[0], want[1] - done[1]
     if d0 or d1:
-        n = out.n_edges
         out.theta += d0 + (d1 - d0) * np.arange(n) / max(n - 1, 1)
         out.meta["applied_rotation"] = want
     return out
