@@ -391,10 +391,10 @@ def test_input_rod_is_not_modified(method, problem):
 
 
 @pytest.mark.parametrize("axis", ["bending", "twisting"])
-def test_dead_end_couple_gives_uniform_curvature_or_twist(axis):
-    """A small dead couple on the free end of a clamped rod: pure bending with curvature M/B
-    (transverse couple), or uniform twist M/C (axial couple) — the couple model is exact to
-    first order in the end rotation."""
+def test_end_couple_gives_uniform_curvature_or_twist(axis):
+    """A small couple on the free end of a clamped rod: pure bending with curvature M/B
+    (transverse couple), or uniform twist M/C (axial couple). Finite rotations: see
+    tests/test_boundary_orders.py (the circle under an end couple)."""
     n, M = 40, 1e-3
     B, C = 2.0, 0.7
     rod = Rod.straight(1.0, n, B, C)

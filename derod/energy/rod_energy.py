@@ -1,4 +1,4 @@
-"""Energy, gradient and banded Hessian of a rod with its dead loads (calls the kernels).
+"""Energy, gradient and banded Hessian of a rod with its end loads (calls the kernels).
 
 :class:`RodEnergy` binds a rod's parameters and loads and evaluates at unknowns ``q`` for
 the reference frames stored in the rod; buffers are allocated once and reused.
@@ -30,8 +30,56 @@ class Evaluation:
     ref_twist: np.ndarray
 
 
+class EndCouple:
+    """Conservative couple M on a non-clamped end (docs/physics.md §7): potential
+
+        V = −|M⊥| φ − (M·t₀) θ_end,
+
+    with t₀ the end tangent (start → end direction) where the couple was first applied, M⊥
+    the part of M normal to t₀, and φ ∈ (−π, π] the azimuth about the fixed axis
+    ê = M⊥/|M⊥| of the outward end edge e (projected on the plane normal to ê), φ = 0 at t₀'s
+    outward direction. φ depends on e only through its direction, so the couple stretches
+    nothing; in every planar motion about ê the potential is exactly −|M⊥| φ, the continuum's
+    −Mφ (a cantilever under an end couple is then an arc of curvature M/B for |φ| < π). In
+    3-D the bending part is the moment of a torque about the fixed axis ê transmitted through
+    the tangent's azimuth: it is M⊥ while t ⊥ ê and always normal to t (no twisting work).
+    The axial part −(M·t₀)θ acts on the end edge's twist angle: a torque about the current
+    tangent, conservative while the end tangent does not wander (the reference frame is
+    transported in time, so a tangent that loops would make it path dependent).
+    """
+
+    def __init__(self, couple: np.ndarray, t0: np.ndarray, outward: float):
+        self.axial = float(couple @ t0)
+        perp = couple - self.axial * t0
+        self.m = float(np.linalg.norm(perp))
+        self.u = self.v = None
+        if self.m > 0.0:
+            e_hat = perp / self.m
+            u = outward * t0  # outward direction at the start of the loading: φ = 0
+            self.u = u - (u @ e_hat) * e_hat
+            self.u /= np.linalg.norm(self.u)
+            self.v = np.cross(e_hat, self.u)
+
+    def bend(self, e: np.ndarray, want: int):
+        """(V, dV/de (3,), d²V/de² (3, 3)) of the bending part for the outward edge e."""
+        if self.m == 0.0:
+            return 0.0, np.zeros(3), np.zeros((3, 3))
+        p1, p2 = float(e @ self.u), float(e @ self.v)
+        V = -self.m * float(np.arctan2(p2, p1))
+        if want == 0:
+            return V, None, None
+        rho2 = p1 * p1 + p2 * p2
+        g = -self.m * (p1 * self.v - p2 * self.u) / rho2
+        if want == 1:
+            return V, g, None
+        A = np.vstack([self.u, self.v])  # (2, 3)
+        h2 = np.array([[2 * p1 * p2, p2 * p2 - p1 * p1],
+                       [p2 * p2 - p1 * p1, -2 * p1 * p2]]) / (rho2 * rho2)
+        return V, g, -self.m * (A.T @ h2 @ A)
+
+
 class RodEnergy:
-    """Total potential energy of ``rod`` under ``boundary`` (elastic energy + dead loads)."""
+    """Total potential energy of ``rod`` under ``boundary`` (elastic energy + end loads)."""
 
     def __init__(self, rod: Rod, boundary: Boundary):
         boundary.check(rod.n_edges)
@@ -43,29 +91,64 @@ class RodEnergy:
         self._ref = np.zeros(rod.n_edges - 1)
         self._parts = np.zeros(3)
         self._load = self._load_vector()
+        self._couples = self._end_couples()
 
     def _load_vector(self) -> np.ndarray:
-        """Generalized dead loads f: the load potential is −f·q (linear in q)."""
+        """Generalized dead forces f on the end nodes: their potential is −f·q."""
         rod, n = self.rod, self.rod.n_edges
         f = np.zeros(rod.n_dofs)
-        for end, node, other, theta in (
-            (self.boundary.start, 0, 1, 3),
-            (self.boundary.end, n, n - 1, 4 * n - 1),
-        ):
-            if not end.loaded:
-                continue
-            force = np.asarray(end.force)
-            f[4 * node : 4 * node + 3] += force
-            couple = np.asarray(end.couple)
-            e = rod.nodes[node] - rod.nodes[other]  # end edge pointing out of the rod
-            t = e / np.linalg.norm(e)
-            axial = couple @ t
-            f[theta] += axial if node == n else -axial
-            perp = couple - axial * t
-            pair = np.cross(perp, e) / (e @ e)  # e × pair = perp
-            f[4 * node : 4 * node + 3] += pair
-            f[4 * other : 4 * other + 3] -= pair
+        for end, node in ((self.boundary.start, 0), (self.boundary.end, n)):
+            f[4 * node : 4 * node + 3] += np.asarray(end.force)
         return f
+
+    def _end_couples(self) -> list[tuple[EndCouple, int, int, int]]:
+        """(couple, outer node, inner node, angle dof, sign of θ) for each loaded end.
+
+        The reference tangent t₀ of each couple is taken at the first application and kept in
+        ``rod.meta["couple_tangents"]``, so copies and later evaluations share one potential.
+        """
+        rod, n = self.rod, self.rod.n_edges
+        saved = dict(rod.meta.get("couple_tangents", {}))
+        out = []
+        for side, end, outer, inner, theta in (
+            ("start", self.boundary.start, 0, 1, 3),
+            ("end", self.boundary.end, n, n - 1, 4 * n - 1),
+        ):
+            if not any(end.couple):
+                continue
+            if side not in saved:
+                e = rod.nodes[outer] - rod.nodes[inner]
+                sign = 1.0 if side == "end" else -1.0
+                saved[side] = tuple(sign * e / np.linalg.norm(e))
+            t0 = np.asarray(saved[side])
+            outward = 1.0 if side == "end" else -1.0
+            out.append((EndCouple(np.asarray(end.couple), t0, outward), outer, inner, theta))
+        if saved:
+            rod.meta["couple_tangents"] = saved
+        return out
+
+    def _couple_terms(self, q: np.ndarray, want: int) -> float:
+        """Add the couples' gradient and Hessian into the buffers; their potential."""
+        total = 0.0
+        for c, outer, inner, theta in self._couples:
+            e = q[4 * outer : 4 * outer + 3] - q[4 * inner : 4 * inner + 3]
+            V, g, H = c.bend(e, want)
+            total += V - c.axial * float(q[theta])
+            if want >= 1:
+                self._grad[theta] -= c.axial
+                self._grad[4 * outer : 4 * outer + 3] += g
+                self._grad[4 * inner : 4 * inner + 3] -= g
+            if want >= 2:
+                ku = self._hband.shape[0] - 1
+                lo_, hi_ = min(outer, inner), max(outer, inner)
+                for a in range(3):
+                    for b in range(3):
+                        for r0, c0, sgn in ((4 * lo_, 4 * lo_, 1.0), (4 * hi_, 4 * hi_, 1.0),
+                                            (4 * lo_, 4 * hi_, -1.0)):
+                            i, j = r0 + a, c0 + b
+                            if i <= j:
+                                self._hband[ku + i - j, j] += sgn * H[a, b]
+        return total
 
     def evaluate(self, q: np.ndarray, want: int = 2) -> Evaluation:
         """want: 0 energy, 1 + gradient, 2 + Hessian. Arrays are reused between calls."""
@@ -77,6 +160,8 @@ class RodEnergy:
         work = -float(self._load @ q)
         if want >= 1:
             self._grad -= self._load
+        if self._couples:
+            work += self._couple_terms(q, want)
         return Evaluation(
             energy=e + work, bend=self._parts[0], twist=self._parts[1],
             stretch=self._parts[2], work=work,
