@@ -1,15 +1,21 @@
 """Pseudo-arclength continuation of equilibria in a load parameter, with branch switching.
 
 Parameters (no closed form needed along the way): ``end_rotation`` — the rotation λ (rad) of a
-clamped end about its tangent, which enters through the fixed angle θ^{N-1} = θ₀ + λ; and
-``end_force`` — a dead force λ·f̂ on the last node. With free unknowns q (the fixed ones
-eliminated), the branch solves g(q, λ) = 0. Predictor: the unit tangent τ of the branch in
-(q, λ) from H z = −∂g/∂λ, τ ∝ (z, 1); corrector: Newton on the bordered system
-[H, ∂g/∂λ; τ_qᵀ, τ_λ] (δq, δλ) = −(g, τ·(y − y_pred)), solved by two banded solves (Keller's
-block elimination), so folds in λ do not stop the branch. Each point gets its Morse index;
-a change brackets a critical point. Branch switching: at the first point past a critical one,
-the rod is pushed along the critical mode and relaxed by energy descent at fixed λ (the
-trivial branch is unstable there), and continuation resumes on the new branch.
+clamped end about its tangent, which enters through the fixed angle θ^{N-1} = θ₀ + λ;
+``end_force`` — a dead force λ·f̂ on the last node; ``end_displacement`` — the clamp at s = L
+translated by λ·d̂ (``direction`` = d̂; displacement control, e.g. compression along −t);
+``end_turn`` — the clamp at s = L turned by the angle λ (rad) about the axis ``direction``
+through its end point (its nodes rotate about that point and its material frame with them;
+about the tangent this is ``end_rotation``). For the moving clamps ∂g/∂λ = H_free,fixed ·
+∂q_fixed/∂λ exactly: ∂x/∂λ = d̂ on both clamp nodes, or n̂ × (x − c) and ∂θ/∂λ = n̂·t (the
+reference frame, refreshed at the current state, does not spin).
+With free unknowns q (the fixed ones eliminated), the branch solves g(q, λ) = 0. Predictor: the
+unit tangent τ of the branch in (q, λ) from H z = −∂g/∂λ, τ ∝ (z, 1); corrector: Newton on the
+bordered system [H, ∂g/∂λ; τ_qᵀ, τ_λ] (δq, δλ) = −(g, τ·(y − y_pred)), solved by two banded
+solves (Keller's block elimination), so folds in λ do not stop the branch. Each point gets its
+Morse index; a change brackets a critical point. Branch switching: at the first point past a
+critical one, the rod is pushed along the critical mode and relaxed by energy descent at fixed λ
+(the trivial branch is unstable there), and continuation resumes on the new branch.
 """
 
 from __future__ import annotations
@@ -22,11 +28,13 @@ import numpy as np
 from derod.analysis.spectrum import spectrum
 from derod.energy.banded import lu_solve, reduce_band
 from derod.energy.rod_energy import RodEnergy
-from derod.model.boundary import Boundary, End
+from derod.kernels.assemble import band_matvec
+from derod.model.boundary import Boundary, End, axis_angle, clamp_frame, place_clamp
 from derod.model.rod import Rod
+from derod.solvers.problem import apply_end_rotations
 from derod.solvers.relax import relax
 
-PARAMS = ("end_rotation", "end_force")
+PARAMS = ("end_rotation", "end_force", "end_displacement", "end_turn")
 
 
 @dataclass(frozen=True)
@@ -74,24 +82,49 @@ class _Loaded:
             if boundary.end.kind != "clamp":
                 raise ValueError("end_rotation continuation needs a clamped end")
             self.theta_end = float(rod.theta[n - 1])
+        elif param in ("end_displacement", "end_turn"):
+            e = boundary.end
+            if e.kind != "clamp":
+                raise ValueError(f"{param} continuation needs a clamped end")
+            self.direction = _unit(direction, "displacement direction" if
+                                   param == "end_displacement" else "rotation axis")
+            placed = apply_end_rotations(rod, boundary)
+            self.point, frame = clamp_frame(placed, "end")
+            c, sn = np.cos(e.rotation), np.sin(e.rotation)
+            d1, d2 = frame[:, 0], frame[:, 1]  # remove the rotation about t applied on top
+            self.frame = np.column_stack([c * d1 - sn * d2, sn * d1 + c * d2, frame[:, 2]])
+            self.rotation = e.rotation
         else:
             if boundary.end.kind == "clamp":
                 raise ValueError("end_force continuation needs a free or pinned end")
-            d = np.asarray(direction, dtype=float)
-            if d.shape != (3,) or not np.isfinite(d).all() or np.linalg.norm(d) == 0:
-                raise ValueError(f"force direction must be a nonzero 3-vector, got {direction!r}")
-            self.direction = d / np.linalg.norm(d)
+            self.direction = _unit(direction, "force direction")
+
+    def _clamp(self, lam: float) -> tuple[np.ndarray, np.ndarray]:
+        """(end point, unrotated frame) of the moving clamp at λ."""
+        if self.param == "end_displacement":
+            return self.point + lam * self.direction, self.frame
+        return self.point, axis_angle(lam * self.direction) @ self.frame
 
     def boundary(self, lam: float) -> Boundary:
+        e = self.base_boundary.end
         if self.param == "end_force":
-            e = self.base_boundary.end
             return Boundary(self.base_boundary.start,
                             End(e.kind, e.rotation, tuple(lam * self.direction), e.couple))
+        if self.param in ("end_displacement", "end_turn"):
+            pos, frame = self._clamp(lam)
+            return Boundary(self.base_boundary.start,
+                            End("clamp", e.rotation, position=tuple(pos), orientation=frame))
         return self.base_boundary
 
     def apply(self, rod: Rod, lam: float) -> None:
         if self.param == "end_rotation":
             rod.theta[rod.n_edges - 1] = self.theta_end + lam
+        elif self.param in ("end_displacement", "end_turn"):
+            pos, frame = self._clamp(lam)
+            c, sn = np.cos(self.rotation), np.sin(self.rotation)
+            d1, d2 = frame[:, 0], frame[:, 1]
+            rotated = np.column_stack([c * d1 + sn * d2, -sn * d1 + c * d2, frame[:, 2]])
+            place_clamp(rod, "end", pos, rotated, ramp=False)
 
     def dg_dlam(self, rod: Rod, hband_full: np.ndarray, lo: int, hi: int) -> np.ndarray:
         n = rod.n_edges
@@ -101,12 +134,31 @@ class _Loaded:
             ku = hband_full.shape[0] - 1
             for r in range(max(lo, c - ku), min(hi, c)):
                 out[r - lo] = hband_full[ku + r - c, c]
-        else:
+        elif self.param == "end_force":
             node = 4 * n
             for k in range(3):
                 if lo <= node + k < hi:
                     out[node + k - lo] = -self.direction[k]
+        else:
+            v = np.zeros(rod.n_dofs)
+            if self.param == "end_displacement":
+                v[4 * n - 4 : 4 * n - 1] = self.direction
+                v[4 * n : 4 * n + 3] = self.direction
+            else:
+                point = 0.5 * (rod.nodes[n - 1] + rod.nodes[n])
+                v[4 * n - 4 : 4 * n - 1] = np.cross(self.direction, rod.nodes[n - 1] - point)
+                v[4 * n : 4 * n + 3] = np.cross(self.direction, rod.nodes[n] - point)
+                t = rod.nodes[n] - rod.nodes[n - 1]
+                v[4 * n - 1] = float(self.direction @ t) / float(np.linalg.norm(t))
+            out[:] = band_matvec(hband_full, v, np.empty_like(v))[lo:hi]
         return out
+
+
+def _unit(d, what: str) -> np.ndarray:
+    d = np.asarray(d, dtype=float)
+    if d.shape != (3,) or not np.isfinite(d).all() or np.linalg.norm(d) == 0:
+        raise ValueError(f"{what} must be a nonzero 3-vector, got {d!r}")
+    return d / np.linalg.norm(d)
 
 
 def _state(rod: Rod, boundary: Boundary, loaded: _Loaded):

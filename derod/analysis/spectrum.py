@@ -23,7 +23,7 @@ from derod.errors import DerodWarning
 from derod.kernels.assemble import band_matvec, band_upper_to_general
 from derod.kernels.ldlt import band_ldlt_inertia
 from derod.model.boundary import Boundary
-from derod.model.rod import DEFAULT_RADIUS, Rod
+from derod.model.rod import Rod
 from derod.solvers.dynamics import lumped_mass
 
 
@@ -121,7 +121,7 @@ def spectrum(
     n = hi - lo
     k = min(k, n)
     if rot_inertia is None:
-        rot_inertia = 0.5 * density * DEFAULT_RADIUS**2
+        rot_inertia = 0.5 * density * rod.radius**2  # J = ρ r²/2, solid disk
     w = _mass_scale(rod, lo, hi, density, rot_inertia) if mass_weighted else np.ones(n)
     A = _scale_band(hb, w) if mass_weighted else hb
     equilibrium = res <= residual_tol

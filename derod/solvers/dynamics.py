@@ -5,7 +5,9 @@ Each step solves, for q = q_{n+1} and v_{n+1} = (q − q_n)/dt,
 ``Φ(q) = ½ (1/dt² + γ/dt) |q − q_n|²_M − v_nᵀ M (q − q_n)/dt + E(q)`` by Newton with a line
 search. Unconditionally stable; near a stable equilibrium E + ½ vᵀMv never increases.
 Lumped mass: ``density · l̄_i`` per node coordinate (l̄ the Voronoi length, half an edge at the
-ends) and ``rot_inertia · |ē^j|`` per twist angle.
+ends) and ``rot_inertia · |ē^j|`` per twist angle; by default rot_inertia = J = ρ r²/2, the
+polar inertia per unit length of a solid disk of the rod's radius ``rod.radius`` (docs/physics.md
+§4).
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ import numpy as np
 
 from derod.energy.banded import cholesky_solve, lu_solve, shift_band
 from derod.model.boundary import Boundary
-from derod.model.rod import DEFAULT_RADIUS, Rod
+from derod.model.rod import Rod
 from derod.solvers.problem import Problem, finite, roundoff_floor
 from derod.solvers.result import RelaxResult, Status
 
@@ -61,7 +63,7 @@ def dynamics(
     if not (np.isfinite(damping) and damping >= 0):
         raise ValueError(f"damping must be >= 0, got {damping!r}")
     if rot_inertia is None:
-        rot_inertia = 0.5 * density * DEFAULT_RADIUS**2
+        rot_inertia = 0.5 * density * rod.radius**2  # J = ρ r²/2, solid disk
     p = Problem(rod, boundary)
     lo, hi = p.lo, p.hi
     mass = lumped_mass(p.rod, density, rot_inertia)[lo:hi]
