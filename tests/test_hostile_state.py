@@ -274,11 +274,11 @@ def corpus() -> dict[str, tuple[Writer, tuple[str, ...]]]:
     cases["boundary-bad-kind"] = (_variant(_set("boundary", bad_kind)), ("'boundary'", "glue"))
     cases["boundary-no-end"] = (_variant(_set("boundary", no_end)), ("'boundary'", "end"))
     cases["boundary-end-list"] = (_variant(_set("boundary", end_not_object)), ("'boundary'",))
-    for name, value in (("2", np.array(2)), ("float", np.array(1.0)),
+    for name, value in (("3", np.array(3)), ("float", np.array(1.0)),
                         ("array", np.array([1])), ("text", np.array("1"))):
         cases[f"format_version-{name}"] = (
             _variant(_set("format_version", lambda a, m, v=value: v)), ("version",)
-            if name == "2" else ("'format_version'",))
+            if name == "3" else ("'format_version'",))
     cases["format_version-missing"] = (_variant(_drop("format_version")), ("'format_version'",))
     cases["format_version-pickled"] = (_variant(_set("format_version", _pickled)),
                                        ("'format_version'", "pickle"))
@@ -339,7 +339,7 @@ def test_the_corpus_is_generated_and_the_good_state_loads(corpus_dir, good, tmp_
     path = tmp_path / "good.npz"
     _savez(path, good)
     st = read_state(path)
-    assert st.rod.n_edges == EDGES and st.status == "converged" and st.version == 1
+    assert st.rod.n_edges == EDGES and st.status == "converged" and st.version == 2
     # real dtypes that convert exactly are accepted; so is a compressed archive
     lowered = dict(good, B=good["B"].astype(np.float32), theta=good["theta"].astype(np.int64))
     _savez(tmp_path / "f32.npz", lowered)
@@ -524,9 +524,8 @@ def test_start_takes_stiffness_from_the_scene(tmp_path, monkeypatch, capsys):
     """A cantilever (clamped at s = 0, dead tip force F along x) relaxed with B = 1
     (F L^2 / B = 0.5, a large deflection), then resumed with ``--set rod.bending=100``: the
     resumed run must solve the B = 100 problem, whose tip deflection is, by linear beam theory
-    (F L^2 / B = 0.005, nonlinear corrections ~ (F L^2/B)^2), delta = F l^3 / (3 B). The
-    discrete clamp fixes the first edge, whose frame sits at its midpoint: the free length is
-    l = L - h/2 (h = L/N; with l = L the discrete deflection is low by 1.5 h/L, first order).
+    (F L^2 / B = 0.005, nonlinear corrections ~ (F L^2/B)^2), delta = F L^3 / (3 B): the
+    clamped edge is centred on s = 0 (docs/physics.md §4), so the free length is L.
     Before issue 17 the state's B = 1 was used and the run stayed at the B = 1 equilibrium."""
     monkeypatch.chdir(tmp_path)
     args = ["relax", "cantilever", "--quiet"]
@@ -539,7 +538,7 @@ def test_start_takes_stiffness_from_the_scene(tmp_path, monkeypatch, capsys):
     rod_b, _, _ = load_state(tmp_path / "b" / "state.npz")
     rod_c, _, _ = load_state(tmp_path / "c" / "state.npz")
     F, L, n = 0.5, 1.0, rod_b.n_edges
-    free = L - 0.5 * L / n
+    free = L
     assert rod_a.nodes[-1, 0] > 0.1  # the B = 1 rod is bent a lot
     np.testing.assert_array_equal(rod_b.B, np.full(n, 100.0))
     assert rod_b.nodes[-1, 0] == pytest.approx(F * free**3 / (3 * 100.0), rel=1e-3)

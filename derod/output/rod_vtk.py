@@ -65,18 +65,29 @@ def rod_fields(rod: Rod, helix: LancretHelix | None = None,
         "moment_magnitude": np.linalg.norm(moment, axis=1),
     }
     if helix is not None:
-        sn = np.linspace(0.0, helix.length, n + 1)
-        kf = helix.kF(sn)
+        # the closed form at the rod's own arclengths; NaN at the nodes beyond [0, L] (the
+        # outer nodes of centred clamps)
+        sn = rod.arclength_nodes()
+        inside = (sn >= 0.0) & (sn <= helix.length)
+
+        def sample(fn) -> np.ndarray:
+            out = np.full(n + 1, np.nan)
+            out[inside] = fn(sn[inside])
+            return out
+
+        kf = sample(helix.kF)
         pd["curvature_closed_form"] = kf
         pd["curvature_error"] = pd["curvature"] - kf
         if helix.kappa0 > 0:
-            tf = helix.tauF(sn)
+            tf = sample(helix.tauF)
             pd["torsion_closed_form"] = tf
             pd["torsion_error"] = pd["torsion"] - tf
-        k3 = helix.k3(sn)
+        k3 = sample(helix.k3)
         pd["twist_closed_form"] = k3
         pd["twist_error"] = pd["twist"] - k3
-        pd["centerline_error"] = np.linalg.norm(rod.nodes - helix.centerline(sn), axis=1)
+        err = np.full(n + 1, np.nan)
+        err[inside] = np.linalg.norm(rod.nodes[inside] - helix.centerline(sn[inside]), axis=1)
+        pd["centerline_error"] = err
     cd = {
         "edge_length": np.linalg.norm(np.diff(rod.nodes, axis=0), axis=1),
         "strain": rod.strain(),

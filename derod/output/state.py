@@ -1,12 +1,13 @@
 """``state.npz``: everything needed to export or resume a rod, in a versioned format.
 
-Format version 1 (all arrays float64 unless noted):
+Format version 2 (all arrays float64 unless noted; version 1, without ``radius``, ``s_start``
+and ``meta``, is still read, with the defaults 0.05, 0 and no couple tangents):
 
 ========================  =========  ==============================================
 key                       shape      meaning
 ========================  =========  ==============================================
 ``format``                ()         the string ``"derod-state"``
-``format_version``        () int     1
+``format_version``        () int     2
 ``nodes``                 (N+1, 3)   node positions
 ``theta``                 (N,)       twist angles from the reference directors
 ``B``, ``C``, ``EA``      (N,)       stiffness per edge
@@ -17,7 +18,11 @@ key                       shape      meaning
 ``ref_directors``         (N, 3)     reference directors at those tangents
 ``ref_twist``             (N-1,)     reference twists
 ``applied_rotation``      (2,)       end rotations already applied (rad)
-``boundary``              () str     JSON of the boundary conditions
+``radius``                ()         section radius (EA default, twist inertia)
+``s_start``               ()         rest arclength of node 0 (−h/2 after a centred clamp)
+``meta``                  () str     JSON: the reference tangents of end couples
+``boundary``              () str     JSON of the boundary conditions (kinds, rotations,
+                                     loads, clamp positions and orientations)
 ``scene``                 () str     JSON of the resolved scene (may be ``{}``)
 ``status``                () str     status of the run that wrote it
 ========================  =========  ==============================================
@@ -36,6 +41,7 @@ angles, reference frames) from a state and the stiffness and rest shape from a s
 from __future__ import annotations
 
 import json
+import math
 import os
 import zipfile
 import zlib
@@ -54,7 +60,8 @@ from derod.output.files import atomic_savez, open_regular_file, to_jsonable
 __all__ = ["FORMAT_VERSION", "StateFile", "boundary_from_dict", "boundary_to_dict",
            "load_start", "load_state", "read_state", "save_state"]
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+_READABLE_VERSIONS = (1, 2)
 MAX_EDGES = 10_000_000  # as rod.edges in a scene
 _ROD_KEYS = ("nodes", "theta", "B", "C", "EA", "rest_lengths", "rest_kappa", "rest_twist",
              "ref_tangents", "ref_directors", "ref_twist")
@@ -94,9 +101,16 @@ class StateFile:
 
 
 def boundary_to_dict(b: Boundary) -> dict:
-    return {side: {"kind": e.kind, "rotation": e.rotation, "force": list(e.force),
-                   "couple": list(e.couple)}
-            for side, e in (("start", b.start), ("end", b.end))}
+    out = {}
+    for side, e in (("start", b.start), ("end", b.end)):
+        d = {"kind": e.kind, "rotation": e.rotation, "force": list(e.force),
+             "couple": list(e.couple)}
+        if e.position is not None:
+            d["position"] = list(e.position)
+        if e.orientation is not None:
+            d["orientation"] = [list(r) for r in e.orientation]
+        out[side] = d
+    return out
 
 
 def boundary_from_dict(d: dict) -> Boundary:
@@ -109,7 +123,8 @@ def boundary_from_dict(d: dict) -> Boundary:
         if not isinstance(e, dict):
             raise TypeError(f"'{side}' must be a JSON object, got {type(e).__name__}")
         ends.append(End(str(e["kind"]), float(e["rotation"]), tuple(e["force"]),
-                        tuple(e["couple"])))
+                        tuple(e["couple"]), position=e.get("position"),
+                        orientation=e.get("orientation")))
     return Boundary(*ends)
 
 
@@ -120,6 +135,9 @@ def save_state(path: str | Path, rod: Rod, boundary: Boundary, scene: dict | Non
     return atomic_savez(
         path, format=np.array("derod-state"), format_version=np.array(FORMAT_VERSION),
         applied_rotation=np.asarray(rod.meta.get("applied_rotation", (0.0, 0.0)), dtype=float),
+        radius=np.array(float(rod.radius)), s_start=np.array(float(rod.s_start)),
+        meta=np.array(json.dumps(to_jsonable(
+            {"couple_tangents": rod.meta.get("couple_tangents", {})}))),
         boundary=np.array(json.dumps(boundary_to_dict(boundary))),
         scene=np.array(json.dumps(to_jsonable(scene or {}))), status=np.array(status),
         **arrays,
@@ -251,9 +269,9 @@ def _validate(a: _Archive, path: Path) -> StateFile:
         raise a.error(f"must be an integer scalar, got dtype {dtype} and shape {got}",
                       "format_version")
     version = int(a.read("format_version", got, dtype)[()])
-    if version != FORMAT_VERSION:
+    if version not in _READABLE_VERSIONS:
         raise a.error(f"has state format version {version}, which is not supported (this "
-                      f"derod reads version {FORMAT_VERSION})")
+                      f"derod reads versions {', '.join(map(str, _READABLE_VERSIONS))})")
     nodes = a.numeric("nodes", None)
     n = nodes.shape[0] - 1
     if not 3 <= n <= MAX_EDGES:
@@ -297,7 +315,24 @@ def _validate(a: _Archive, path: Path) -> StateFile:
         raise a.error(f"must be a JSON object, got {type(scene).__name__}", "scene")
     status = a.text("status")
     applied = tuple(float(v) for v in arrays.pop("applied_rotation"))
-    rod = Rod(**arrays, meta={"applied_rotation": applied})
+    meta: dict[str, Any] = {"applied_rotation": applied}
+    extra: dict[str, float] = {}
+    if version >= 2:
+        radius = float(a.numeric("radius", ()).reshape(-1)[0])
+        if not radius > 0:
+            raise a.error(f"must be positive, got {radius:g}", "radius")
+        extra = {"radius": radius, "s_start": float(a.numeric("s_start", ()).reshape(-1)[0])}
+        m = a.json("meta")
+        tangents = m.get("couple_tangents", {}) if isinstance(m, dict) else None
+        if not isinstance(tangents, dict) or not all(
+                k in ("start", "end") and isinstance(v, list) and len(v) == 3
+                and all(isinstance(c, int | float) and math.isfinite(c) for c in v)
+                for k, v in tangents.items()):
+            raise a.error("must hold couple_tangents as {start|end: [x, y, z]}", "meta")
+        if tangents:
+            meta["couple_tangents"] = {k: tuple(float(c) for c in v)
+                                       for k, v in tangents.items()}
+    rod = Rod(**arrays, meta=meta, **extra)
     return StateFile(path=path, rod=rod, boundary=boundary, scene=scene, status=status,
                      version=version)
 
@@ -325,5 +360,7 @@ def load_start(path: str | Path | StateFile, rod: Rod) -> Rod:
     for key in _START_KEYS:
         setattr(start, key, np.array(getattr(st.rod, key)))
     start.meta = dict(rod.meta)
-    start.meta["applied_rotation"] = st.rod.meta["applied_rotation"]
+    for key in ("applied_rotation", "couple_tangents"):  # the history of this configuration
+        if key in st.rod.meta:
+            start.meta[key] = st.rod.meta[key]
     return start
