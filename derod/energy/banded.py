@@ -58,3 +58,57 @@ def solve_symmetric(hband: np.ndarray, rhs: np.ndarray) -> tuple[np.ndarray | No
     if x is not None:
         return x, True
     return lu_solve(hband, rhs), False
+
+
+class BandFactor:
+    """A factorization of a symmetric banded H (upper band), kept for several right-hand
+    sides: banded Cholesky where H is positive definite, else banded LU with partial pivoting
+    (LAPACK dpbtrf/dpbtrs, dgbtrf/dgbtrs). ``ok`` False: H is singular (no solve possible)."""
+
+    def __init__(self, hband: np.ndarray):
+        self.ku = hband.shape[0] - 1
+        self.n = hband.shape[1]
+        ab = np.array(hband, order="F")
+        c, info = lapack.dpbtrf(ab, lower=0, overwrite_ab=1)
+        self.positive_definite = info == 0
+        self.ok = True
+        if self.positive_definite:
+            self._chol = c
+            return
+        ku = self.ku
+        gb = np.zeros((3 * ku + 1, self.n), order="F")
+        band_upper_to_general(hband, gb[ku:])
+        lu, piv, info = lapack.dgbtrf(gb, ku, ku, overwrite_ab=1)
+        self._lu, self._piv = lu, piv
+        self.ok = info == 0
+
+    def solve(self, rhs: np.ndarray) -> np.ndarray | None:
+        """H⁻¹ rhs, or None if singular or not finite."""
+        if not self.ok:
+            return None
+        if self.positive_definite:
+            x, info = lapack.dpbtrs(self._chol, rhs, lower=0)
+        else:
+            x, info = lapack.dgbtrs(self._lu, self.ku, self.ku, rhs, self._piv)
+        if info != 0 or not np.isfinite(x).all():
+            return None
+        return x
+
+
+def shifted_real_solve(hband: np.ndarray, sigma: float, rhs: np.ndarray) -> np.ndarray | None:
+    """Re[(H + iσI)⁻¹ rhs] = H (H² + σ²I)⁻¹ rhs for real symmetric H (upper band).
+
+    The Levenberg–Marquardt step of the system g = 0, d = −(H² + σ²I)⁻¹ H g, is
+    ``−shifted_real_solve(H, σ, g)``: one complex banded LU of the original half-bandwidth,
+    with condition number ≤ |H|/σ instead of that of H² (which squares κ(H) ∝ N⁴)."""
+    ku = hband.shape[0] - 1
+    n = hband.shape[1]
+    gb = np.zeros((3 * ku + 1, n))
+    band_upper_to_general(hband, gb[ku:])
+    ab = np.asfortranarray(gb.astype(complex))
+    ab[2 * ku] += 1j * sigma
+    _, _, x, info = lapack.zgbsv(ku, ku, ab, rhs.astype(complex), overwrite_ab=1,
+                                 overwrite_b=1)
+    if info != 0 or not np.isfinite(x).all():
+        return None
+    return np.ascontiguousarray(x.real)

@@ -1,15 +1,29 @@
-"""Newton's method on the gradient, globalized by a watchdog line search.
+"""Newton's method on the gradient system g(q) = 0, for any equilibrium (saddles included).
 
-Merit: the energy where the Hessian on the free unknowns is positive definite (then the
-Newton step descends it; robust far from equilibrium), else φ = ½|g|² (g: free generalized
-forces), which the Newton direction d = −H⁻¹g always descends (∇φ·d = −|g|²). So it
-converges to any nearby equilibrium, stable or not (saddles included).
+The clamped Lancret helices are saddles (Morse index up to 8), so the energy is no guide on
+its own. Two levels of globalization:
 
-Watchdog (Chamberlain et al. 1982): Cartesian steps along soft bending modes stretch the stiff
-edges at second order, so near a saddle a full Newton step can raise φ by orders of magnitude
-although the *next* Newton step removes that stretch. Up to ``watchdog`` full steps are taken
-without a monotone decrease; if φ has not dropped below its reference value by then, the
-solver returns to the reference state and backtracks from there.
+1. **Watchdog Newton** (Chamberlain et al. 1982). Merit: the energy where the Hessian on the
+   free unknowns is positive definite (then the Newton step descends it), else φ = ½|g|²,
+   which the Newton direction always descends (∇φ·d = −|g|²). Cartesian steps along soft
+   bending modes stretch the stiff edges at second order, so near a saddle a full Newton step
+   can raise φ by orders of magnitude although the *next* Newton step removes that stretch.
+   Up to ``watchdog`` full steps are taken without a monotone decrease; if φ has not dropped
+   below its reference value by then, the solver returns to the reference state and
+   backtracks from there. Its last steps are pure Newton steps: quadratic convergence.
+2. **Newton homotopy from the start** when the watchdog run stagnates, fails or wanders off
+   (the residual grows a thousandfold). With g₀ = g(q₀) at the start q₀, the stages solve
+   g(q) = (1 − t) g₀ — the rod with an extra dead generalized load (1 − t) g₀, of which q₀ is
+   the equilibrium at t = 0 — for t → 1, each by watchdog Newton from the previous stage;
+   a stage that fails is retried with half the step in t. The path leads to the equilibrium
+   connected to the start, whatever its Morse index; the last stage (t = 1) is the plain
+   problem, solved to ``tol`` by Newton.
+
+Stopping (see :func:`derod.solvers.problem.resolve_tol`): SUCCESS at res ≤ tol; at the round-off
+floor with a vanishing step, SUCCESS with ``limited_by = "round-off"`` when ``tol`` was not
+given, STAGNATED with the round-off message when an explicit ``tol`` is below the floor;
+STAGNATED when neither the residual nor the Newton step has halved in ``stall_iter``
+iterations (and the homotopy could not help either).
 """
 
 from __future__ import annotations
@@ -20,27 +34,140 @@ import numpy as np
 
 from derod.model.boundary import Boundary
 from derod.model.rod import Rod
-from derod.solvers.problem import Problem, finite
+from derod.solvers.problem import DEFAULT_RTOL, Problem, finite
 from derod.solvers.result import RelaxResult, Status
+
+VANISHING_STEP = 1e-6  # RMS Newton step (edge lengths / radians) that counts as vanishing
+WANDER = 1e3  # residual growth over the start's that counts as wandering off
+MIN_DT = 1.0 / 64  # smallest homotopy step in t
+STAGE_ITER = 12  # Newton iterations per homotopy stage
+
+
+class _Stop(Exception):
+    """A terminal outcome inside the watchdog loop (status, evaluation, pd)."""
 
 
 def newton(
     rod: Rod,
     boundary: Boundary,
-    tol: float = 1e-9,
+    tol: float | None = None,
     max_iter: int = 100,
     callback: Callable[[int, float], None] | None = None,
     max_backtracks: int = 40,
     watchdog: int = 3,
+    rtol: float = DEFAULT_RTOL,
+    stall_iter: int = 8,
+    homotopy: bool = True,
 ) -> RelaxResult:
-    """Relax ``rod`` to an equilibrium; ``tol`` bounds max |free generalized force|."""
-    p = Problem(rod, boundary)
-    residuals: list[float] = []
-    pd = None
-    it = 0
-    ref = None  # (rod copy, φ, evaluation data) of the last monotone point
-    relaxed = 0  # full steps taken since ref without a monotone decrease
+    """Relax ``rod`` to the equilibrium (any Morse index) near the start.
+
+    ``tol``: absolute bound on max |free generalized force|; None (default): the relative
+    default max(rtol · force_scale, 10 · round-off floor), see
+    :func:`~derod.solvers.problem.resolve_tol`. ``max_iter`` bounds the Newton iterations of
+    all stages together. ``stall_iter``: iterations without progress before a run counts as
+    stagnated (0: never). ``homotopy``: fall back on the Newton homotopy from the start.
+    """
+    p = Problem(rod, boundary, tol, rtol)
+    run = _Run(p, callback, max_backtracks, watchdog, stall_iter, max_iter)
     try:
+        start = p.rod.copy()
+        run.keep_lengths = False
+        status, ev, pd = run.solve(p.tol)
+        run.keep_lengths = True
+        if _retry(status, p, run):
+            # second attempt from the start: steps that keep the edge lengths
+            p.rod = start.copy()
+            p.energy.rod = p.rod
+            status, ev, pd = run.solve(p.tol)
+        if homotopy and _retry(status, p, run):
+            status, ev, pd = _homotopy(p, run, start)
+        if status == Status.NOT_FINITE:
+            p.restore_finite()
+            ev = p.evaluate(p.rod.q, 1)
+            return p.result("newton", status, run.residuals or [np.nan], ev, run.it)
+        return p.result("newton", status, run.residuals, ev, run.it, pd,
+                        homotopy_stages=run.stages)
+    except KeyboardInterrupt:
+        p.homotopy_load = None
+        ev = p.evaluate(p.rod.q, 1)
+        return p.result("newton", Status.INTERRUPTED, run.residuals or [p.residual(ev)], ev,
+                        run.it, homotopy_stages=run.stages)
+
+
+def _retry(status: Status, p: Problem, run: _Run) -> bool:
+    """A failed attempt that another globalization may mend (iterations left)."""
+    return status in (Status.STAGNATED, Status.MAX_ITER, Status.LINE_SEARCH, Status.SINGULAR,
+                      Status.NOT_FINITE) \
+        and not (status == Status.STAGNATED and p.at_roundoff(run.residuals)) \
+        and run.it < run.max_iter
+
+
+def _homotopy(p: Problem, run: _Run, start: Rod):
+    """Newton homotopy g(q) = (1 − t) g(q₀) from the start q₀ to t = 1 (see module doc)."""
+    p.rod = start.copy()
+    p.energy.rod = p.rod
+    p.rod.refresh_frames()
+    q0 = p.rod.q
+    g0 = p.free(p.evaluate(q0, 1).grad).copy()
+    stage_tol = max(p.tol, 1e-6 * float(np.max(np.abs(g0))))
+    t, dt = 0.0, 0.25
+    good = p.rod.copy()
+    status, ev, pd = Status.STAGNATED, None, None
+    while run.it < run.max_iter:
+        t_try = min(1.0, t + dt)
+        last = t_try >= 1.0
+        p.homotopy_load = None if last else ((1.0 - t_try) * g0, q0[p.lo : p.hi])
+        run.stages += 1
+        status, ev, pd = run.solve(p.tol if last else stage_tol, cap=None if last else
+                                   STAGE_ITER, wander_ref=None)
+        if status == Status.SUCCESS:
+            if last:
+                p.homotopy_load = None
+                return status, ev, pd
+            t, good = t_try, p.rod.copy()
+            dt = min(2.0 * dt, 1.0)
+            continue
+        if status == Status.INTERRUPTED:
+            raise KeyboardInterrupt
+        if last and status == Status.STAGNATED and p.at_roundoff(run.residuals):
+            p.homotopy_load = None
+            return status, ev, pd
+        dt *= 0.5
+        p.rod = good.copy()
+        p.energy.rod = p.rod
+        if dt < MIN_DT:
+            break
+    p.homotopy_load = None
+    p.rod.refresh_frames()
+    ev = p.evaluate(p.rod.q, 1)
+    if run.it >= run.max_iter:
+        return Status.MAX_ITER, ev, pd
+    return (status if status != Status.SUCCESS else Status.STAGNATED), ev, pd
+
+
+class _Run:
+    """Watchdog Newton iterations on the Problem; the counters span all homotopy stages."""
+
+    def __init__(self, p: Problem, callback, max_backtracks: int, watchdog: int,
+                 stall_iter: int, max_iter: int):
+        self.p, self.callback = p, callback
+        self.max_backtracks, self.watchdog = max_backtracks, watchdog
+        self.stall_iter, self.max_iter = stall_iter, max_iter
+        self.residuals: list[float] = []
+        self.it = 0
+        self.stages = 0
+        self.keep_lengths = True
+
+    def solve(self, tol: float, cap: int | None = None, wander_ref: float | None = -1.0):
+        """Watchdog Newton to res ≤ tol: (status, evaluation, positive definite)."""
+        p, watchdog = self.p, self.watchdog
+        final = p.homotopy_load is None
+        res_hist: list[float] = []
+        steps: list[float] = []
+        pd = None
+        it0 = self.it
+        ref = None  # (rod copy, φ) of the last monotone point
+        relaxed = 0  # full steps taken since ref without a monotone decrease
         while True:
             p.rod.refresh_frames()
             q = p.rod.q
@@ -51,21 +178,33 @@ def newton(
                     p.energy.rod = p.rod
                     relaxed = watchdog + 1
                     continue
-                p.restore_finite()
-                ev = p.evaluate(p.rod.q, 1)
-                return p.result("newton", Status.NOT_FINITE, residuals or [np.nan], ev, it)
+                return Status.NOT_FINITE, ev, pd
             res = p.residual(ev)
-            residuals.append(res)
-            p.keep_finite()
-            if callback is not None:
-                callback(it, res)
+            res_hist.append(res)
+            if final:
+                self.residuals.append(res)
+                p.keep_finite()
+            if self.callback is not None:
+                self.callback(self.it, res)
             d, pd = p.newton_direction(ev)
-            if res <= tol:
-                return p.result("newton", Status.SUCCESS, residuals, ev, it, pd)
-            if it >= max_iter:
-                return p.result("newton", Status.MAX_ITER, residuals, ev, it, pd)
+            if (p.converged(res) if final else res <= tol):
+                return Status.SUCCESS, ev, pd
             if d is None or not np.isfinite(d).all():
-                return p.result("newton", Status.SINGULAR, residuals, ev, it, pd)
+                return Status.SINGULAR, ev, pd
+            steps.append(p.norm(d))
+            if final and p.at_roundoff(res_hist) and steps[-1] <= VANISHING_STEP:
+                if not p.explicit_tol:
+                    p.limited_by = "round-off"
+                    return Status.SUCCESS, ev, pd
+                return Status.STAGNATED, ev, pd
+            if stalled(res_hist, steps, self.stall_iter):
+                return Status.STAGNATED, ev, pd
+            if wander_ref is not None and res > WANDER * res_hist[0]:
+                return Status.STAGNATED, ev, pd
+            if self.it >= self.max_iter:
+                return Status.MAX_ITER, ev, pd
+            if cap is not None and self.it - it0 >= cap:
+                return Status.MAX_ITER, ev, pd
             g = p.free(ev.grad).copy()
             phi = 0.5 * float(g @ g)
             if ref is None or phi <= (1.0 - 1e-4) * ref[1]:
@@ -82,13 +221,14 @@ def newton(
                 g = p.free(ev.grad).copy()
                 phi = ref[1]
                 relaxed = 0
-                q_new = _backtrack(p, q, d, g, phi, ev.energy, pd, max_backtracks)
+                q_new = _backtrack(p, q, d, g, phi, ev.energy, pd, self.max_backtracks,
+                                   self.keep_lengths)
                 if q_new is None:
-                    return p.result("newton", Status.LINE_SEARCH, residuals, ev, it, pd)
+                    return Status.LINE_SEARCH, ev, pd
                 p.rod.set_q(q_new)
-                it += 1
+                self.it += 1
                 continue
-            q_full = p.step(q, d, 1.0)
+            q_full = (p.step_keep_lengths if self.keep_lengths else p.step)(q, d, 1.0)
             ev_full = p.evaluate(q_full, 1)
             if finite(ev_full) and _accept(p, ev_full, phi, ev.energy, float(g @ d), pd, 1.0):
                 p.rod.set_q(q_full)
@@ -96,14 +236,22 @@ def newton(
                 p.rod.set_q(q_full)
                 relaxed += 1
             else:
-                q_new = _backtrack(p, q, d, g, phi, ev.energy, pd, max_backtracks)
+                q_new = _backtrack(p, q, d, g, phi, ev.energy, pd, self.max_backtracks,
+                                   self.keep_lengths)
                 if q_new is None:
-                    return p.result("newton", Status.LINE_SEARCH, residuals, ev, it, pd)
+                    return Status.LINE_SEARCH, ev, pd
                 p.rod.set_q(q_new)
-            it += 1
-    except KeyboardInterrupt:
-        ev = p.evaluate(p.rod.q, 1)
-        return p.result("newton", Status.INTERRUPTED, residuals or [p.residual(ev)], ev, it)
+            self.it += 1
+
+
+def stalled(residuals: list[float], steps: list[float], window: int) -> bool:
+    """Neither the best residual nor the best Newton step has halved in the last ``window``
+    iterations (0: never stalled)."""
+    if window <= 0 or len(residuals) <= window or len(steps) <= window:
+        return False
+    no_res = min(residuals[-window:]) > 0.5 * min(residuals[:-window])
+    no_step = min(steps[-window:]) > 0.5 * min(steps[:-window])
+    return bool(no_res and no_step)
 
 
 def _accept(p: Problem, ev_try, phi0: float, e0: float, slope: float, pd: bool,
@@ -115,11 +263,12 @@ def _accept(p: Problem, ev_try, phi0: float, e0: float, slope: float, pd: bool,
     return bool(pd and ev_try.energy <= e0 + 1e-4 * alpha * slope)
 
 
-def _backtrack(p: Problem, q, d, g, phi0, e0, pd, max_backtracks):
+def _backtrack(p: Problem, q, d, g, phi0, e0, pd, max_backtracks, keep_lengths=True):
     slope = float(g @ d)
     alpha = 1.0
+    step = p.step_keep_lengths if keep_lengths else p.step
     for _ in range(max_backtracks):
-        q_try = p.step(q, d, alpha)
+        q_try = step(q, d, alpha)
         ev_try = p.evaluate(q_try, 1)
         if finite(ev_try) and _accept(p, ev_try, phi0, e0, slope, pd, alpha):
             return q_try

@@ -5,12 +5,21 @@ from __future__ import annotations
 import time
 
 import numpy as np
+from scipy.linalg import solve_banded
 
 from derod.energy.banded import cholesky_solve, lu_solve, reduce_band, shift_band
 from derod.energy.rod_energy import Evaluation, RodEnergy
 from derod.model.boundary import Boundary
 from derod.model.rod import Rod
-from derod.solvers.result import MESSAGES, RelaxResult, Status
+from derod.solvers.contact import self_contact
+from derod.solvers.result import MESSAGES, RelaxResult, Status, message_for
+
+DEFAULT_RTOL = 1e-9
+"""Default relative tolerance: max |free force| ≤ rtol · force_scale (see :func:`resolve_tol`)."""
+ROUNDOFF_FACTOR = 10.0
+"""The default tolerance never asks for less than this multiple of the round-off floor."""
+PLATEAU_FACTOR = 1e3
+"""A residual within this multiple of the floor that stops decreasing is at round-off."""
 
 
 def apply_end_rotations(rod: Rod, boundary: Boundary) -> Rod:
@@ -34,7 +43,8 @@ def apply_end_rotations(rod: Rod, boundary: Boundary) -> Rod:
 class Problem:
     """Working copy of a rod, its energy, and the range of free unknowns q[lo:hi]."""
 
-    def __init__(self, rod: Rod, boundary: Boundary):
+    def __init__(self, rod: Rod, boundary: Boundary, tol: float | None = None,
+                 rtol: float = DEFAULT_RTOL):
         self.rod = apply_end_rotations(rod, boundary)
         self.boundary = boundary
         self.energy = RodEnergy(self.rod, boundary)
@@ -42,6 +52,38 @@ class Problem:
         self.n_evaluations = 0
         self.t0 = time.perf_counter()
         self.last_finite = self.rod.copy()  # returned instead of a state that became NaN/inf
+        self.floor = roundoff_floor(self.rod)
+        self.explicit_tol = tol is not None
+        self.tol, self.tol_is_floor = resolve_tol(self.rod, boundary, tol, rtol, self.floor)
+        self.tol_rel = rtol * force_scale(self.rod, boundary)
+        self.limited_by: str | None = None
+        # (f, q0): an extra dead load f on the free unknowns, potential −f·(q − q0)
+        self.homotopy_load: tuple[np.ndarray, np.ndarray] | None = None
+        h = float(np.mean(self.rod.rest_lengths))
+        # weights of the step norm: node coordinates in edge lengths, angles in radians
+        w = np.ones(self.rod.n_dofs)
+        n = self.rod.n_edges
+        w[: 4 * n].reshape(n, 4)[:, :3] = 1.0 / h
+        w[4 * n :] = 1.0 / h
+        self.weights = w[self.lo : self.hi]
+
+    def norm(self, d: np.ndarray) -> float:
+        """RMS of a step on the free unknowns (nodes in edge lengths, angles in radians)."""
+        return float(np.sqrt(np.mean((self.weights * d) ** 2))) if d.size else 0.0
+
+    def converged(self, res: float) -> bool:
+        """res ≤ tol; sets ``limited_by = "round-off"`` when the default tol is the floor's."""
+        if res <= self.tol:
+            self.limited_by = "round-off" if self.tol_is_floor else None
+            return True
+        return False
+
+    def at_roundoff(self, residuals: list[float], window: int = 3) -> bool:
+        """The residual is within PLATEAU_FACTOR of the floor and has not halved in the last
+        ``window`` iterations (the floor estimate is only an estimate)."""
+        if len(residuals) <= window or residuals[-1] > PLATEAU_FACTOR * self.floor:
+            return False
+        return min(residuals[-window:]) > 0.5 * min(residuals[:-window])
 
     def keep_finite(self) -> None:
         """Remember the current state as the last finite one."""
@@ -53,8 +95,16 @@ class Problem:
         self.energy.rod = self.rod
 
     def evaluate(self, q: np.ndarray, want: int) -> Evaluation:
+        """Energy (and gradient, Hessian) at q, with the homotopy load if one is set."""
         self.n_evaluations += 1
-        return self.energy.evaluate(q, want)
+        ev = self.energy.evaluate(q, want)
+        if self.homotopy_load is not None:
+            f, q0 = self.homotopy_load
+            ev.energy -= float(f @ (q[self.lo : self.hi] - q0))
+            ev.work -= float(f @ (q[self.lo : self.hi] - q0))
+            if ev.grad is not None:
+                ev.grad[self.lo : self.hi] -= f
+        return ev
 
     def free(self, v: np.ndarray) -> np.ndarray:
         return v[self.lo : self.hi]
@@ -85,15 +135,77 @@ class Problem:
         out[self.lo : self.hi] += alpha * d
         return out
 
+    def step_keep_lengths(self, q: np.ndarray, d: np.ndarray, alpha: float) -> np.ndarray:
+        """``step``, then the second-order stretch of the step removed from the free nodes.
+
+        A Cartesian step Δe on an edge e changes its length by t·Δe to first order and by
+        |Δe_⊥|²/(2|e|) more; that excess, weighted by the stiff EA, is what makes a full
+        Newton step along a soft bending mode look bad. One Gauss–Newton projection onto the
+        lengths |e| + t·Δe (the first-order prediction) removes it: the smallest node
+        correction δx (fixed nodes kept) with t'ᵢ·(δx_{i+1} − δx_i) = −excessᵢ, a tridiagonal
+        system. The correction is O(|Δe|²), so Newton stays quadratic.
+        """
+        out = self.step(q, d, alpha)
+        n = self.rod.n_edges
+        x0 = _nodes_of(q, n)
+        x1 = _nodes_of(out, n)
+        e0 = np.diff(x0, axis=0)
+        e1 = np.diff(x1, axis=0)
+        l0 = np.linalg.norm(e0, axis=1)
+        t0 = e0 / l0[:, None]
+        target = l0 + np.einsum("ij,ij->i", t0, e1 - e0)
+        l1 = np.linalg.norm(e1, axis=1)
+        excess = l1 - target
+        if not (np.all(target > 0) and np.isfinite(excess).all()):
+            return out
+        t1 = e1 / l1[:, None]
+        node = np.arange(n + 1)
+        free = ((4 * node >= self.lo) & (4 * node + 2 < self.hi)).astype(float)
+        diag = free[:-1] + free[1:]
+        off = -np.einsum("ij,ij->i", t1[:-1], t1[1:]) * free[1:-1]  # (i, i+1)
+        active = diag > 0
+        diag = np.where(active, diag, 1.0)
+        rhs = np.where(active, -excess, 0.0)
+        ab = np.zeros((3, n))
+        ab[0, 1:] = off
+        ab[1] = diag
+        ab[2, :-1] = off
+        try:
+            lam = solve_banded((1, 1), ab, rhs)
+        except (np.linalg.LinAlgError, ValueError):
+            return out
+        dx = np.zeros((n + 1, 3))
+        dx[:-1] -= t1 * lam[:, None]
+        dx[1:] += t1 * lam[:, None]
+        dx *= free[:, None]
+        x1 = x1 + dx
+        out[: 4 * n].reshape(n, 4)[:, :3] = x1[:n]
+        out[4 * n :] = x1[n]
+        return out
+
     def result(self, method: str, status: Status, residuals: list[float], ev: Evaluation,
                iterations: int, positive_definite: bool | None = None, **extra) -> RelaxResult:
         res = residuals[-1] if residuals else float("nan")
         r0 = residuals[0] if residuals else float("nan")
         floor = roundoff_floor(self.rod)
-        message = MESSAGES[status]
-        if status in (Status.MAX_ITER, Status.LINE_SEARCH) and res <= 10.0 * floor:
-            message += (f"; the residual {res:.2e} has reached the round-off floor (about "
-                        f"{floor:.1e}) of this rod: a smaller tol cannot be met, raise it")
+        message = message_for(status, method)
+        limited_by = self.limited_by if status == Status.SUCCESS else None
+        if limited_by == "round-off":
+            message = (f"converged at the round-off floor: the residual {res:.2e} cannot be "
+                       f"lowered further in double precision (floor about {floor:.1e}; "
+                       f"rtol · force scale asked for {self.tol_rel:.1e})")
+        if status in (Status.MAX_ITER, Status.LINE_SEARCH, Status.STAGNATED) and \
+                res <= PLATEAU_FACTOR * floor:
+            message = MESSAGES[status] + (
+                f"; the residual {res:.2e} has reached the round-off floor (about "
+                f"{floor:.1e}) of this rod: a smaller tol cannot be met, raise it (or leave "
+                "tol unset: the default is relative and never below the floor)")
+        contact = self_contact(self.rod)
+        if contact.self_intersecting:
+            message += (f"; warning: the rod passes through itself (edges {contact.pair[0]} "
+                        f"and {contact.pair[1]} are {contact.min_distance:.2e} apart, less "
+                        f"than the section diameter {contact.contact_radius:.2e}; derod has "
+                        "no contact model)")
         return RelaxResult(
             rod=self.rod, method=method, status=status, message=message,
             residual_floor=floor,
@@ -104,7 +216,9 @@ class Problem:
                           "stretch": float(ev.stretch), "load": float(ev.work),
                           "total": float(ev.energy)},
             wall_s=time.perf_counter() - self.t0, n_evaluations=self.n_evaluations,
-            positive_definite=positive_definite, **extra,
+            positive_definite=positive_definite, tol=self.tol, limited_by=limited_by,
+            min_distance=contact.min_distance, contact_radius=contact.contact_radius,
+            self_intersecting=contact.self_intersecting, **extra,
         )
 
 
@@ -114,6 +228,47 @@ def roundoff_floor(rod: Rod) -> float:
     ulp = float(np.spacing(np.max(np.abs(rod.nodes))))
     le = rod.rest_lengths
     return 2.0 * ulp * float(np.max(rod.EA / le + rod.B / le**3))
+
+
+def _nodes_of(q: np.ndarray, n: int) -> np.ndarray:
+    """Node positions (n+1, 3) from the interleaved unknowns."""
+    x = np.empty((n + 1, 3))
+    x[:n] = q[: 4 * n].reshape(n, 4)[:, :3]
+    x[n] = q[4 * n :]
+    return x
+
+
+def force_scale(rod: Rod, boundary: Boundary) -> float:
+    """Force scale of a rod (force units, as the residual): B_max / L² (the Euler buckling
+    load scale) plus the dead end loads |F| + |M| / L."""
+    L = float(np.sum(rod.rest_lengths))
+    f = float(np.max(rod.B)) / L**2
+    for end in (boundary.start, boundary.end):
+        if end.loaded:
+            f += float(np.linalg.norm(end.force)) + float(np.linalg.norm(end.couple)) / L
+    return f
+
+
+def resolve_tol(rod: Rod, boundary: Boundary, tol: float | None, rtol: float,
+                floor: float | None = None) -> tuple[float, bool]:
+    """The absolute residual tolerance of a run, and whether it was set by the round-off floor.
+
+    ``tol`` given: it is used as is (absolute, max |free generalized force| in the rod's
+    units); a ``tol`` below the floor is not met, and the run says so. ``tol`` None: the
+    default ``max(rtol · force_scale, ROUNDOFF_FACTOR · floor)``, which means the same
+    relative accuracy at every N and never asks for less than round-off; when the floor term
+    is the larger, a converged run reports ``limited_by = "round-off"``.
+    """
+    if floor is None:
+        floor = roundoff_floor(rod)
+    if tol is not None:
+        if not (np.isfinite(tol) and tol > 0):
+            raise ValueError(f"tol must be > 0, got {tol!r}")
+        return float(tol), False
+    if not (np.isfinite(rtol) and rtol > 0):
+        raise ValueError(f"rtol must be > 0, got {rtol!r}")
+    rel = rtol * force_scale(rod, boundary)
+    return (rel, False) if rel >= ROUNDOFF_FACTOR * floor else (ROUNDOFF_FACTOR * floor, True)
 
 
 def finite(ev: Evaluation) -> bool:

@@ -20,12 +20,13 @@ class Status(IntEnum):
     SINGULAR = 4
     INTERRUPTED = 5
     DYNAMICS_BLOWUP = 6
+    STAGNATED = 7  # no progress for a few iterations: stopped early instead of at max_iter
 
 
 MESSAGES: dict[Status, str] = {
     Status.SUCCESS: "converged: the largest residual force is below tol",
     Status.MAX_ITER: "not converged: maximum number of iterations reached "
-    "(raise max_iter, start from a smaller perturbation, or run `dynamics` first)",
+    "(raise max_iter, or start from a smaller perturbation)",
     Status.NOT_FINITE: "failed: energy or forces became NaN or infinite; the rod returned is "
     "the last finite state (the start may be too far from an equilibrium: reduce the "
     "perturbation, use more edges)",
@@ -36,7 +37,29 @@ MESSAGES: dict[Status, str] = {
     Status.INTERRUPTED: "interrupted by the user: the last state is kept; resume from it",
     Status.DYNAMICS_BLOWUP: "failed: a time step did not converge even after halving dt "
     "(smaller dt, more damping, or a smaller perturbation)",
+    Status.STAGNATED: "not converged: the residual stopped decreasing (see residual_history)",
 }
+
+# what to try next, per method and status (appended to the message of a failed run)
+HINTS: dict[tuple[str, Status], str] = {
+    ("newton", Status.MAX_ITER): "; try a smaller perturbation, more edges, or "
+    "method = \"minimize\" if a stable state is wanted",
+    ("newton", Status.STAGNATED): "; the start is probably not in the basin of an equilibrium "
+    "that Newton can reach: start from a smaller perturbation, use more edges, or use "
+    "method = \"minimize\" (stable states) or \"dynamics\"",
+    ("minimize", Status.MAX_ITER): "; or run `dynamics` first and resume from its state",
+    ("minimize", Status.STAGNATED): "; the energy is flat here: run `dynamics` first, or "
+    "`newton` if the state sought may be unstable",
+    ("dynamics", Status.MAX_ITER): "; the rod is still moving: raise max_iter or dt, or resume "
+    "from this state with method = \"newton\"",
+    ("dynamics", Status.STAGNATED): "; the motion has stalled away from equilibrium: resume "
+    "from this state with method = \"newton\"",
+}
+
+
+def message_for(status: Status, method: str) -> str:
+    """The message of ``status`` with the hint for ``method`` (if any)."""
+    return MESSAGES[status] + HINTS.get((method, status), "")
 
 
 @dataclass(frozen=True)
@@ -44,7 +67,10 @@ class RelaxResult:
     """Result of :func:`derod.relax` in the manner of ``scipy.optimize.OptimizeResult``.
 
     ``residual`` is the largest absolute generalized force on the free unknowns (scaled
-    units); ``residual_relative`` the same divided by its value at the start.
+    units); ``residual_relative`` the same divided by its value at the start. ``tol`` is the
+    tolerance that was applied; ``limited_by == "round-off"`` marks a run that converged at
+    the round-off floor ``residual_floor`` of the rod (see :func:`derod.solvers.problem.
+    resolve_tol`). ``min_distance`` / ``self_intersecting``: see :mod:`derod.solvers.contact`.
     """
 
     rod: Rod
@@ -63,6 +89,14 @@ class RelaxResult:
     residual_floor: float = 0.0  # estimated round-off floor of the residual (see roundoff_floor)
     frames: list = field(default_factory=list)  # dynamics: (time, nodes, d1) snapshots
     energy_history: np.ndarray | None = None  # dynamics: (steps, 2) potential, kinetic
+    tol: float = float("nan")  # the residual tolerance applied (absolute, scaled units)
+    limited_by: str | None = None  # "round-off": converged at the round-off floor, not at tol
+    min_distance: float = float("nan")  # smallest distance between non-neighbouring edges
+    contact_radius: float = float("nan")  # threshold of self_intersecting (2 × section radius)
+    self_intersecting: bool | None = None  # min_distance < contact_radius (no contact model)
+    start_equilibrium: dict | None = None  # dynamics: the equilibrium Newton finds at the start
+    left_start_equilibrium: bool | None = None  # dynamics: ended away from start_equilibrium
+    homotopy_stages: int = 0  # newton: stages of the homotopy fallback (0: plain Newton)
 
     @property
     def success(self) -> bool:

@@ -1,0 +1,161 @@
+"""Robustness of ``relax``: every packaged scene × N × seed × perturbation.
+
+For each scene and N, the reference is the relax from the *unperturbed* start (the closed-form
+helix, or the scene's straight rod). Every perturbed start (``start.seed`` k, ``start.
+perturbation`` p) is then relaxed with the scene's solver defaults (``tol`` unset: the relative
+default). A run counts as
+
+* ``converged``: status SUCCESS (the round-off-limited stop included);
+* ``to_start_equilibrium``: converged and its centerline within the O(h²) band of the
+  reference: max |x − x_ref| / ℓ ≤ band, with ℓ the scene's length scale (r0, or L) and
+  band = max((h/ℓ)², centerline error of the reference against the closed form).
+
+Usage::
+
+    python benchmarks/bench_robustness.py            # the full matrix (~10 min)
+    python benchmarks/bench_robustness.py --quick    # N = 50, 100; seeds 1, 2
+    python benchmarks/bench_robustness.py --scenes fig1a,cantilever --edges 400,1000
+
+Last line: ``robustness runs=… converged=… to_start_equilibrium=… median_iterations=…``
+(``median_iterations`` over the converged runs at 5 %).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import numpy as np
+
+from derod.scene.schema import load_scene
+from derod.scene.setup import setup
+from derod.solvers.relax import relax
+
+SCENES = ("fig1a", "fig1b", "fig1c", "cantilever", "intrinsic", "twisted_straight")
+HELICES = ("fig1a", "fig1b", "fig1c")
+EDGES = (50, 100, 200, 400, 1000, 2000, 4000)
+SEEDS = (1, 2, 3, 4, 5)
+
+
+def _ints(text: str) -> tuple[int, ...]:
+    return tuple(int(v) for v in text.split(",") if v)
+
+
+def _floats(text: str) -> tuple[float, ...]:
+    return tuple(float(v) for v in text.split(",") if v)
+
+
+def perturbations(scene: str, chosen: tuple[float, ...] | None) -> tuple[float, ...]:
+    if chosen is not None:
+        return chosen
+    return (0.05, 0.10, 0.20) if scene in HELICES else (0.05,)
+
+
+def run_case(name: str, n: int, seeds, amps, method: str, max_iter: int | None) -> list[dict]:
+    """The reference and the perturbed runs of one scene at N edges (rows of the table)."""
+    from derod.analysis.compare import compare
+
+    opts = {} if max_iter is None else {"max_iter": max_iter}
+    base = load_scene(name, overrides={"rod.edges": n, "start.perturbation": 0.0})
+    su = setup(base)
+    ref = relax(su.rod, su.boundary, method, **opts)
+    ell = su.length_scale
+    h = float(np.mean(su.rod.rest_lengths))
+    cf = 0.0
+    if su.helix is not None:
+        cf = float(compare(ref.rod, su.helix, su.boundary).errors["centerline"])
+    band = max((h / ell) ** 2, cf)
+    rows = []
+    for p in amps:
+        for k in seeds:
+            sc = load_scene(name, overrides={"rod.edges": n, "start.seed": k,
+                                             "start.perturbation": p})
+            s = setup(sc)
+            res = relax(s.start, s.boundary, method, **opts)
+            err = float(np.max(np.linalg.norm(res.rod.nodes - ref.rod.nodes, axis=1)) / ell)
+            rows.append({
+                "scene": name, "edges": n, "seed": k, "perturbation": p,
+                "status": res.status.name.lower(), "converged": bool(res.success),
+                "limited_by": getattr(res, "limited_by", None),
+                "iterations": int(res.iterations), "residual": float(res.residual),
+                "floor": float(res.residual_floor), "error": err, "band": band,
+                "to_start": bool(res.success and err <= band),
+                "self_intersecting": getattr(res, "self_intersecting", None),
+                "ref_status": ref.status.name.lower(), "ref_residual": float(ref.residual),
+                "wall_s": float(res.wall_s),
+            })
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="N = 50, 100 and seeds 1, 2 only")
+    ap.add_argument("--scenes", type=lambda t: tuple(t.split(",")), default=SCENES)
+    ap.add_argument("--edges", type=_ints, default=None, help="comma-separated N")
+    ap.add_argument("--seeds", type=_ints, default=None, help="comma-separated seeds")
+    ap.add_argument("--perturbations", type=_floats, default=None,
+                    help="comma-separated amplitudes (default 5 %%; helices also 10 %%, 20 %%)")
+    ap.add_argument("--method", default="newton")
+    ap.add_argument("--max-iter", type=int, default=None)
+    ap.add_argument("--jsonl", help="also write every run as one JSON line to this file")
+    args = ap.parse_args(argv)
+    edges = args.edges or ((50, 100) if args.quick else EDGES)
+    seeds = args.seeds or ((1, 2) if args.quick else SEEDS)
+    rows: list[dict] = []
+    t0 = time.perf_counter()
+    out = open(args.jsonl, "w", encoding="utf-8") if args.jsonl else None  # noqa: SIM115
+    try:
+        for name in args.scenes:
+            for n in edges:
+                case = run_case(name, n, seeds, perturbations(name, args.perturbations),
+                                args.method, args.max_iter)
+                rows += case
+                for r in case:
+                    if out is not None:
+                        out.write(json.dumps(r) + "\n")
+                        out.flush()
+                bad = [r for r in case if not r["to_start"]]
+                print(f"# {name:16s} N={n:5d}: {len(case) - len(bad)}/{len(case)} to the start's "
+                      f"equilibrium ({time.perf_counter() - t0:.0f} s)", file=sys.stderr,
+                      flush=True)
+    finally:
+        if out is not None:
+            out.close()
+    _table(rows)
+    five = [r for r in rows if r["perturbation"] == 0.05 and r["converged"]]
+    med = float(np.median([r["iterations"] for r in five])) if five else float("nan")
+    print(f"robustness runs={len(rows)} converged={sum(r['converged'] for r in rows)} "
+          f"to_start_equilibrium={sum(r['to_start'] for r in rows)} median_iterations={med:g}")
+    return 0
+
+
+def _table(rows: list[dict]) -> None:
+    print(f"{'scene':16s} {'pert':>5s} {'runs':>5s} {'conv':>5s} {'to_start':>8s} "
+          f"{'med_it':>6s} {'max_it':>6s} {'round-off':>9s} {'self-int':>8s}")
+    keys = sorted({(r["scene"], r["perturbation"]) for r in rows},
+                  key=lambda k: (SCENES.index(k[0]) if k[0] in SCENES else 99, k[1]))
+    for scene, p in keys:
+        sel = [r for r in rows if r["scene"] == scene and r["perturbation"] == p]
+        its = [r["iterations"] for r in sel if r["converged"]]
+        print(f"{scene:16s} {p:5.2f} {len(sel):5d} {sum(r['converged'] for r in sel):5d} "
+              f"{sum(r['to_start'] for r in sel):8d} "
+              f"{(np.median(its) if its else float('nan')):6.1f} {max(its, default=0):6d} "
+              f"{sum(r['limited_by'] == 'round-off' for r in sel):9d} "
+              f"{sum(bool(r['self_intersecting']) for r in sel):8d}")
+    for p in sorted({r["perturbation"] for r in rows}):
+        sel = [r for r in rows if r["perturbation"] == p]
+        print(f"{'all':16s} {p:5.2f} {len(sel):5d} {sum(r['converged'] for r in sel):5d} "
+              f"{sum(r['to_start'] for r in sel):8d}")
+    bad = [r for r in rows if not r["to_start"]]
+    if bad:
+        print("failures (not at the start's equilibrium):")
+        for r in bad:
+            print(f"  {r['scene']} N={r['edges']} seed={r['seed']} p={r['perturbation']}: "
+                  f"{r['status']} after {r['iterations']} it, residual {r['residual']:.2e} "
+                  f"(floor {r['floor']:.1e}), error {r['error']:.2e} (band {r['band']:.1e})")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
