@@ -4,6 +4,16 @@ Each step solves, for q = q_{n+1} and v_{n+1} = (q − q_n)/dt,
 ``M (v_{n+1} − v_n)/dt = −∇E(q) − γ M v_{n+1}``, i.e. minimizes the incremental potential
 ``Φ(q) = ½ (1/dt² + γ/dt) |q − q_n|²_M − v_nᵀ M (q − q_n)/dt + E(q)`` by Newton with a line
 search. Unconditionally stable; near a stable equilibrium E + ½ vᵀMv never increases.
+
+Adaptive step (``adapt_dt``, default on): while the potential energy falls the step doubles
+after each step (up to ``dt_max``), and falls back to ``dt`` when the total energy rises; a
+large step turns backward Euler into a damped Newton descent, so the slow soft bending modes
+(relaxation time ∝ damping / stiffness) no longer need thousands of steps. ``dt`` is the
+starting and the smallest regular step.
+
+When the run ends, the equilibrium that Newton finds from the start and its Morse index are
+recorded (``start_equilibrium``); dynamics only comes to rest at stable states, so from an
+unstable one it leaves, and the result says so (``left_start_equilibrium``).
 Lumped mass: ``density · l̄_i`` per node coordinate (l̄ the Voronoi length, half an edge at the
 ends) and ``rot_inertia · |ē^j|`` per twist angle.
 """
@@ -17,7 +27,8 @@ import numpy as np
 from derod.energy.banded import cholesky_solve, lu_solve, shift_band
 from derod.model.boundary import Boundary
 from derod.model.rod import DEFAULT_RADIUS, Rod
-from derod.solvers.problem import Problem, finite, roundoff_floor
+from derod.kernels.ldlt import band_ldlt_inertia
+from derod.solvers.problem import DEFAULT_RTOL, Problem, finite, roundoff_floor
 from derod.solvers.result import RelaxResult, Status
 
 
@@ -39,7 +50,7 @@ def lumped_mass(rod: Rod, density: float, rot_inertia: float) -> np.ndarray:
 def dynamics(
     rod: Rod,
     boundary: Boundary,
-    tol: float = 1e-9,
+    tol: float | None = None,
     max_iter: int = 10000,
     dt: float = 1.0,
     damping: float = 1.0,
@@ -49,11 +60,17 @@ def dynamics(
     callback: Callable[[int, float], None] | None = None,
     max_inner: int = 30,
     max_halvings: int = 12,
+    rtol: float = DEFAULT_RTOL,
+    adapt_dt: bool = True,
+    dt_max: float | None = None,
+    check_start: bool = True,
 ) -> RelaxResult:
     """Run damped dynamics from rest until max |free force| ≤ tol and the rod is at rest.
 
+    ``tol`` None: the relative default of :func:`~derod.solvers.problem.resolve_tol`.
     ``max_iter`` counts time steps; frames (time, nodes, d1) are kept every ``frame_every``
-    steps (0: none) in ``result.frames``.
+    steps (0: none) in ``result.frames``. ``dt_max`` (default 1e6 · dt) caps the adaptive
+    step; ``check_start``: at the end, compare with the start's equilibrium (module doc).
     """
     for name, val in (("dt", dt), ("density", density)):
         if not (np.isfinite(val) and val > 0):
@@ -62,7 +79,10 @@ def dynamics(
         raise ValueError(f"damping must be >= 0, got {damping!r}")
     if rot_inertia is None:
         rot_inertia = 0.5 * density * DEFAULT_RADIUS**2
-    p = Problem(rod, boundary)
+    p = Problem(rod, boundary, tol, rtol)
+    tol = p.tol
+    dt_max = 1e6 * dt if dt_max is None else dt_max
+    start_eq = (rod, boundary) if check_start else None  # looked at when the run ends
     lo, hi = p.lo, p.hi
     mass = lumped_mass(p.rod, density, rot_inertia)[lo:hi]
     v = np.zeros(hi - lo)
@@ -99,11 +119,12 @@ def dynamics(
                 callback(step, res)
             inertial = float(np.max(np.abs(mass * v))) * (1.0 / h + damping) if v.size else 0.0
             if res <= tol and inertial <= tol:
-                return p.result("dynamics", Status.SUCCESS, residuals, ev, step, frames=frames,
-                                energy_history=np.asarray(energies))
+                p.converged(res)
+                return _finish(p, Status.SUCCESS, residuals, ev, step, frames, energies,
+                               start_eq)
             if step >= max_iter:
-                return p.result("dynamics", Status.MAX_ITER, residuals, ev, step, frames=frames,
-                                energy_history=np.asarray(energies))
+                return _finish(p, Status.MAX_ITER, residuals, ev, step, frames, energies,
+                               start_eq)
             for _ in range(max_halvings + 1):
                 q_new = _implicit_step(p, qn, v, mass, h, damping, tol, max_inner)
                 if q_new is not None:
@@ -116,7 +137,15 @@ def dynamics(
             p.rod.set_q(q_new)
             time_now += h
             step += 1
-            h = min(dt, 2.0 * h)  # recover the step size after a halving
+            if adapt_dt:
+                e_new = p.evaluate(q_new, 0).energy
+                k_new = 0.5 * float(v @ (mass * v))
+                if e_new <= ev.energy:
+                    h = min(2.0 * h, dt_max)  # the energy falls: longer steps
+                elif e_new + k_new > ev.energy + kinetic + 1e-12 * abs(ev.energy):
+                    h = dt  # the total energy rose: back to the regular step
+            else:
+                h = min(dt, 2.0 * h)  # recover the step size after a halving
             if frame_every and step % frame_every == 0:
                 snapshot()
     except KeyboardInterrupt:
@@ -174,3 +203,43 @@ def _implicit_step(p: Problem, qn, vn, mass, h, damping, tol, max_inner):
         q, ev, phi, r = q_try, ev_t, phi_t, r_t
     rmax = float(np.max(np.abs(r))) if r.size else 0.0
     return q if rmax <= max(tol, 1e-10 * scale, 10.0 * target) else None
+
+
+def _start_equilibrium(rod: Rod, boundary: Boundary) -> dict | None:
+    """The equilibrium Newton finds from the start: its nodes, energy and Morse index."""
+    from derod.solvers.newton import newton
+
+    res = newton(rod, boundary, max_iter=30)
+    if not res.success:
+        return None
+    pr = Problem(res.rod, boundary)
+    H = pr.reduced_hessian(pr.evaluate(pr.rod.q, 2))
+    neg, zero = band_ldlt_inertia(np.ascontiguousarray(H), 0.0, np.empty(H.shape[1]))
+    return {"nodes": res.rod.nodes.copy(), "energy": float(res.energy),
+            "morse_index": int(neg), "zero_pivots": int(zero)}
+
+
+def _finish(p: Problem, status: Status, residuals, ev, step, frames, energies, start_eq):
+    """The result, with the start's equilibrium and whether the run left it."""
+    left = None
+    info = None
+    if start_eq is not None:
+        start_eq = _start_equilibrium(*start_eq)
+    if start_eq is not None:
+        info = {k: start_eq[k] for k in ("energy", "morse_index", "zero_pivots")}
+        scale = max(float(np.max(np.abs(start_eq["nodes"]))), 1e-300)
+        dist = float(np.max(np.abs(p.rod.nodes - start_eq["nodes"])))
+        info["distance"] = dist
+        left = bool(dist > 1e-3 * scale)  # another equilibrium, not the tolerance
+    res = p.result("dynamics", status, residuals, ev, step, frames=frames,
+                   energy_history=np.asarray(energies), start_equilibrium=info,
+                   left_start_equilibrium=left)
+    if left:
+        idx = info["morse_index"]
+        kind = f"unstable, Morse index {idx}" if idx > 0 else "stable"
+        note = (f"; the run left the equilibrium that Newton finds from the start ({kind}, "
+                f"{info['distance']:.2e} away at the end)")
+        from dataclasses import replace
+
+        res = replace(res, message=res.message + note)
+    return res

@@ -41,6 +41,8 @@ VANISHING_STEP = 1e-6  # RMS Newton step (edge lengths / radians) that counts as
 WANDER = 1e3  # residual growth over the start's that counts as wandering off
 MIN_DT = 1.0 / 64  # smallest homotopy step in t
 STAGE_ITER = 12  # Newton iterations per homotopy stage
+HOMOTOPY_BUDGET = 40  # Newton iterations of all homotopy stages together
+STAGE_TOL = 1e-2  # intermediate stages: residual relative to that of the start
 
 
 class _Stop(Exception):
@@ -58,6 +60,7 @@ def newton(
     rtol: float = DEFAULT_RTOL,
     stall_iter: int = 8,
     homotopy: bool = True,
+    descent: bool = True,
 ) -> RelaxResult:
     """Relax ``rod`` to the equilibrium (any Morse index) near the start.
 
@@ -65,28 +68,39 @@ def newton(
     default max(rtol · force_scale, 10 · round-off floor), see
     :func:`~derod.solvers.problem.resolve_tol`. ``max_iter`` bounds the Newton iterations of
     all stages together. ``stall_iter``: iterations without progress before a run counts as
-    stagnated (0: never). ``homotopy``: fall back on the Newton homotopy from the start.
+    stagnated (0: never). ``homotopy``: fall back on the Newton homotopy from the start;
+    ``descent``: then on energy descent (a stable equilibrium; ``result.strategy``).
     """
     p = Problem(rod, boundary, tol, rtol)
     run = _Run(p, callback, max_backtracks, watchdog, stall_iter, max_iter)
     try:
         start = p.rod.copy()
-        run.keep_lengths = False
         status, ev, pd = run.solve(p.tol)
-        run.keep_lengths = True
         if _retry(status, p, run):
-            # second attempt from the start: steps that keep the edge lengths
-            p.rod = start.copy()
-            p.energy.rod = p.rod
-            status, ev, pd = run.solve(p.tol)
+            rested = p.start_at_rest_lengths(start)
+            if rested is not None:
+                run.strategy = "rest lengths"
+                p.rod = rested
+                p.energy.rod = p.rod
+                status, ev, pd = run.solve(p.tol)
         if homotopy and _retry(status, p, run):
+            run.strategy = "homotopy"
             status, ev, pd = _homotopy(p, run, start)
+        if descent and _retry(status, p, run):
+            status, ev, pd = _descent(p, run, start, boundary)
         if status == Status.NOT_FINITE:
             p.restore_finite()
             ev = p.evaluate(p.rod.q, 1)
             return p.result("newton", status, run.residuals or [np.nan], ev, run.it)
-        return p.result("newton", status, run.residuals, ev, run.it, pd,
-                        homotopy_stages=run.stages)
+        res = p.result("newton", status, run.residuals, ev, run.it, pd,
+                       homotopy_stages=run.stages, strategy=run.strategy)
+        if run.strategy == "descent" and status == Status.SUCCESS:
+            from dataclasses import replace
+
+            res = replace(res, message=res.message + "; reached by energy descent after Newton "
+                          "and the homotopy failed: a stable equilibrium, not necessarily the "
+                          "one nearest the start")
+        return res
     except KeyboardInterrupt:
         p.homotopy_load = None
         ev = p.evaluate(p.rod.q, 1)
@@ -96,10 +110,39 @@ def newton(
 
 def _retry(status: Status, p: Problem, run: _Run) -> bool:
     """A failed attempt that another globalization may mend (iterations left)."""
-    return status in (Status.STAGNATED, Status.MAX_ITER, Status.LINE_SEARCH, Status.SINGULAR,
-                      Status.NOT_FINITE) \
+    return status in (Status.STAGNATED, Status.MAX_ITER, Status.LINE_SEARCH, Status.SINGULAR) \
         and not (status == Status.STAGNATED and p.at_roundoff(run.residuals)) \
         and run.it < run.max_iter
+
+
+def _descent(p: Problem, run: _Run, start: Rod, boundary: Boundary):
+    """Energy descent (:func:`~derod.solvers.minimize.minimize`) from the start to a residual
+    STAGE_TOL × that of the start, then Newton to tol."""
+    from derod.solvers.minimize import minimize
+
+    run.strategy = "descent"
+    p.homotopy_load = None
+    p.rod = start.copy()
+    p.energy.rod = p.rod
+    p.rod.refresh_frames()
+    r0 = p.residual(p.evaluate(p.rod.q, 1))
+    it0 = run.it
+
+    def cb(it: int, res: float) -> None:
+        run.residuals.append(res)
+        if run.callback is not None:
+            run.callback(it0 + it, res)
+
+    m = minimize(p.rod, boundary, tol=max(p.tol, STAGE_TOL * r0),
+                 max_iter=max(run.max_iter - run.it, 1), callback=cb)
+    run.it += m.iterations
+    if m.status == Status.INTERRUPTED:
+        raise KeyboardInterrupt
+    p.rod = m.rod
+    p.energy.rod = p.rod
+    if run.residuals:
+        run.residuals.pop()  # the state is evaluated again by the Newton iterations
+    return run.solve(p.tol)
 
 
 def _homotopy(p: Problem, run: _Run, start: Rod):
@@ -109,17 +152,19 @@ def _homotopy(p: Problem, run: _Run, start: Rod):
     p.rod.refresh_frames()
     q0 = p.rod.q
     g0 = p.free(p.evaluate(q0, 1).grad).copy()
-    stage_tol = max(p.tol, 1e-6 * float(np.max(np.abs(g0))))
+    stage_tol = max(p.tol, STAGE_TOL * float(np.max(np.abs(g0))))
     t, dt = 0.0, 0.25
     good = p.rod.copy()
     status, ev, pd = Status.STAGNATED, None, None
-    while run.it < run.max_iter:
+    budget = min(run.max_iter, run.it + HOMOTOPY_BUDGET)
+    while run.it < budget:
         t_try = min(1.0, t + dt)
         last = t_try >= 1.0
         p.homotopy_load = None if last else ((1.0 - t_try) * g0, q0[p.lo : p.hi])
         run.stages += 1
-        status, ev, pd = run.solve(p.tol if last else stage_tol, cap=None if last else
-                                   STAGE_ITER, wander_ref=None)
+        status, ev, pd = run.solve(p.tol if last else stage_tol,
+                                   cap=max(budget - run.it, 1) if last else STAGE_ITER,
+                                   wander_ref=None)
         if status == Status.SUCCESS:
             if last:
                 p.homotopy_load = None
@@ -156,7 +201,7 @@ class _Run:
         self.residuals: list[float] = []
         self.it = 0
         self.stages = 0
-        self.keep_lengths = True
+        self.strategy = "newton"  # newton | homotopy | descent: what found the result
 
     def solve(self, tol: float, cap: int | None = None, wander_ref: float | None = -1.0):
         """Watchdog Newton to res ≤ tol: (status, evaluation, positive definite)."""
@@ -221,23 +266,20 @@ class _Run:
                 g = p.free(ev.grad).copy()
                 phi = ref[1]
                 relaxed = 0
-                q_new = _backtrack(p, q, d, g, phi, ev.energy, pd, self.max_backtracks,
-                                   self.keep_lengths)
+                q_new = _backtrack(p, q, d, g, phi, ev.energy, pd, self.max_backtracks)
                 if q_new is None:
                     return Status.LINE_SEARCH, ev, pd
                 p.rod.set_q(q_new)
                 self.it += 1
                 continue
-            q_full = (p.step_keep_lengths if self.keep_lengths else p.step)(q, d, 1.0)
-            ev_full = p.evaluate(q_full, 1)
+            q_full, ev_full = _full_step(p, q, d)
             if finite(ev_full) and _accept(p, ev_full, phi, ev.energy, float(g @ d), pd, 1.0):
                 p.rod.set_q(q_full)
             elif finite(ev_full) and watchdog > 0:
                 p.rod.set_q(q_full)
                 relaxed += 1
             else:
-                q_new = _backtrack(p, q, d, g, phi, ev.energy, pd, self.max_backtracks,
-                                   self.keep_lengths)
+                q_new = _backtrack(p, q, d, g, phi, ev.energy, pd, self.max_backtracks)
                 if q_new is None:
                     return Status.LINE_SEARCH, ev, pd
                 p.rod.set_q(q_new)
@@ -263,12 +305,36 @@ def _accept(p: Problem, ev_try, phi0: float, e0: float, slope: float, pd: bool,
     return bool(pd and ev_try.energy <= e0 + 1e-4 * alpha * slope)
 
 
-def _backtrack(p: Problem, q, d, g, phi0, e0, pd, max_backtracks, keep_lengths=True):
+def _full_step(p: Problem, q, d):
+    """The full Newton step, plain or with its second-order stretch removed
+    (:meth:`Problem.step_keep_lengths`), whichever leaves the smaller residual norm |g|."""
+    best = None
+    for step in (p.step, p.step_keep_lengths):
+        q_try = step(q, d, 1.0)
+        ev_try = p.evaluate(q_try, 1)
+        if not finite(ev_try):
+            continue
+        gt = p.free(ev_try.grad)
+        phi = float(gt @ gt)
+        if best is None or phi < best[0]:
+            best = (phi, q_try, _snapshot(ev_try))
+    if best is None:
+        return q_try, ev_try
+    return best[1], best[2]
+
+
+def _snapshot(ev):
+    """A copy of an evaluation (the energy reuses its gradient buffer between calls)."""
+    from dataclasses import replace
+
+    return replace(ev, grad=None if ev.grad is None else ev.grad.copy())
+
+
+def _backtrack(p: Problem, q, d, g, phi0, e0, pd, max_backtracks):
     slope = float(g @ d)
     alpha = 1.0
-    step = p.step_keep_lengths if keep_lengths else p.step
     for _ in range(max_backtracks):
-        q_try = step(q, d, alpha)
+        q_try = p.step(q, d, alpha)
         ev_try = p.evaluate(q_try, 1)
         if finite(ev_try) and _accept(p, ev_try, phi0, e0, slope, pd, alpha):
             return q_try

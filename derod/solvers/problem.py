@@ -161,27 +161,41 @@ class Problem:
         t1 = e1 / l1[:, None]
         node = np.arange(n + 1)
         free = ((4 * node >= self.lo) & (4 * node + 2 < self.hi)).astype(float)
-        diag = free[:-1] + free[1:]
-        off = -np.einsum("ij,ij->i", t1[:-1], t1[1:]) * free[1:-1]  # (i, i+1)
-        active = diag > 0
-        diag = np.where(active, diag, 1.0)
-        rhs = np.where(active, -excess, 0.0)
-        ab = np.zeros((3, n))
-        ab[0, 1:] = off
-        ab[1] = diag
-        ab[2, :-1] = off
-        try:
-            lam = solve_banded((1, 1), ab, rhs)
-        except (np.linalg.LinAlgError, ValueError):
+        lam = _length_multipliers(t1, free, -excess)
+        if lam is None:
             return out
-        dx = np.zeros((n + 1, 3))
-        dx[:-1] -= t1 * lam[:, None]
-        dx[1:] += t1 * lam[:, None]
-        dx *= free[:, None]
-        x1 = x1 + dx
+        x1 = x1 + _tangent_moves(t1, lam, free)
         out[: 4 * n].reshape(n, 4)[:, :3] = x1[:n]
         out[4 * n :] = x1[n]
         return out
+
+    def start_at_rest_lengths(self, rod: Rod, iterations: int = 6) -> Rod | None:
+        """A copy of ``rod`` with its free nodes moved (Gauss–Newton, smallest displacement)
+        so that every edge has its rest length; None if that does not lower the energy (a
+        start stretched so much that the projection folds it)."""
+        n = rod.n_edges
+        x = rod.nodes.copy()
+        node = np.arange(n + 1)
+        free = ((4 * node >= self.lo) & (4 * node + 2 < self.hi)).astype(float)
+        for _ in range(iterations):
+            e = np.diff(x, axis=0)
+            length = np.linalg.norm(e, axis=1)
+            t = e / length[:, None]
+            lam = _length_multipliers(t, free, -(length - rod.rest_lengths))
+            if lam is None:
+                return None
+            x += _tangent_moves(t, lam, free)
+        out = rod.copy()
+        out.nodes[:] = x
+        if not np.isfinite(x).all():
+            return None
+        e0 = self.energy.evaluate(rod.q, 0).energy
+        out.refresh_frames()
+        saved = self.energy.rod
+        self.energy.rod = out
+        e1 = self.energy.evaluate(out.q, 0).energy
+        self.energy.rod = saved
+        return out if np.isfinite(e1) and e1 < e0 else None
 
     def result(self, method: str, status: Status, residuals: list[float], ev: Evaluation,
                iterations: int, positive_definite: bool | None = None, **extra) -> RelaxResult:
@@ -191,9 +205,10 @@ class Problem:
         message = message_for(status, method)
         limited_by = self.limited_by if status == Status.SUCCESS else None
         if limited_by == "round-off":
-            message = (f"converged at the round-off floor: the residual {res:.2e} cannot be "
-                       f"lowered further in double precision (floor about {floor:.1e}; "
-                       f"rtol · force scale asked for {self.tol_rel:.1e})")
+            message = (f"converged at round-off: residual {res:.2e} ≤ tol {self.tol:.2e}, which "
+                       f"the round-off floor of this rod sets (10 × about {floor:.1e}; "
+                       f"rtol · force scale, {self.tol_rel:.1e}, is below what double "
+                       "precision can resolve)")
         if status in (Status.MAX_ITER, Status.LINE_SEARCH, Status.STAGNATED) and \
                 res <= PLATEAU_FACTOR * floor:
             message = MESSAGES[status] + (
@@ -228,6 +243,32 @@ def roundoff_floor(rod: Rod) -> float:
     ulp = float(np.spacing(np.max(np.abs(rod.nodes))))
     le = rod.rest_lengths
     return 2.0 * ulp * float(np.max(rod.EA / le + rod.B / le**3))
+
+
+def _length_multipliers(t: np.ndarray, free: np.ndarray, change: np.ndarray):
+    """λ of the smallest node move δx = Aᵀλ with tᵢ·(δx_{i+1} − δx_i) = changeᵢ (A: the
+    edge-length Jacobian on the free nodes; A Aᵀ is tridiagonal); None if singular."""
+    n = t.shape[0]
+    diag = free[:-1] + free[1:]
+    off = -np.einsum("ij,ij->i", t[:-1], t[1:]) * free[1:-1]  # (i, i+1)
+    active = diag > 0
+    ab = np.zeros((3, n))
+    ab[0, 1:] = off
+    ab[1] = np.where(active, diag, 1.0)
+    ab[2, :-1] = off
+    try:
+        lam = solve_banded((1, 1), ab, np.where(active, change, 0.0))
+    except (np.linalg.LinAlgError, ValueError):
+        return None
+    return lam if np.isfinite(lam).all() else None
+
+
+def _tangent_moves(t: np.ndarray, lam: np.ndarray, free: np.ndarray) -> np.ndarray:
+    """δx = Aᵀλ (n+1, 3), zero on the fixed nodes."""
+    dx = np.zeros((t.shape[0] + 1, 3))
+    dx[:-1] -= t * lam[:, None]
+    dx[1:] += t * lam[:, None]
+    return dx * free[:, None]
 
 
 def _nodes_of(q: np.ndarray, n: int) -> np.ndarray:

@@ -97,6 +97,7 @@ class RelaxResult:
     start_equilibrium: dict | None = None  # dynamics: the equilibrium Newton finds at the start
     left_start_equilibrium: bool | None = None  # dynamics: ended away from start_equilibrium
     homotopy_stages: int = 0  # newton: stages of the homotopy fallback (0: plain Newton)
+    strategy: str | None = None  # newton: which attempt found the result (see newton's doc)
 
     @property
     def success(self) -> bool:
