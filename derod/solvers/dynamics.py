@@ -25,9 +25,9 @@ from collections.abc import Callable
 import numpy as np
 
 from derod.energy.banded import cholesky_solve, lu_solve, shift_band
+from derod.kernels.ldlt import band_ldlt_inertia
 from derod.model.boundary import Boundary
 from derod.model.rod import DEFAULT_RADIUS, Rod
-from derod.kernels.ldlt import band_ldlt_inertia
 from derod.solvers.problem import DEFAULT_RTOL, Problem, finite, roundoff_floor
 from derod.solvers.result import RelaxResult, Status
 
