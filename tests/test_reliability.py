@@ -16,6 +16,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import json
 import os
@@ -319,6 +320,11 @@ def test_line_search_failure(tmp_path, monkeypatch, capsys):
 
     monkeypatch.chdir(tmp_path)
     monkeypatch.setattr(newton, "_accept", lambda *args: False)  # no step is ever accepted
+    # no full Newton step (the best of two full steps converges without the line search),
+    # and no fallback strategy (rest-length start, homotopy, descent) mends the failure
+    monkeypatch.setattr(newton, "_full_step", lambda p, q, d: (
+        q, dataclasses.replace(p.evaluate(q, 1), energy=float("nan"))))
+    monkeypatch.setattr(newton, "_retry", lambda *args: False)
     rc, _, err = run_cli(capsys, "relax", *SMALL, "--out", "o")
     assert rc == 1, err
     check_failed_run(tmp_path / "o", "line_search", "raise tol")
@@ -369,9 +375,9 @@ def spawn():
     started: list[subprocess.Popen] = []
 
     def start(args: list[str], cwd: Path, ready: Path) -> subprocess.Popen:
-        # the delay keeps a fast solve (newton at round-off stops by itself) running until
-        # the signal arrives, on any machine
-        env = dict(os.environ, **{READY_ENV: str(ready), "DEROD_TEST_ITERATION_DELAY": "0.05"})
+        # the delay keeps a fast solve (newton below round-off stops by itself: stagnated
+        # after about 8 iterations; dynamics grows its step) running until the signal arrives
+        env = dict(os.environ, **{READY_ENV: str(ready), "DEROD_TEST_ITERATION_DELAY": "0.2"})
         proc = subprocess.Popen([sys.executable, "-m", "derod.cli.main", "relax", *args],
                                 cwd=cwd, env=env, stdout=subprocess.PIPE,
                                 stderr=subprocess.PIPE, text=True)
@@ -398,7 +404,7 @@ def wait_ready(proc: subprocess.Popen, ready: Path, timeout: float = 120.0) -> N
         time.sleep(0.02)
 
 
-# newton below the round-off floor never converges; dynamics with a tiny time step is slow
+# newton below the round-off floor stops only when it stagnates; dynamics from a tiny time step
 SLOW = {
     "newton": ["fig1b", "--edges", "60", "--tol", "1e-30", "--max-iter", "10000000"],
     "dynamics": ["cantilever", "--method", "dynamics", "--set", "solver.dt=1e-4",

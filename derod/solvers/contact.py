@@ -71,6 +71,8 @@ def self_contact(rod: Rod, radius: float | None = None) -> SelfContact:
     """Smallest distance between edges more than π r apart along the rod (see module doc)."""
     r = section_radius(rod) if radius is None else float(radius)
     x = np.asarray(rod.nodes)
+    if not np.isfinite(x).all() or not np.all(np.abs(x) < 1e100):
+        return SelfContact(float("nan"), 2.0 * r, False, None)  # no geometry to check
     n = rod.n_edges
     s = np.concatenate([[0.0], np.cumsum(rod.rest_lengths)])
     gap_min = np.pi * r
@@ -78,8 +80,6 @@ def self_contact(rod: Rod, radius: float | None = None) -> SelfContact:
     m = max(1, int(0.5 * r / h_mean))  # edges per chord
     starts = np.arange(0, n, m)
     ends = np.minimum(starts + m, n)
-    if not np.isfinite(x).all():
-        return SelfContact(float("nan"), 2.0 * r, False, None)
     mid = 0.5 * (x[starts] + x[ends])
     half = 0.5 * np.linalg.norm(x[ends] - x[starts], axis=1)
     # the chord polygon is within max sagitta of the edges; bound it by the node spread
