@@ -159,7 +159,8 @@ def _print_summary(scene, report: dict, out: Path) -> None:
     print(f"  {report['method']}: {report['status']} after {report['iterations']} iterations, "
           f"residual {report['residual']:.2e} (relative {report['residual_relative']:.1e}), "
           f"{report['wall_s']:.2f} s, {report['edges']} edges")
-    if report["status"] != "converged":
+    if report["status"] != "converged" or report.get("limited_by") or \
+            report.get("self_intersecting") or report.get("left_start_equilibrium"):
         print(f"  {report['message']}")
     en = report["energy"]
     print(f"  energy: bend {en['bend']:.8g}  twist {en['twist']:.8g}  "

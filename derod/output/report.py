@@ -103,6 +103,10 @@ def provenance(scene_raw: dict | None, argv: list[str] | None, seed: int | None)
     }
 
 
+def _finite_or_none(v: float) -> float | None:
+    return float(v) if v is not None and np.isfinite(v) else None
+
+
 def run_status(result: RelaxResult) -> str:
     if result.status == Status.SUCCESS:
         return "converged"
@@ -134,6 +138,16 @@ def build_report(result: RelaxResult, comparison: Comparison | None, scene_raw: 
         "residual_relative": result.residual_relative,
         "residual_floor": result.residual_floor,
         "positive_definite": result.positive_definite,
+        # robustness fields (issue 12): tolerance applied, round-off stop, self-contact, how
+        # newton found the state, the start's equilibrium for dynamics
+        "tol": _finite_or_none(result.tol),
+        "limited_by": result.limited_by,
+        "self_intersecting": result.self_intersecting,
+        "min_distance": _finite_or_none(result.min_distance),
+        "contact_radius": _finite_or_none(result.contact_radius),
+        "strategy": result.strategy,
+        "start_equilibrium": result.start_equilibrium,
+        "left_start_equilibrium": result.left_start_equilibrium,
         "energy": {k: result.energy_parts[k] for k in ("bend", "twist", "stretch", "total")},
         "wall_s": result.wall_s,
         "edges": rod.n_edges,

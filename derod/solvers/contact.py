@@ -3,9 +3,11 @@ is not physical, so every result says whether it does).
 
 The rod is a tube of radius r around its centerline. Two pieces of it interpenetrate when
 their centerlines come closer than 2r. Pieces close *along* the rod are always that close, so
-pairs of edges whose gap in rest arclength is below π r (and edges sharing a node) are not
-compared: for a centerline of curvature ≤ 1/r (a tube that does not fold onto itself) points
-πr apart along it are more than 2r apart in space.
+a pair of edges counts only if the rod has come back towards itself between them: their gap g
+in rest arclength is at least π r (for a centerline of curvature ≤ 1/r, points πr apart along
+it are 2r apart in space) and their distance is below g/2 (on a circle that needs a turn of
+more than 217°; on a straight piece the distance is g). ``min_distance`` is the smallest
+distance over the pairs that count (∞ if none within the search reach).
 
 r is ``rod.radius`` or ``rod.meta["radius"]`` where given, else the radius of the solid
 circular section with the rod's stiffnesses, r = 2 √(B / EA) (EA = 4B/r², as the default
@@ -24,6 +26,10 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from derod.model.rod import Rod
+
+MAX_DOUBLINGS = 4
+"""The search reach starts at 2r (plus the chord slack) and doubles up to this many times:
+``min_distance`` is exact below about 32 r, and ``inf`` (clear) beyond."""
 
 
 @dataclass(frozen=True)
@@ -86,39 +92,50 @@ def self_contact(rod: Rod, radius: float | None = None) -> SelfContact:
     spread = np.array([np.max(np.linalg.norm(x[a:b + 1] - mid[k], axis=1))
                        for k, (a, b) in enumerate(zip(starts, ends, strict=True))]) \
         if m > 1 else half
-    reach = 2.0 * r + 2.0 * float(spread.max())
+    slack = 2.0 * float(spread.max())  # midpoint distance ≤ edge distance + slack
+    reach = 2.0 * r + slack
     best, pair = np.inf, None
     tree = cKDTree(mid)
+    for _ in range(MAX_DOUBLINGS + 1):
+        best, pair = _closest_far_pair(tree, reach, starts, ends, x, s, gap_min)
+        if best <= reach - slack:  # every pair closer than best was among the candidates
+            break
+        reach *= 2.0
+    else:
+        best, pair = np.inf, None  # clear of itself by more than the last reach
+    return SelfContact(best, 2.0 * r, bool(best < 2.0 * r), pair)
+
+
+def _closest_far_pair(tree, reach, starts, ends, x, s, gap_min):
+    """(distance, edge pair) of the closest far-apart edges among chords within ``reach``."""
+    best, pair = np.inf, None
     cand = tree.query_pairs(reach, output_type="ndarray")
     if cand.size:
-        i, j = cand[:, 0], cand[:, 1]
-        i, j = np.minimum(i, j), np.maximum(i, j)
-        far = s[starts[j]] - s[ends[i]] > gap_min - 1e-12 * s[-1]
-        # chords adjacent along the rod may still hold far-apart edges: keep them, filter below
-        keep = far | (s[ends[j]] - s[starts[i]] > gap_min)
-        i, j = i[keep], j[keep]
-        ei, ej = _expand(starts, ends, i, j)
+        i, j = np.minimum(cand[:, 0], cand[:, 1]), np.maximum(cand[:, 0], cand[:, 1])
+        # chords whose spans are far enough apart for some of their edges to count
+        keep = s[ends[j]] - s[starts[i]] > gap_min
+        ei, ej = _expand(starts, ends, i[keep], j[keep])
         if ei.size:
             ok = (ej > ei + 1) & (s[ej] - s[ei + 1] >= gap_min - 1e-12 * s[-1])
             ei, ej = ei[ok], ej[ok]
         if ei.size:
             d = segment_distances(x[ei], x[ei + 1], x[ej], x[ej + 1])
+            d = np.where(d < 0.5 * (s[ej] - s[ei + 1]), d, np.inf)  # the rod came back
             k = int(np.argmin(d))
-            best, pair = float(d[k]), (int(ei[k]), int(ej[k]))
-    # no candidate pair: the rod is clear of itself by more than the reach (min_distance inf)
-    return SelfContact(best, 2.0 * r, bool(best < 2.0 * r), pair)
+            if np.isfinite(d[k]):
+                best, pair = float(d[k]), (int(ei[k]), int(ej[k]))
+    return best, pair
 
 
 def _expand(starts, ends, ci, cj):
-    """All (edge of chord ci, edge of chord cj) pairs, flattened."""
-    if np.all(ends - starts == 1):
-        return starts[ci], starts[cj]
-    out_i, out_j = [], []
-    for a, b in zip(ci, cj, strict=True):
-        ea = np.arange(starts[a], ends[a])
-        eb = np.arange(starts[b], ends[b])
-        out_i.append(np.repeat(ea, eb.size))
-        out_j.append(np.tile(eb, ea.size))
-    if not out_i:
-        return np.zeros(0, int), np.zeros(0, int)
-    return np.concatenate(out_i), np.concatenate(out_j)
+    """All (edge of chord ci, edge of chord cj) pairs, flattened (vectorized)."""
+    m = int(np.max(ends - starts)) if starts.size else 1
+    k = np.arange(m)
+    ea = starts[ci][:, None] + k  # (P, m)
+    eb = starts[cj][:, None] + k
+    va = ea < ends[ci][:, None]
+    vb = eb < ends[cj][:, None]
+    ei = np.broadcast_to(ea[:, :, None], (ci.size, m, m))
+    ej = np.broadcast_to(eb[:, None, :], (ci.size, m, m))
+    valid = va[:, :, None] & vb[:, None, :]
+    return ei[valid], ej[valid]

@@ -1,0 +1,206 @@
+"""Relaxation wherever a user goes (issue 12): every scene from perturbed starts, the
+round-off criterion, stagnation, dynamics defaults, the self-contact check."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.optimize import minimize_scalar
+
+from derod.model.rod import Rod
+from derod.scene.schema import load_scene
+from derod.scene.setup import setup
+from derod.solvers.contact import segment_distances, self_contact
+from derod.solvers.newton import stalled
+from derod.solvers.problem import ROUNDOFF_FACTOR, roundoff_floor
+from derod.solvers.relax import relax
+from derod.solvers.result import Status
+
+SCENES = ("fig1a", "fig1b", "fig1c", "cantilever", "intrinsic", "twisted_straight")
+
+
+def scene_setup(name: str, edges: int, seed: int = 1, perturbation: float | None = None):
+    over = {"rod.edges": edges, "start.seed": seed}
+    if perturbation is not None:
+        over["start.perturbation"] = perturbation
+    sc = load_scene(name, overrides=over)
+    return sc, setup(sc)
+
+
+# ----------------------------------------------------------------------------- reduced matrix
+@pytest.mark.parametrize("name", SCENES)
+@pytest.mark.parametrize("edges", [50, 100])
+def test_perturbed_starts_reach_the_start_equilibrium(name, edges):
+    """5 % starts, seeds 1 and 2: converged, onto the equilibrium relaxed from the unperturbed
+    start (the same discrete state: nodes within 1e-6 of the length scale, far inside the
+    O(h²) discretization band)."""
+    _, base = scene_setup(name, edges, perturbation=0.0)
+    ref = relax(base.rod, base.boundary)
+    assert ref.success, ref.message
+    for seed in (1, 2):
+        _, su = scene_setup(name, edges, seed, 0.05)
+        res = relax(su.start, su.boundary)
+        assert res.success, (seed, res.message)
+        assert res.residual <= res.tol
+        err = np.max(np.linalg.norm(res.rod.nodes - ref.rod.nodes, axis=1)) / su.length_scale
+        assert err <= 1e-6, (seed, err)
+        assert res.self_intersecting is False
+
+
+def test_newton_last_steps_are_quadratic():
+    """fig1a at 400 edges from a 5 % start (a saddle): the final residuals fall as
+    r_{k+1} ≤ C r_k² (log r_{k+1} / log r_k ≥ 1.8 once r_k < 1e-2, above round-off)."""
+    _, su = scene_setup("fig1a", 400, 1, 0.05)
+    res = relax(su.start, su.boundary)
+    assert res.success
+    r = res.residual_history
+    floor = 100 * res.residual_floor
+    pairs = [(a, b) for a, b in zip(r[:-1], r[1:], strict=True) if a < 1e-2 and b > floor]
+    assert pairs, r
+    for a, b in pairs:
+        assert np.log(b) / np.log(a) >= 1.8, r
+    assert res.iterations <= 10
+
+
+# ----------------------------------------------------------------------------- round-off
+def test_roundoff_criterion_cantilever_4000_edges():
+    """At 4000 edges the round-off floor is far above the relative default rtol · force
+    scale: the default run converges at the floor (limited_by round-off, exit status 0 in the
+    CLI); an explicit absolute tol below the floor is not met and says so, early."""
+    _, su = scene_setup("cantilever", 4000, perturbation=0.0)
+    res = relax(su.rod, su.boundary)
+    assert res.status == Status.SUCCESS and res.success
+    assert res.limited_by == "round-off"
+    assert res.tol == pytest.approx(ROUNDOFF_FACTOR * roundoff_floor(su.rod))  # at the start
+    assert res.residual <= res.tol
+    assert "round-off" in res.message
+    low = relax(su.rod, su.boundary, tol=1e-3 * res.residual_floor, max_iter=1000)
+    assert low.status == Status.STAGNATED and not low.success
+    assert low.limited_by is None
+    assert "round-off floor" in low.message and "raise it" in low.message
+    assert low.iterations <= 20  # stopped by the stagnation test, not by max_iter
+
+
+def test_fine_tolerance_where_roundoff_allows():
+    """On a coarse rod the relative default asks for more than the floor: no limited_by."""
+    _, su = scene_setup("cantilever", 20, perturbation=0.0)
+    res = relax(su.rod, su.boundary)
+    assert res.success and res.limited_by is None
+    assert res.tol > ROUNDOFF_FACTOR * res.residual_floor
+    assert res.residual <= res.tol
+
+
+# ----------------------------------------------------------------------------- stagnation
+def test_stagnation_rule():
+    flat = [1.0] * 12
+    assert stalled(flat, flat, 8)
+    assert not stalled(flat, flat, 0)
+    assert not stalled([2.0 ** -k for k in range(12)], flat, 8)  # the residual halves
+    assert not stalled(flat, [2.0 ** -k for k in range(12)], 8)  # the step halves
+    assert not stalled(flat[:5], flat[:5], 8)  # too early to tell
+
+
+def test_stagnated_run_stops_early_with_its_history():
+    """An explicit tol no run can meet: STAGNATED within a few iterations, with the residual
+    history and a hint, never max_iter."""
+    _, su = scene_setup("fig1b", 60, 1, 0.05)
+    res = relax(su.start, su.boundary, tol=1e-30, max_iter=10**6)
+    assert res.status == Status.STAGNATED and not res.success
+    assert res.iterations < 40
+    assert len(res.residual_history) >= res.iterations
+    assert "raise it" in res.message
+
+
+# ----------------------------------------------------------------------------- dynamics
+@pytest.mark.parametrize("name", ["cantilever", "twisted_straight"])
+def test_dynamics_defaults_converge(name):
+    """The scene's solver defaults (dt, damping, max_iter) reach the stable equilibrium
+    that Newton finds, and the run says it did not leave it."""
+    sc, su = scene_setup(name, 100)
+    sv = sc.solver
+    res = relax(su.start, su.boundary, "dynamics", dt=sv.dt, damping=sv.damping,
+                density=sv.density, max_iter=sv.max_iter)
+    assert res.success, res.message
+    ref = relax(su.start, su.boundary, "newton")
+    dist = np.max(np.abs(res.rod.nodes - ref.rod.nodes)) / su.length_scale
+    assert dist <= 1e-6
+    assert res.left_start_equilibrium is False
+    assert res.start_equilibrium["morse_index"] == 0
+    assert "run `dynamics` first" not in res.message
+
+
+def test_dynamics_from_an_unstable_equilibrium_says_it_left_it():
+    """fig1b at 60 edges: the clamped helix is a saddle; damped dynamics comes to rest
+    elsewhere, at lower energy, and the result names the start's Morse index."""
+    sc, su = scene_setup("fig1b", 60)
+    res = relax(su.start, su.boundary, "dynamics", max_iter=2000)
+    assert res.success, res.message
+    eq = res.start_equilibrium
+    assert eq["morse_index"] > 0
+    assert res.left_start_equilibrium is True
+    assert res.energy < eq["energy"]
+    assert "left the equilibrium" in res.message and "Morse index" in res.message
+
+
+# ----------------------------------------------------------------------------- self-contact
+def helix_rod(radius: float, pitch: float, turns: float, per_turn: int) -> Rod:
+    n = int(turns * per_turn)
+    phi = np.linspace(0.0, 2 * np.pi * turns, n + 1)
+    nodes = np.column_stack([radius * np.cos(phi), radius * np.sin(phi),
+                             pitch * phi / (2 * np.pi)])
+    return Rod.from_nodes(nodes, 1.0, 1.0)
+
+
+def helix_turn_distance(radius: float, pitch: float) -> float:
+    """Smallest distance between a point of a circular helix and the next turn (exact, by a
+    1-D minimization over the angle offset δ of the second point)."""
+    c = pitch / (2 * np.pi)
+
+    def d2(delta):
+        return 4 * radius**2 * np.sin(delta / 2) ** 2 + (c * (2 * np.pi + delta)) ** 2
+
+    out = minimize_scalar(d2, bounds=(-np.pi, np.pi), method="bounded",
+                          options={"xatol": 1e-12})
+    return float(np.sqrt(out.fun))
+
+
+def test_segment_distances_known_cases():
+    p = np.array([[0.0, 0, 0], [0, 0, 0], [0, 0, 0]])
+    q = np.array([[1.0, 0, 0], [1, 0, 0], [1, 0, 0]])
+    p2 = np.array([[0.5, -1, 2], [2, 0, 0], [0.0, 1, 0]])
+    q2 = np.array([[0.5, 1, 2], [3, 0, 0], [1.0, 1, 0]])
+    np.testing.assert_allclose(segment_distances(p, q, p2, q2), [2.0, 1.0, 1.0], atol=1e-15)
+
+
+@pytest.mark.parametrize("per_turn", [60, 600])
+def test_helix_contact_distance(per_turn):
+    """Circular helix, radius 1, pitch 0.3: the smallest distance between turns matches the
+    exact value to the chord sagitta; with the default section radius (0.05) the turns are
+    clear, with r = 1 (chords grouped, 600 edges per turn) they interpenetrate."""
+    rod = helix_rod(1.0, 0.3, 3.0, per_turn)
+    exact = helix_turn_distance(1.0, 0.3)
+    sagitta = 1.0 - np.cos(np.pi / per_turn)
+    c = self_contact(rod)
+    assert c.contact_radius == pytest.approx(0.1)
+    assert abs(c.min_distance - exact) <= 2 * sagitta + 1e-12, (c.min_distance, exact)
+    assert not c.self_intersecting
+    big = self_contact(rod, radius=1.0)
+    assert big.self_intersecting
+    assert abs(big.min_distance - exact) <= 2 * sagitta + 1e-12
+
+
+def test_a_rod_made_to_cross_itself_is_reported():
+    """A figure-eight (lemniscate of Gerono) crosses itself at the origin; relaxing it
+    (free ends, no load: it stays put) reports self_intersecting and a distance ≈ 0."""
+    u = np.linspace(0.1 * np.pi, 1.9 * np.pi, 241)  # through (0, 0) at u = π/2 and 3π/2
+    nodes = np.column_stack([np.cos(u), np.sin(u) * np.cos(u), np.zeros_like(u)])
+    rod = Rod.from_nodes(nodes, 1.0, 1.0)
+    c = self_contact(rod)
+    assert c.self_intersecting and c.min_distance < 1e-2
+    i, j = c.pair
+    assert abs(i - j) > 50  # the two branches, not neighbours
+    from derod.model.boundary import Boundary, End
+
+    res = relax(rod, Boundary(End("free"), End("free")), max_iter=5)
+    assert res.self_intersecting is True and res.min_distance < 1e-2
+    assert "passes through itself" in res.message
