@@ -97,7 +97,7 @@ def self_contact(rod: Rod, radius: float | None = None) -> SelfContact:
     best, pair = np.inf, None
     tree = cKDTree(mid)
     for _ in range(MAX_DOUBLINGS + 1):
-        best, pair = _closest_far_pair(tree, reach, starts, ends, x, s, gap_min)
+        best, pair = _closest_far_pair(tree, reach, starts, ends, x, s, gap_min, mid, spread)
         if best <= reach - slack:  # every pair closer than best was among the candidates
             break
         reach *= 2.0
@@ -106,14 +106,17 @@ def self_contact(rod: Rod, radius: float | None = None) -> SelfContact:
     return SelfContact(best, 2.0 * r, bool(best < 2.0 * r), pair)
 
 
-def _closest_far_pair(tree, reach, starts, ends, x, s, gap_min):
+def _closest_far_pair(tree, reach, starts, ends, x, s, gap_min, mid, spread):
     """(distance, edge pair) of the closest far-apart edges among chords within ``reach``."""
     best, pair = np.inf, None
     cand = tree.query_pairs(reach, output_type="ndarray")
     if cand.size:
         i, j = np.minimum(cand[:, 0], cand[:, 1]), np.maximum(cand[:, 0], cand[:, 1])
-        # chords whose spans are far enough apart for some of their edges to count
-        keep = s[ends[j]] - s[starts[i]] > gap_min
+        # chords that may hold a pair that counts: far enough apart along the rod, and
+        # closer (at least) than half their largest arc gap
+        span = s[ends[j]] - s[starts[i]]
+        low = np.linalg.norm(mid[i] - mid[j], axis=1) - spread[i] - spread[j]
+        keep = (span > gap_min) & (low < 0.5 * span)
         ei, ej = _expand(starts, ends, i[keep], j[keep])
         if ei.size:
             ok = (ej > ei + 1) & (s[ej] - s[ei + 1] >= gap_min - 1e-12 * s[-1])
