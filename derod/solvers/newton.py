@@ -1,29 +1,44 @@
 """Newton's method on the gradient system g(q) = 0, for any equilibrium (saddles included).
 
 The clamped Lancret helices are saddles (Morse index up to 8), so the energy is no guide on
-its own. Two levels of globalization:
+its own. Attempts, each stopped early by the stagnation test (``stall_iter``) or when the
+residual grows a thousandfold (wandering off):
 
 1. **Watchdog Newton** (Chamberlain et al. 1982). Merit: the energy where the Hessian on the
    free unknowns is positive definite (then the Newton step descends it), else φ = ½|g|²,
-   which the Newton direction always descends (∇φ·d = −|g|²). Cartesian steps along soft
-   bending modes stretch the stiff edges at second order, so near a saddle a full Newton step
-   can raise φ by orders of magnitude although the *next* Newton step removes that stretch.
-   Up to ``watchdog`` full steps are taken without a monotone decrease; if φ has not dropped
-   below its reference value by then, the solver returns to the reference state and
-   backtracks from there. Its last steps are pure Newton steps: quadratic convergence.
-2. **Newton homotopy from the start** when the watchdog run stagnates, fails or wanders off
-   (the residual grows a thousandfold). With g₀ = g(q₀) at the start q₀, the stages solve
-   g(q) = (1 − t) g₀ — the rod with an extra dead generalized load (1 − t) g₀, of which q₀ is
-   the equilibrium at t = 0 — for t → 1, each by watchdog Newton from the previous stage;
-   a stage that fails is retried with half the step in t. The path leads to the equilibrium
-   connected to the start, whatever its Morse index; the last stage (t = 1) is the plain
-   problem, solved to ``tol`` by Newton.
+   which the Newton direction always descends (∇φ·d = −|g|²). Up to ``watchdog`` full steps
+   are taken without a monotone decrease; if φ has not dropped below its reference value by
+   then, the solver returns to the reference state and backtracks from there. The full step
+   is the better (smaller |g|) of the plain Cartesian step and the same step with its
+   second-order stretch removed (:meth:`Problem.step_keep_lengths`): a Cartesian step along a
+   soft bending mode lengthens the stiff edges by |Δe_⊥|²/2|e|, which is what made full steps
+   near the helices' saddles fail; the correction is O(|Δq|²), so the last steps stay
+   quadratic.
+2. The same from the start moved onto its rest lengths (:meth:`Problem.start_at_rest_lengths`;
+   only if that lowers the energy): a perturbed start is stretched, a saddle search from it
+   is not.
+3. **Newton homotopy from the start** (at most ``HOMOTOPY_BUDGET`` iterations). With
+   g₀ = g(q₀), the stages solve g(q) = (1 − t) g₀ — the rod with an extra dead generalized
+   load (1 − t) g₀, of which q₀ is the equilibrium at t = 0 — for t → 1, each by watchdog
+   Newton from the previous stage; a failed stage is retried with half the step in t. It
+   follows the equilibrium connected to the start, whatever its Morse index.
+4. **Energy descent** (:func:`~derod.solvers.minimize.minimize`) to a residual 1 % of the
+   start's, then Newton: a stable equilibrium, not necessarily the one nearest the start (the
+   message says so; ``result.strategy == "descent"``).
+
+Which attempt found the result is ``result.strategy``. Measured on the hard cases of issue 12
+(see benchmarks/README.md, robustness): the error-oriented damped Newton NLEQ-ERR (Deuflhard
+2004) converged in 0 of 9 (its monotonicity test on simplified Newton corrections rejects the
+full steps: Θ = 88 at the first step of fig1b, 100 edges, unperturbed) and a Levenberg–
+Marquardt trust region on φ (step −Re[(H + iσ)⁻¹ g], ratio test) in 0 of the 4 tried
+(stalled at residuals ~1e-5, 2–19 % off the start's equilibrium); the plain watchdog in 3 of
+9; watchdog + length-keeping steps in 7 of 9, + rest-length start, homotopy and descent in 8.
 
 Stopping (see :func:`derod.solvers.problem.resolve_tol`): SUCCESS at res ≤ tol; at the round-off
 floor with a vanishing step, SUCCESS with ``limited_by = "round-off"`` when ``tol`` was not
 given, STAGNATED with the round-off message when an explicit ``tol`` is below the floor;
 STAGNATED when neither the residual nor the Newton step has halved in ``stall_iter``
-iterations (and the homotopy could not help either).
+iterations and no other attempt helped; NOT_FINITE at once (the last finite state is kept).
 """
 
 from __future__ import annotations

@@ -10,8 +10,16 @@ from derod.solvers import METHODS, RelaxResult
 def relax(rod: Rod, boundary: Boundary, method: str = "newton", **options) -> RelaxResult:
     """Relax ``rod`` under ``boundary`` with ``method`` in newton | minimize | dynamics.
 
-    Options go to the method (``tol``, ``max_iter``, ``callback``; dynamics: ``dt``,
-    ``damping``, ``density``, ``rot_inertia``, ``frame_every``). The input rod is not changed.
+    Options go to the method (``tol``, ``rtol``, ``max_iter``, ``callback``; newton:
+    ``stall_iter``, ``homotopy``, ``descent``; dynamics: ``dt``, ``damping``, ``density``,
+    ``rot_inertia``, ``frame_every``, ``adapt_dt``, ``dt_max``). The input rod is not changed.
+
+    Tolerance: ``tol`` given is absolute (max |free generalized force|); ``tol`` None (the
+    default) means max(rtol · force_scale, 10 × round-off floor), the same relative accuracy
+    at every N that never asks for less than double precision can give; a run that converges
+    at the floor has ``limited_by == "round-off"``. See
+    :func:`derod.solvers.problem.resolve_tol`. Every result carries the self-contact check
+    (``min_distance``, ``self_intersecting``; :mod:`derod.solvers.contact`).
     """
     try:
         fn = METHODS[method]
