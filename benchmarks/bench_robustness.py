@@ -83,6 +83,7 @@ def run_case(name: str, n: int, seeds, amps, method: str, max_iter: int | None) 
                 "floor": float(res.residual_floor), "error": err, "band": band,
                 "to_start": bool(res.success and err <= band),
                 "self_intersecting": getattr(res, "self_intersecting", None),
+                "strategy": getattr(res, "strategy", None),
                 "ref_status": ref.status.name.lower(), "ref_residual": float(ref.residual),
                 "wall_s": float(res.wall_s),
             })

@@ -247,7 +247,15 @@ class _Run:
             if self.callback is not None:
                 self.callback(self.it, res)
             d, pd = p.newton_direction(ev)
-            if (p.converged(res) if final else res <= tol):
+            if not final and res <= tol:
+                return Status.SUCCESS, ev, pd
+            if final and res <= p.tol and (
+                    not p.tol_is_floor or p.at_roundoff(res_hist, window=2)
+                    or (d is not None and p.norm(d) <= VANISHING_STEP)):
+                # at a tolerance set by the floor, also the step must vanish (or the
+                # residual have stopped falling): res ≤ 10 × floor alone can leave the
+                # ill-conditioned soft modes of a fine rod far from converged
+                p.converged(res)
                 return Status.SUCCESS, ev, pd
             if d is None or not np.isfinite(d).all():
                 return Status.SINGULAR, ev, pd
