@@ -38,14 +38,14 @@ class StudyPoint:
 
 
 def equilibrium_at(family: Family, value: float, edges: int | None = None,
-                   tol: float = 1e-9, max_iter: int = 50):
+                   tol: float | None = None, max_iter: int = 50):
     """(boundary, Newton result) of ``family`` at ``value``."""
     rod, boundary = family(float(value), edges)
     return boundary, relax(rod, boundary, "newton", tol=tol, max_iter=max_iter)
 
 
 def point(family: Family, value: float, k: int = 4, edges: int | None = None,
-          tol: float = 1e-9, keep_spectrum: bool = False, **spectrum_options) -> StudyPoint:
+          tol: float | None = None, keep_spectrum: bool = False, **spectrum_options) -> StudyPoint:
     """The equilibrium of ``family`` at ``value`` and its ``k`` lowest eigenvalues."""
     boundary, res = equilibrium_at(family, value, edges, tol=tol)
     sp = spectrum(res.rod, boundary, k=k, vectors=keep_spectrum, warn=False,
@@ -56,7 +56,7 @@ def point(family: Family, value: float, k: int = 4, edges: int | None = None,
 
 
 def sweep(family: Family, values, k: int = 4,
-          callback: Callable[[StudyPoint], None] | None = None, tol: float = 1e-9,
+          callback: Callable[[StudyPoint], None] | None = None, tol: float | None = None,
           **spectrum_options) -> list[StudyPoint]:
     """:func:`point` at every value, in order."""
     out = []
@@ -97,7 +97,7 @@ class Crossing:
 
 
 def locate_crossings(family: Family, points: list[StudyPoint], xtol: float = 1e-6,
-                     max_steps: int = 60, tol: float = 1e-9,
+                     max_steps: int = 60, tol: float | None = None,
                      **spectrum_options) -> list[Crossing]:
     """Every change of the Morse index between consecutive converged sweep points (points where
     the relaxation failed are skipped, so a bracket may span them), located

@@ -49,7 +49,10 @@ def add_args(p: argparse.ArgumentParser) -> None:
                    help="relaxation method (overrides solver.method)")
     p.add_argument("--perturbation", type=float, help="start perturbation A (start.perturbation)")
     p.add_argument("--seed", type=int, help="seed of the perturbation (start.seed)")
-    p.add_argument("--tol", type=float, help="absolute residual tolerance (solver.tol)")
+    p.add_argument("--tol", type=positive_float,
+                   help="absolute residual tolerance (solver.tol; default: relative, --rtol)")
+    p.add_argument("--rtol", type=positive_float,
+                   help="relative residual tolerance (solver.rtol, default 1e-9)")
     p.add_argument("--max-iter", type=int, help="iteration limit (solver.max_iter)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override any scene key, e.g. --set lancret.M3=0.06 (repeatable)")
@@ -69,7 +72,8 @@ def _overrides(args) -> dict:
     ov = {}
     for key, attr in (("rod.edges", "edges"), ("solver.method", "method"),
                       ("start.perturbation", "perturbation"), ("start.seed", "seed"),
-                      ("solver.tol", "tol"), ("solver.max_iter", "max_iter"),
+                      ("solver.tol", "tol"), ("solver.rtol", "rtol"),
+                      ("solver.max_iter", "max_iter"),
                       ("output.tube_radius", "tube_radius")):
         value = getattr(args, attr)
         if value is not None:
@@ -156,7 +160,8 @@ def _print_summary(scene, report: dict, out: Path) -> None:
     print(f"  {report['method']}: {report['status']} after {report['iterations']} iterations, "
           f"residual {report['residual']:.2e} (relative {report['residual_relative']:.1e}), "
           f"{report['wall_s']:.2f} s, {report['edges']} edges")
-    if report["status"] != "converged":
+    if report["status"] != "converged" or report.get("limited_by") or \
+            report.get("self_intersecting") or report.get("left_start_equilibrium"):
         print(f"  {report['message']}")
     if report["morse_index"]:
         print(f"  a saddle: the equilibrium is unstable (Morse index {report['morse_index']}: "

@@ -58,3 +58,4 @@ def solve_symmetric(hband: np.ndarray, rhs: np.ndarray) -> tuple[np.ndarray | No
     if x is not None:
         return x, True
     return lu_solve(hband, rhs), False
+

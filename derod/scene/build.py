@@ -93,7 +93,7 @@ def build(data: Mapping[str, Any], source: str, checker: Checker) -> Scene:
     raw["start"] = {"perturbation": start.perturbation, "seed": start.seed}
     if start.state is not None:
         raw["start"]["state"] = str(start.state)
-    raw["solver"] = dict(vars(solver))
+    raw["solver"] = {k: v for k, v in vars(solver).items() if v is not None}  # TOML: no null
     raw["output"] = {"dir": str(output.dir), "tube_radius": output.tube_radius}
     return Scene(title=title, source=source, rod=rod_spec, lancret=lancret, boundary=boundary,
                  start=start, solver=solver, output=output, raw=raw)
@@ -314,7 +314,9 @@ def _solver(data: Mapping[str, Any], checker: Checker) -> SolverSpec:
 
     return SolverSpec(
         method=checker.choice(sv, "solver", "method", default("solver.method"), SOLVER_METHODS),
-        tol=real("tol", positive=True), max_iter=integer("max_iter", 1),
+        tol=real("tol", positive=True) if sv.get("tol") is not None else None,
+        rtol=real("rtol", positive=True), stall_iter=integer("stall_iter", 1),
+        max_iter=integer("max_iter", 1),
         dt=_scaled(checker, "solver.dt", real("dt", positive=True)),
         damping=real("damping", nonnegative=True),
         density=real("density", positive=True), frame_every=integer("frame_every", 0),

@@ -90,8 +90,14 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
     "solver": {
         "method": Key("the solver", "newton", " | ".join(SOLVER_METHODS)),
-        "tol": Key("the residual tolerance", 1e-9,
-                   "> 0: max |generalized force| on the free unknowns"),
+        "tol": Key("the absolute residual tolerance", None,
+                   "> 0: max |generalized force| on the free unknowns; unset: the relative "
+                   "default rtol · force scale, never below 10 × the round-off floor"),
+        "rtol": Key("the relative residual tolerance", 1e-9,
+                    "> 0: with tol unset, max |force| ≤ rtol · (B/L² + |F| + |M|/L)"),
+        "stall_iter": Key("the stagnation window", 8,
+                          "integer >= 1: stop when neither the residual nor the step has "
+                          "halved in this many iterations (newton)"),
         "max_iter": Key("the iteration limit", 100, "integer >= 1"),
         "dt": Key("the time step", 1.0, "dynamics: > 0"),
         "damping": Key("the damping rate", 1.0, "dynamics: >= 0 (1/time)"),

@@ -73,7 +73,9 @@ class StartSpec:
 @dataclass(frozen=True)
 class SolverSpec:
     method: str
-    tol: float
+    tol: float | None  # absolute; None: the relative default (rtol)
+    rtol: float
+    stall_iter: int
     max_iter: int
     dt: float
     damping: float
@@ -82,7 +84,9 @@ class SolverSpec:
 
     def options(self) -> dict:
         """Keyword options of :func:`derod.relax` for this method."""
-        opts = {"tol": self.tol, "max_iter": self.max_iter}
+        opts = {"tol": self.tol, "rtol": self.rtol, "max_iter": self.max_iter}
+        if self.method == "newton":
+            opts["stall_iter"] = self.stall_iter
         if self.method == "dynamics":
             opts.update(dt=self.dt, damping=self.damping, density=self.density,
                         frame_every=self.frame_every)

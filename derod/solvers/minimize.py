@@ -11,7 +11,7 @@ import numpy as np
 from derod.energy.banded import cholesky_solve, shift_band
 from derod.model.boundary import Boundary
 from derod.model.rod import Rod
-from derod.solvers.problem import Problem, finite
+from derod.solvers.problem import DEFAULT_RTOL, Problem, finite
 from derod.solvers.result import RelaxResult, Status
 
 
@@ -45,13 +45,16 @@ def _negative_curvature(H, Hs, n_iter: int = 30, seed: int = 0) -> np.ndarray:
 def minimize(
     rod: Rod,
     boundary: Boundary,
-    tol: float = 1e-9,
+    tol: float | None = None,
     max_iter: int = 200,
     callback: Callable[[int, float], None] | None = None,
     max_backtracks: int = 50,
+    rtol: float = DEFAULT_RTOL,
 ) -> RelaxResult:
-    """Descend the energy to a local minimum; ``tol`` bounds max |free generalized force|."""
-    p = Problem(rod, boundary)
+    """Descend the energy to a local minimum; ``tol`` bounds max |free generalized force|
+    (None: the relative default of :func:`derod.solvers.problem.resolve_tol`)."""
+    p = Problem(rod, boundary, tol, rtol)
+    tol = p.tol
     residuals: list[float] = []
     it = 0
     try:

@@ -5,12 +5,19 @@ from __future__ import annotations
 import time
 
 import numpy as np
+from scipy.linalg import solve_banded
 
 from derod.energy.banded import cholesky_solve, lu_solve, reduce_band, shift_band
 from derod.energy.rod_energy import Evaluation, RodEnergy
 from derod.model.boundary import Boundary, clamp_edge, place_clamp
 from derod.model.rod import Rod
-from derod.solvers.result import MESSAGES, ROUNDOFF_FACTOR, RelaxResult, Status
+from derod.solvers.contact import self_contact
+from derod.solvers.result import MESSAGES, ROUNDOFF_FACTOR, RelaxResult, Status, message_for
+
+DEFAULT_RTOL = 1e-9
+"""Default relative tolerance: max |free force| ≤ rtol · force_scale (see :func:`resolve_tol`)."""
+PLATEAU_FACTOR = 1e3
+"""A residual within this multiple of the floor that stops decreasing is at round-off."""
 
 
 def apply_end_rotations(rod: Rod, boundary: Boundary) -> Rod:
@@ -42,7 +49,8 @@ def apply_end_rotations(rod: Rod, boundary: Boundary) -> Rod:
 class Problem:
     """Working copy of a rod, its energy, and the range of free unknowns q[lo:hi]."""
 
-    def __init__(self, rod: Rod, boundary: Boundary):
+    def __init__(self, rod: Rod, boundary: Boundary, tol: float | None = None,
+                 rtol: float = DEFAULT_RTOL):
         self.rod = apply_end_rotations(rod, boundary)
         self.boundary = boundary
         self.energy = RodEnergy(self.rod, boundary)
@@ -50,6 +58,38 @@ class Problem:
         self.n_evaluations = 0
         self.t0 = time.perf_counter()
         self.last_finite = self.rod.copy()  # returned instead of a state that became NaN/inf
+        self.floor = roundoff_floor(self.rod)
+        self.explicit_tol = tol is not None
+        self.tol, self.tol_is_floor = resolve_tol(self.rod, boundary, tol, rtol, self.floor)
+        self.tol_rel = rtol * force_scale(self.rod, boundary)
+        self.limited_by: str | None = None
+        # (f, q0): an extra dead load f on the free unknowns, potential −f·(q − q0)
+        self.homotopy_load: tuple[np.ndarray, np.ndarray] | None = None
+        h = float(np.mean(self.rod.rest_lengths))
+        # weights of the step norm: node coordinates in edge lengths, angles in radians
+        w = np.ones(self.rod.n_dofs)
+        n = self.rod.n_edges
+        w[: 4 * n].reshape(n, 4)[:, :3] = 1.0 / h
+        w[4 * n :] = 1.0 / h
+        self.weights = w[self.lo : self.hi]
+
+    def norm(self, d: np.ndarray) -> float:
+        """RMS of a step on the free unknowns (nodes in edge lengths, angles in radians)."""
+        return float(np.sqrt(np.mean((self.weights * d) ** 2))) if d.size else 0.0
+
+    def converged(self, res: float) -> bool:
+        """res ≤ tol; sets ``limited_by = "round-off"`` when the default tol is the floor's."""
+        if res <= self.tol:
+            self.limited_by = "round-off" if self.tol_is_floor else None
+            return True
+        return False
+
+    def at_roundoff(self, residuals: list[float], window: int = 3) -> bool:
+        """The residual is within PLATEAU_FACTOR of the floor and has not halved in the last
+        ``window`` iterations (the floor estimate is only an estimate)."""
+        if len(residuals) <= window or residuals[-1] > PLATEAU_FACTOR * self.floor:
+            return False
+        return min(residuals[-window:]) > 0.5 * min(residuals[:-window])
 
     def keep_finite(self) -> None:
         """Remember the current state as the last finite one."""
@@ -61,8 +101,16 @@ class Problem:
         self.energy.rod = self.rod
 
     def evaluate(self, q: np.ndarray, want: int) -> Evaluation:
+        """Energy (and gradient, Hessian) at q, with the homotopy load if one is set."""
         self.n_evaluations += 1
-        return self.energy.evaluate(q, want)
+        ev = self.energy.evaluate(q, want)
+        if self.homotopy_load is not None:
+            f, q0 = self.homotopy_load
+            ev.energy -= float(f @ (q[self.lo : self.hi] - q0))
+            ev.work -= float(f @ (q[self.lo : self.hi] - q0))
+            if ev.grad is not None:
+                ev.grad[self.lo : self.hi] -= f
+        return ev
 
     def free(self, v: np.ndarray) -> np.ndarray:
         return v[self.lo : self.hi]
@@ -93,15 +141,92 @@ class Problem:
         out[self.lo : self.hi] += alpha * d
         return out
 
+    def step_keep_lengths(self, q: np.ndarray, d: np.ndarray, alpha: float) -> np.ndarray:
+        """``step``, then the second-order stretch of the step removed from the free nodes.
+
+        A Cartesian step Δe on an edge e changes its length by t·Δe to first order and by
+        |Δe_⊥|²/(2|e|) more; that excess, weighted by the stiff EA, is what makes a full
+        Newton step along a soft bending mode look bad. One Gauss–Newton projection onto the
+        lengths |e| + t·Δe (the first-order prediction) removes it: the smallest node
+        correction δx (fixed nodes kept) with t'ᵢ·(δx_{i+1} − δx_i) = −excessᵢ, a tridiagonal
+        system. The correction is O(|Δe|²), so Newton stays quadratic.
+        """
+        out = self.step(q, d, alpha)
+        n = self.rod.n_edges
+        x0 = _nodes_of(q, n)
+        x1 = _nodes_of(out, n)
+        e0 = np.diff(x0, axis=0)
+        e1 = np.diff(x1, axis=0)
+        l0 = np.linalg.norm(e0, axis=1)
+        t0 = e0 / l0[:, None]
+        target = l0 + np.einsum("ij,ij->i", t0, e1 - e0)
+        l1 = np.linalg.norm(e1, axis=1)
+        excess = l1 - target
+        if not (np.all(target > 0) and np.isfinite(excess).all()):
+            return out
+        t1 = e1 / l1[:, None]
+        node = np.arange(n + 1)
+        free = ((4 * node >= self.lo) & (4 * node + 2 < self.hi)).astype(float)
+        lam = _length_multipliers(t1, free, -excess)
+        if lam is None:
+            return out
+        x1 = x1 + _tangent_moves(t1, lam, free)
+        out[: 4 * n].reshape(n, 4)[:, :3] = x1[:n]
+        out[4 * n :] = x1[n]
+        return out
+
+    def start_at_rest_lengths(self, rod: Rod, iterations: int = 6) -> Rod | None:
+        """A copy of ``rod`` with its free nodes moved (Gauss–Newton, smallest displacement)
+        so that every edge has its rest length; None if that does not lower the energy (a
+        start stretched so much that the projection folds it)."""
+        n = rod.n_edges
+        x = rod.nodes.copy()
+        node = np.arange(n + 1)
+        free = ((4 * node >= self.lo) & (4 * node + 2 < self.hi)).astype(float)
+        for _ in range(iterations):
+            e = np.diff(x, axis=0)
+            length = np.linalg.norm(e, axis=1)
+            t = e / length[:, None]
+            lam = _length_multipliers(t, free, -(length - rod.rest_lengths))
+            if lam is None:
+                return None
+            x += _tangent_moves(t, lam, free)
+        out = rod.copy()
+        out.nodes[:] = x
+        if not np.isfinite(x).all():
+            return None
+        e0 = self.energy.evaluate(rod.q, 0).energy
+        out.refresh_frames()
+        saved = self.energy.rod
+        self.energy.rod = out
+        e1 = self.energy.evaluate(out.q, 0).energy
+        self.energy.rod = saved
+        return out if np.isfinite(e1) and e1 < e0 else None
+
     def result(self, method: str, status: Status, residuals: list[float], ev: Evaluation,
                iterations: int, positive_definite: bool | None = None, **extra) -> RelaxResult:
         res = residuals[-1] if residuals else float("nan")
         r0 = residuals[0] if residuals else float("nan")
         floor = roundoff_floor(self.rod)
-        message = MESSAGES[status]
-        if status in (Status.MAX_ITER, Status.LINE_SEARCH) and res <= ROUNDOFF_FACTOR * floor:
-            message += (f"; the residual {res:.2e} has reached the round-off floor (about "
-                        f"{floor:.1e}) of this rod: a smaller tol cannot be met, raise it")
+        message = message_for(status, method)
+        limited_by = self.limited_by if status == Status.SUCCESS else None
+        if limited_by == "round-off":
+            message = (f"converged at round-off: residual {res:.2e} ≤ tol {self.tol:.2e}, which "
+                       f"the round-off floor of this rod sets (10 × about {floor:.1e}; "
+                       f"rtol · force scale, {self.tol_rel:.1e}, is below what double "
+                       "precision can resolve)")
+        if status in (Status.MAX_ITER, Status.LINE_SEARCH, Status.STAGNATED) and \
+                res <= PLATEAU_FACTOR * floor:
+            message = MESSAGES[status] + (
+                f"; the residual {res:.2e} has reached the round-off floor (about "
+                f"{floor:.1e}) of this rod: a smaller tol cannot be met, raise it (or leave "
+                "tol unset: the default is relative and never below the floor)")
+        contact = self_contact(self.rod)
+        if contact.self_intersecting:
+            message += (f"; warning: the rod passes through itself (edges {contact.pair[0]} "
+                        f"and {contact.pair[1]} are {contact.min_distance:.2e} apart, less "
+                        f"than the section diameter {contact.contact_radius:.2e}; derod has "
+                        "no contact model)")
         return RelaxResult(
             rod=self.rod, method=method, status=status, message=message,
             residual_floor=floor,
@@ -112,7 +237,9 @@ class Problem:
                           "stretch": float(ev.stretch), "load": float(ev.work),
                           "total": float(ev.energy)},
             wall_s=time.perf_counter() - self.t0, n_evaluations=self.n_evaluations,
-            positive_definite=positive_definite, **extra,
+            positive_definite=positive_definite, tol=self.tol, limited_by=limited_by,
+            min_distance=contact.min_distance, contact_radius=contact.contact_radius,
+            self_intersecting=contact.self_intersecting, **extra,
         )
 
 
@@ -122,6 +249,73 @@ def roundoff_floor(rod: Rod) -> float:
     ulp = float(np.spacing(np.max(np.abs(rod.nodes))))
     le = rod.rest_lengths
     return 2.0 * ulp * float(np.max(rod.EA / le + rod.B / le**3))
+
+
+def _length_multipliers(t: np.ndarray, free: np.ndarray, change: np.ndarray):
+    """λ of the smallest node move δx = Aᵀλ with tᵢ·(δx_{i+1} − δx_i) = changeᵢ (A: the
+    edge-length Jacobian on the free nodes; A Aᵀ is tridiagonal); None if singular."""
+    n = t.shape[0]
+    diag = free[:-1] + free[1:]
+    off = -np.einsum("ij,ij->i", t[:-1], t[1:]) * free[1:-1]  # (i, i+1)
+    active = diag > 0
+    ab = np.zeros((3, n))
+    ab[0, 1:] = off
+    ab[1] = np.where(active, diag, 1.0)
+    ab[2, :-1] = off
+    try:
+        lam = solve_banded((1, 1), ab, np.where(active, change, 0.0))
+    except (np.linalg.LinAlgError, ValueError):
+        return None
+    return lam if np.isfinite(lam).all() else None
+
+
+def _tangent_moves(t: np.ndarray, lam: np.ndarray, free: np.ndarray) -> np.ndarray:
+    """δx = Aᵀλ (n+1, 3), zero on the fixed nodes."""
+    dx = np.zeros((t.shape[0] + 1, 3))
+    dx[:-1] -= t * lam[:, None]
+    dx[1:] += t * lam[:, None]
+    return dx * free[:, None]
+
+
+def _nodes_of(q: np.ndarray, n: int) -> np.ndarray:
+    """Node positions (n+1, 3) from the interleaved unknowns."""
+    x = np.empty((n + 1, 3))
+    x[:n] = q[: 4 * n].reshape(n, 4)[:, :3]
+    x[n] = q[4 * n :]
+    return x
+
+
+def force_scale(rod: Rod, boundary: Boundary) -> float:
+    """Force scale of a rod (force units, as the residual): B_max / L² (the Euler buckling
+    load scale) plus the dead end loads |F| + |M| / L."""
+    L = float(np.sum(rod.rest_lengths))
+    f = float(np.max(rod.B)) / L**2
+    for end in (boundary.start, boundary.end):
+        if end.loaded:
+            f += float(np.linalg.norm(end.force)) + float(np.linalg.norm(end.couple)) / L
+    return f
+
+
+def resolve_tol(rod: Rod, boundary: Boundary, tol: float | None, rtol: float,
+                floor: float | None = None) -> tuple[float, bool]:
+    """The absolute residual tolerance of a run, and whether it was set by the round-off floor.
+
+    ``tol`` given: it is used as is (absolute, max |free generalized force| in the rod's
+    units); a ``tol`` below the floor is not met, and the run says so. ``tol`` None: the
+    default ``max(rtol · force_scale, ROUNDOFF_FACTOR · floor)``, which means the same
+    relative accuracy at every N and never asks for less than round-off; when the floor term
+    is the larger, a converged run reports ``limited_by = "round-off"``.
+    """
+    if floor is None:
+        floor = roundoff_floor(rod)
+    if tol is not None:
+        if not (np.isfinite(tol) and tol > 0):
+            raise ValueError(f"tol must be > 0, got {tol!r}")
+        return float(tol), False
+    if not (np.isfinite(rtol) and rtol > 0):
+        raise ValueError(f"rtol must be > 0, got {rtol!r}")
+    rel = rtol * force_scale(rod, boundary)
+    return (rel, False) if rel >= ROUNDOFF_FACTOR * floor else (ROUNDOFF_FACTOR * floor, True)
 
 
 def finite(ev: Evaluation) -> bool:
