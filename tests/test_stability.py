@@ -207,3 +207,33 @@ def test_continuation_in_end_rotation_finds_the_threshold_and_switches_branch():
     assert all(p.morse_index == 0 for p in after)
     assert np.max(np.abs(after[-1].rod.nodes[:, :2])) > 1e-2
     assert max(p.param for p in c.points) >= 11.0
+
+
+def test_continuation_in_a_clamp_displacement_buckles_a_column(tmp_path):
+    """derod stability --continue boundary.end_displacement on a clamped-clamped column:
+    Euler's load 4π²B/L² reached by moving the end clamp, Δ = P L / EA (the critical value is
+    interpolated inside the continuation step, hence the 3 % band)."""
+    import json
+
+    from derod.cli.main import main
+
+    scene = tmp_path / "column.toml"
+    scene.write_text('[rod]\nlength = 1.0\nedges = 60\nbending = 1.0\ntwisting = 1.0\n'
+                     '[boundary]\nstart = "clamp"\nend = "clamp"\n')
+    out = tmp_path / "c"
+    assert main(["stability", str(scene), "--continue", "boundary.end_displacement=0:-0.04",
+                 "--direction", "0,0,1", "--quiet", "--out", str(out)]) == 0
+    rep = json.loads((out / "stability.json").read_text())
+    EA = 4.0 / 0.05**2  # the default section
+    expected = -4 * np.pi**2 / EA
+    (first, *_) = rep["critical"]
+    assert first["param"] == pytest.approx(expected, rel=0.03)
+    assert (first["morse_before"], first["morse_after"]) == (0, 2)  # double: axisymmetric
+
+
+def test_a_displacement_on_a_free_end_is_refused(capsys):
+    from derod.cli.main import main
+
+    assert main(["validate", "cantilever", "--set", "boundary.end_displacement=[0, 0, 0.1]"]) == 2
+    assert "boundary.end_displacement: a prescribed displacement needs a clamped end" in \
+        capsys.readouterr().err

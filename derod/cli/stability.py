@@ -37,11 +37,16 @@ def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sweep", metavar="PARAM=LO:HI:N",
                    help=f"sweep one of {', '.join(SWEEPABLE)} over N values in [LO, HI]")
     p.add_argument("--continue", dest="cont", metavar="PARAM=LO:HI",
-                   help="pseudo-arclength continuation in boundary.end_rotation (clamped end) "
-                        "or boundary.end_force (magnitude along --force-direction) from LO to "
-                        "HI, with branch switching at the first loss of stability")
-    p.add_argument("--force-direction", default="1,0,0", metavar="X,Y,Z",
-                   help="direction of the end force for --continue boundary.end_force")
+                   help="pseudo-arclength continuation from LO to HI in boundary.end_rotation "
+                        "(clamped end, about its tangent), boundary.end_force (magnitude along "
+                        "--direction), boundary.end_displacement (the clamp at s = L moved by "
+                        "λ along --direction) or boundary.end_turn (the clamp turned by λ rad "
+                        "about --direction), with branch switching at the first loss of "
+                        "stability")
+    p.add_argument("--direction", "--force-direction", dest="force_direction",
+                   default="1,0,0", metavar="X,Y,Z",
+                   help="direction of the end force or displacement, or the turn axis "
+                        "(default 1,0,0)")
     p.add_argument("--xtol", type=positive_float, default=1e-6,
                    help="relative tolerance of the located critical values (default 1e-6)")
     p.add_argument("--edges", type=int, help="number of edges (overrides rod.edges)")
@@ -79,7 +84,9 @@ def parse_sweep(text: str) -> tuple[str, np.ndarray]:
     return param, np.linspace(lo, hi, n)
 
 
-CONTINUABLE = {"boundary.end_rotation": "end_rotation", "boundary.end_force": "end_force"}
+CONTINUABLE = {"boundary.end_rotation": "end_rotation", "boundary.end_force": "end_force",
+               "boundary.end_displacement": "end_displacement",
+               "boundary.end_turn": "end_turn"}
 
 
 def parse_continue(text: str) -> tuple[str, float, float]:

@@ -282,6 +282,12 @@ def _boundary(data: Mapping[str, Any], checker: Checker, has_lancret: bool,
                     f"{'free' if what == 'force' else 'free or pin'}, or remove it"
                 )
             values[f"{side}_{what}"] = vec
+        for what in ("displacement", "turn"):
+            vec = checker.vector(bnd, "boundary", f"{side}_{what}")
+            if vec is not None and any(vec) and kind is not None and kind != "clamp":
+                checker.add(f"boundary.{side}_{what}: a prescribed {what} needs a clamped "
+                            f"{side}, but boundary.{side} = '{kind}'")
+            values[f"{side}_{what}"] = vec
     if kinds["start"] == "clamp" and kinds["end"] == "clamp" and edges is not None and edges < 4:
         checker.add(f"rod.edges: at least 4 edges are needed with both ends clamped, got {edges}")
     if any(v is None for v in values.values()):

@@ -61,6 +61,10 @@ class BoundarySpec:
     end_force: tuple[float, float, float]
     start_couple: tuple[float, float, float]
     end_couple: tuple[float, float, float]
+    start_displacement: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    end_displacement: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    start_turn: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    end_turn: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
