@@ -12,6 +12,7 @@ import argparse
 import importlib
 import sys
 import traceback
+import warnings
 
 from derod import __version__
 from derod.output.files import release_outputs
@@ -65,7 +66,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _one_line(exc: BaseException) -> str:
-    return " ".join(str(exc).replace("\n", "; ").split()) or type(exc).__name__
+    """The message on one line, with control characters (terminal escapes) made visible."""
+    text = " ".join(str(exc).replace("\n", "; ").split()) or type(exc).__name__
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -86,7 +89,10 @@ def main(argv: list[str] | None = None) -> int:
             return EXIT_USAGE
         args._argv = ["derod", *argv]
         try:
-            with signals_raise():
+            # floating-point RuntimeWarnings (overflow in a diverging run, ...) are reported as
+            # solver statuses, not as numpy's multi-line warnings in the middle of the output
+            with signals_raise(), warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
                 return int(args._run(args) or 0)
         finally:
             release_outputs()
