@@ -128,11 +128,8 @@ def _rod(data: Mapping[str, Any], checker: Checker, has_lancret: bool) -> dict[s
         checker.add(f"rod.length / rod.edges = {num(length / edges)} is below {SCALE_MIN:g}: "
                     "the edges would be too short to compute with (fewer edges, or rescale)")
         length = None
-    radius = checker.real(rod, "rod", "radius", default("rod.radius"), positive=True)
-    if radius is not None and not (SCALE_MIN <= radius <= SCALE_MAX):
-        checker.add(f"rod.radius: must be between {SCALE_MIN:g} and {SCALE_MAX:g}, "
-                    f"got {show(radius)}")
-        radius = None
+    radius = _scaled(checker, "rod.radius",
+                     checker.real(rod, "rod", "radius", default("rod.radius"), positive=True))
     out.update(length=length, edges=edges, radius=radius)
     out["raw"].update(length=length, edges=edges)
     for key in ("bending", "twisting", "stretching"):
