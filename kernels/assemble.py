@@ -133,37 +133,40 @@ def assemble(q, u, a, ref_old, rest_len, B, C, EA, kbar, mbar, want, grad, hband
 
 @jit
 def band_upper_to_general(hband, out):
-    """Symmetric upper band (11, n) → general band (21, n) for ``scipy.linalg.solve_banded``.
+    """Symmetric upper band (ku+1, n) → general band (2ku+1, n) for ``solve_banded``.
 
-    General form: ``out[HALF_BANDWIDTH + r - c, c] = H[r, c]`` for |r − c| ≤ HALF_BANDWIDTH.
+    General form: ``out[ku + r - c, c] = H[r, c]`` for |r − c| ≤ ku, ku = hband.shape[0] − 1
+    (HALF_BANDWIDTH for an open rod, CLOSED_HALF_BANDWIDTH for a closed one); out (2ku+1, n).
     """
     n = hband.shape[1]
+    ku = hband.shape[0] - 1
     for r in range(out.shape[0]):
         for c in range(n):
             out[r, c] = 0.0
     for c in range(n):
-        for d in range(HALF_BANDWIDTH + 1):
+        for d in range(ku + 1):
             r = c - d
             if r < 0:
                 break
-            h = hband[HALF_BANDWIDTH - d, c]
-            out[HALF_BANDWIDTH - d, c] = h  # (r, c) upper
-            out[HALF_BANDWIDTH + d, r] = h  # (c, r) lower: row c, column r
+            h = hband[ku - d, c]
+            out[ku - d, c] = h  # (r, c) upper
+            out[ku + d, r] = h  # (c, r) lower: row c, column r
     return out
 
 
 @jit
 def band_matvec(hband, x, out):
-    """out = H x for H in symmetric upper band storage (11, n)."""
+    """out = H x for H in symmetric upper band storage (ku + 1, n)."""
     n = x.shape[0]
+    ku = hband.shape[0] - 1
     for k in range(n):
         out[k] = 0.0
     for c in range(n):
-        for d in range(HALF_BANDWIDTH + 1):
+        for d in range(ku + 1):
             r = c - d
             if r < 0:
                 break
-            h = hband[HALF_BANDWIDTH - d, c]
+            h = hband[ku - d, c]
             out[r] += h * x[c]
             if d > 0:
                 out[c] += h * x[r]

@@ -167,7 +167,7 @@ def _unit(d, what: str) -> np.ndarray:
 
 def _state(rod: Rod, boundary: Boundary, loaded: _Loaded):
     rod.refresh_frames()
-    lo, hi = boundary.free_range(rod.n_edges)
+    lo, hi = boundary.free_range(rod.n_edges, rod.closed)
     ev = RodEnergy(rod, boundary).evaluate(rod.q, 2)
     H = reduce_band(ev.hband, lo, hi)
     return ev.grad[lo:hi].copy(), H, loaded.dg_dlam(rod, ev.hband, lo, hi), lo, hi
@@ -289,7 +289,7 @@ def _corrector(rod: Rod, lam: float, tau: np.ndarray, ds: float, loaded: _Loaded
                max_iter: int = 12):
     r = rod.copy()
     b0 = loaded.boundary(lam)
-    lo, hi = b0.free_range(r.n_edges)
+    lo, hi = b0.free_range(r.n_edges, r.closed)
     q0 = r.q
     y_pred_q = q0[lo:hi] + ds * tau[:-1]
     lam_pred = lam + ds * tau[-1]

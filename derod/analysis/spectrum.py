@@ -70,7 +70,7 @@ def reduced_hessian(rod: Rod, boundary: Boundary) -> tuple[np.ndarray, float, in
     r = rod.copy()
     r.refresh_frames()
     ev = RodEnergy(r, boundary).evaluate(r.q, 2)
-    lo, hi = boundary.free_range(r.n_edges)
+    lo, hi = boundary.free_range(r.n_edges, r.closed)
     g = ev.grad[lo:hi]
     return reduce_band(ev.hband, lo, hi), float(np.max(np.abs(g))), lo, hi
 

@@ -12,7 +12,8 @@ import numpy as np
 
 from derod.errors import DerodError
 from derod.kernels.assemble import assemble_auto, band_matvec
-from derod.kernels.layout import HALF_BANDWIDTH
+from derod.kernels.layout import CLOSED_HALF_BANDWIDTH, HALF_BANDWIDTH
+from derod.kernels.periodic import assemble_closed
 from derod.model.boundary import Boundary
 from derod.model.rod import Rod
 
@@ -39,11 +40,13 @@ def check_kernel_sizes(rod: Rod, q: np.ndarray | None = None) -> None:
     (N-1, 4), frames (N, 3), and ``q`` (4N+3,).
     """
     n = rod.n_edges
-    if rod.nodes.ndim != 2 or rod.nodes.shape[1] != 3 or n < 1:
-        raise DerodError(f"rod arrays: nodes must have shape (N+1, 3), got {rod.nodes.shape}")
-    want = {"nodes": (n + 1, 3), "theta": (n,), "B": (n,), "C": (n,), "EA": (n,),
-            "rest_lengths": (n,), "rest_kappa": (n - 1, 4), "rest_twist": (n - 1,),
-            "ref_tangents": (n, 3), "ref_directors": (n, 3), "ref_twist": (n - 1,)}
+    if rod.nodes.ndim != 2 or rod.nodes.shape[1] != 3 or n < (3 if rod.closed else 1):
+        raise DerodError(f"rod arrays: nodes must have shape ({'N' if rod.closed else 'N+1'}, "
+                         f"3), got {rod.nodes.shape}")
+    nv = rod.n_vertices
+    want = {"nodes": (rod.n_nodes, 3), "theta": (n,), "B": (n,), "C": (n,), "EA": (n,),
+            "rest_lengths": (n,), "rest_kappa": (nv, 4), "rest_twist": (nv,),
+            "ref_tangents": (n, 3), "ref_directors": (n, 3), "ref_twist": (nv,)}
     arrays = {k: getattr(rod, k) for k in want}
     if q is not None:
         want["q"] = (rod.n_dofs,)
@@ -110,13 +113,14 @@ class RodEnergy:
 
     def __init__(self, rod: Rod, boundary: Boundary):
         check_kernel_sizes(rod)
-        boundary.check(rod.n_edges)
+        boundary.check(rod.n_edges, rod.closed)
         self.rod = rod
         self.boundary = boundary
         n = rod.n_dofs
         self._grad = np.zeros(n)
-        self._hband = np.zeros((HALF_BANDWIDTH + 1, n))
-        self._ref = np.zeros(rod.n_edges - 1)
+        ku = CLOSED_HALF_BANDWIDTH if rod.closed else HALF_BANDWIDTH
+        self._hband = np.zeros((ku + 1, n))
+        self._ref = np.zeros(rod.n_vertices)
         self._parts = np.zeros(3)
         self._load = self._load_vector()
         self._couples = self._end_couples()
@@ -125,6 +129,8 @@ class RodEnergy:
         """Generalized dead forces f on the end nodes: their potential is −f·q."""
         rod, n = self.rod, self.rod.n_edges
         f = np.zeros(rod.n_dofs)
+        if rod.closed:
+            return f
         for end, node in ((self.boundary.start, 0), (self.boundary.end, n)):
             f[4 * node : 4 * node + 3] += np.asarray(end.force)
         return f
@@ -136,6 +142,8 @@ class RodEnergy:
         ``rod.meta["couple_tangents"]``, so copies and later evaluations share one potential.
         """
         rod, n = self.rod, self.rod.n_edges
+        if rod.closed:
+            return []
         saved = dict(rod.meta.get("couple_tangents", {}))
         out = []
         for side, end, outer, inner, theta in (
@@ -185,6 +193,15 @@ class RodEnergy:
         if self._grad.shape != q.shape:
             raise DerodError(f"rod arrays: the rod has {r.n_edges} edges but this energy was "
                              f"built for {(self._grad.size - 3) // 4}")
+        if r.closed:  # no ends: no loads, no couples (Boundary.check)
+            e = assemble_closed(
+                q, r.ref_tangents, r.ref_directors, r.ref_twist, r.rest_lengths, r.B, r.C, r.EA,
+                r.rest_kappa, r.rest_twist, float(r.closure), want, self._grad, self._hband,
+                self._ref, self._parts)
+            return Evaluation(
+                energy=e, bend=self._parts[0], twist=self._parts[1], stretch=self._parts[2],
+                work=0.0, grad=self._grad if want >= 1 else None,
+                hband=self._hband if want >= 2 else None, ref_twist=self._ref)
         e = assemble_auto(
             q, r.ref_tangents, r.ref_directors, r.ref_twist, r.rest_lengths, r.B, r.C, r.EA,
             r.rest_kappa, r.rest_twist, want, self._grad, self._hband, self._ref, self._parts,
@@ -227,6 +244,8 @@ def end_reactions(rod: Rod, boundary: Boundary) -> dict[str, np.ndarray]:
     or the pinned node; NaN vectors for free ends. For a rod in equilibrium the end values are the
     internal force and moment at s = L, the start values minus those at s = 0.
     """
+    if rod.closed:
+        raise DerodError("end reactions: a closed rod has no ends")
     rod = rod.copy()
     rod.refresh_frames()  # the moment (∂E/∂θ) t needs the frames at this configuration
     ev = RodEnergy(rod, Boundary()).evaluate(rod.q, 1)

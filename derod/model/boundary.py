@@ -136,7 +136,18 @@ class Boundary:
     def clamped(cls, start_rotation: float = 0.0, end_rotation: float = 0.0) -> Boundary:
         return cls(End("clamp", rotation=start_rotation), End("clamp", rotation=end_rotation))
 
-    def check(self, n_edges: int) -> None:
+    def check(self, n_edges: int, closed: bool = False) -> None:
+        """DerodError unless the rod has enough edges; a closed rod (no ends) only with free,
+        unloaded ends."""
+        if closed:
+            for side in ("start", "end"):
+                end = getattr(self, side)
+                if end.kind != "free" or end.loaded:
+                    raise DerodError(f"boundary.{side}: a closed rod has no ends, got "
+                                     f"{end.kind!r}" + (" with a load" if end.loaded else ""))
+            if n_edges < 3:
+                raise DerodError(f"a closed rod needs at least 3 edges, got {n_edges}")
+            return
         need = 4 if (self.start.kind == "clamp" and self.end.kind == "clamp") else 3
         if n_edges < need:
             raise DerodError(
@@ -144,9 +155,11 @@ class Boundary:
                 f"got {n_edges}"
             )
 
-    def free_range(self, n_edges: int) -> tuple[int, int]:
-        """Free unknowns are q[lo:hi]."""
-        self.check(n_edges)
+    def free_range(self, n_edges: int, closed: bool = False) -> tuple[int, int]:
+        """Free unknowns are q[lo:hi] (all 4N of a closed rod)."""
+        self.check(n_edges, closed)
+        if closed:
+            return 0, 4 * n_edges
         lo = {"clamp": 7, "pin": 3, "free": 0}[self.start.kind]
         n = 4 * n_edges + 3
         hi = {"clamp": n - 7, "pin": n - 3, "free": n}[self.end.kind]

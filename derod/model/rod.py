@@ -6,6 +6,12 @@ edge, measured from a reference director ``a_j`` that is carried along by parall
 rest strains at the interior vertices: material curvatures ``rest_kappa`` (N-1, 4) in the two
 adjacent frames and twists ``rest_twist`` (N-1,), with rest lengths ``rest_lengths`` (N,).
 The unknown vector ``q`` (4N+3,) interleaves nodes and angles (see :mod:`derod.kernels.layout`).
+
+A *closed* rod (``closed=True``, docs/physics.md §9) has N nodes (N, 3) and N edges, edge j
+from x_j to x_{(j+1) mod N}, and N vertices (vertex i at node i, between edges i−1 and i): the
+per-vertex arrays have N rows, row i for vertex i, and q (4N,) is in the folded layout. Its
+material frame closes up to the rotation ``closure`` = Φ (rad) about t^0 (θ^N = θ^0 + Φ), which
+fixes the link Lk = Φ/2π + (the reference frame's own link).
 """
 
 from __future__ import annotations
@@ -16,7 +22,7 @@ import numpy as np
 
 from derod.kernels import frames as kf
 from derod.kernels import strains as ks
-from derod.kernels.layout import n_dofs, pack_q, unpack_q
+from derod.kernels.layout import dofs_of, pack_q, unpack_q
 from derod.model.summary import span
 
 DEFAULT_RADIUS = 0.05
@@ -88,6 +94,8 @@ class Rod:
     meta: dict = field(default_factory=dict)
     radius: float = DEFAULT_RADIUS  # section radius (EA default, rotational inertia ρr²/2)
     s_start: float = 0.0  # rest arclength of node 0 (−h/2 after a centred clamp)
+    closed: bool = False  # a ring: N nodes, edge N−1 joins x_{N−1} to x_0 (docs/physics.md §9)
+    closure: float = 0.0  # closed rods: Φ (rad), θ^N = θ^0 + Φ
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -179,40 +187,99 @@ class Rod:
         rod.s_start = float(z[0])
         return rod
 
+    @classmethod
+    def ring(cls, length: float, n_edges: int, B, C, EA=None, *, twist: float = 0.0,
+             radius: float = DEFAULT_RADIUS, nodes=None) -> Rod:
+        """A closed, naturally straight rod of rest length L: a regular N-gon of side L/N in
+        the xy-plane (circumradius L/(2N sin(π/N)) → L/2π), or the closed polygon ``nodes``
+        (N, 3) (rest lengths: L/N each, the polygon's own shape is the start only).
+
+        ``twist``: the link in turns, Lk = Φ/2π with Φ the frame's closure (docs/physics.md
+        §9); the start frame is transported in space from d1 = e_z (the normal of the plane,
+        zero holonomy for a planar polygon) and θ^j = Φ j/N spreads the twist uniformly.
+        ``B``, ``C``, ``EA`` may be callables of s, sampled at the edge midpoints.
+        """
+        if not (np.isfinite(length) and length > 0):
+            raise ValueError(f"length must be positive, got {length!r}")
+        if int(n_edges) != n_edges or n_edges < 3:
+            raise ValueError(f"n_edges must be an integer >= 3, got {n_edges!r}")
+        if not np.isfinite(twist):
+            raise ValueError(f"twist must be finite, got {twist!r}")
+        n = int(n_edges)
+        h = float(length) / n
+        sm = (np.arange(n) + 0.5) * h
+        B, C, EA = (v(sm) if callable(v) else v for v in (B, C, EA))
+        if nodes is None:
+            phi = 2.0 * np.pi * np.arange(n) / n
+            rc = h / (2.0 * np.sin(np.pi / n))
+            x = np.column_stack([rc * np.cos(phi), rc * np.sin(phi), np.zeros(n)])
+        else:
+            x = np.ascontiguousarray(np.asarray(nodes, dtype=float))
+            if x.shape != (n, 3):
+                raise ValueError(f"nodes of a closed rod must have shape ({n}, 3), got {x.shape}")
+        x = _check_nodes(np.vstack([x, x[:1]]))[:-1].copy()
+        Bv = _per_edge("B", B, n)
+        Cv = _per_edge("C", C, n)
+        EAv = default_stretching(Bv, radius) if EA is None else _per_edge("EA", EA, n)
+        if not (np.isfinite(radius) and radius > 0):
+            raise ValueError(f"radius must be positive, got {radius!r}")
+        xe = np.vstack([x, x[:1]])
+        t = np.empty((n, 3))
+        a = np.empty((n, 3))
+        t0 = (x[1] - x[0]) / np.linalg.norm(x[1] - x[0])
+        kf.space_parallel_frames(xe, _director_normal(t0, (0.0, 0.0, 1.0)), t, a)
+        closure = 2.0 * np.pi * float(twist)
+        rod = cls(
+            nodes=x, theta=closure * np.arange(n) / n, B=Bv, C=Cv, EA=EAv,
+            rest_lengths=np.full(n, h), rest_kappa=np.zeros((n, 4)), rest_twist=np.zeros(n),
+            ref_tangents=t, ref_directors=a, ref_twist=np.zeros(n), radius=float(radius),
+            closed=True, closure=closure,
+        )
+        rod.ref_twist = _closed_ref_twists(t, a, np.zeros(n))
+        return rod
+
     def set_rest_from(self, rest: Rod) -> None:
         """Take rest lengths, curvatures and twists from the configuration of ``rest``."""
-        if rest.n_edges != self.n_edges:
-            raise ValueError(f"rest shape has {rest.n_edges} edges, the rod {self.n_edges}")
+        if rest.n_edges != self.n_edges or rest.closed != self.closed:
+            raise ValueError(f"rest shape has {rest.n_edges} edges, the rod {self.n_edges}"
+                             + (" (one is closed, the other open)"
+                                if rest.closed != self.closed else ""))
         kappa, twist, _ = rest.strains()
-        self.rest_lengths = np.linalg.norm(np.diff(rest.nodes, axis=0), axis=1)
+        self.rest_lengths = np.linalg.norm(rest.edges(), axis=1)
         self.rest_kappa = kappa
         self.rest_twist = twist
 
     # ------------------------------------------------------------------ sizes and packing
     @property
     def n_edges(self) -> int:
-        return self.nodes.shape[0] - 1
+        return self.nodes.shape[0] - (0 if self.closed else 1)
 
     @property
     def n_nodes(self) -> int:
         return self.nodes.shape[0]
 
     @property
+    def n_vertices(self) -> int:
+        """Vertices carrying a bend–twist stencil: N−1 (open), N (closed)."""
+        return self.n_edges - (0 if self.closed else 1)
+
+    @property
     def n_dofs(self) -> int:
-        return n_dofs(self.n_edges)
+        return dofs_of(self.n_edges, self.closed)
 
     @property
     def q(self) -> np.ndarray:
-        """The interleaved unknowns (4N+3,) (a new array)."""
-        return pack_q(self.nodes, self.theta)
+        """The interleaved unknowns (4N+3,), or (4N,) folded for a closed rod (a new array)."""
+        return pack_q(self.nodes, self.theta, self.closed)
 
     def set_q(self, q: np.ndarray) -> None:
-        nodes, theta = unpack_q(q)
+        nodes, theta = unpack_q(q, self.closed)
         self.nodes[:] = nodes
         self.theta[:] = theta
 
     def __repr__(self) -> str:
-        return (f"Rod(edges={self.n_edges}, length={float(np.sum(self.rest_lengths)):.6g}, "
+        return (f"Rod(edges={self.n_edges}, {'closed, ' if self.closed else ''}"
+                f"length={float(np.sum(self.rest_lengths)):.6g}, "
                 f"B={span(self.B)}, C={span(self.C)}, EA={span(self.EA)})")
 
     def is_finite(self) -> bool:
@@ -234,9 +301,12 @@ class Rod:
         """
         u = np.empty_like(self.ref_tangents)
         a = np.empty_like(self.ref_directors)
-        kf.refresh_frames(self.nodes, self.ref_tangents, self.ref_directors, u, a)
-        new = np.empty_like(self.ref_twist)
-        kf.reference_twists(u, a, self.ref_twist, new)
+        kf.refresh_frames(self.edge_nodes(), self.ref_tangents, self.ref_directors, u, a)
+        if self.closed:
+            new = _closed_ref_twists(u, a, self.ref_twist)
+        else:
+            new = np.empty_like(self.ref_twist)
+            kf.reference_twists(u, a, self.ref_twist, new)
         # assigned together at the end, so an interrupt never leaves them inconsistent
         self.ref_tangents, self.ref_directors, self.ref_twist = u, a, new
 
@@ -244,17 +314,29 @@ class Rod:
         """Material directors (d1, d2), each (N, 3)."""
         d1 = np.empty((self.n_edges, 3))
         d2 = np.empty((self.n_edges, 3))
-        kf.material_directors(self.nodes, self.theta, self.ref_tangents, self.ref_directors,
-                              d1, d2)
+        kf.material_directors(self.edge_nodes(), self.theta, self.ref_tangents,
+                              self.ref_directors, d1, d2)
         return d1, d2
 
+    def edge_nodes(self) -> np.ndarray:
+        """Nodes as the edges see them (N+1, 3): ``nodes``, with x_0 repeated at the end of a
+        closed rod (edge j joins rows j and j+1)."""
+        return np.vstack([self.nodes, self.nodes[:1]]) if self.closed else self.nodes
+
+    def edges(self) -> np.ndarray:
+        """Edge vectors e^j (N, 3)."""
+        return np.diff(self.edge_nodes(), axis=0)
+
     def tangents(self) -> np.ndarray:
-        e = np.diff(self.nodes, axis=0)
+        e = self.edges()
         return e / np.linalg.norm(e, axis=1)[:, None]
 
     def strains(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(material curvatures (N-1, 4), twists (N-1,), curvature binormals (N-1, 3))."""
+        """(material curvatures (V, 4), twists (V,), curvature binormals (V, 3)) for the V
+        vertices (N−1 interior vertices; N for a closed rod, row i = vertex i)."""
         n = self.n_edges
+        if self.closed:
+            return _closed_strains(self)
         kappa = np.empty((n - 1, 4))
         twist = np.empty(n - 1)
         kb = np.empty((n - 1, 3))
@@ -264,7 +346,9 @@ class Rod:
 
     @property
     def voronoi_lengths(self) -> np.ndarray:
-        """l̄_i = (|ē^{i-1}| + |ē^i|)/2 at the interior vertices (N-1,)."""
+        """l̄_i = (|ē^{i-1}| + |ē^i|)/2 at the interior vertices (N-1,) (closed: (N,))."""
+        if self.closed:
+            return 0.5 * (np.roll(self.rest_lengths, 1) + self.rest_lengths)
         return 0.5 * (self.rest_lengths[:-1] + self.rest_lengths[1:])
 
     def curvature(self) -> np.ndarray:
@@ -279,13 +363,18 @@ class Rod:
 
     def torsion(self) -> np.ndarray:
         """Binormal torsion on the interior edges 1..N-2 (N-2,) (PHYSICS.md §5)."""
+        if self.closed:  # every edge j: binormals at vertices j and j+1 (rows j+1 … of x)
+            x = np.vstack([self.nodes[-1:], self.nodes, self.nodes[:2]])
+            out = np.empty(self.n_edges + 1)
+            ks.binormal_torsion(x, out)
+            return out[:-1]
         out = np.empty(self.n_edges - 2)
         ks.binormal_torsion(self.nodes, out)
         return out
 
     def strain(self) -> np.ndarray:
         """Axial strain |e|/|ē| − 1 per edge (N,)."""
-        return np.linalg.norm(np.diff(self.nodes, axis=0), axis=1) / self.rest_lengths - 1.0
+        return np.linalg.norm(self.edges(), axis=1) / self.rest_lengths - 1.0
 
     def arclength_nodes(self) -> np.ndarray:
         """Rest arclength of each node (N+1,), from ``s_start`` (−h/2 after a centred clamp,
@@ -293,13 +382,41 @@ class Rod:
         return self.s_start + np.concatenate([[0.0], np.cumsum(self.rest_lengths)])
 
     def arclength_vertices(self) -> np.ndarray:
-        """Rest arclength of the interior vertices (N-1,)."""
+        """Rest arclength of the interior vertices (N-1,) (closed: of all N vertices)."""
+        if self.closed:
+            return self.arclength_nodes()[:-1]
         return self.arclength_nodes()[1:-1]
 
     def arclength_edges(self) -> np.ndarray:
         """Rest arclength of the edge midpoints (N,)."""
         s = self.arclength_nodes()
         return 0.5 * (s[:-1] + s[1:])
+
+
+def _closed_ref_twists(t: np.ndarray, a: np.ndarray, old: np.ndarray) -> np.ndarray:
+    """Reference twists (N,) of a closed rod, row i for vertex i (edges i−1 → i, mod N), each
+    unwrapped next to ``old``; t, a (N, 3) tangents and directors."""
+    te = np.vstack([t, t[:1]])
+    ae = np.vstack([a, a[:1]])
+    out = np.empty(t.shape[0])
+    kf.reference_twists(te, ae, np.roll(old, -1), out)  # out[k] is vertex k+1 (mod N)
+    return np.roll(out, 1)
+
+
+def _closed_strains(rod: Rod) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:meth:`Rod.strains` of a closed rod: every vertex i = 0 … N−1 (row i), with the
+    closure θ^N = θ^0 + Φ at vertex 0."""
+    x = rod.nodes
+    n = rod.n_edges
+    xe = np.vstack([x, x[:2]])  # N+2 nodes, N+1 edges: edge N is edge 0 again
+    th = np.concatenate([rod.theta, [rod.theta[0] + rod.closure]])
+    u = np.vstack([rod.ref_tangents, rod.ref_tangents[:1]])
+    a = np.vstack([rod.ref_directors, rod.ref_directors[:1]])
+    kappa = np.empty((n, 4))
+    twist = np.empty(n)
+    kb = np.empty((n, 3))
+    ks.vertex_strains(xe, th, u, a, np.roll(rod.ref_twist, -1), kappa, twist, kb)
+    return np.roll(kappa, 1, axis=0), np.roll(twist, 1), np.roll(kb, 1, axis=0)
 
 
 _ARRAY_FIELDS = (

@@ -54,7 +54,7 @@ class Problem:
         self.rod = apply_end_rotations(rod, boundary)
         self.boundary = boundary
         self.energy = RodEnergy(self.rod, boundary)
-        self.lo, self.hi = boundary.free_range(self.rod.n_edges)
+        self.lo, self.hi = boundary.free_range(self.rod.n_edges, self.rod.closed)
         self.n_evaluations = 0
         self.t0 = time.perf_counter()
         self.last_finite = self.rod.copy()  # returned instead of a state that became NaN/inf

@@ -1,0 +1,206 @@
+"""Closed rods (docs/physics.md §9): folded layout, periodic stencils with the frame's closure,
+exact gradient and Hessian, the twisted ring.
+
+References are written here: the periodic DER energy re-implemented in plain NumPy (with its
+own periodic indexing and closure), finite differences, rigid-motion invariance, and the
+closed forms of the uniformly twisted ring (E_twist = C Φ²/(2L), Tw = Φ/2π).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from derod.energy.rod_energy import RodEnergy, dense_from_band
+from derod.kernels.layout import (
+    CLOSED_HALF_BANDWIDTH,
+    closed_block,
+    closed_node_dof,
+    closed_theta_dof,
+    pack_q,
+    unpack_q,
+)
+from derod.model.boundary import Boundary, End
+from derod.model.rod import Rod
+
+SETTINGS = settings(max_examples=60, deadline=None)
+SEEDS = st.integers(0, 2**32 - 1)
+FD_H = 1e-6
+
+
+def _transport(u, t, v):
+    """P_{u→t}(v) = c v + b × v + (b·v) b/(1 + c), b = u × t, c = u·t (docs/physics.md §3)."""
+    b = np.cross(u, t)
+    c = u @ t
+    return c * v + np.cross(b, v) + (b @ v) * b / (1.0 + c)
+
+
+def _signed(a, b, axis):
+    return np.arctan2(np.cross(a, b) @ axis, a @ b)
+
+
+def periodic_energy(rod: Rod, q: np.ndarray) -> float:
+    """The closed-rod energy of docs/physics.md §9 for the frames stored in ``rod``, NumPy.
+
+    Unknowns in the folded order written out here: block 2i holds node i for 2i < N, block
+    2(N − i) − 1 otherwise.
+    """
+    n = rod.n_edges
+    q4 = q.reshape(n, 4)
+    blk = [2 * i if 2 * i < n else 2 * (n - i) - 1 for i in range(n)]
+    x = np.array([q4[b, :3] for b in blk])
+    theta = np.array([q4[b, 3] for b in blk])
+    e = np.roll(x, -1, axis=0) - x  # e^j = x_{j+1} − x_j
+    le = np.linalg.norm(e, axis=1)
+    t = e / le[:, None]
+    A = np.array([_transport(rod.ref_tangents[j], t[j], rod.ref_directors[j]) for j in range(n)])
+    A2 = np.cross(t, A)
+    rl = rod.rest_lengths
+    energy = float(np.sum(0.5 * rod.EA * (le / rl - 1.0) ** 2 * rl))
+    for i in range(n):
+        j0, j1 = (i - 1) % n, i
+        th0, th1 = theta[j0], theta[j1] + (rod.closure if i == 0 else 0.0)
+        e0, e1 = e[j0], e[j1]
+        kb = 2.0 * np.cross(e0, e1) / (le[j0] * le[j1] + e0 @ e1)
+        lbar = 0.5 * (rl[j0] + rl[j1])
+        for k, (j, th) in enumerate(((j0, th0), (j1, th1))):
+            m1 = np.cos(th) * A[j] + np.sin(th) * A2[j]
+            m2 = -np.sin(th) * A[j] + np.cos(th) * A2[j]
+            w = np.array([kb @ m2, -kb @ m1]) - rod.rest_kappa[i, 2 * k : 2 * k + 2]
+            energy += rod.B[j] * float(w @ w) / (4.0 * lbar)
+        mref = _signed(_transport(t[j0], t[j1], A[j0]), A[j1], t[j1])
+        mref += 2 * np.pi * np.round((rod.ref_twist[i] - mref) / (2 * np.pi))
+        m = th1 - th0 + mref
+        energy += 0.5 * (rod.C[j0] + rod.C[j1]) * (m - rod.rest_twist[i]) ** 2 / (2.0 * lbar)
+    return energy
+
+
+def random_ring(seed: int, n: int, frac: float) -> tuple[Rod, np.ndarray]:
+    """A ring with random stiffness, rest strains and twist, and a perturbed state q."""
+    rng = np.random.default_rng(seed)
+    L = 2 * np.pi * rng.uniform(0.5, 2.0)
+    rod = Rod.ring(L, n, rng.uniform(0.5, 2.0, n), rng.uniform(0.5, 2.0, n),
+                   rng.uniform(50.0, 200.0, n), twist=rng.uniform(-2.0, 2.0))
+    rod.rest_kappa = rng.normal(0.0, 0.3, (n, 4)) * (L / n)
+    rod.rest_twist = rng.normal(0.0, 0.3, n) * (L / n)
+    h = L / n
+    q = rod.q
+    q4 = q.reshape(n, 4)
+    q4[:, :3] += frac * h * rng.standard_normal((n, 3))
+    q4[:, 3] += frac * rng.standard_normal(n)
+    return rod, q
+
+
+# ----------------------------------------------------------------------------- layout
+@pytest.mark.parametrize("n", [3, 4, 5, 6, 7, 50, 51])
+def test_folded_layout_is_a_permutation_and_packs_back(n):
+    blocks = sorted(closed_block(i, n) for i in range(n))
+    assert blocks == list(range(n))
+    rng = np.random.default_rng(n)
+    x, th = rng.standard_normal((n, 3)), rng.standard_normal(n)
+    q = pack_q(x, th, closed=True)
+    assert q.shape == (4 * n,)
+    for i in range(n):
+        assert np.array_equal(q[closed_node_dof(i, n) : closed_node_dof(i, n) + 3], x[i])
+        assert q[closed_theta_dof(i, n)] == th[i]
+    x2, th2 = unpack_q(q, closed=True)
+    assert np.array_equal(x2, x) and np.array_equal(th2, th)
+    assert not x2.flags.writeable
+
+
+@pytest.mark.parametrize("n", range(3, 40))
+def test_periodic_stencils_fit_in_the_closed_band(n):
+    """Every pair of unknowns of one stencil (x_{i-1}, θ^{i-1}, x_i, θ^i, x_{i+1}, mod N) lies
+    within CLOSED_HALF_BANDWIDTH of each other in the folded layout."""
+    worst = 0
+    for i in range(n):
+        idx = [closed_node_dof(i - 1, n) + k for k in range(3)] + [closed_theta_dof(i - 1, n)]
+        idx += [closed_node_dof(i, n) + k for k in range(3)] + [closed_theta_dof(i, n)]
+        idx += [closed_node_dof(i + 1, n) + k for k in range(3)]
+        worst = max(worst, max(idx) - min(idx))
+    assert worst <= CLOSED_HALF_BANDWIDTH
+    if n >= 10:
+        assert worst == CLOSED_HALF_BANDWIDTH  # the band is not wider than it has to be
+
+
+# ----------------------------------------------------------------------------- energy
+@SETTINGS
+@given(seed=SEEDS, n=st.integers(3, 9), frac=st.floats(0.05, 0.25))
+def test_closed_energy_equals_the_periodic_formula(seed, n, frac):
+    rod, q = random_ring(seed, n, frac)
+    ev = RodEnergy(rod, Boundary()).evaluate(q, 0)
+    ref = periodic_energy(rod, q)
+    assert ev.energy == pytest.approx(ref, rel=1e-11)
+
+
+@SETTINGS
+@given(seed=SEEDS, n=st.integers(3, 9), frac=st.floats(0.05, 0.25), refreshed=st.booleans())
+def test_closed_gradient_and_hessian_match_finite_differences(seed, n, frac, refreshed):
+    rod, q = random_ring(seed, n, frac)
+    if refreshed:
+        rod.set_q(q)
+        rod.refresh_frames()
+        q = rod.q
+    energy = RodEnergy(rod, Boundary())
+    ev = energy.evaluate(q, 2)
+    g = ev.grad.copy()
+    H = dense_from_band(ev.hband.copy())
+    eye = np.eye(q.size)
+    gfd = np.array([(energy.evaluate(q + FD_H * eye[k], 0).energy
+                     - energy.evaluate(q - FD_H * eye[k], 0).energy) / (2 * FD_H)
+                    for k in range(q.size)])
+    Hfd = np.array([(energy.evaluate(q + FD_H * eye[k], 1).grad.copy()
+                     - energy.evaluate(q - FD_H * eye[k], 1).grad.copy()) / (2 * FD_H)
+                    for k in range(q.size)])
+    scale_g = max(np.abs(g).max(), 1.0)
+    scale_H = np.abs(H).max()
+    assert np.abs(gfd - g).max() <= 1e-6 * scale_g
+    assert np.abs(Hfd - H).max() <= 1e-6 * scale_H
+    i, j = np.indices(H.shape)
+    assert np.abs(Hfd[np.abs(i - j) > CLOSED_HALF_BANDWIDTH]).max(initial=0.0) <= 1e-6 * scale_H
+
+
+@SETTINGS
+@given(seed=SEEDS, n=st.integers(3, 9), frac=st.floats(0.05, 0.25))
+def test_closed_energy_invariant_under_rigid_motions(seed, n, frac):
+    rod, q = random_ring(seed, n, frac)
+    rod.set_q(q)
+    e0 = RodEnergy(rod, Boundary()).evaluate(rod.q, 0).energy
+    rng = np.random.default_rng(seed)
+    Q, _ = np.linalg.qr(rng.standard_normal((3, 3)))
+    if np.linalg.det(Q) < 0:
+        Q[:, 0] *= -1
+    moved = rod.copy()
+    moved.nodes = rod.nodes @ Q.T + rng.standard_normal(3)
+    moved.ref_tangents = rod.ref_tangents @ Q.T
+    moved.ref_directors = rod.ref_directors @ Q.T
+    e1 = RodEnergy(moved, Boundary()).evaluate(moved.q, 0).energy
+    assert e1 == pytest.approx(e0, rel=1e-11)
+
+
+@pytest.mark.parametrize("n", [12, 50, 400])
+@pytest.mark.parametrize("turns", [0.0, 0.4, 1.7, -2.3])
+def test_uniformly_twisted_ring_is_an_equilibrium_with_the_closed_form_twist(n, turns):
+    """The regular N-gon with θ^j = Φ j/N: no force, twist energy C Φ²/(2L), Σ m_i = Φ,
+    bending energy of the polygon Σ B |κb|²/(2 l̄) = N B (2 tan(π/N))²/(2h)."""
+    L, B, C = 3.0, 1.3, 0.8
+    rod = Rod.ring(L, n, B, C, twist=turns)
+    ev = RodEnergy(rod, Boundary()).evaluate(rod.q, 1)
+    phi = 2 * np.pi * turns
+    h = L / n
+    assert ev.twist == pytest.approx(C * phi**2 / (2 * L), rel=1e-12, abs=1e-14)
+    assert ev.bend == pytest.approx(n * B * (2 * np.tan(np.pi / n)) ** 2 / (2 * h), rel=1e-12)
+    assert np.max(np.abs(ev.grad)) <= 1e-9 * (B / h**2 + C * abs(phi) / (L * h))
+    _, twist, _ = rod.strains()
+    assert twist.sum() == pytest.approx(phi, abs=1e-12)
+    assert rod.strain().max() < 1e-13
+
+
+def test_closed_rod_refuses_ends():
+    rod = Rod.ring(1.0, 10, 1.0, 1.0)
+    for b in (Boundary.clamped(), Boundary(End("pin"), End()),
+              Boundary(End(force=(1.0, 0.0, 0.0)), End())):
+        with pytest.raises(Exception, match="closed rod has no ends"):
+            RodEnergy(rod, b)
