@@ -55,7 +55,10 @@ def summary(scene: Scene) -> str:
     elif rod.shape is not None:
         parts.append(f"shape from file, rest {rod.rest}")
     b = scene.boundary
-    parts.append(f"ends {b.start}/{b.end}")
+    if rod.closed:
+        parts.append(f"closed, link {rod.twist:g} turns")
+    else:
+        parts.append(f"ends {b.start}/{b.end}")
     parts.append(f"solver {scene.solver.method}")
     return "; ".join(parts)
 

@@ -157,7 +157,7 @@ def perturb(rod: Rod, amplitude: float, seed: int, scale: float, n_modes: int = 
     Positions move by at most ``amplitude·scale`` (e.g. scale = r0, or L for a straight rod),
     angles by at most ``amplitude`` radians. The perturbation is a sum of ``n_modes`` random
     sine modes times a smooth window, and vanishes on the first/last ``fixed`` nodes (the clamps)
-    and on their edges' angles.
+    and on their edges' angles. A closed rod gets periodic modes (``fixed`` is ignored).
     """
     if not (np.isfinite(amplitude) and amplitude >= 0):
         raise ValueError(f"perturbation amplitude must be >= 0, got {amplitude!r}")
@@ -166,6 +166,19 @@ def perturb(rod: Rod, amplitude: float, seed: int, scale: float, n_modes: int = 
         return out
     rng = np.random.default_rng(seed)
     n = rod.n_edges
+    if rod.closed:  # periodic: Fourier modes k = 1 … n_modes around the ring, no window
+        k = np.arange(1, n_modes + 1)
+
+        def periodic(u, ncomp):
+            ph = 2.0 * np.pi * np.outer(u, k)
+            f = (np.cos(ph) @ rng.standard_normal((n_modes, ncomp))
+                 + np.sin(ph) @ rng.standard_normal((n_modes, ncomp))) / k.size
+            peak = np.abs(f).max()
+            return f / peak if peak > 0 else f
+
+        out.nodes += periodic(np.arange(n) / n, 3) * amplitude * scale
+        out.theta += periodic((np.arange(n) + 0.5) / n, 1)[:, 0] * amplitude
+        return out
     i0, i1 = fixed[0] - 1, n - fixed[1] + 1  # window zero at nodes i0 and i1
     u_nodes = np.clip((np.arange(n + 1) - i0) / (i1 - i0), 0.0, 1.0)
     u_edges = np.clip((np.arange(n) + 0.5 - i0) / (i1 - i0), 0.0, 1.0)

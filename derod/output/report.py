@@ -12,6 +12,7 @@ import numpy as np
 
 import derod
 from derod.analysis.compare import Comparison
+from derod.analysis.writhe import total_twist, writhe
 from derod.energy.rod_energy import end_reactions
 from derod.model.boundary import Boundary
 from derod.model.lancret import LancretHelix
@@ -19,6 +20,9 @@ from derod.output.files import atomic_write_json
 from derod.output.rod_vtk import write_vtk
 from derod.output.state import save_state
 from derod.solvers.result import RelaxResult
+
+WRITHE_MAX_EDGES = 4000
+"""Reports compute the O(N²) writhe up to this many edges (about 15 s at the limit)."""
 
 
 def provenance(scene_raw: dict | None, argv: list[str] | None, seed: int | None) -> dict:
@@ -45,7 +49,7 @@ def build_report(result: RelaxResult, comparison: Comparison | None, scene_raw: 
     """
     rod = result.rod
     reactions: dict[str, dict] = {}
-    if boundary is not None and rod.is_finite():
+    if boundary is not None and rod.is_finite() and not rod.closed:
         with np.errstate(all="ignore"):
             reac = end_reactions(rod, boundary)
         for side, end in (("start", boundary.start), ("end", boundary.end)):
@@ -92,8 +96,20 @@ def build_report(result: RelaxResult, comparison: Comparison | None, scene_raw: 
         "clamp_moment": clamp_moment,
         "closed_form_moment": cf_moment,
         "clamp_moment_error": None if comparison is None else comparison.errors["clamp_moment"],
+        "closed": _closed_fields(rod),
         "provenance": provenance(scene_raw, argv, seed),
     }
+
+
+def _closed_fields(rod) -> dict | None:
+    """For a closed rod: link (the imposed closure, turns), twist Σm/2π and writhe (Gauss
+    integral; None above WRITHE_MAX_EDGES edges, O(N²)); Lk = Tw + Wr (docs/physics.md §9)."""
+    if not rod.closed:
+        return None
+    ok = rod.is_finite()
+    wr = writhe(rod) if ok and rod.n_edges <= WRITHE_MAX_EDGES else None
+    return {"closure_turns": float(rod.closure) / (2.0 * np.pi),
+            "twist_turns": total_twist(rod) if ok else None, "writhe": wr}
 
 
 def write_run(out: Path, result: RelaxResult, boundary: Boundary, helix: LancretHelix | None,

@@ -16,6 +16,10 @@ Fields of ``rod.vtu`` (lab frame, scaled units; docs/physics.md §8):
 and ``Normals`` (the active normals); its radius is ``tube_radius`` (default: the rod's section
 radius, :data:`derod.model.rod.DEFAULT_RADIUS` unless the scene sets ``rod.radius``), scaled
 along the rod by (B/B(0))^(1/4) as for a solid section of one material.
+
+A closed rod (docs/physics.md §9) has N points and N cells: the polyline's last cell joins
+x_{N−1} to x_0, the tube closes on itself (no caps), every vertex field is defined, and
+``force``/``moment`` are NaN (a ring cut once stays connected).
 """
 
 from __future__ import annotations
@@ -32,6 +36,9 @@ from derod.model.lancret import LancretHelix
 from derod.model.rod import DEFAULT_RADIUS, Rod
 from derod.output.vtk import (
     centerline_mesh,
+    closed_centerline_mesh,
+    closed_node_frames,
+    closed_tube_mesh,
     edge_to_node,
     tube_mesh,
     write_mesh,
@@ -46,9 +53,35 @@ def _vertex_to_node(v: np.ndarray) -> np.ndarray:
     return np.concatenate([[np.nan], v, [np.nan]])
 
 
+def _closed_fields(rod: Rod) -> tuple[dict, dict]:
+    """Fields of a closed rod: N nodes, vertex i at node i (all defined), edge values averaged
+    cyclically; ``force`` and ``moment`` are NaN (a ring cut once stays connected: its
+    resultants are not sums over one side of the cut)."""
+    n = rod.n_edges
+    _, e1, e2 = closed_node_frames(rod.nodes, rod.material_frame()[0], rod.closure)
+    tors = rod.torsion()
+    nan3 = np.full((n, 3), np.nan)
+    pd = {
+        "s": rod.arclength_nodes()[:-1],
+        "curvature": rod.curvature(),
+        "torsion": 0.5 * (np.roll(tors, 1) + tors),
+        "twist": rod.twist_density(),
+        "d1": e1, "d2": e2,
+        "moment": nan3, "moment_magnitude": np.full(n, np.nan),
+    }
+    cd = {
+        "edge_length": np.linalg.norm(rod.edges(), axis=1),
+        "strain": rod.strain(), "B": rod.B, "C": rod.C,
+        "force": nan3, "force_magnitude": np.full(n, np.nan),
+    }
+    return pd, cd
+
+
 def rod_fields(rod: Rod, helix: LancretHelix | None = None,
                boundary: Boundary | None = None) -> tuple[dict, dict]:
     """(point data, cell data) of ``rod.vtu`` (see the module docstring)."""
+    if rod.closed:
+        return _closed_fields(rod)
     n = rod.n_edges
     s = rod.arclength_nodes()
     d1, d2 = rod.material_frame()
@@ -106,7 +139,7 @@ def node_fields(rod: Rod, helix: LancretHelix | None = None,
     pd, cd = rod_fields(rod, helix, boundary)
     out = dict(pd)
     for k, v in cd.items():
-        out.setdefault(k, edge_to_node(v))
+        out.setdefault(k, 0.5 * (np.roll(v, 1, axis=0) + v) if rod.closed else edge_to_node(v))
     return out
 
 
@@ -124,6 +157,16 @@ def write_vtk(rod: Rod, out_dir: str | Path, helix: LancretHelix | None = None,
     fd = dict(field_data or {})
     note = f"written by derod {derod.__version__}"
     pd, cd = rod_fields(rod, helix, boundary)
+    if rod.closed:
+        nodal = node_fields(rod)
+        radius = scaled_radius(nodal["B"], DEFAULT_RADIUS if tube_radius is None
+                               else float(tube_radius))
+        tube_pd = {k: v for k, v in nodal.items() if v.ndim == 1 or k in ("d1", "d2")}
+        return [write_mesh(out / "rod.vtu", closed_centerline_mesh(rod.nodes, pd, cd), fd,
+                           note),
+                write_mesh(out / "tube.vtu", closed_tube_mesh(
+                    rod.nodes, rod.material_frame()[0], radius, rod.closure,
+                    point_data=tube_pd), fd, note)]
     written = [write_mesh(out / "rod.vtu", centerline_mesh(rod.nodes, pd, cd), fd, note)]
     d1, _ = rod.material_frame()
     nodal = node_fields(rod, helix, boundary)

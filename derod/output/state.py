@@ -1,13 +1,16 @@
 """``state.npz``: everything needed to export or resume a rod, in a versioned format.
 
-Format version 2 (all arrays float64 unless noted; version 1, without ``radius``, ``s_start``
-and ``meta``, is still read, with the defaults 0.05, 0 and no couple tangents):
+Format version 3 (all arrays float64 unless noted; version 2, without ``closed`` and
+``closure``, is read as an open rod; version 1, also without ``radius``, ``s_start`` and
+``meta``, with the defaults 0.05, 0 and no couple tangents). A closed rod (``closed`` = 1,
+docs/physics.md §9) has N nodes instead of N+1 and N rows in the per-vertex arrays instead of
+N−1:
 
 ========================  =========  ==============================================
 key                       shape      meaning
 ========================  =========  ==============================================
 ``format``                ()         the string ``"derod-state"``
-``format_version``        () int     2
+``format_version``        () int     3
 ``nodes``                 (N+1, 3)   node positions
 ``theta``                 (N,)       twist angles from the reference directors
 ``B``, ``C``, ``EA``      (N,)       stiffness per edge
@@ -20,6 +23,8 @@ key                       shape      meaning
 ``applied_rotation``      (2,)       end rotations already applied (rad)
 ``radius``                ()         section radius (EA default, twist inertia)
 ``s_start``               ()         rest arclength of node 0 (−h/2 after a centred clamp)
+``closed``                () int     1: a closed rod (a ring), 0: open
+``closure``               ()         closed rods: the frame's closure Φ (rad), θ^N = θ^0 + Φ
 ``meta``                  () str     JSON: the reference tangents of end couples
 ``boundary``              () str     JSON of the boundary conditions (kinds, rotations,
                                      loads, clamp positions and orientations)
@@ -60,8 +65,8 @@ from derod.output.files import atomic_savez, open_regular_file, to_jsonable
 __all__ = ["FORMAT_VERSION", "StateFile", "boundary_from_dict", "boundary_to_dict",
            "load_start", "load_state", "read_state", "save_state"]
 
-FORMAT_VERSION = 2
-_READABLE_VERSIONS = (1, 2)
+FORMAT_VERSION = 3
+_READABLE_VERSIONS = (1, 2, 3)
 MAX_EDGES = 10_000_000  # as rod.edges in a scene
 _ROD_KEYS = ("nodes", "theta", "B", "C", "EA", "rest_lengths", "rest_kappa", "rest_twist",
              "ref_tangents", "ref_directors", "ref_twist")
@@ -73,17 +78,19 @@ _MAX_TEXT = 1 << 30  # characters of a JSON string member (a scene with 10^7 per
 _UNIT_TOL = 1e-6  # reference tangents and directors: unit length, orthogonal
 
 
-def _shapes(n: int) -> dict[str, tuple[tuple[int, ...], str]]:
+def _shapes(n: int, closed: bool = False) -> dict[str, tuple[tuple[int, ...], str]]:
     """Expected shape of each numeric array and what it holds, for N = n edges."""
-    edge, vertex = f"one per edge; 'nodes' has {n} edges", f"one per interior vertex of {n} edges"
+    kind = "vertex of a closed rod of" if closed else "interior vertex of"
+    edge, vertex = f"one per edge; 'nodes' has {n} edges", f"one per {kind} {n} edges"
+    nv = n if closed else n - 1
     return {
         "theta": ((n,), edge), "B": ((n,), edge), "C": ((n,), edge), "EA": ((n,), edge),
         "rest_lengths": ((n,), edge),
-        "rest_kappa": ((n - 1, 4), f"4 per interior vertex of {n} edges"),
-        "rest_twist": ((n - 1,), vertex),
+        "rest_kappa": ((nv, 4), f"4 per {kind} {n} edges"),
+        "rest_twist": ((nv,), vertex),
         "ref_tangents": ((n, 3), f"a vector per edge; 'nodes' has {n} edges"),
         "ref_directors": ((n, 3), f"a vector per edge; 'nodes' has {n} edges"),
-        "ref_twist": ((n - 1,), vertex),
+        "ref_twist": ((nv,), vertex),
         "applied_rotation": ((2,), "one per end"),
     }
 
@@ -136,6 +143,7 @@ def save_state(path: str | Path, rod: Rod, boundary: Boundary, scene: dict | Non
         path, format=np.array("derod-state"), format_version=np.array(FORMAT_VERSION),
         applied_rotation=np.asarray(rod.meta.get("applied_rotation", (0.0, 0.0)), dtype=float),
         radius=np.array(float(rod.radius)), s_start=np.array(float(rod.s_start)),
+        closed=np.array(int(bool(rod.closed))), closure=np.array(float(rod.closure)),
         meta=np.array(json.dumps(to_jsonable(
             {"couple_tangents": rod.meta.get("couple_tangents", {})}))),
         boundary=np.array(json.dumps(boundary_to_dict(boundary))),
@@ -272,19 +280,31 @@ def _validate(a: _Archive, path: Path) -> StateFile:
     if version not in _READABLE_VERSIONS:
         raise a.error(f"has state format version {version}, which is not supported (this "
                       f"derod reads versions {', '.join(map(str, _READABLE_VERSIONS))})")
+    closed, closure = False, 0.0
+    if version >= 3:
+        got, dtype = a.header("closed")
+        if dtype.kind not in "iub" or got != ():
+            raise a.error(f"must be an integer scalar 0 or 1, got dtype {dtype} and shape {got}",
+                          "closed")
+        flag = int(a.read("closed", got, dtype)[()])
+        if flag not in (0, 1):
+            raise a.error(f"must be 0 or 1, got {flag}", "closed")
+        closed = bool(flag)
+        closure = float(a.numeric("closure", ()).reshape(-1)[0])
     nodes = a.numeric("nodes", None)
-    n = nodes.shape[0] - 1
+    n = nodes.shape[0] - (0 if closed else 1)
     if not 3 <= n <= MAX_EDGES:
         raise a.error(f"has {n} edges (shape {nodes.shape}), expected 3 to {MAX_EDGES}",
                       "nodes")
     with np.errstate(over="ignore"):  # |x| ~ 1e200 (a start that overflowed): lengths inf
-        lengths = np.linalg.norm(np.diff(nodes, axis=0), axis=1)
+        ring = np.vstack([nodes, nodes[:1]]) if closed else nodes
+        lengths = np.linalg.norm(np.diff(ring, axis=0), axis=1)
     if not (lengths > 0.0).all():  # coincident nodes: no tangent (the kernels divide by 0)
         j = int(np.argmin(lengths))
-        raise a.error(f"nodes {j} and {j + 1} coincide (edge length {float(lengths[j]):g})",
-                      "nodes")
+        raise a.error(f"nodes {j} and {(j + 1) % ring.shape[0] if closed else j + 1} coincide "
+                      f"(edge length {float(lengths[j]):g})", "nodes")
     arrays: dict[str, np.ndarray] = {"nodes": nodes}
-    for key, (shape, meaning) in _shapes(n).items():
+    for key, (shape, meaning) in _shapes(n, closed).items():
         arrays[key] = a.numeric(key, shape, meaning)
     for key in _POSITIVE:
         v = arrays[key]
@@ -306,8 +326,8 @@ def _validate(a: _Archive, path: Path) -> StateFile:
     raw_boundary = a.json("boundary")
     try:
         boundary = boundary_from_dict(raw_boundary)
-        boundary.check(n)
-    except (ValueError, TypeError, KeyError) as exc:
+        boundary.check(n, closed)
+    except (ValueError, TypeError, KeyError, DerodError) as exc:
         detail = f"missing key {exc}" if isinstance(exc, KeyError) else _short(exc)
         raise a.error(f"is not a valid boundary ({detail})", "boundary") from None
     scene = a.json("scene")
@@ -332,7 +352,7 @@ def _validate(a: _Archive, path: Path) -> StateFile:
         if tangents:
             meta["couple_tangents"] = {k: tuple(float(c) for c in v)
                                        for k, v in tangents.items()}
-    rod = Rod(**arrays, meta=meta, **extra)
+    rod = Rod(**arrays, meta=meta, **extra, closed=closed, closure=closure)
     return StateFile(path=path, rod=rod, boundary=boundary, scene=scene, status=status,
                      version=version)
 
@@ -353,6 +373,11 @@ def load_start(path: str | Path | StateFile, rod: Rod) -> Rod:
     if the state is invalid or has a different number of edges.
     """
     st = path if isinstance(path, StateFile) else read_state(path)
+    if st.rod.closed != rod.closed:
+        state_kind = "a closed" if st.rod.closed else "an open"
+        raise DerodError(f"start state '{os.fspath(st.path)}' is of {state_kind} rod, the "
+                         f"scene's rod is {'closed' if rod.closed else 'open'} (rod.closed = "
+                         f"{'true' if rod.closed else 'false'})")
     if st.rod.n_edges != rod.n_edges:
         raise DerodError(f"start state '{os.fspath(st.path)}' has {st.rod.n_edges} edges, the "
                          f"scene's rod {rod.n_edges} (set rod.edges / --edges to match)")

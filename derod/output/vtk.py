@@ -31,6 +31,9 @@ from derod.output.files import atomic_write, atomic_write_text
 
 __all__ = [
     "centerline_mesh",
+    "closed_centerline_mesh",
+    "closed_node_frames",
+    "closed_tube_mesh",
     "edge_to_node",
     "node_to_edge",
     "node_frames",
@@ -321,6 +324,97 @@ def tube_mesh(
         if "Normals" in pdata:
             raise ValueError("point field 'Normals' clashes with the normals of the tube")
         pdata["Normals"] = tube_normals(pts, d1, n_sides, caps=caps)
+    return meshio.Mesh(points, [("triangle", tris)], point_data=pdata)
+
+
+def closed_centerline_mesh(
+    x: ArrayLike,
+    point_data: Mapping[str, ArrayLike] | None = None,
+    cell_data: Mapping[str, ArrayLike] | None = None,
+) -> meshio.Mesh:
+    """The centerline of a closed rod: ``N`` points ``x`` ``(N, 3)`` and ``N`` line cells
+    ``[j, (j+1) mod N]`` (the last joins x_{N−1} to x_0, so the polyline closes); point and
+    cell data both have length ``N``."""
+    pts = _nodes(x)
+    n = pts.shape[0]
+    pdata = {k: _field(k, v, n, "point") for k, v in (point_data or {}).items()}
+    cdata = {k: [_field(k, v, n, "cell")] for k, v in (cell_data or {}).items()}
+    j = np.arange(n, dtype=np.int64)
+    lines = np.stack([j, (j + 1) % n], axis=1)
+    return meshio.Mesh(pts, [("line", lines)], point_data=pdata, cell_data=cdata)
+
+
+def _rotate_about(v: FloatArray, axis: FloatArray, angle: float) -> FloatArray:
+    """Rows of v rotated by ``angle`` about the unit rows of ``axis`` (Rodrigues)."""
+    c, s = math.cos(angle), math.sin(angle)
+    dot = np.sum(axis * v, axis=1)[:, None]
+    return c * v + s * np.cross(axis, v) + (1.0 - c) * dot * axis
+
+
+def closed_node_frames(x: ArrayLike, d1: ArrayLike, closure: float = 0.0
+                       ) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Frames ``(t, e1, e2)`` ``(N, 3)`` at the nodes of a closed rod (x ``(N, 3)``, d1
+    ``(N, 3)`` per edge, edge j from x_j to x_{j+1 mod N}): ``t_i`` the normalized mean of the
+    tangents of edges i−1 and i, ``e1_i`` the mean of their d1 projected normal to ``t_i``. At
+    node 0 the frame of edge N−1 is first turned back by the closure Φ about its tangent (the
+    material frame continues across the seam as θ^N = θ^0 + Φ), so ``e1_0`` follows edge 0."""
+    pts = _nodes(x)
+    dir1 = np.asarray(d1, dtype=np.float64)
+    n = pts.shape[0]
+    if dir1.shape != (n, 3) or not np.all(np.isfinite(dir1)):
+        raise ValueError(f"d1 must be a finite (N, 3) = ({n}, 3) array, got {dir1.shape}")
+    edge_t, edge_len = _unit_rows(np.roll(pts, -1, axis=0) - pts)
+    if np.any(edge_len == 0.0):
+        raise ValueError(f"edge {int(np.argmin(edge_len))} has zero length")
+    prev_d1 = np.roll(dir1, 1, axis=0)
+    prev_d1[0] = _rotate_about(dir1[-1:], edge_t[-1:], -float(closure))[0]
+    t, t_norm = _unit_rows(np.roll(edge_t, 1, axis=0) + edge_t)
+    bad = t_norm < 1e-8
+    t[bad] = edge_t[bad]
+    avg = 0.5 * (prev_d1 + dir1)
+    avg -= np.sum(avg * t, axis=1)[:, None] * t
+    e1, e1_norm = _unit_rows(avg)
+    bad = e1_norm < 1e-8
+    if np.any(bad):
+        alt, _ = _unit_rows(dir1 - np.sum(dir1 * t, axis=1)[:, None] * t)
+        e1[bad] = alt[bad]
+    return t, e1, np.cross(t, e1)
+
+
+def closed_tube_mesh(x: ArrayLike, d1: ArrayLike, radius: float | ArrayLike,
+                     closure: float = 0.0, n_sides: int = 16,
+                     point_data: Mapping[str, ArrayLike] | None = None) -> meshio.Mesh:
+    """The tube of a closed rod: rings at the N nodes (frames of :func:`closed_node_frames`)
+    plus ring N, the ring of node 0 seen from edge N−1 (the same circle, its points turned by
+    the closure Φ about t_0), joined by ``2·N·n_sides`` triangles and no caps: the surface
+    closes on itself. ``stripe`` (along d1, as in :func:`tube_mesh`) and ``Normals`` are added;
+    where Φ is not a whole turn the stripe jumps at the seam, as the painted line of a twisted
+    ring does. ``radius`` a float or ``(N,)``; ``point_data`` fields ``(N,)``/``(N, k)``."""
+    if int(n_sides) != n_sides or n_sides < 3:
+        raise ValueError(f"n_sides must be an integer >= 3, got {n_sides}")
+    n_sides = int(n_sides)
+    pts = _nodes(x)
+    n = pts.shape[0]
+    r = _radii(radius, n)
+    t, e1, e2 = closed_node_frames(pts, d1, closure)
+    e1_end = _rotate_about(e1[:1], t[:1], float(closure))
+    e1x = np.vstack([e1, e1_end])
+    e2x = np.vstack([e2, np.cross(t[:1], e1_end)])
+    px = np.vstack([pts, pts[:1]])
+    rx = np.concatenate([r, r[:1]])
+    theta = 2.0 * np.pi * np.arange(n_sides) / n_sides
+    offsets = (np.cos(theta)[None, :, None] * e1x[:, None, :]
+               + np.sin(theta)[None, :, None] * e2x[:, None, :])
+    points = (px[:, None, :] + rx[:, None, None] * offsets).reshape(-1, 3)
+    tris = tube_triangles(n_sides, np.arange(n + 1), n + 1, caps=False)
+    pdata: dict[str, np.ndarray] = {}
+    for name, v in (point_data or {}).items():
+        f = _field(name, v, n, "point")
+        pdata[name] = np.repeat(np.concatenate([f, f[:1]]), n_sides, axis=0)
+    wrapped = np.abs(np.angle(np.exp(1j * theta)))
+    ring = (wrapped <= STRIPE_HALF_WIDTH * (1.0 + 1e-12)).astype(np.float64)
+    pdata["stripe"] = np.tile(ring, n + 1)
+    pdata["Normals"] = offsets.reshape(-1, 3)
     return meshio.Mesh(points, [("triangle", tris)], point_data=pdata)
 
 

@@ -63,7 +63,9 @@ def build(data: Mapping[str, Any], source: str, checker: Checker) -> Scene:
         title = name
     has_lancret = "lancret" in data
     rod = _rod(data, checker, has_lancret)
-    lancret = _lancret(data, checker, rod) if has_lancret else None
+    if rod["closed"]:
+        _refuse_ends(data, checker, has_lancret)
+    lancret = _lancret(data, checker, rod) if has_lancret and not rod["closed"] else None
     boundary = _boundary(data, checker, has_lancret, rod.get("edges"))
     start = _start(data, checker)
     solver = _solver(data, checker)
@@ -76,6 +78,7 @@ def build(data: Mapping[str, Any], source: str, checker: Checker) -> Scene:
         twisting=readonly(rod["twisting"]), stretching=readonly(rod["stretching"]),
         radius=rod["radius"], shape=None if rod["shape"] is None else readonly(rod["shape"]),
         rest=rod["rest"], bending_fn=rod["bending_fn"], twisting_fn=rod["twisting_fn"],
+        closed=bool(rod["closed"]), twist=float(rod["twist"] or 0.0),
     )
     raw_rod: dict[str, Any] = {k: rod["raw"][k] for k in ("length", "edges", "bending",
                                                           "twisting")}
@@ -85,6 +88,9 @@ def build(data: Mapping[str, Any], source: str, checker: Checker) -> Scene:
     if lancret is None:
         raw_rod["shape"] = rod["raw"]["shape"]
         raw_rod["rest"] = rod["rest"]
+    if rod["closed"]:
+        raw_rod["closed"] = True
+        raw_rod["twist"] = rod["twist"]
     raw: dict[str, Any] = {"title": title, "rod": raw_rod}
     if lancret is not None:
         raw["lancret"] = {"M3": lancret.M3, "kappa0": lancret.kappa0, "K0": lancret.K0}
@@ -105,6 +111,8 @@ def _rod(data: Mapping[str, Any], checker: Checker, has_lancret: bool) -> dict[s
         ("length", "edges", "radius", "bending", "twisting", "stretching", "bending_fn",
          "twisting_fn", "shape"))
     out["rest"] = "straight"
+    out["closed"] = False
+    out["twist"] = 0.0
     out["raw"] = {"length": None, "edges": None, "bending": None, "twisting": None,
                   "stretching": None, "shape": "straight"}
     rod = table(data, "rod")
@@ -130,7 +138,16 @@ def _rod(data: Mapping[str, Any], checker: Checker, has_lancret: bool) -> dict[s
         length = None
     radius = _scaled(checker, "rod.radius",
                      checker.real(rod, "rod", "radius", default("rod.radius"), positive=True))
-    out.update(length=length, edges=edges, radius=radius)
+    closed = checker.boolean(rod, "rod", "closed", default("rod.closed"))
+    twist = checker.real(rod, "rod", "twist", default("rod.twist"))
+    if "twist" in rod and closed is False:
+        checker.add(f"rod.twist = {show(rod['twist'])} needs rod.closed = true (an open rod is "
+                    "twisted through its ends: boundary.*_rotation)")
+    if twist is not None and abs(twist) > 1e6:
+        checker.add(f"rod.twist: at most 1e6 turns in magnitude, got {show(twist)}")
+        twist = None
+    out.update(length=length, edges=edges, radius=radius, closed=bool(closed),
+               twist=0.0 if twist is None else twist)
     out["raw"].update(length=length, edges=edges)
     for key in ("bending", "twisting", "stretching"):
         arr, fn, raw = checker.stiffness(rod, key, length, edges, key != "stretching")
@@ -145,11 +162,12 @@ def _rod(data: Mapping[str, Any], checker: Checker, has_lancret: bool) -> dict[s
                     f"rod.{key} conflicts with [lancret] (the Lancret helix sets the "
                     f"initial and rest shapes): remove one of them"
                 )
-    _shape(rod, checker, edges, out)
+    _shape(rod, checker, edges, out, bool(closed))
     out["rest"] = checker.choice(rod, "rod", "rest", default("rod.rest"), ("straight", "initial"))
     shape = out["shape"]
     if out["rest"] == "initial" and shape is not None and length is not None:
-        polyline = float(np.sum(np.linalg.norm(np.diff(shape, axis=0), axis=1)))
+        ring = np.vstack([shape, shape[:1]]) if closed else shape
+        polyline = float(np.sum(np.linalg.norm(np.diff(ring, axis=0), axis=1)))
         if abs(polyline - length) > 1e-6 * length:
             checker.add(
                 f"rod.length = {num(length)} differs from the length {num(polyline)} of "
@@ -172,8 +190,10 @@ def _rod(data: Mapping[str, Any], checker: Checker, has_lancret: bool) -> dict[s
     return out
 
 
-def _shape(rod: Mapping, checker: Checker, edges: int | None, out: dict[str, Any]) -> None:
-    """``rod.shape``: "straight" or a file of (edges + 1, 3) node coordinates."""
+def _shape(rod: Mapping, checker: Checker, edges: int | None, out: dict[str, Any],
+           closed: bool = False) -> None:
+    """``rod.shape``: "straight" or a file of (edges + 1, 3) node coordinates ((edges, 3), the
+    nodes of a closed polygon without repeating the first, for a closed rod)."""
     value = rod.get("shape", default("rod.shape"))
     if isinstance(value, str) and value == "straight":
         return
@@ -189,19 +209,32 @@ def _shape(rod: Mapping, checker: Checker, edges: int | None, out: dict[str, Any
     if arr.ndim != 2 or arr.shape[1] != 3:
         checker.add(f"rod.shape: '{shown}' must hold an (edges + 1, 3) array of node "
                     f"coordinates, got shape {arr.shape}")
-    elif edges is not None and arr.shape[0] != edges + 1:
-        checker.add(f"rod.shape: '{shown}' holds {arr.shape[0]} nodes, expected edges + 1 = "
-                    f"{edges + 1}")
+    elif edges is not None and arr.shape[0] != edges + (0 if closed else 1):
+        want = f"edges = {edges} (a closed rod)" if closed else f"edges + 1 = {edges + 1}"
+        checker.add(f"rod.shape: '{shown}' holds {arr.shape[0]} nodes, expected {want}")
     elif not np.all(np.isfinite(arr)):
         checker.add(f"rod.shape: '{shown}' holds non-finite values")
     else:
-        seg = np.linalg.norm(np.diff(arr, axis=0), axis=1)
+        ring = np.vstack([arr, arr[:1]]) if closed else arr
+        seg = np.linalg.norm(np.diff(ring, axis=0), axis=1)
         if np.any(seg == 0):
             i = int(np.flatnonzero(seg == 0)[0])
-            checker.add(f"rod.shape: nodes {i} and {i + 1} of '{shown}' coincide")
+            checker.add(f"rod.shape: nodes {i} and {(i + 1) % ring.shape[0] if closed else i + 1}"
+                        f" of '{shown}' coincide")
         else:
             out["shape"] = arr
             out["raw"]["shape"] = str(path)
+
+
+def _refuse_ends(data: Mapping[str, Any], checker: Checker, has_lancret: bool) -> None:
+    """A closed rod has no ends: [lancret] and every boundary key are refused."""
+    if has_lancret:
+        checker.add("[lancret] conflicts with rod.closed = true (the Lancret closed form is an "
+                    "open helix clamped at its ends): remove one of them")
+    bnd = table(data, "boundary") or {}
+    for key in bnd:
+        checker.add(f"boundary.{key} = {show(bnd[key])}: a closed rod (rod.closed = true) has "
+                    "no ends: remove [boundary]")
 
 
 def _lancret(data: Mapping[str, Any], checker: Checker, rod: dict[str, Any]

@@ -148,6 +148,15 @@ class Checker:
         self.add(f"{name}: expected one of {options}, got {show(value)}{hint}")
         return None
 
+    def boolean(self, table: Mapping, section: str, key: str, default: object) -> bool | None:
+        value = self.get(table, section, key, default)
+        if value is MISSING:
+            return None
+        if not isinstance(value, bool):
+            self.add(f"{section}.{key}: expected true or false, got {show(value)}")
+            return None
+        return value
+
     def string(self, table: Mapping, section: str, key: str, default: object) -> str | None:
         value = self.get(table, section, key, default)
         if value is None or value is MISSING:

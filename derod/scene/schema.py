@@ -56,11 +56,18 @@ SCHEMA: dict[str, dict[str, Key]] = {
                           "profile; default 4 B / radius²"),
         "radius": Key("the section radius for the default EA", DEFAULT_RADIUS, "> 0"),
         "shape": Key("the initial centerline", "straight",
-                     '"straight" (along +z) or a .npy/.csv file of (edges + 1, 3) nodes; '
-                     "not with [lancret]"),
+                     '"straight" (along +z) or a .npy/.csv file of (edges + 1, 3) nodes '
+                     "((edges, 3) for a closed rod); not with [lancret]"),
         "rest": Key("the rest shape", "straight",
                     '"straight" or "initial" (the initial shape is stress free); '
                     "not with [lancret]"),
+        "closed": Key("a closed rod (a ring)", False,
+                      "true | false; true: edge N−1 joins the last node to the first, the start "
+                      "is a circle of circumference length (or rod.shape); no [lancret], no "
+                      "[boundary]"),
+        "twist": Key("the link of a closed rod", 0.0,
+                     "turns, finite; closed rods only: the material frame closes up to a "
+                     "rotation 2π·twist (docs/physics.md §9)"),
     },
     "lancret": {
         "M3": Key("the torsional moment", MISSING, "!= 0"),

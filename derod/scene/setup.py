@@ -11,6 +11,7 @@ from derod.model.boundary import Boundary, End, EndError, axis_angle, clamp_fram
 from derod.model.discretize import perturb, rod_on_helix
 from derod.model.lancret import LancretHelix
 from derod.model.rod import Rod
+from derod.scene.schema import midpoints
 from derod.scene.spec import Scene
 
 
@@ -96,6 +97,30 @@ def _moved(boundary: Boundary, rod: Rod, scene: Scene) -> Boundary:
     return Boundary(ends["start"], ends["end"])
 
 
+def _setup_closed(scene: Scene) -> Setup:
+    """A closed rod (docs/physics.md §9): the regular polygon of circumference L (or
+    ``rod.shape``), link ``rod.twist`` turns, stiffness at the edge midpoints (j + ½)L/N, no
+    ends (a free/free boundary)."""
+    spec = scene.rod
+    sm = midpoints(spec.length, spec.edges)
+    B = np.array(spec.bending) if spec.bending_fn is None else np.asarray(spec.bending_fn(sm))
+    C = np.array(spec.twisting) if spec.twisting_fn is None else np.asarray(spec.twisting_fn(sm))
+    EA = np.array(spec.stretching)
+    if np.allclose(EA, 4.0 * np.asarray(spec.bending) / spec.radius**2, rtol=1e-14, atol=0.0):
+        EA = 4.0 * B / spec.radius**2
+    nodes = None if spec.shape is None else np.array(spec.shape)
+    rod = Rod.ring(spec.length, spec.edges, B, C, EA, twist=spec.twist, radius=spec.radius,
+                   nodes=nodes)
+    if nodes is not None and spec.rest == "initial":
+        rest = rod.copy()
+        rest.theta[:] = 0.0
+        rest.closure = 0.0  # the initial polygon with its zero-twist frame is stress free
+        rod.set_rest_from(rest)
+    boundary = Boundary()
+    start = perturb(rod, scene.start.perturbation, scene.start.seed, spec.length)
+    return Setup(rod=rod, start=start, boundary=boundary, helix=None, length_scale=spec.length)
+
+
 def setup(scene: Scene) -> Setup:
     """Build the rod of ``scene``: on the closed form (clamped at it) or from its shape.
 
@@ -104,6 +129,8 @@ def setup(scene: Scene) -> Setup:
     profiles are sampled at those edge midpoints (per-edge arrays are taken as given).
     """
     spec = scene.rod
+    if spec.closed:
+        return _setup_closed(scene)
     boundary = boundary_of(scene)
     helix = closed_form(scene, boundary)
     sm = boundary.edge_midpoints(spec.length, spec.edges)

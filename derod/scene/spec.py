@@ -26,6 +26,8 @@ class RodSpec:
     rest: str  # "straight" | "initial"
     bending_fn: Callable[[np.ndarray], np.ndarray] | None  # continuous B(s); None for arrays
     twisting_fn: Callable[[np.ndarray], np.ndarray] | None
+    closed: bool = False  # a ring (docs/physics.md §9); shape then (edges, 3)
+    twist: float = 0.0  # closed rods: the link in turns (the frame's closure 2π·twist)
 
     def __repr__(self) -> str:
         return (f"RodSpec(edges={self.edges}, length={self.length:.6g}, B={span(self.bending)}, "
@@ -37,7 +39,7 @@ class RodSpec:
 
     @property
     def n_nodes(self) -> int:
-        return self.edges + 1
+        return self.edges + (0 if self.closed else 1)
 
     def midpoints(self) -> np.ndarray:
         """Arc lengths of the edge midpoints, where the stiffness arrays are sampled."""

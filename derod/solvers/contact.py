@@ -76,7 +76,7 @@ def segment_distances(p1, q1, p2, q2) -> np.ndarray:
 def self_contact(rod: Rod, radius: float | None = None) -> SelfContact:
     """Smallest distance between edges more than π r apart along the rod (see module doc)."""
     r = section_radius(rod) if radius is None else float(radius)
-    x = np.asarray(rod.nodes)
+    x = np.asarray(rod.edge_nodes())  # a closed rod: x_0 repeated, arc gaps taken both ways
     if not np.isfinite(x).all() or not np.all(np.abs(x) < 1e100):
         return SelfContact(float("nan"), 2.0 * r, False, None)  # no geometry to check
     n = rod.n_edges
@@ -97,7 +97,8 @@ def self_contact(rod: Rod, radius: float | None = None) -> SelfContact:
     best, pair = np.inf, None
     tree = cKDTree(mid)
     for _ in range(MAX_DOUBLINGS + 1):
-        best, pair = _closest_far_pair(tree, reach, starts, ends, x, s, gap_min, mid, spread)
+        best, pair = _closest_far_pair(tree, reach, starts, ends, x, s, gap_min, mid, spread,
+                                       float(s[-1]) if rod.closed else np.inf)
         if best <= reach - slack:  # every pair closer than best was among the candidates
             break
         reach *= 2.0
@@ -106,24 +107,28 @@ def self_contact(rod: Rod, radius: float | None = None) -> SelfContact:
     return SelfContact(best, 2.0 * r, bool(best < 2.0 * r), pair)
 
 
-def _closest_far_pair(tree, reach, starts, ends, x, s, gap_min, mid, spread):
-    """(distance, edge pair) of the closest far-apart edges among chords within ``reach``."""
+def _closest_far_pair(tree, reach, starts, ends, x, s, gap_min, mid, spread, period=np.inf):
+    """(distance, edge pair) of the closest far-apart edges among chords within ``reach``.
+
+    ``period``: the length of a closed rod (the arc gap is the shorter way round), else inf.
+    """
     best, pair = np.inf, None
     cand = tree.query_pairs(reach, output_type="ndarray")
     if cand.size:
         i, j = np.minimum(cand[:, 0], cand[:, 1]), np.maximum(cand[:, 0], cand[:, 1])
         # chords that may hold a pair that counts: far enough apart along the rod, and
         # closer (at least) than half their largest arc gap
-        span = s[ends[j]] - s[starts[i]]
+        span = np.minimum(s[ends[j]] - s[starts[i]], period - s[starts[j]] + s[ends[i]])
         low = np.linalg.norm(mid[i] - mid[j], axis=1) - spread[i] - spread[j]
         keep = (span > gap_min) & (low < 0.5 * span)
         ei, ej = _expand(starts, ends, i[keep], j[keep])
         if ei.size:
-            ok = (ej > ei + 1) & (s[ej] - s[ei + 1] >= gap_min - 1e-12 * s[-1])
-            ei, ej = ei[ok], ej[ok]
+            gap = np.minimum(s[ej] - s[ei + 1], period - s[ej + 1] + s[ei])
+            ok = (ej > ei + 1) & (gap >= gap_min - 1e-12 * s[-1])
+            ei, ej, gap = ei[ok], ej[ok], gap[ok]
         if ei.size:
             d = segment_distances(x[ei], x[ei + 1], x[ej], x[ej + 1])
-            d = np.where(d < 0.5 * (s[ej] - s[ei + 1]), d, np.inf)  # the rod came back
+            d = np.where(d < 0.5 * gap, d, np.inf)  # the rod came back
             k = int(np.argmin(d))
             if np.isfinite(d[k]):
                 best, pair = float(d[k]), (int(ei[k]), int(ej[k]))

@@ -27,6 +27,7 @@ from collections.abc import Callable
 import numpy as np
 
 from derod.energy.banded import cholesky_solve, lu_solve, shift_band
+from derod.kernels.layout import pack_q
 from derod.kernels.ldlt import band_ldlt_inertia
 from derod.model.boundary import Boundary
 from derod.model.rod import Rod
@@ -35,8 +36,11 @@ from derod.solvers.result import RelaxResult, Status
 
 
 def lumped_mass(rod: Rod, density: float, rot_inertia: float) -> np.ndarray:
-    """Diagonal mass (n_dofs,) in the interleaved layout."""
+    """Diagonal mass (n_dofs,) in the interleaved layout (the folded one of a closed rod)."""
     le = rod.rest_lengths
+    if rod.closed:  # node i carries half of edges i−1 and i
+        vor = 0.5 * (np.roll(le, 1) + le)
+        return pack_q(density * np.repeat(vor[:, None], 3, axis=1), rot_inertia * le, True)
     vor = np.zeros(rod.n_nodes)
     vor[:-1] += 0.5 * le
     vor[1:] += 0.5 * le

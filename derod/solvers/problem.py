@@ -152,6 +152,8 @@ class Problem:
         system. The correction is O(|Δe|²), so Newton stays quadratic.
         """
         out = self.step(q, d, alpha)
+        if self.rod.closed:  # the projection is written for an open chain of edges
+            return out
         n = self.rod.n_edges
         x0 = _nodes_of(q, n)
         x1 = _nodes_of(out, n)
@@ -179,6 +181,8 @@ class Problem:
         """A copy of ``rod`` with its free nodes moved (Gauss–Newton, smallest displacement)
         so that every edge has its rest length; None if that does not lower the energy (a
         start stretched so much that the projection folds it)."""
+        if rod.closed:  # the projection is written for an open chain of edges
+            return None
         n = rod.n_edges
         x = rod.nodes.copy()
         node = np.arange(n + 1)
