@@ -94,8 +94,9 @@ def build(data: Mapping[str, Any], source: str, checker: Checker) -> Scene:
     raw: dict[str, Any] = {"title": title, "rod": raw_rod}
     if lancret is not None:
         raw["lancret"] = {"M3": lancret.M3, "kappa0": lancret.kappa0, "K0": lancret.K0}
-    raw["boundary"] = {k: (list(v) if isinstance(v, tuple) else v)
-                       for k, v in vars(boundary).items()}
+    if not rod["closed"]:  # a closed rod has no [boundary] (rebuilding from raw refuses one)
+        raw["boundary"] = {k: (list(v) if isinstance(v, tuple) else v)
+                           for k, v in vars(boundary).items()}
     raw["start"] = {"perturbation": start.perturbation, "seed": start.seed}
     if start.state is not None:
         raw["start"]["state"] = str(start.state)

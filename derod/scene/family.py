@@ -9,7 +9,7 @@ from derod.scene.load import scene_from_dict
 from derod.scene.setup import setup
 from derod.scene.spec import Scene
 
-SWEEPABLE = ("rod.length", "lancret.kappa0", "lancret.M3", "lancret.K0")
+SWEEPABLE = ("rod.length", "lancret.kappa0", "lancret.M3", "lancret.K0", "rod.twist")
 
 
 def edges_for(scene: Scene, param: str, value: float) -> int:
