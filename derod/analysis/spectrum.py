@@ -17,6 +17,7 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse.linalg as spla
 
+from derod.analysis.symmetry import eigenvalue_scale, find_symmetries, roundoff_eigenvalue
 from derod.energy.banded import reduce_band
 from derod.energy.rod_energy import RodEnergy
 from derod.errors import DerodWarning
@@ -25,6 +26,10 @@ from derod.kernels.ldlt import band_ldlt_inertia
 from derod.model.boundary import Boundary
 from derod.model.rod import Rod
 from derod.solvers.dynamics import lumped_mass
+from derod.solvers.problem import force_scale
+
+#: floor of the zero window, relative to the elastic eigenvalue scale (see ``spectrum``)
+ZERO_WINDOW_RTOL = 1e-10
 
 
 @dataclass(frozen=True)
@@ -32,12 +37,16 @@ class Spectrum:
     """Lowest eigenpairs of the (mass-weighted) Hessian on the free unknowns q[lo:hi].
 
     ``modes`` are displacements of the free unknowns (columns, M-orthonormal when mass
-    weighted); ``morse_index`` from the LDLᵀ inertia; ``negative_eigenvalues`` how many of the
-    k computed eigenvalues are negative, and ``inertia_consistent`` whether the two agree
-    (equal when the index is below k, all k negative otherwise).
+    weighted), M-orthogonal to the ``nullity`` exact zero modes that symmetry forces
+    (``symmetries`` names them; :mod:`derod.analysis.symmetry`). ``morse_index``: negative
+    directions on the complement of those modes, from the LDLᵀ inertia at the shift
+    −``zero_window``; ``negative_eigenvalues`` how many of the k computed eigenvalues are
+    negative, and ``inertia_consistent`` whether the two agree (equal when the index is below
+    k, all k negative otherwise). ``singular``: an eigenvalue within the zero window that no
+    symmetry explains (a critical state), or an exactly zero pivot.
     """
 
-    eigenvalues: np.ndarray  # (k,) ascending
+    eigenvalues: np.ndarray  # (k,) ascending, on the complement of the zero modes
     modes: np.ndarray | None = field(repr=False)  # (hi - lo, k)
     morse_index: int
     negative_eigenvalues: int
@@ -48,9 +57,15 @@ class Spectrum:
     mass_weighted: bool
     lo: int
     hi: int
+    nullity: int = 0
+    symmetries: tuple[str, ...] = ()
+    #: (hi - lo, nullity) displacements of the zero modes, M-orthonormal when mass weighted
+    zero_modes: np.ndarray | None = field(default=None, repr=False)
+    zero_window: float = 0.0  # the symmetry eigenvalues lie in [−zero_window, zero_window]
 
     @property
     def stable(self) -> bool:
+        """Positive definite on the complement of the symmetry zero modes."""
         return self.equilibrium and self.morse_index == 0 and not self.singular
 
     def mode_displacement(self, rod: Rod, j: int = 0) -> np.ndarray:
@@ -129,26 +144,85 @@ def spectrum(
         warnings.warn(f"the state is not an equilibrium (residual {res:.2e} > {residual_tol:.0e})"
                       ": its spectrum says nothing about stability; relax it first",
                       DerodWarning, stacklevel=2)
-    neg, zero = inertia(A)
-    vals, modes = lowest_eigenpairs(A, k, neg)
+    ix = _index(rod, boundary, A, lo, hi, w, mass_weighted, density, rot_inertia)
+    neg, m, window = ix.morse_index, ix.nullity, ix.zero_window
+    vals, modes = lowest_eigenpairs(A, k, neg, deflate=ix.basis if m else None)
     if vectors:
         modes = modes * w[:, None]  # back to displacements: v = W y
     else:
         modes = None
     n_neg = int(np.sum(vals < 0))
-    consistent = n_neg == neg if neg < k else n_neg == k
+    consistent = n_neg == neg if neg < len(vals) else n_neg == len(vals)
     if not consistent and warn:
-        warnings.warn(f"Morse index from LDLᵀ ({neg}) disagrees with the {k} lowest "
+        warnings.warn(f"Morse index from LDLᵀ ({neg}) disagrees with the {len(vals)} lowest "
                       f"eigenvalues ({n_neg} negative): the Hessian is close to singular",
                       DerodWarning, stacklevel=2)
     return Spectrum(eigenvalues=np.asarray(vals), modes=modes, morse_index=neg,
                     negative_eigenvalues=n_neg, inertia_consistent=consistent,
-                    singular=zero > 0, residual=res, equilibrium=equilibrium,
-                    mass_weighted=mass_weighted, lo=lo, hi=hi)
+                    singular=ix.singular, residual=res, equilibrium=equilibrium,
+                    mass_weighted=mass_weighted, lo=lo, hi=hi, nullity=m,
+                    symmetries=ix.symmetries, zero_modes=ix.basis * w[:, None] if m else None,
+                    zero_window=window)
 
 
-def lowest_eigenpairs(A: np.ndarray, k: int, morse: int | None = None):
-    """The k algebraically lowest eigenpairs of the banded symmetric A (upper band).
+@dataclass(frozen=True)
+class Index:
+    """Morse index on the complement of the symmetry zero modes (see :class:`Spectrum`);
+    ``basis``: the zero modes in the scaled unknowns (orthonormal)."""
+
+    morse_index: int
+    nullity: int
+    symmetries: tuple[str, ...]
+    singular: bool
+    zero_window: float
+    basis: np.ndarray = field(repr=False)
+
+    @property
+    def stable(self) -> bool:
+        return self.morse_index == 0 and not self.singular
+
+
+def morse_index(rod: Rod, boundary: Boundary, mass_weighted: bool = True,
+                density: float = 1.0, rot_inertia: float | None = None) -> Index:
+    """The Morse index, nullity and symmetries at ``rod`` without eigenpairs: O(N) (a few
+    banded LDLᵀ inertia counts and products with at most 7 symmetry generators)."""
+    hb, _, lo, hi = reduced_hessian(rod, boundary)
+    if rot_inertia is None:
+        rot_inertia = 0.5 * density * rod.radius**2
+    w = _mass_scale(rod, lo, hi, density, rot_inertia) if mass_weighted else np.ones(hi - lo)
+    A = _scale_band(hb, w) if mass_weighted else hb
+    return _index(rod, boundary, A, lo, hi, w, mass_weighted, density, rot_inertia)
+
+
+def _index(rod, boundary, A, lo, hi, w, mass_weighted, density, rot_inertia) -> Index:
+    node_mass = 1.0
+    if mass_weighted:
+        m_all = lumped_mass(rod, density, rot_inertia)
+        node_mass = float(np.mean(m_all[4 * np.arange(rod.n_edges)]))
+    scale = eigenvalue_scale(rod, force_scale(rod, boundary), node_mass)
+    sym = find_symmetries(_refreshed(rod), A, lo, hi, w, scale)
+    m = sym.nullity
+    # the m symmetry eigenvalues lie within 2‖A Z‖₂ of zero (Kahan's theorem, docs/physics.md
+    # §6); the floors keep the window above round-off and far below every elastic eigenvalue
+    window = max(2.0 * sym.residual, ZERO_WINDOW_RTOL * scale, roundoff_eigenvalue(A))
+    neg, zero = inertia(A, -window)
+    near_zero = inertia(A, window)[0] - neg
+    # more eigenvalues in the window than symmetries: a zero that nothing explains
+    singular = zero > 0 or near_zero > m
+    return Index(int(neg), m, sym.names, bool(singular), float(window), sym.basis)
+
+
+def _refreshed(rod: Rod) -> Rod:
+    r = rod.copy()
+    r.refresh_frames()
+    return r
+
+
+def lowest_eigenpairs(A: np.ndarray, k: int, morse: int | None = None,
+                      deflate: np.ndarray | None = None):
+    """The k algebraically lowest eigenpairs of the banded symmetric A (upper band), on the
+    orthogonal complement of the orthonormal columns ``deflate`` (near null vectors of A; at
+    most n − m pairs then).
 
     Shift-invert Lanczos with a banded LU at a shift σ just below the spectrum: σ is placed by
     bisection on LDLᵀ inertia counts (no eigenvalue below σ, and σ close to λ_1 compared with
@@ -156,18 +230,24 @@ def lowest_eigenpairs(A: np.ndarray, k: int, morse: int | None = None):
     inversion. O(n) work per count and per Lanczos step; no dense or tridiagonal reduction.
     """
     n = A.shape[1]
-    if k < n - 1:
-        sigma = _shift_below_spectrum(A, k)
-    if k >= n - 1:
+    m = 0 if deflate is None else deflate.shape[1]
+    k = min(k, n - m)
+    if k + m >= n - 1 or n <= 40:
         H = np.zeros((n, n))
         ku = A.shape[0] - 1
         for d in range(ku + 1):
             idx = np.arange(d, n)
             H[idx - d, idx] = A[ku - d, idx]
             H[idx, idx - d] = A[ku - d, idx]
+        if m:
+            Qf, _ = np.linalg.qr(deflate, mode="complete")
+            basis = Qf[:, m:]  # the complement
+            w, v = np.linalg.eigh(basis.T @ H @ basis)
+            return w[:k], basis @ v[:, :k]
         w, v = np.linalg.eigh(H)
         return w[:k], v[:, :k]
-    return _eigsh_shift_invert(A, k, sigma)
+    sigma = _shift_below_spectrum(A, k + m)
+    return _eigsh_shift_invert(A, k, sigma, deflate)
 
 
 def _count(A: np.ndarray, sigma: float) -> int:
@@ -197,8 +277,10 @@ def _shift_below_spectrum(A: np.ndarray, k: int) -> float:
     return a - 0.5 * (hi - a)
 
 
-def _eigsh_shift_invert(A: np.ndarray, k: int, sigma: float):
-    """Eigenpairs of A nearest σ by shift-invert Lanczos with a banded LU of A − σI."""
+def _eigsh_shift_invert(A: np.ndarray, k: int, sigma: float, deflate: np.ndarray | None = None):
+    """Eigenpairs of A nearest σ by shift-invert Lanczos with a banded LU of A − σI; with
+    ``deflate`` (orthonormal Z, A Z ≈ 0) on the complement: the operator P (A − σI)⁻¹ P,
+    P = I − Z Zᵀ, maps Z to 0, so its largest eigenvalues are those of the complement."""
     n = A.shape[1]
     ku = A.shape[0] - 1
     shifted = np.array(A)
@@ -209,13 +291,19 @@ def _eigsh_shift_invert(A: np.ndarray, k: int, sigma: float):
         raise np.linalg.LinAlgError(f"shift-invert factorization failed (info={info})")
 
     def solve(x):
+        if deflate is not None:
+            x = x - deflate @ (deflate.T @ x)
         y, _ = sla.lapack.dgbtrs(lub, ku, ku, x, piv)
+        if deflate is not None:
+            y = y - deflate @ (deflate.T @ y)
         return y
 
     op = spla.LinearOperator((n, n), matvec=solve, dtype=float)
     amat = spla.LinearOperator((n, n), matvec=lambda x: band_matvec(A, x, np.empty(n)),
                                dtype=float)
     v0 = np.random.default_rng(0).standard_normal(n)
+    if deflate is not None:
+        v0 -= deflate @ (deflate.T @ v0)
     lam, vec = spla.eigsh(amat, k=k, sigma=sigma, OPinv=op, which="LM", v0=v0, tol=1e-13,
                           ncv=min(n, max(2 * k + 1, 20)))
     order = np.argsort(lam)

@@ -148,7 +148,8 @@ def _solve_and_write(args, scene, su, start, out: Path) -> tuple[dict, RelaxResu
             report = write_run(out, result, su.boundary, su.helix, run_.comparison, scene.raw,
                                argv, scene.start.seed, meshes=sane and not args.no_meshes,
                                tube_radius=scene.output.tube_radius,
-                               morse_index=run_.morse_index)
+                               morse_index=run_.morse_index, nullity=run_.nullity,
+                               symmetries=run_.symmetries)
             if result.frames and not args.no_meshes:
                 write_frames(out, result)
     return report, result, stop.exit_status()

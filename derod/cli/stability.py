@@ -188,6 +188,8 @@ def _single(scene, args, out: Path, mw: bool) -> int:
         "residual": sp.residual, "equilibrium": sp.equilibrium,
         "eigenvalues": sp.eigenvalues, "morse_index": sp.morse_index,
         "inertia_consistent": sp.inertia_consistent, "stable": sp.stable,
+        "nullity": sp.nullity, "symmetries": list(sp.symmetries), "singular": sp.singular,
+        "zero_window": sp.zero_window,
         "mass_weighted": mw, "provenance": provenance(scene.raw, None, None),
     }
     save_state(out / "state.npz", res.rod, su.boundary, scene.raw, res.outcome)
@@ -222,6 +224,12 @@ def _single(scene, args, out: Path, mw: bool) -> int:
         check = "agrees with" if sp.inertia_consistent else "DISAGREES with"
         print(f"  Morse index {sp.morse_index} (LDLᵀ inertia; {check} the eigenvalue signs); "
               f"{verdict}")
+        if sp.nullity:
+            print(f"  {sp.nullity} zero mode(s) from symmetry, not counted: "
+                  + ", ".join(sp.symmetries))
+        if sp.singular:
+            print("  singular: an eigenvalue is zero within "
+                  f"{sp.zero_window:.1e} and no symmetry explains it (a critical state)")
         if args.dynamic:
             d = report["dynamic"]
             verdict = ("returns" if d["returned"] else "departs" if d["departed"]

@@ -36,7 +36,8 @@ def _finite_or_none(v: float) -> float | None:
 
 def build_report(result: RelaxResult, comparison: Comparison | None, scene_raw: dict | None,
                  argv: list[str] | None, seed: int | None,
-                 boundary: Boundary | None = None, morse_index: int | None = None) -> dict:
+                 boundary: Boundary | None = None, morse_index: int | None = None,
+                 nullity: int | None = None, symmetries: tuple[str, ...] = ()) -> dict:
     """The content of ``report.json`` (keys documented in the README).
 
     ``energy.total`` is the sum of its parts: bend + twist + stretch + load (the potential of
@@ -71,7 +72,9 @@ def build_report(result: RelaxResult, comparison: Comparison | None, scene_raw: 
         "residual_relative": result.residual_relative,
         "residual_floor": result.residual_floor,
         "positive_definite": result.positive_definite,
-        "morse_index": morse_index,
+        "morse_index": morse_index,  # on the complement of the symmetry zero modes
+        "nullity": nullity,
+        "symmetries": list(symmetries),
         # robustness fields (issue 12): tolerance applied, round-off stop, self-contact, how
         # newton found the state, the start's equilibrium for dynamics
         "tol": _finite_or_none(result.tol),
@@ -100,9 +103,11 @@ def write_run(out: Path, result: RelaxResult, boundary: Boundary, helix: Lancret
               comparison: Comparison | None, scene_raw: dict | None,
               argv: list[str] | None = None, seed: int | None = None,
               meshes: bool = True, tube_radius: float | None = None,
-              morse_index: int | None = None) -> dict:
+              morse_index: int | None = None, nullity: int | None = None,
+              symmetries: tuple[str, ...] = ()) -> dict:
     """Write state.npz, report.json and the meshes of a finished (or failed) run."""
-    report = build_report(result, comparison, scene_raw, argv, seed, boundary, morse_index)
+    report = build_report(result, comparison, scene_raw, argv, seed, boundary, morse_index,
+                          nullity, symmetries)
     save_state(out / "state.npz", result.rod, boundary, scene_raw, result.outcome)
     atomic_write_json(out / "report.json", report)  # before the meshes: never lost to them
     if meshes and np.isfinite(result.rod.nodes).all() and np.isfinite(result.energy):

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from derod.analysis.compare import Comparison, compare
-from derod.analysis.spectrum import inertia, reduced_hessian
+from derod.analysis.spectrum import morse_index
 from derod.model.rod import Rod
 from derod.scene.setup import Setup, setup
 from derod.scene.spec import Scene
@@ -26,6 +26,8 @@ class RelaxRun:
     result: RelaxResult
     comparison: Comparison | None
     morse_index: int | None = None  # negative directions of the Hessian (None: not accepted)
+    nullity: int | None = None  # zero modes from symmetry, not counted in morse_index
+    symmetries: tuple[str, ...] = ()
 
 
 def relax_scene(scene: Scene, start: Rod | None = None,
@@ -39,8 +41,10 @@ def relax_scene(scene: Scene, start: Rod | None = None,
     # a state that overflowed (finite coordinates, infinite energy) has nothing to compare
     if su.helix is not None and result.rod.is_finite() and np.isfinite(result.energy):
         comparison = compare(result.rod, su.helix, su.boundary)
-    morse = None
-    if result.accepted:  # O(N): the inertia of the banded Hessian (Sylvester, LDLᵀ)
-        hb, _, _, _ = reduced_hessian(result.rod, su.boundary)
-        morse = inertia(hb)[0]
-    return RelaxRun(setup=su, result=result, comparison=comparison, morse_index=morse)
+    if not result.accepted:
+        return RelaxRun(setup=su, result=result, comparison=comparison)
+    # O(N): the inertia of the banded Hessian (Sylvester, LDLᵀ) on the complement of the
+    # symmetry zero modes
+    ix = morse_index(result.rod, su.boundary, mass_weighted=False)
+    return RelaxRun(setup=su, result=result, comparison=comparison, morse_index=ix.morse_index,
+                    nullity=ix.nullity, symmetries=ix.symmetries)

@@ -109,6 +109,7 @@ def _compute(task: Mapping[str, Any]) -> dict:
             st.update(eigenvalues=sp.eigenvalues, morse_index=sp.morse_index,
                       negative_eigenvalues=sp.negative_eigenvalues,
                       inertia_consistent=sp.inertia_consistent, singular=sp.singular,
+                      nullity=sp.nullity, symmetries=list(sp.symmetries),
                       residual=sp.residual, equilibrium=sp.equilibrium, stable=sp.stable)
         else:
             st.update(eigenvalues=None, morse_index=None, equilibrium=False, stable=False)
