@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from derod.kernels.assemble import band_matvec
+from derod.kernels.layout import pack_q
 from derod.model.rod import Rod
 
 #: a candidate is a symmetry when |A v| ≤ SYMMETRY_RTOL · (elastic eigenvalue scale) |v|, or
@@ -82,16 +83,13 @@ def generators(rod: Rod) -> np.ndarray:
     extent = rod_extent(rod)
     t = rod.tangents()
     G = np.zeros((rod.n_dofs, 7))
-    node_rows = np.concatenate([4 * np.arange(n)[:, None] + np.arange(3)[None, :],
-                                [4 * n + np.arange(3)]])  # (N+1, 3)
-    theta_rows = 4 * np.arange(n) + 3
-    for k in range(3):
+    zero_x, zero_th = np.zeros_like(x), np.zeros(n)
+    for k in range(3):  # packed by the layout's owner (the folded order of a closed rod)
         e = np.zeros(3)
         e[k] = 1.0
-        G[node_rows[:, k], k] = 1.0
-        G[node_rows, 3 + k] = np.cross(e, x - c) / extent
-        G[theta_rows, 3 + k] = t[:, k] / extent
-    G[theta_rows, 6] = 1.0
+        G[:, k] = pack_q(zero_x + e, zero_th, rod.closed)
+        G[:, 3 + k] = pack_q(np.cross(e, x - c) / extent, t[:, k] / extent, rod.closed)
+    G[:, 6] = pack_q(zero_x, zero_th + 1.0, rod.closed)
     return G
 
 
