@@ -22,6 +22,7 @@ from derod.energy.banded import reduce_band
 from derod.energy.rod_energy import RodEnergy
 from derod.errors import DerodWarning
 from derod.kernels.assemble import band_matvec, band_upper_to_general
+from derod.kernels.layout import unpack_q
 from derod.kernels.ldlt import band_ldlt_inertia
 from derod.model.boundary import Boundary
 from derod.model.rod import Rod
@@ -69,14 +70,11 @@ class Spectrum:
         return self.equilibrium and self.morse_index == 0 and not self.singular
 
     def mode_displacement(self, rod: Rod, j: int = 0) -> np.ndarray:
-        """Node displacements (N+1, 3) of mode j (zero at fixed nodes)."""
+        """Node displacements (N+1, 3) of mode j (zero at fixed nodes); (N, 3) for a closed
+        rod."""
         dq = np.zeros(rod.n_dofs)
         dq[self.lo : self.hi] = self.modes[:, j]
-        n = rod.n_edges
-        out = np.empty((n + 1, 3))
-        out[:n] = dq[: 4 * n].reshape(n, 4)[:, :3]
-        out[n] = dq[4 * n :]
-        return out
+        return np.array(unpack_q(dq, rod.closed)[0])
 
 
 def reduced_hessian(rod: Rod, boundary: Boundary) -> tuple[np.ndarray, float, int, int]:

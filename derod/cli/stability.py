@@ -22,9 +22,9 @@ from derod.errors import DerodError
 from derod.output.figures import plot_continuation, plot_sweep
 from derod.output.files import atomic_write_json, prepare_output_dir
 from derod.output.report import provenance
-from derod.output.rod_vtk import rod_fields
+from derod.output.rod_vtk import centerline_of, mesh_arclengths, rod_fields
 from derod.output.state import save_state
-from derod.output.vtk import centerline_mesh, mode_meshes, write_mesh, write_series
+from derod.output.vtk import mode_meshes, write_mesh, write_series
 from derod.scene import load_scene, parse_override
 from derod.scene.family import SWEEPABLE, scene_family
 from derod.scene.setup import setup
@@ -137,8 +137,8 @@ def _continue(scene, args, out: Path, param: str, lo: float, hi: float) -> int:
                       title=scene.title)
     for b in sorted({p.branch for p in c.points}):
         last = [p for p in c.points if p.branch == b][-1]
-        s = last.rod.arclength_nodes()
-        write_mesh(out / f"branch_{b}_end.vtu", centerline_mesh(last.rod.nodes, {"s": s}))
+        write_mesh(out / f"branch_{b}_end.vtu",
+                   centerline_of(last.rod, None, {"s": mesh_arclengths(last.rod)}))
         # every point of a branch is a corrector-converged equilibrium
         save_state(out / f"branch_{b}_end.npz", last.rod, su.boundary, scene.raw, "converged")
     if not args.quiet:
@@ -193,17 +193,17 @@ def _single(scene, args, out: Path, mw: bool) -> int:
         "mass_weighted": mw, "provenance": provenance(scene.raw, None, None),
     }
     save_state(out / "state.npz", res.rod, su.boundary, scene.raw, res.outcome)
-    s = res.rod.arclength_nodes()
+    s = mesh_arclengths(res.rod)
     pd, cd = rod_fields(res.rod, su.helix, su.boundary)
     # mode_1 is the lowest: every computed eigenpair, named as the summary counts them
     for j in range(len(sp.eigenvalues)):
         dx = sp.mode_displacement(res.rod, j)
         lam = {"eigenvalue": float(sp.eigenvalues[j])}
         write_mesh(out / f"mode_{j + 1}.vtu",
-                   centerline_mesh(res.rod.nodes, {**pd, "mode": dx}, cd), lam)
+                   centerline_of(res.rod, None, {**pd, "mode": dx}, cd), lam)
         amp = 0.1 * (su.length_scale or 1.0)
         meshes, times = mode_meshes(res.rod.nodes, dx, amp, n_frames=24,
-                                    point_data={"s": s})
+                                    point_data={"s": s}, closed=res.rod.closed)
         write_series(out / f"mode_{j + 1}_animation.pvd", meshes, times)
     if args.dynamic:
         dc = dynamic_confirmation(res.rod, su.boundary, sp, density=scene.solver.density)
@@ -211,7 +211,7 @@ def _single(scene, args, out: Path, mw: bool) -> int:
                              "amplitude": dc.amplitude, "times": dc.times,
                              "distance": dc.distance, "returned": dc.returned,
                              "departed": dc.departed}
-        meshes = [centerline_mesh(nodes, {"s": s, "displacement": nodes - res.rod.nodes})
+        meshes = [centerline_of(res.rod, nodes, {"s": s, "displacement": nodes - res.rod.nodes})
                   for _, nodes, _ in dc.frames]
         write_series(out / "dynamic.pvd", meshes, [float(f[0]) for f in dc.frames])
     atomic_write_json(out / "stability.json", report)

@@ -187,6 +187,21 @@ def write_vtk(rod: Rod, out_dir: str | Path, helix: LancretHelix | None = None,
     return written
 
 
+def centerline_of(rod: Rod, nodes: np.ndarray | None = None,
+                  point_data: Mapping[str, np.ndarray] | None = None,
+                  cell_data: Mapping[str, np.ndarray] | None = None):
+    """The centerline mesh of ``rod`` (its nodes, or ``nodes`` of the same shape): an open
+    polyline, or the closed one of a closed rod."""
+    mesh = closed_centerline_mesh if rod.closed else centerline_mesh
+    return mesh(rod.nodes if nodes is None else nodes, point_data, cell_data)
+
+
+def mesh_arclengths(rod: Rod) -> np.ndarray:
+    """Arclength of each mesh point: the N+1 nodes, or the N nodes of a closed rod."""
+    s = rod.arclength_nodes()
+    return s[:-1] if rod.closed else s
+
+
 def write_frames(out: Path, result: RelaxResult) -> Path:
     """The recorded dynamics frames as a ParaView collection ``dynamics.pvd`` (frames in
     ``dynamics_frames/``): centerlines with point data ``s`` and the node-averaged ``d1``, and

@@ -385,35 +385,40 @@ def closed_tube_mesh(x: ArrayLike, d1: ArrayLike, radius: float | ArrayLike,
                      closure: float = 0.0, n_sides: int = 16,
                      point_data: Mapping[str, ArrayLike] | None = None) -> meshio.Mesh:
     """The tube of a closed rod: rings at the N nodes (frames of :func:`closed_node_frames`)
-    plus ring N, the ring of node 0 seen from edge N−1 (the same circle, its points turned by
-    the closure Φ about t_0), joined by ``2·N·n_sides`` triangles and no caps: the surface
-    closes on itself. ``stripe`` (along d1, as in :func:`tube_mesh`) and ``Normals`` are added;
-    where Φ is not a whole turn the stripe jumps at the seam, as the painted line of a twisted
-    ring does. ``radius`` a float or ``(N,)``; ``point_data`` fields ``(N,)``/``(N, k)``."""
+    joined by ``2·N·n_sides`` triangles and no caps, the last band joining ring N−1 to ring 0:
+    the surface closes on itself and shares its points. Ring 0 seen from edge N−1 is turned
+    by the closure Φ about t_0, so point k of ring N−1 is joined to point k + round(Φ n/2π) of
+    ring 0 (the last band is off by at most π/n_sides). ``stripe`` (along d1, as in
+    :func:`tube_mesh`) and ``Normals`` are added; where Φ is not a whole turn the stripe jumps
+    at the seam, as the painted line of a twisted ring does. ``radius`` a float or ``(N,)``;
+    ``point_data`` fields ``(N,)``/``(N, k)``."""
     if int(n_sides) != n_sides or n_sides < 3:
         raise ValueError(f"n_sides must be an integer >= 3, got {n_sides}")
     n_sides = int(n_sides)
     pts = _nodes(x)
     n = pts.shape[0]
     r = _radii(radius, n)
-    t, e1, e2 = closed_node_frames(pts, d1, closure)
-    e1_end = _rotate_about(e1[:1], t[:1], float(closure))
-    e1x = np.vstack([e1, e1_end])
-    e2x = np.vstack([e2, np.cross(t[:1], e1_end)])
-    px = np.vstack([pts, pts[:1]])
-    rx = np.concatenate([r, r[:1]])
+    _, e1, e2 = closed_node_frames(pts, d1, closure)
     theta = 2.0 * np.pi * np.arange(n_sides) / n_sides
-    offsets = (np.cos(theta)[None, :, None] * e1x[:, None, :]
-               + np.sin(theta)[None, :, None] * e2x[:, None, :])
-    points = (px[:, None, :] + rx[:, None, None] * offsets).reshape(-1, 3)
-    tris = tube_triangles(n_sides, np.arange(n + 1), n + 1, caps=False)
+    offsets = (np.cos(theta)[None, :, None] * e1[:, None, :]
+               + np.sin(theta)[None, :, None] * e2[:, None, :])
+    points = (pts[:, None, :] + r[:, None, None] * offsets).reshape(-1, 3)
+    side = tube_triangles(n_sides, np.arange(n), n, caps=False)
+    shift = int(round(float(closure) * n_sides / (2.0 * np.pi))) % n_sides
+    k = np.arange(n_sides)
+    a = (n - 1) * n_sides + k
+    b = (n - 1) * n_sides + (k + 1) % n_sides
+    c = (k + 1 + shift) % n_sides
+    d = (k + shift) % n_sides
+    seam = np.stack([np.stack([a, b, c], axis=-1), np.stack([a, c, d], axis=-1)],
+                    axis=1).reshape(-1, 3)
+    tris = np.vstack([side, seam]).astype(np.int64)
     pdata: dict[str, np.ndarray] = {}
     for name, v in (point_data or {}).items():
-        f = _field(name, v, n, "point")
-        pdata[name] = np.repeat(np.concatenate([f, f[:1]]), n_sides, axis=0)
+        pdata[name] = np.repeat(_field(name, v, n, "point"), n_sides, axis=0)
     wrapped = np.abs(np.angle(np.exp(1j * theta)))
     ring = (wrapped <= STRIPE_HALF_WIDTH * (1.0 + 1e-12)).astype(np.float64)
-    pdata["stripe"] = np.tile(ring, n + 1)
+    pdata["stripe"] = np.tile(ring, n)
     pdata["Normals"] = offsets.reshape(-1, 3)
     return meshio.Mesh(points, [("triangle", tris)], point_data=pdata)
 
@@ -596,6 +601,7 @@ def mode_meshes(
     amplitude: float,
     n_frames: int = 24,
     point_data: Mapping[str, ArrayLike] | None = None,
+    closed: bool = False,
 ) -> tuple[list[meshio.Mesh], list[float]]:
     """Centerline meshes animating a mode shape, for :func:`write_series`.
 
@@ -604,7 +610,8 @@ def mode_meshes(
     the largest nodal displacement swings between ±``amplitude`` (reached exactly when
     ``n_frames`` is a multiple of 4) and frame 0 is ``x``. Every frame carries the point vectors
     ``"mode"`` (= ``mode_dx``) and ``"displacement"`` (its offset from ``x``) plus the fields in
-    ``point_data``. Times are the phase ``k / n_frames`` (fraction of a period).
+    ``point_data``. Times are the phase ``k / n_frames`` (fraction of a period). ``closed``:
+    the nodes (N, 3) of a closed rod (:func:`closed_centerline_mesh`).
     """
     pts = _nodes(x)
     dx = np.asarray(mode_dx, dtype=np.float64)
@@ -627,6 +634,7 @@ def mode_meshes(
     for k in range(n_frames):
         offset = (amplitude * math.sin(2.0 * math.pi * k / n_frames)) * unit
         pdata = {"mode": dx, "displacement": offset, **(point_data or {})}
-        meshes.append(centerline_mesh(pts + offset, point_data=pdata))
+        mesh = closed_centerline_mesh if closed else centerline_mesh
+        meshes.append(mesh(pts + offset, point_data=pdata))
         times.append(k / n_frames)
     return meshes, times
