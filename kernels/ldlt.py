@@ -48,3 +48,42 @@ def band_ldlt_inertia(ab, shift, out_d):
                 s -= Lb[i - k, k] * Lb[j - k, k] * out_d[k]
             Lb[i - j, j] = s / dj
     return neg, zero
+
+
+FLUSH = 1e-200
+"""Entries of a Cholesky factor below FLUSH · sqrt(max diagonal) are set to zero: fill that
+has decayed to the subnormal range (the folded band of a closed rod, docs/physics.md §9)
+would otherwise cost ~100× per operation and change nothing."""
+
+
+@jit
+def band_cholesky(ab, out):
+    """Upper Cholesky factor U (A = UᵀU) of a symmetric positive definite band, in the LAPACK
+    upper band layout of ``ab`` (ku+1, n), written to ``out`` (same shape; the layout
+    ``dpbtrs`` reads). Returns 0, or j+1 if the leading minor of order j+1 is not positive
+    (``dpbtrf``'s info). Entries that fall below FLUSH times the scale are set to 0."""
+    ku = ab.shape[0] - 1
+    n = ab.shape[1]
+    dmax = 0.0
+    for j in range(n):
+        dmax = max(dmax, abs(ab[ku, j]))
+    tiny = FLUSH * np.sqrt(dmax)
+    for c in range(n):
+        for r in range(ku + 1):
+            out[r, c] = ab[r, c]
+    # column-oriented: U[i, j] for i ≤ j is out[ku + i − j, j]
+    for j in range(n):
+        lo = max(0, j - ku)
+        for i in range(lo, j + 1):
+            s = out[ku + i - j, j]
+            klo = max(lo, i - ku)
+            for k in range(klo, i):
+                s -= out[ku + k - i, i] * out[ku + k - j, j]
+            if i < j:
+                v = s / out[ku, i]
+                out[ku + i - j, j] = v if abs(v) >= tiny else 0.0
+            else:
+                if not s > 0.0:
+                    return j + 1
+                out[ku, j] = np.sqrt(s)
+    return 0

@@ -204,3 +204,63 @@ def test_closed_rod_refuses_ends():
               Boundary(End(force=(1.0, 0.0, 0.0)), End())):
         with pytest.raises(Exception, match="closed rod has no ends"):
             RodEnergy(rod, b)
+
+
+# ----------------------------------------------------------------------------- linear algebra
+@pytest.mark.parametrize("seed", range(4))
+def test_band_cholesky_matches_lapack_and_solves_the_ring(seed):
+    """The flushed Cholesky (kernels/ldlt.py) equals LAPACK's dpbtrf on a random SPD band, says
+    'not positive definite' like it, and cholesky_solve solves a closed rod's shifted
+    Hessian (checked against a dense solve)."""
+    from scipy.linalg import lapack
+
+    from derod.energy.banded import cholesky_solve, shift_band
+    from derod.kernels.ldlt import band_cholesky
+
+    rng = np.random.default_rng(seed)
+    n, ku = 60, CLOSED_HALF_BANDWIDTH
+    A = np.zeros((n, n))
+    for d in range(ku + 1):
+        v = rng.standard_normal(n - d)
+        A += np.diag(v, d) + (np.diag(v, -d) if d else 0)
+    A += (np.abs(np.linalg.eigvalsh(A)).max() + 1.0) * np.eye(n)
+    ab = np.zeros((ku + 1, n))
+    for d in range(ku + 1):
+        ab[ku - d, d:] = np.diag(A, d)
+    ours = np.zeros_like(ab, order="F")
+    assert band_cholesky(ab, ours) == 0
+    ref, info = lapack.dpbtrf(np.asfortranarray(ab), lower=0)
+    assert info == 0
+    assert np.allclose(ours, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
+    bad = ab.copy()
+    bad[ku, 7] = -abs(bad[ku, 7]) - 1e3
+    assert band_cholesky(bad, ours) == lapack.dpbtrf(np.asfortranarray(bad), lower=0)[1] > 0
+
+    rod, q = random_ring(seed, 40, 0.1)
+    H = RodEnergy(rod, Boundary()).evaluate(q, 2).hband.copy()
+    Hs = shift_band(H, 2.0 * np.abs(dense_from_band(H)).sum(axis=1).max())  # diagonally dominant
+    b = rng.standard_normal(q.size)
+    x = cholesky_solve(Hs, b)
+    assert x is not None
+    assert np.allclose(dense_from_band(Hs) @ x, b, rtol=1e-10, atol=1e-10 * np.abs(b).max())
+
+
+def test_closure_gradient_column_matches_finite_differences():
+    """∂g/∂Φ (kernels/periodic.py, exact) against a central difference of the gradient in the
+    closure angle Φ."""
+    from derod.kernels.periodic import closure_gradient_column
+
+    rod, q = random_ring(3, 9, 0.2)
+    out = np.empty(q.size)
+    closure_gradient_column(q, rod.ref_tangents, rod.ref_directors, rod.ref_twist,
+                            rod.rest_lengths, rod.B, rod.C, rod.rest_kappa, rod.rest_twist,
+                            float(rod.closure), out)
+    h = 1e-6
+    grads = []
+    for s in (1.0, -1.0):
+        r = rod.copy()
+        r.closure = rod.closure + s * h
+        grads.append(RodEnergy(r, Boundary()).evaluate(q, 1).grad.copy())
+    fd = (grads[0] - grads[1]) / (2 * h)
+    assert np.abs(out - fd).max() <= 1e-6 * max(np.abs(fd).max(), 1.0)
+    assert np.count_nonzero(out) <= 11  # only the stencil of vertex 0

@@ -6,6 +6,8 @@ import numpy as np
 from scipy.linalg import lapack
 
 from derod.kernels.assemble import band_upper_to_general
+from derod.kernels.layout import HALF_BANDWIDTH
+from derod.kernels.ldlt import band_cholesky
 
 
 def reduce_band(hband: np.ndarray, lo: int, hi: int) -> np.ndarray:
@@ -27,10 +29,16 @@ def shift_band(hband: np.ndarray, shift: float | np.ndarray) -> np.ndarray:
 def cholesky_solve(hband: np.ndarray, rhs: np.ndarray) -> np.ndarray | None:
     """Solve H x = rhs by banded Cholesky (LAPACK dpbtrf/dpbtrs on one Fortran copy of the
     band); None if H is not positive definite."""
-    ab = np.asfortranarray(hband)
-    if ab is hband:
-        ab = ab.copy(order="F")
-    c, info = lapack.dpbtrf(ab, lower=0, overwrite_ab=1)
+    if hband.shape[0] - 1 > HALF_BANDWIDTH:
+        # the folded band of a closed rod: its decaying fill reaches the subnormal range,
+        # which our factorization flushes (kernels/ldlt.py) and LAPACK's does not
+        c = np.empty_like(hband, order="F")
+        info = band_cholesky(np.ascontiguousarray(hband), c)
+    else:
+        ab = np.asfortranarray(hband)
+        if ab is hband:
+            ab = ab.copy(order="F")
+        c, info = lapack.dpbtrf(ab, lower=0, overwrite_ab=1)
     if info != 0:
         return None
     x, info = lapack.dpbtrs(c, rhs, lower=0)
