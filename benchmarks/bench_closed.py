@@ -21,7 +21,6 @@ import time
 import numpy as np
 
 from derod.analysis.spectrum import inertia
-from derod.energy.rod_energy import RodEnergy
 from derod.model.boundary import Boundary
 from derod.model.discretize import perturb
 from derod.model.rod import Rod
