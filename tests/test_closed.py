@@ -264,3 +264,67 @@ def test_closure_gradient_column_matches_finite_differences():
     fd = (grads[0] - grads[1]) / (2 * h)
     assert np.abs(out - fd).max() <= 1e-6 * max(np.abs(fd).max(), 1.0)
     assert np.count_nonzero(out) <= 11  # only the stencil of vertex 0
+
+
+# ----------------------------------------------------------------------------- writhe, link
+def _trefoil(phi):
+    return np.column_stack([np.sin(phi) + 2 * np.sin(2 * phi), np.cos(phi) - 2 * np.cos(2 * phi),
+                            -np.sin(3 * phi)])
+
+
+def _gauss_writhe_quadrature(curve, m: int) -> float:
+    """(1/4π)∬ (x′(u) × x′(v))·(x(u) − x(v)) / |x(u) − x(v)|³ du dv by the midpoint rule
+    (periodic, spectrally accurate for smooth curves; the diagonal is an integrable point)."""
+    u = (np.arange(m) + 0.5) * 2 * np.pi / m
+    x = curve(u)
+    h = 1e-5
+    dx = (curve(u + h) - curve(u - h)) / (2 * h)
+    total = 0.0
+    for i in range(m):
+        r = x[i] - x
+        d = np.linalg.norm(r, axis=1)
+        d[i] = np.inf
+        total += float(np.sum(np.einsum("ij,ij->i", np.cross(dx[i], dx), r) / d**3))
+    return total * (2 * np.pi / m) ** 2 / (4 * np.pi)
+
+
+def test_writhe_of_polygons_converges_to_the_gauss_integral():
+    from derod.analysis.writhe import writhe_of_polygon
+
+    ref = _gauss_writhe_quadrature(_trefoil, 3000)
+    errs = []
+    for n in (100, 200, 400):
+        phi = 2 * np.pi * np.arange(n) / n
+        errs.append(abs(writhe_of_polygon(_trefoil(phi)) - ref))
+    assert errs[2] < 1e-4 * abs(ref)
+    assert 3.5 < errs[0] / errs[1] < 4.5 and 3.5 < errs[1] / errs[2] < 4.5  # O(h²)
+    phi = 2 * np.pi * np.arange(200) / 200
+    w = writhe_of_polygon(_trefoil(phi))
+    mirrored = _trefoil(phi) * np.array([1.0, 1.0, -1.0])
+    assert writhe_of_polygon(mirrored) == pytest.approx(-w, abs=1e-12)
+    planar = np.column_stack([np.cos(phi), 0.5 * np.sin(phi) + 0.2 * np.sin(3 * phi),
+                              np.zeros_like(phi)])
+    assert abs(writhe_of_polygon(planar)) < 1e-12
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_calugareanu_link_is_conserved_along_a_deformation(seed):
+    """Lk = Tw + Wr (Călugăreanu–White): a twisted ring deformed continuously (small steps,
+    frames refreshed after each, no self-crossing) keeps Tw + Wr at its start value, with Tw
+    from derod's discrete twists (the frame's closure included) and Wr from the Gauss sum."""
+    from derod.analysis.writhe import total_twist, writhe
+
+    rng = np.random.default_rng(seed)
+    n = 60
+    rod = Rod.ring(2 * np.pi, n, 1.0, 1.0, twist=rng.uniform(-2, 2))
+    lk0 = total_twist(rod) + writhe(rod)
+    phi = 2 * np.pi * np.arange(n) / n
+    k = np.arange(1, 4)
+    target = np.stack([np.cos(np.outer(phi, k)) @ rng.normal(0, 0.5, (3, 3))
+                       + np.sin(np.outer(phi, k)) @ rng.normal(0, 0.5, (3, 3))], axis=0)[0]
+    x0 = rod.nodes.copy()
+    for step in range(1, 41):
+        rod.nodes[:] = x0 + (step / 40) * target
+        rod.refresh_frames()
+    assert abs(writhe(rod)) > 0.05  # the deformation made it writhe
+    assert total_twist(rod) + writhe(rod) == pytest.approx(lk0, abs=1e-10)

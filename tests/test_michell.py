@@ -144,10 +144,15 @@ def test_closed_shape_from_a_file(tmp_path, capsys):
     assert main(["relax", str(tmp_path / "s.toml"), "--out", str(out), "--quiet"]) == 0
     rep = json.loads((out / "report.json").read_text())
     assert rep["converged"]
-    assert rep["closed"]["closure_turns"] == pytest.approx(0.25)
-    # Călugăreanu: Tw + Wr = Lk, the imposed link (the start has Wr from its shape)
-    assert rep["closed"]["twist_turns"] + rep["closed"]["writhe"] == pytest.approx(0.25,
-                                                                                   abs=1e-6)
+    # the start has Tw = rod.twist and the writhe of its shape; Călugăreanu's Lk = Tw + Wr is
+    # what the closure conserves (the ellipse relaxes to a circle, Wr → 0, Tw → Lk)
+    from derod.analysis.writhe import writhe_of_polygon
+
+    lk = 0.25 + writhe_of_polygon(ellipse)
+    c = rep["closed"]
+    assert c["link_turns"] == pytest.approx(lk, abs=1e-10)
+    assert c["twist_turns"] + c["writhe"] == pytest.approx(lk, abs=1e-10)
+    assert abs(c["writhe"]) < 1e-6 and c["twist_turns"] == pytest.approx(lk, abs=1e-6)
 
 
 # ----------------------------------------------------------------------------- state and VTK

@@ -8,6 +8,9 @@ n2 ∝ r14 × r24, n3 ∝ r24 × r23, n4 ∝ r23 × r13,
 
     Ω_ij = sign((r34 × r12)·r13) Σ_k arcsin(n_k · n_{k+1})   (k cyclic),
 
+(each arcsin evaluated as π/2 − ∠(n_k, n_{k+1}) with the angle from atan2, which keeps full
+precision where n_k·n_{k+1} → ±1),
+
 and Wr = Σ_{i<j} Ω_ij / 2π (Ω_ij is the signed solid angle the pair sweeps, doubled by the
 symmetric sum over i ≠ j; adjacent segments contribute 0). O(N²) work in blocks of rows.
 """
@@ -36,7 +39,11 @@ def _pair_solid_angles(p1, p2, p3, p4) -> np.ndarray:
          _unit_cross(r23, r13))
     om = np.zeros(np.broadcast_shapes(p1.shape, p3.shape)[:-1])
     for k in range(4):
-        om += np.arcsin(np.clip(np.sum(n[k] * n[(k + 1) % 4], axis=-1), -1.0, 1.0))
+        a, b = n[k], n[(k + 1) % 4]
+        # arcsin(a·b) = π/2 − ∠(a, b), with the angle from atan2: accurate where a·b → ±1
+        ang = np.arctan2(np.linalg.norm(np.cross(a, b), axis=-1), np.sum(a * b, axis=-1))
+        om += np.where(np.any(a != 0, axis=-1) & np.any(b != 0, axis=-1), 0.5 * np.pi - ang,
+                       0.0)
     sgn = np.sign(np.sum(np.cross(p4 - p3, p2 - p1) * r13, axis=-1))
     return om * sgn
 

@@ -194,9 +194,12 @@ class Rod:
         the xy-plane (circumradius L/(2N sin(π/N)) → L/2π), or the closed polygon ``nodes``
         (N, 3) (rest lengths: L/N each, the polygon's own shape is the start only).
 
-        ``twist``: the link in turns, Lk = Φ/2π with Φ the frame's closure (docs/physics.md
-        §9); the start frame is transported in space from d1 = e_z (the normal of the plane,
-        zero holonomy for a planar polygon) and θ^j = Φ j/N spreads the twist uniformly.
+        ``twist``: the total twist Tw = Σ m_i/2π of the start, in turns (docs/physics.md §9):
+        the reference frame is transported in space from d1 = e_z (the normal of the plane
+        for the regular polygon), the closure is Φ = 2π·twist − Σ m_ref (the holonomy of that
+        frame; 0 for a planar polygon), and the angles θ^j make the twist uniform, m_i =
+        2π·twist/N. The link Lk = Tw + Wr (Călugăreanu) is then fixed: twist for a planar
+        start.
         ``B``, ``C``, ``EA`` may be callables of s, sampled at the edge midpoints.
         """
         if not (np.isfinite(length) and length > 0):
@@ -228,15 +231,15 @@ class Rod:
         a = np.empty((n, 3))
         t0 = (x[1] - x[0]) / np.linalg.norm(x[1] - x[0])
         kf.space_parallel_frames(xe, _director_normal(t0, (0.0, 0.0, 1.0)), t, a)
-        closure = 2.0 * np.pi * float(twist)
-        rod = cls(
-            nodes=x, theta=closure * np.arange(n) / n, B=Bv, C=Cv, EA=EAv,
+        ref = _closed_ref_twists(t, a, np.zeros(n))
+        per_vertex = 2.0 * np.pi * float(twist) / n
+        theta = np.concatenate([[0.0], np.cumsum(per_vertex - ref[1:])])  # m_i = per_vertex
+        return cls(
+            nodes=x, theta=theta, B=Bv, C=Cv, EA=EAv,
             rest_lengths=np.full(n, h), rest_kappa=np.zeros((n, 4)), rest_twist=np.zeros(n),
-            ref_tangents=t, ref_directors=a, ref_twist=np.zeros(n), radius=float(radius),
-            closed=True, closure=closure,
+            ref_tangents=t, ref_directors=a, ref_twist=ref, radius=float(radius),
+            closed=True, closure=2.0 * np.pi * float(twist) - float(np.sum(ref)),
         )
-        rod.ref_twist = _closed_ref_twists(t, a, np.zeros(n))
-        return rod
 
     def set_rest_from(self, rest: Rod) -> None:
         """Take rest lengths, curvatures and twists from the configuration of ``rest``."""

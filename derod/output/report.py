@@ -105,14 +105,17 @@ def build_report(result: RelaxResult, comparison: Comparison | None, scene_raw: 
 
 
 def _closed_fields(rod) -> dict | None:
-    """For a closed rod: link (the imposed closure, turns), twist Σm/2π and writhe (Gauss
-    integral; None above WRITHE_MAX_EDGES edges, O(N²)); Lk = Tw + Wr (docs/physics.md §9)."""
+    """For a closed rod: the frame's closure Φ/2π, the twist Tw = Σm/2π, the writhe Wr (Gauss
+    integral; None above WRITHE_MAX_EDGES edges, O(N²)) and the link Lk = Tw + Wr
+    (Călugăreanu; conserved while the rod does not pass through itself), all in turns
+    (docs/physics.md §9)."""
     if not rod.closed:
         return None
     ok = rod.is_finite()
+    tw = total_twist(rod) if ok else None
     wr = writhe(rod) if ok and rod.n_edges <= WRITHE_MAX_EDGES else None
-    return {"closure_turns": float(rod.closure) / (2.0 * np.pi),
-            "twist_turns": total_twist(rod) if ok else None, "writhe": wr}
+    return {"closure_turns": float(rod.closure) / (2.0 * np.pi), "twist_turns": tw,
+            "writhe": wr, "link_turns": None if wr is None or tw is None else tw + wr}
 
 
 def write_run(out: Path, result: RelaxResult, boundary: Boundary, helix: LancretHelix | None,

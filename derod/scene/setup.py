@@ -112,10 +112,9 @@ def _setup_closed(scene: Scene) -> Setup:
     rod = Rod.ring(spec.length, spec.edges, B, C, EA, twist=spec.twist, radius=spec.radius,
                    nodes=nodes)
     if nodes is not None and spec.rest == "initial":
-        rest = rod.copy()
-        rest.theta[:] = 0.0
-        rest.closure = 0.0  # the initial polygon with its zero-twist frame is stress free
-        rod.set_rest_from(rest)
+        # the initial polygon without twist is stress free (rod.twist = 0 is the rest state)
+        rod.set_rest_from(Rod.ring(spec.length, spec.edges, B, C, EA, twist=0.0,
+                                   radius=spec.radius, nodes=nodes))
     boundary = Boundary()
     start = perturb(rod, scene.start.perturbation, scene.start.seed, spec.length)
     return Setup(rod=rod, start=start, boundary=boundary, helix=None, length_scale=spec.length)
