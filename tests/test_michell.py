@@ -218,3 +218,55 @@ def test_vtk_of_a_closed_rod_closes(tmp_path):
     edges.Update()
     assert clean.GetOutput().GetNumberOfCells() == 2 * n * 16
     assert edges.GetOutput().GetNumberOfCells() == 0
+
+
+def test_buckled_ring_by_branch_switching():
+    """The branch that leaves the circle at Michell's point, found by amplitude control
+    (derod/analysis/bifurcation.py): equilibria distinct from the circle, a pitchfork
+    (Lk_c − Lk ∝ ε²) bending to links below the threshold (subcritical, as Michell's
+    instability is: no stable buckled ring near the circle, Morse index 1 on the branch), the
+    writhe growing with the amplitude with the sign of the twist, Tw + Wr = Lk (Călugăreanu), and
+    an energy above the circle's of the same link, C(2πLk)²/(2L) + N B (2 tan(π/N))²/(2h)
+    (the branch is the barrier between the circle and the collapse)."""
+    from scipy.optimize import brentq
+
+    from derod.analysis.bifurcation import buckled_ring_branch
+    from derod.analysis.spectrum import spectrum
+    from derod.model.boundary import Boundary
+    from derod.model.rod import Rod
+
+    n, L, B, C = 100, 2 * math.pi, 1.0, 1.0
+
+    def lowest(tw: float) -> float:
+        return float(spectrum(Rod.ring(L, n, B, C, twist=tw), Boundary(), k=1, vectors=False,
+                              warn=False).eigenvalues[0])
+
+    tc = michell_twist(B, C)
+    lc = brentq(lowest, 0.95 * tc, 1.05 * tc, xtol=1e-12)
+    assert abs(lc - tc) < 5e-3 * tc
+    eps = np.array([0.05, 0.1, 0.2, 0.4, 0.8, 1.6, 2.4])
+    pts = buckled_ring_branch(Rod.ring(L, n, B, C, twist=lc), lc, eps)
+    assert len(pts) == eps.size
+    link = np.array([p.link for p in pts])
+    wr = np.array([p.writhe for p in pts])
+    assert all(p.residual <= 1e-9 for p in pts)
+    assert all(not p.self_intersecting for p in pts)
+    # unstable: exactly one clearly negative direction (eigenvalues in units B/(ρR⁴) = 1).
+    # Besides the 7 exact zero modes the buckled ring has an 8th near-zero eigenvalue
+    # (|λ| ≲ 3e-9, sliding the material along the curve: a symmetry of the continuum, not
+    # of the discrete rod), which the zero-mode detection does not always separate, so the
+    # count uses a threshold of 1e-6 instead of the spectrum's own index
+    for p in pts:
+        ev = spectrum(p.rod, Boundary(), k=3, vectors=False, warn=False).eigenvalues
+        assert np.sum(ev < -1e-6) == 1
+    drop = lc - link
+    assert np.all(drop > 0) and np.all(np.diff(link) < 0)  # subcritical: Lk < Lk_c
+    assert drop[1] / drop[0] == pytest.approx(4.0, rel=0.05)  # pitchfork: ∝ ε²
+    assert np.all(wr > 0) and np.all(np.diff(wr) > 0)
+    for p in pts:
+        assert p.twist + p.writhe == pytest.approx(p.link, abs=1e-10)
+        h = L / n
+        e_circle = C * (2 * math.pi * p.link) ** 2 / (2 * L) + n * B * (2 * math.tan(
+            math.pi / n)) ** 2 / (2 * h)
+        assert p.energy > e_circle
+        assert np.max(np.abs(p.rod.nodes[:, 2] - p.rod.nodes[:, 2].mean())) > 1e-3  # not planar
