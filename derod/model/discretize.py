@@ -13,6 +13,7 @@ import numpy as np
 from derod.kernels.frames import transport
 from derod.model.boundary import Boundary
 from derod.model.lancret import LancretHelix
+from derod.model.lengths import integrate_lengths, project_to_lengths
 from derod.model.rod import DEFAULT_RADIUS, Rod
 
 
@@ -151,13 +152,18 @@ def _rest_tangents(helix: LancretHelix, s: np.ndarray):
 
 
 def perturb(rod: Rod, amplitude: float, seed: int, scale: float, n_modes: int = 4,
-            fixed: tuple[int, int] = (2, 2)) -> Rod:
-    """A copy of ``rod`` with a smooth, seeded random perturbation of the interior.
+            fixed: tuple[int, int] = (2, 2), held: tuple[int, int] | None = None) -> Rod:
+    """A copy of ``rod`` with a smooth, seeded random perturbation of its shape.
 
-    Positions move by at most ``amplitude·scale`` (e.g. scale = r0, or L for a straight rod),
-    angles by at most ``amplitude`` radians. The perturbation is a sum of ``n_modes`` random
-    sine modes times a smooth window, and vanishes on the first/last ``fixed`` nodes (the clamps)
-    and on their edges' angles.
+    The nodes move normal to the centerline (a tangential move only reparametrizes the curve)
+    by a sum of ``n_modes`` random sine modes times a smooth window, at most
+    ``amplitude·scale`` (e.g. scale = r0, or L for a straight rod). They are then put back on
+    the edge lengths of ``rod`` by the smallest tangential correction that keeps the first/last
+    ``held`` nodes (those the boundary holds; default ``fixed``), see
+    :mod:`derod.model.lengths`: a perturbed shape, not a stretched rod. Where no such
+    correction exists (a straight rod held at both ends) the normal move is kept as it is.
+    Angles move by at most ``amplitude`` radians. The perturbation vanishes on the first/last
+    ``fixed`` nodes and their edges' angles.
     """
     if not (np.isfinite(amplitude) and amplitude >= 0):
         raise ValueError(f"perturbation amplitude must be >= 0, got {amplitude!r}")
@@ -178,12 +184,38 @@ def perturb(rod: Rod, amplitude: float, seed: int, scale: float, n_modes: int = 
         peak = np.abs(f).max()
         return f / peak if peak > 0 else f
 
-    dx = field(u_nodes, 3) * amplitude * scale
+    dx = field(u_nodes, 3)
     dth = field(u_edges, 1)[:, 0] * amplitude
+    t = _node_tangents(rod.nodes)
+    dx -= np.einsum("ij,ij->i", dx, t)[:, None] * t
+    peak = np.linalg.norm(dx, axis=1).max()
+    if peak > 0:
+        dx *= amplitude * scale / peak
     dx[: fixed[0]] = 0.0
     dx[n + 1 - fixed[1] :] = 0.0
     dth[: fixed[0] - 1] = 0.0
     dth[n - fixed[1] + 1 :] = 0.0
-    out.nodes += dx
+    held = fixed if held is None else held
+    x = rod.nodes + dx
+    lengths = np.linalg.norm(np.diff(rod.nodes, axis=0), axis=1)
+    if held[1] == 0 or held[0] == 0:
+        moved = integrate_lengths(x, lengths, from_end=held[0] == 0)
+        out.nodes[:] = moved if np.isfinite(moved).all() else x
+    else:
+        free = np.ones(n + 1)
+        free[: held[0]] = 0.0
+        free[n + 1 - held[1] :] = 0.0
+        moved = project_to_lengths(x, lengths, free, 12, rtol=1e-10)
+        out.nodes[:] = x if moved is None else moved
     out.theta += dth
     return out
+
+
+def _node_tangents(x: np.ndarray) -> np.ndarray:
+    """Unit tangents (n+1, 3) at the nodes: the mean of the adjacent edges' directions."""
+    e = np.diff(x, axis=0)
+    e /= np.linalg.norm(e, axis=1)[:, None]
+    t = np.empty_like(x)
+    t[0], t[-1] = e[0], e[-1]
+    t[1:-1] = e[:-1] + e[1:]
+    return t / np.linalg.norm(t, axis=1)[:, None]

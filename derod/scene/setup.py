@@ -127,5 +127,5 @@ def setup(scene: Scene) -> Setup:
     fixed = (2 if boundary.start.kind == "clamp" else 1 if boundary.start.kind == "pin" else 0,
              2 if boundary.end.kind == "clamp" else 1 if boundary.end.kind == "pin" else 0)
     start = perturb(rod, scene.start.perturbation, scene.start.seed, scale,
-                    fixed=(max(fixed[0], 1), max(fixed[1], 1)))
+                    fixed=(max(fixed[0], 1), max(fixed[1], 1)), held=fixed)
     return Setup(rod=rod, start=start, boundary=boundary, helix=helix, length_scale=scale)

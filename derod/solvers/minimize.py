@@ -15,19 +15,49 @@ from derod.solvers.problem import DEFAULT_RTOL, Problem, finite
 from derod.solvers.result import RelaxResult, Status
 
 
-def _shifted_cholesky_direction(H, g, max_tries: int = 60):
-    """(d, shift): d = −(H + μI)⁻¹ g with the smallest μ ∈ {0, μ0·10^k} that is positive
-    definite."""
+def _shifted_cholesky_direction(H, g, max_tries: int = 60, bisections: int = 12):
+    """(d, shift, H + shift·I): d = −(H + μI)⁻¹ g with μ = 0 if H is positive definite, else
+    μ ≈ 2 μ*, μ* the smallest shift that makes H positive definite (−λ_min), bracketed by a
+    ladder μ0·10^k and refined by bisection in log μ. The factor 2 gives the most negative
+    direction the curvature |λ_min|; a shift far above μ* would damp the soft bending modes
+    (eigenvalues ~14 orders below diag H at 4000 edges) and make the descent crawl."""
+    d = cholesky_solve(H, -g)
+    if d is not None:
+        return d, 0.0, H
     diag = np.abs(H[-1])
-    mu0 = 1e-8 * max(float(diag.mean()), 1e-300)
-    mu = 0.0
+    scale = max(float(diag.max()), 1e-300)
+    lo, hi = 0.0, 1e-16 * scale
     for _ in range(max_tries):
-        Hs = shift_band(H, mu) if mu else H
-        d = cholesky_solve(Hs, -g)
-        if d is not None:
-            return d, mu, Hs
-        mu = mu0 if mu == 0.0 else 10.0 * mu
-    return None, mu, None
+        if cholesky_solve(shift_band(H, hi), -g) is not None:
+            break
+        lo, hi = hi, 10.0 * hi
+    else:
+        return None, hi, None
+    for _ in range(bisections if lo > 0 else 0):
+        mid = np.sqrt(lo * hi)
+        if cholesky_solve(shift_band(H, mid), -g) is not None:
+            hi = mid
+        else:
+            lo = mid
+        if hi < 1.5 * lo:
+            break
+    mu = 2.0 * hi
+    Hs = shift_band(H, mu)
+    d = cholesky_solve(Hs, -g)
+    return (d, mu, Hs) if d is not None else (None, mu, None)
+
+
+def _best_step(p: Problem, q: np.ndarray, d: np.ndarray, alpha: float):
+    """(q, evaluation) of the lower-energy of the Cartesian step q + αd and the same step with
+    its second-order stretch removed (:meth:`Problem.step_keep_lengths`). Both have the
+    same first-order change, so the Armijo test applies to either; the length-keeping one
+    lets a step that rotates part of the rod through a large angle be taken whole."""
+    best = None
+    for q_try in (p.step_keep_lengths(q, d, alpha), p.step(q, d, alpha)):
+        ev_try = p.evaluate(q_try, 1)
+        if finite(ev_try) and (best is None or ev_try.energy < best[1].energy):
+            best = (q_try, ev_try)
+    return best if best is not None else (q_try, ev_try)
 
 
 def _negative_curvature(H, Hs, n_iter: int = 30, seed: int = 0) -> np.ndarray:
@@ -93,8 +123,7 @@ def minimize(
             alpha = 1.0
             e_tol = 1e-13 * max(abs(ev.energy), 1.0)  # energy round-off
             for _ in range(max_backtracks):
-                q_try = p.step(q, d, alpha)
-                ev_try = p.evaluate(q_try, 1)
+                q_try, ev_try = _best_step(p, q, d, alpha)
                 if finite(ev_try) and ev_try.energy <= ev.energy + 1e-4 * alpha * min(slope, 0):
                     break
                 # near a minimum the decrease is below round-off: accept a step that does not

@@ -5,11 +5,11 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from scipy.linalg import solve_banded
 
 from derod.energy.banded import cholesky_solve, lu_solve, reduce_band, shift_band
 from derod.energy.rod_energy import Evaluation, RodEnergy
 from derod.model.boundary import Boundary, clamp_edge, place_clamp
+from derod.model.lengths import length_multipliers, project_to_lengths, tangent_moves
 from derod.model.rod import Rod
 from derod.solvers.contact import self_contact
 from derod.solvers.result import MESSAGES, ROUNDOFF_FACTOR, RelaxResult, Status, message_for
@@ -167,10 +167,10 @@ class Problem:
         t1 = e1 / l1[:, None]
         node = np.arange(n + 1)
         free = ((4 * node >= self.lo) & (4 * node + 2 < self.hi)).astype(float)
-        lam = _length_multipliers(t1, free, -excess)
+        lam = length_multipliers(t1, free, -excess)
         if lam is None:
             return out
-        x1 = x1 + _tangent_moves(t1, lam, free)
+        x1 = x1 + tangent_moves(t1, lam, free)
         out[: 4 * n].reshape(n, 4)[:, :3] = x1[:n]
         out[4 * n :] = x1[n]
         return out
@@ -179,22 +179,13 @@ class Problem:
         """A copy of ``rod`` with its free nodes moved (Gauss–Newton, smallest displacement)
         so that every edge has its rest length; None if that does not lower the energy (a
         start stretched so much that the projection folds it)."""
-        n = rod.n_edges
-        x = rod.nodes.copy()
-        node = np.arange(n + 1)
+        node = np.arange(rod.n_edges + 1)
         free = ((4 * node >= self.lo) & (4 * node + 2 < self.hi)).astype(float)
-        for _ in range(iterations):
-            e = np.diff(x, axis=0)
-            length = np.linalg.norm(e, axis=1)
-            t = e / length[:, None]
-            lam = _length_multipliers(t, free, -(length - rod.rest_lengths))
-            if lam is None:
-                return None
-            x += _tangent_moves(t, lam, free)
+        x = project_to_lengths(rod.nodes, rod.rest_lengths, free, iterations)
+        if x is None:
+            return None
         out = rod.copy()
         out.nodes[:] = x
-        if not np.isfinite(x).all():
-            return None
         e0 = self.energy.evaluate(rod.q, 0).energy
         out.refresh_frames()
         saved = self.energy.rod
@@ -249,32 +240,6 @@ def roundoff_floor(rod: Rod) -> float:
     ulp = float(np.spacing(np.max(np.abs(rod.nodes))))
     le = rod.rest_lengths
     return 2.0 * ulp * float(np.max(rod.EA / le + rod.B / le**3))
-
-
-def _length_multipliers(t: np.ndarray, free: np.ndarray, change: np.ndarray):
-    """λ of the smallest node move δx = Aᵀλ with tᵢ·(δx_{i+1} − δx_i) = changeᵢ (A: the
-    edge-length Jacobian on the free nodes; A Aᵀ is tridiagonal); None if singular."""
-    n = t.shape[0]
-    diag = free[:-1] + free[1:]
-    off = -np.einsum("ij,ij->i", t[:-1], t[1:]) * free[1:-1]  # (i, i+1)
-    active = diag > 0
-    ab = np.zeros((3, n))
-    ab[0, 1:] = off
-    ab[1] = np.where(active, diag, 1.0)
-    ab[2, :-1] = off
-    try:
-        lam = solve_banded((1, 1), ab, np.where(active, change, 0.0))
-    except (np.linalg.LinAlgError, ValueError):
-        return None
-    return lam if np.isfinite(lam).all() else None
-
-
-def _tangent_moves(t: np.ndarray, lam: np.ndarray, free: np.ndarray) -> np.ndarray:
-    """δx = Aᵀλ (n+1, 3), zero on the fixed nodes."""
-    dx = np.zeros((t.shape[0] + 1, 3))
-    dx[:-1] -= t * lam[:, None]
-    dx[1:] += t * lam[:, None]
-    return dx * free[:, None]
 
 
 def _nodes_of(q: np.ndarray, n: int) -> np.ndarray:
