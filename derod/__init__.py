@@ -29,10 +29,11 @@ from derod.output.rod_vtk import write_vtk
 from derod.scene import load_scene
 from derod.scene.setup import setup
 from derod.solvers import RelaxResult, Status
+from derod.solvers.callback import Iterate
 from derod.solvers.relax import relax
 
 __all__ = [
-    "Boundary", "DerodError", "DerodWarning", "End", "ExpressionError", "LancretHelix",
+    "Boundary", "DerodError", "DerodWarning", "End", "ExpressionError", "Iterate", "LancretHelix",
     "RelaxResult", "Rod", "SceneError", "Status", "__version__", "compare", "continue_branch",
     "internal_resultants", "load_scene", "locate_crossings", "perturb", "plot_rod", "relax",
     "rod_on_helix", "setup", "spectrum", "straight_rod_M3", "sweep", "write_vtk",

@@ -114,6 +114,31 @@ def test_dynamics_series_frames_carry_their_time(tmp_path, monkeypatch):
         assert float(meshio.read(frame).field_data["TimeValue"][0]) == t
 
 
+def test_dynamics_frames_carry_the_internal_force_and_moment(tmp_path, monkeypatch):
+    """Every frame has the fields of rod.vtu, and the last one is the state the run ends on;
+    there, at rest, the internal force on every edge is the dead tip load (0.5, 0, 0)
+    (statics of a rod with no distributed load: n' = 0, n(L) = F) and the moment at the last
+    vertex is small (m(L) = 0, m' = −t × n: |m| ≤ |F| h there)."""
+    monkeypatch.chdir(tmp_path)
+    assert main(["relax", "cantilever", "--method", "dynamics", "--quiet",
+                 "--set", "solver.frame_every=50", "--out", "dyn"]) == 0
+    from derod.output.vtk import read_series
+
+    series = read_series(tmp_path / "dyn" / "dynamics.pvd")
+    first = meshio.read(series[0][1])
+    assert {"force", "force_magnitude", "strain", "B"} <= set(first.cell_data)
+    assert {"moment", "curvature", "d1", "s"} <= set(first.point_data)
+    last = meshio.read(series[-1][1])
+    final = meshio.read(tmp_path / "dyn" / "rod.vtu")
+    force = last.cell_data["force"][0]
+    moment = last.point_data["moment"]
+    h = 1.0 / len(force)
+    np.testing.assert_array_equal(last.points, final.points)  # the run ends on a frame
+    np.testing.assert_allclose(force, np.tile([0.5, 0.0, 0.0], (len(force), 1)), atol=1e-4)
+    assert np.linalg.norm(moment[-1]) <= 0.5 * h + 1e-6
+    assert np.linalg.norm(first.cell_data["force"][0] - [0.5, 0, 0], axis=1).max() > 1e-3
+
+
 def test_report_has_tip_reactions_and_an_energy_that_adds_up(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert main(["relax", "cantilever", "--quiet", "--out", "c"]) == 0

@@ -356,9 +356,9 @@ def test_keyboard_interrupt_keeps_a_usable_rod(method):
     start = twisted_start(30, 0)
     seen = []
 
-    def callback(it, res):
-        seen.append(it)
-        if it == 2:
+    def callback(it):
+        seen.append(it.iteration)
+        if it.iteration == 2:
             raise KeyboardInterrupt
 
     res = relax(start, bc, method, callback=callback)
@@ -371,6 +371,37 @@ def test_keyboard_interrupt_keeps_a_usable_rod(method):
     assert again.success
     dx, dd = same_state(again.rod, ref.rod)
     assert dx <= 1e-8 and dd <= 1e-8
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_a_callback_sees_the_state_and_stops_the_solver(method):
+    """The callback gets the method, iteration, residual, energy and the current rod (the
+    state that is evaluated: its residual is the one reported); returning True at iteration 2
+    stops the run with STOPPED, the outcome "interrupted", and that state, from which the
+    run resumes to the equilibrium."""
+    from derod.energy.rod_energy import RodEnergy
+
+    bc = Boundary.clamped(0.0, PHI)
+    start = twisted_start(30, 0)
+    seen = []
+
+    def callback(it):
+        assert it.method == method
+        ev = RodEnergy(it.rod, bc).evaluate(it.rod.q, 1)
+        lo, hi = bc.free_range(it.rod.n_edges)
+        assert np.max(np.abs(ev.grad[lo:hi])) == pytest.approx(it.residual, rel=1e-9)
+        assert (it.time is not None) == (method == "dynamics")
+        seen.append((it.iteration, it.rod.copy(), it.energy))
+        return it.iteration == 2
+
+    res = relax(start, bc, method, callback=callback)
+    assert res.status == Status.STOPPED and res.outcome == "interrupted" and not res.accepted
+    assert [k for k, _, _ in seen] == [0, 1, 2] and res.iterations == 2
+    np.testing.assert_array_equal(res.rod.nodes, seen[-1][1].nodes)
+    assert res.energy == pytest.approx(seen[-1][2], rel=1e-12)
+    assert "callback" in res.message
+    again = relax(res.rod, bc, method)
+    assert again.success
 
 
 # ----------------------------------------------------------------------------- 6. no side effects

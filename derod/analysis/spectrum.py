@@ -276,7 +276,7 @@ def dynamic_confirmation(
     res = dynamics(start, boundary, tol=1e-12, max_iter=steps, dt=periods * tau / steps,
                    damping=damping_ratio / tau, density=density, frame_every=frame_every)
     times = np.array([f[0] for f in res.frames] + [res.frames[-1][0] if res.frames else 0.0])
-    dist = [float(np.max(np.linalg.norm(f[1] - rod.nodes, axis=1))) for f in res.frames]
+    dist = [float(np.max(np.linalg.norm(f[1].nodes - rod.nodes, axis=1))) for f in res.frames]
     dist.append(float(np.max(np.linalg.norm(res.rod.nodes - rod.nodes, axis=1))))
     dist = np.array(dist)
     times[-1] = periods * tau

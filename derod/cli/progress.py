@@ -14,6 +14,8 @@ import sys
 
 from tqdm import tqdm
 
+from derod.solvers.callback import Iterate
+
 
 def kernels_cached() -> bool | None:
     """Whether the assembly kernel has an on-disk Numba cache entry (None: cannot tell)."""
@@ -29,7 +31,8 @@ def kernels_cached() -> bool | None:
 
 @contextlib.contextmanager
 def progress_callback(desc: str, total: int, tol: float | None, disable: bool = False):
-    """Yields ``callback(iteration, residual)`` driving the bar; ``total`` is max_iter."""
+    """Yields a solver callback (:class:`~derod.solvers.callback.Iterate`) driving the bar;
+    ``total`` is max_iter."""
     bar = tqdm(total=1.0, desc=desc, disable=True if disable else None, leave=False,
                dynamic_ncols=True,
                bar_format="{desc}: {percentage:3.0f}%|{bar}| {postfix}")
@@ -38,7 +41,8 @@ def progress_callback(desc: str, total: int, tol: float | None, disable: bool = 
               file=sys.stderr, flush=True)
     first: list[float] = []
 
-    def callback(it: int, res: float) -> None:
+    def callback(iterate: Iterate) -> None:
+        it, res = iterate.iteration, iterate.residual
         if not math.isfinite(res):
             return
         if not first:

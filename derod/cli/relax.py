@@ -150,7 +150,7 @@ def _solve_and_write(args, scene, su, start, out: Path) -> tuple[dict, RelaxResu
                                tube_radius=scene.output.tube_radius,
                                morse_index=run_.morse_index)
             if result.frames and not args.no_meshes:
-                write_frames(out, result)
+                write_frames(out, result, su.boundary)
     return report, result, stop.exit_status()
 
 

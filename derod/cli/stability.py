@@ -209,8 +209,8 @@ def _single(scene, args, out: Path, mw: bool) -> int:
                              "amplitude": dc.amplitude, "times": dc.times,
                              "distance": dc.distance, "returned": dc.returned,
                              "departed": dc.departed}
-        meshes = [centerline_mesh(nodes, {"s": s, "displacement": nodes - res.rod.nodes})
-                  for _, nodes, _ in dc.frames]
+        meshes = [centerline_mesh(r.nodes, {"s": s, "displacement": r.nodes - res.rod.nodes})
+                  for _, r in dc.frames]
         write_series(out / "dynamic.pvd", meshes, [float(f[0]) for f in dc.frames])
     atomic_write_json(out / "stability.json", report)
     if not args.quiet:

@@ -144,13 +144,14 @@ def write_vtk(rod: Rod, out_dir: str | Path, helix: LancretHelix | None = None,
     return written
 
 
-def write_frames(out: Path, result: RelaxResult) -> Path:
+def write_frames(out: Path, result: RelaxResult, boundary: Boundary | None = None) -> Path:
     """The recorded dynamics frames as a ParaView collection ``dynamics.pvd`` (frames in
-    ``dynamics_frames/``): centerlines with point data ``s`` and the node-averaged ``d1``, and
-    field data ``TimeValue`` (the frame's time)."""
+    ``dynamics_frames/``): centerlines with the point and cell fields of ``rod.vtu`` (internal
+    ``force`` and ``moment`` included; ``boundary`` as in :func:`write_vtk`) and field data
+    ``TimeValue`` (the frame's time)."""
     meshes, times = [], []
-    s = result.rod.arclength_nodes()
-    for t, nodes, d1 in result.frames:
-        meshes.append(centerline_mesh(nodes, {"s": s, "d1": edge_to_node(d1)}))
+    for t, rod in result.frames:
+        pd, cd = rod_fields(rod, None, boundary)
+        meshes.append(centerline_mesh(rod.nodes, pd, cd))
         times.append(float(t))
     return write_series(out / "dynamics.pvd", meshes, times)

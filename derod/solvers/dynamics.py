@@ -22,14 +22,13 @@ polar inertia per unit length of a solid disk of the rod's radius ``rod.radius``
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
 import numpy as np
 
 from derod.energy.banded import cholesky_solve, lu_solve, shift_band
 from derod.kernels.ldlt import band_ldlt_inertia
 from derod.model.boundary import Boundary
 from derod.model.rod import Rod
+from derod.solvers.callback import Callback, Iterate, StopRequested, notify
 from derod.solvers.problem import DEFAULT_RTOL, Problem, finite, roundoff_floor
 from derod.solvers.result import RelaxResult, Status
 
@@ -59,7 +58,7 @@ def dynamics(
     density: float = 1.0,
     rot_inertia: float | None = None,
     frame_every: int = 0,
-    callback: Callable[[int, float], None] | None = None,
+    callback: Callback | None = None,
     max_inner: int = 30,
     max_halvings: int = 12,
     rtol: float = DEFAULT_RTOL,
@@ -70,9 +69,10 @@ def dynamics(
     """Run damped dynamics from rest until max |free force| ≤ tol and the rod is at rest.
 
     ``tol`` None: the relative default of :func:`~derod.solvers.problem.resolve_tol`.
-    ``max_iter`` counts time steps; frames (time, nodes, d1) are kept every ``frame_every``
-    steps (0: none) in ``result.frames``. ``dt_max`` (default 1e6 · dt) caps the adaptive
-    step; ``check_start``: at the end, compare with the start's equilibrium (module doc).
+    ``max_iter`` counts time steps; frames (time, rod copy) are kept every ``frame_every``
+    steps (0: none) in ``result.frames``, from the start to the state the run ends on.
+    ``dt_max`` (default 1e6 · dt) caps the adaptive step; ``check_start``: at the end,
+    compare with the start's equilibrium (module doc).
     """
     for name, val in (("dt", dt), ("density", density)):
         if not (np.isfinite(val) and val > 0):
@@ -96,9 +96,10 @@ def dynamics(
     h = dt
     ev = p.evaluate(p.rod.q, 1)
 
-    def snapshot():
-        d1, _ = p.rod.material_frame()
-        frames.append((time_now, p.rod.nodes.copy(), d1))
+    def snapshot(last: bool = False):
+        """Keep a frame; ``last``: the state a run ends on, unless it is the last frame."""
+        if not (last and frames and frames[-1][0] == time_now):
+            frames.append((time_now, p.rod.copy()))
 
     try:
         if frame_every:
@@ -117,9 +118,10 @@ def dynamics(
             p.keep_finite()
             kinetic = 0.5 * float(v @ (mass * v))
             energies.append((float(ev.energy), kinetic))
-            if callback is not None:
-                callback(step, res)
+            notify(callback, Iterate("dynamics", step, res, float(ev.energy), p.rod, time_now))
             inertial = float(np.max(np.abs(mass * v))) * (1.0 / h + damping) if v.size else 0.0
+            if frame_every and (step >= max_iter or (res <= tol and inertial <= tol)):
+                snapshot(last=True)
             if res <= tol and inertial <= tol:
                 p.converged(res)
                 return _finish(p, Status.SUCCESS, residuals, ev, step, frames, energies,
@@ -133,6 +135,8 @@ def dynamics(
                     break
                 h *= 0.5
             else:
+                if frame_every:
+                    snapshot(last=True)
                 return p.result("dynamics", Status.DYNAMICS_BLOWUP, residuals, ev, step,
                                 frames=frames, energy_history=np.asarray(energies))
             v = (q_new[lo:hi] - qn[lo:hi]) / h
@@ -150,9 +154,12 @@ def dynamics(
                 h = min(dt, 2.0 * h)  # recover the step size after a halving
             if frame_every and step % frame_every == 0:
                 snapshot()
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         ev = p.evaluate(p.rod.q, 1)
-        return p.result("dynamics", Status.INTERRUPTED, residuals or [p.residual(ev)], ev, step,
+        if frame_every:
+            snapshot(last=True)
+        status = Status.STOPPED if isinstance(exc, StopRequested) else Status.INTERRUPTED
+        return p.result("dynamics", status, residuals or [p.residual(ev)], ev, step,
                         frames=frames, energy_history=np.asarray(energies))
 
 

@@ -38,7 +38,9 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
+
+from derod.solvers.callback import Callback, Iterate
 
 READY_ENV = "DEROD_TEST_SIGNAL_READY"
 DELAY_ENV = "DEROD_TEST_ITERATION_DELAY"
@@ -137,20 +139,20 @@ class SolverInterrupt:
         if self.requested:
             raise Interrupted(signal.SIGINT if self.signum is None else self.signum)
 
-    def wrap(self, callback: Callable[[int, float], None] | None
-             ) -> Callable[[int, float], None]:
-        """A solver callback: calls ``callback`` then :meth:`check`."""
+    def wrap(self, callback: Callback | None) -> Callback:
+        """A solver callback: calls ``callback`` (its return value passed on) then
+        :meth:`check`."""
 
-        def wrapped(it: int, res: float) -> None:
+        def wrapped(it: Iterate) -> object:
             if self._ready is not None:
                 path, self._ready = self._ready, None
                 with open(path, "w", encoding="utf-8") as fh:
                     fh.write(f"{os.getpid()}\n")
-            if callback is not None:
-                callback(it, res)
+            stop = callback(it) if callback is not None else None
             if self._delay > 0:
                 time.sleep(self._delay)
             self.check()
+            return stop
 
         return wrapped
 

@@ -4,13 +4,12 @@ positive definite) it steps along the direction of negative curvature."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
 import numpy as np
 
 from derod.energy.banded import cholesky_solve, shift_band
 from derod.model.boundary import Boundary
 from derod.model.rod import Rod
+from derod.solvers.callback import Callback, Iterate, StopRequested, notify
 from derod.solvers.problem import DEFAULT_RTOL, Problem, finite
 from derod.solvers.result import RelaxResult, Status
 
@@ -77,7 +76,7 @@ def minimize(
     boundary: Boundary,
     tol: float | None = None,
     max_iter: int = 200,
-    callback: Callable[[int, float], None] | None = None,
+    callback: Callback | None = None,
     max_backtracks: int = 50,
     rtol: float = DEFAULT_RTOL,
 ) -> RelaxResult:
@@ -99,8 +98,7 @@ def minimize(
             res = p.residual(ev)
             residuals.append(res)
             p.keep_finite()
-            if callback is not None:
-                callback(it, res)
+            notify(callback, Iterate("minimize", it, res, float(ev.energy), p.rod))
             H = p.reduced_hessian(ev)
             g = p.free(ev.grad).copy()
             d, mu, Hs = _shifted_cholesky_direction(H, g)
@@ -136,6 +134,7 @@ def minimize(
                 return p.result("minimize", Status.LINE_SEARCH, residuals, ev, it, pd)
             p.rod.set_q(q_try)
             it += 1
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         ev = p.evaluate(p.rod.q, 1)
-        return p.result("minimize", Status.INTERRUPTED, residuals or [p.residual(ev)], ev, it)
+        status = Status.STOPPED if isinstance(exc, StopRequested) else Status.INTERRUPTED
+        return p.result("minimize", status, residuals or [p.residual(ev)], ev, it)

@@ -43,12 +43,13 @@ iterations and no other attempt helped; NOT_FINITE at once (the last finite stat
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from dataclasses import replace
 
 import numpy as np
 
 from derod.model.boundary import Boundary
 from derod.model.rod import Rod
+from derod.solvers.callback import Callback, Iterate, StopRequested, notify
 from derod.solvers.problem import DEFAULT_RTOL, Problem, finite
 from derod.solvers.result import RelaxResult, Status
 
@@ -69,7 +70,7 @@ def newton(
     boundary: Boundary,
     tol: float | None = None,
     max_iter: int = 100,
-    callback: Callable[[int, float], None] | None = None,
+    callback: Callback | None = None,
     max_backtracks: int = 40,
     watchdog: int = 3,
     rtol: float = DEFAULT_RTOL,
@@ -110,19 +111,18 @@ def newton(
         res = p.result("newton", status, run.residuals, ev, run.it, pd,
                        homotopy_stages=run.stages, strategy=run.strategy)
         if run.strategy == "descent" and status == Status.SUCCESS:
-            from dataclasses import replace
-
             res = replace(res, message=res.message + "; reached by energy descent after Newton "
                           "and the homotopy failed: a stable equilibrium, not necessarily the "
                           "one nearest the start")
         return res
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         p.homotopy_load = None
         if run.best[1] is not None:  # the best state so far resumes best (docs: --start)
             p.rod = run.best[1]
             p.energy.rod = p.rod
         ev = p.evaluate(p.rod.q, 1)
-        return p.result("newton", Status.INTERRUPTED, run.residuals or [p.residual(ev)], ev,
+        status = Status.STOPPED if isinstance(exc, StopRequested) else Status.INTERRUPTED
+        return p.result("newton", status, run.residuals or [p.residual(ev)], ev,
                         run.it, homotopy_stages=run.stages)
 
 
@@ -146,14 +146,15 @@ def _descent(p: Problem, run: _Run, start: Rod, boundary: Boundary):
     r0 = p.residual(p.evaluate(p.rod.q, 1))
     it0 = run.it
 
-    def cb(it: int, res: float) -> None:
-        run.residuals.append(res)
-        if run.callback is not None:
-            run.callback(it0 + it, res)
+    def cb(it: Iterate) -> None:
+        run.residuals.append(it.residual)
+        notify(run.callback, replace(it, method="newton", iteration=it0 + it.iteration))
 
     m = minimize(p.rod, boundary, tol=max(p.tol, STAGE_TOL * r0),
                  max_iter=max(run.max_iter - run.it, 1), callback=cb)
     run.it += m.iterations
+    if m.status == Status.STOPPED:
+        raise StopRequested
     if m.status == Status.INTERRUPTED:
         raise KeyboardInterrupt
     p.rod = m.rod
@@ -250,8 +251,7 @@ class _Run:
                 p.keep_finite()
                 if res < self.best[0]:  # what an interrupt returns (not a watchdog excursion)
                     self.best = (res, p.rod.copy())
-            if self.callback is not None:
-                self.callback(self.it, res)
+            notify(self.callback, Iterate("newton", self.it, res, float(ev.energy), p.rod))
             d, pd = p.newton_direction(ev)
             if not final and res <= tol:
                 return Status.SUCCESS, ev, pd

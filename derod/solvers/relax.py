@@ -16,6 +16,11 @@ def relax(rod: Rod, boundary: Boundary, method: str = "newton", **options) -> Re
     ``stall_iter``, ``homotopy``, ``descent``; dynamics: ``dt``, ``damping``, ``density``,
     ``rot_inertia``, ``frame_every``, ``adapt_dt``, ``dt_max``). The input rod is not changed.
 
+    ``callback(iterate)`` is called at every iteration with a
+    :class:`~derod.solvers.callback.Iterate` (method, iteration, residual, energy, the current
+    rod, time for dynamics); returning a true value stops the run with status ``STOPPED``
+    and the current state (see :mod:`derod.solvers.callback`).
+
     Tolerance: ``tol`` given is absolute (max |free generalized force|); ``tol`` None (the
     default) means max(rtol · force_scale, 10 × round-off floor), the same relative accuracy
     at every N that never asks for less than double precision can give; a run that converges

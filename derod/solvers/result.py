@@ -21,7 +21,8 @@ OUTCOMES: dict[str, str] = {
     "converged": "an accepted equilibrium: the residual is below tol, or within "
                  "ROUNDOFF_FACTOR of the round-off floor",
     "failed": "no equilibrium was reached; the rod is the last finite state",
-    "interrupted": "stopped by a signal; the rod is the last state and can be resumed",
+    "interrupted": "stopped by a signal (or by a solver callback); the rod is the last state "
+                   "and can be resumed",
 }
 #: a residual within this factor of the round-off floor is as converged as the rod allows
 ROUNDOFF_FACTOR = 10.0
@@ -38,6 +39,7 @@ class Status(IntEnum):
     INTERRUPTED = 5
     DYNAMICS_BLOWUP = 6
     STAGNATED = 7  # no progress for a few iterations: stopped early instead of at max_iter
+    STOPPED = 8  # the callback asked to stop (derod.solvers.callback)
 
 
 MESSAGES: dict[Status, str] = {
@@ -55,6 +57,7 @@ MESSAGES: dict[Status, str] = {
     Status.DYNAMICS_BLOWUP: "failed: a time step did not converge even after halving dt "
     "(smaller dt, more damping, or a smaller perturbation)",
     Status.STAGNATED: "not converged: the residual stopped decreasing (see residual_history)",
+    Status.STOPPED: "stopped by the callback: the last state is kept; resume from it",
 }
 
 # what to try next, per method and status (appended to the message of a failed run)
@@ -104,7 +107,7 @@ class RelaxResult:
     n_evaluations: int
     positive_definite: bool | None = None  # Hessian on the free unknowns at the end (Cholesky)
     residual_floor: float = 0.0  # estimated round-off floor of the residual (see roundoff_floor)
-    frames: list = field(default_factory=list)  # dynamics: (time, nodes, d1) snapshots
+    frames: list = field(default_factory=list)  # dynamics: (time, Rod) snapshots
     energy_history: np.ndarray | None = None  # dynamics: (steps, 2) potential, kinetic
     tol: float = float("nan")  # the residual tolerance applied (absolute, scaled units)
     limited_by: str | None = None  # "round-off": converged at the round-off floor, not at tol
@@ -126,7 +129,7 @@ class RelaxResult:
         round-off floor (a finite state; never after an interrupt or a NaN)."""
         if self.success:
             return True
-        if self.status in (Status.INTERRUPTED, Status.NOT_FINITE):
+        if self.status in (Status.INTERRUPTED, Status.STOPPED, Status.NOT_FINITE):
             return False
         return bool(np.isfinite(self.residual)
                     and self.residual <= ROUNDOFF_FACTOR * self.residual_floor)
@@ -136,7 +139,7 @@ class RelaxResult:
         """One of :data:`OUTCOMES`."""
         if self.accepted:
             return "converged"
-        return "interrupted" if self.status == Status.INTERRUPTED else "failed"
+        return "interrupted" if self.status in (Status.INTERRUPTED, Status.STOPPED) else "failed"
 
     def __repr__(self) -> str:
         return (

@@ -3,7 +3,6 @@ compared with the closed form where the scene has one."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -13,6 +12,7 @@ from derod.analysis.spectrum import inertia, reduced_hessian
 from derod.model.rod import Rod
 from derod.scene.setup import Setup, setup
 from derod.scene.spec import Scene
+from derod.solvers.callback import Callback
 from derod.solvers.relax import relax
 from derod.solvers.result import RelaxResult
 
@@ -29,7 +29,7 @@ class RelaxRun:
 
 
 def relax_scene(scene: Scene, start: Rod | None = None,
-                callback: Callable[[int, float], object] | None = None,
+                callback: Callback | None = None,
                 su: Setup | None = None) -> RelaxRun:
     """Relax ``scene`` from ``start`` (default: its perturbed start) with its solver spec."""
     su = setup(scene) if su is None else su
