@@ -657,6 +657,44 @@ def test_sigterm_and_sighup_write_the_state_and_an_interrupted_report(signame, s
     assert st.status == "interrupted"
 
 
+def _signal_when_solving(argv: list[str], sig: int, cwd: Path) -> tuple[int, str]:
+    """Run the CLI in a child process, send ``sig`` as soon as its solver loop runs (each
+    iteration slowed down), and return (exit status, stderr)."""
+    ready = cwd / "ready"
+    env = dict(os.environ, **{READY_ENV: str(ready), "DEROD_TEST_ITERATION_DELAY": "0.2"})
+    proc = subprocess.Popen([sys.executable, "-m", "derod.cli.main", *argv], cwd=cwd, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=_default_signals)
+    try:
+        t_end = time.monotonic() + 120
+        while not ready.exists():
+            assert proc.poll() is None, proc.communicate()
+            assert time.monotonic() < t_end, "the solver did not start in time"
+            time.sleep(0.01)
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    return proc.returncode, err
+
+
+@pytest.mark.parametrize("signame, status", [("SIGTERM", 143), ("SIGHUP", 129)])
+def test_a_signal_during_derod_paper_writes_an_interrupted_summary(signame, status, tmp_path):
+    rc, err = _signal_when_solving(["paper", "--edges", "40", "--out", "p"],
+                                   getattr(signal, signame), tmp_path)
+    assert rc == status, err
+    assert "interrupted after 1 of 3 cases" in err and "Traceback" not in err
+    summary = json.loads((tmp_path / "p" / "summary.json").read_text())
+    assert summary["interrupted"] is True and summary["all_converged"] is False
+    assert list(summary["cases"]) == ["a"]
+    assert summary["cases"]["a"]["outcome"] == "interrupted"
+    assert summary["cases"]["a"]["status"] == "interrupted"
+    assert (tmp_path / "p" / "closed_form_a.csv").exists()
+    assert not list((tmp_path / "p").glob("*.png"))
+
+
 # --------------------------------------------------------------------------------------------
 # 5. the closed form's integration is bounded
 

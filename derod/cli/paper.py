@@ -10,7 +10,10 @@ perturbed start and prints its errors against the closed form, and writes to DIR
 - ``summary.json``: r0, max_glambda, turns, errors, converged flags and timings per case.
 
 A relaxation that does not converge is reported on stderr, marked in the figure titles (its
-rod is not drawn) and in summary.json, and makes the exit status 1.
+rod is not drawn) and in summary.json, and makes the exit status 1. SIGINT, SIGTERM or SIGHUP
+stop the run at the next Newton iteration: the cases done so far (the interrupted one with its
+last state) go to summary.json with ``"interrupted": true`` and the closed-form tables are
+written, the figures are not; the exit status is 128 + the signal (130, 143, 129).
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ from pathlib import Path
 from derod.errors import DerodError
 from derod.output.figures import save_figure
 from derod.output.files import atomic_write_json, atomic_write_text, prepare_output_dir
+from derod.solvers.interrupt import SolverInterrupt, deferred_signals
 from derod.studies.paper import (
     CaseResult,
     csv_text,
@@ -76,9 +80,19 @@ def run(args: argparse.Namespace) -> int:
         raise DerodError(f"--edges must be >= 4 (both ends clamped), got {args.edges}")
     out = prepare_output_dir(args.out, force=args.force)  # before any computation
     t0 = time.perf_counter()
-    results = reproduce(args.edges, on_case=_print_case)
-    for res in results:
-        atomic_write_text(out / f"closed_form_{res.case.key}.csv", csv_text(res))
+    with SolverInterrupt() as stop:
+        results = reproduce(args.edges, on_case=_print_case, callback=stop.wrap(None))
+        with deferred_signals():
+            for res in results:
+                atomic_write_text(out / f"closed_form_{res.case.key}.csv", csv_text(res))
+            if stop.requested or any(r.result.outcome == "interrupted" for r in results):
+                data = summary(results)
+                data["interrupted"] = True
+                data["timings"] = {"computation_s": time.perf_counter() - t0}
+                atomic_write_json(out / "summary.json", data)
+                print(f"derod paper: interrupted after {len(results)} of 3 cases; summary.json "
+                      f"written to {out}/", file=sys.stderr)
+                return stop.exit_status()
     t1 = time.perf_counter()
     figs = (figure_centerlines(results), figure_projections(results), figure_glambda(results))
     for name, fig in zip(FIGURES, figs, strict=True):

@@ -37,6 +37,7 @@ from derod.analysis.compare import compare
 from derod.model.lancret import LancretHelix
 from derod.scene import load_scene
 from derod.scene.setup import setup
+from derod.solvers.callback import Callback
 from derod.solvers.relax import relax
 from derod.solvers.result import RelaxResult
 
@@ -176,12 +177,14 @@ def count_turns(helix: LancretHelix, n: int = 20001) -> float:
     return float(abs(psi[-1] - psi[0]) / (2.0 * np.pi))
 
 
-def run_case(case: PaperCase, edges: int = 1000) -> CaseResult:
+def run_case(case: PaperCase, edges: int = 1000, callback: Callback | None = None
+             ) -> CaseResult:
     """Closed form, turns and the Newton relaxation of the discrete rod of one paper case.
 
     The rod starts from the scene's perturbed start (5 % of r0, seed 1) with both ends clamped
     at the closed form; the solver tolerance and iteration limit are the scene's. A relaxation
-    that does not converge is returned as it is (``CaseResult.converged`` is False).
+    that does not converge is returned as it is (``CaseResult.converged`` is False);
+    ``callback`` goes to the solver (an interrupt ends the relaxation with its last state).
     """
     t0 = time.perf_counter()
     scene = load_scene(case.scene, {"rod.edges": int(edges)})
@@ -193,7 +196,7 @@ def run_case(case: PaperCase, edges: int = 1000) -> CaseResult:
     turns = count_turns(su.helix)
     t2 = time.perf_counter()
     result = relax(su.start, su.boundary, "newton", tol=scene.solver.tol,
-                   max_iter=scene.solver.max_iter)
+                   max_iter=scene.solver.max_iter, callback=callback)
     t3 = time.perf_counter()
     if np.isfinite(result.rod.nodes).all():
         errors = compare(result.rod, su.helix, su.boundary).errors
@@ -208,14 +211,18 @@ def run_case(case: PaperCase, edges: int = 1000) -> CaseResult:
 
 
 def reproduce(edges: int = 1000, cases: Sequence[PaperCase] = CASES,
-              on_case: Callable[[CaseResult], None] | None = None) -> list[CaseResult]:
-    """:func:`run_case` for each case in order; ``on_case(result)`` after each one."""
+              on_case: Callable[[CaseResult], None] | None = None,
+              callback: Callback | None = None) -> list[CaseResult]:
+    """:func:`run_case` for each case in order; ``on_case(result)`` after each one. A case
+    whose relaxation was interrupted is the last one run."""
     out = []
     for case in cases:
-        res = run_case(case, edges)
+        res = run_case(case, edges, callback)
         if on_case is not None:
             on_case(res)
         out.append(res)
+        if res.result.outcome == "interrupted":
+            break
     return out
 
 
@@ -244,6 +251,7 @@ def csv_text(res: CaseResult) -> str:
 
 def summary(results: Sequence[CaseResult]) -> dict:
     """The content of ``summary.json``: per case r0, max |gλ|, turns, errors, converged."""
+    interrupted = any(r.result.outcome == "interrupted" for r in results)
     cases = {}
     for r in results:
         cases[r.case.key] = {
@@ -258,6 +266,7 @@ def summary(results: Sequence[CaseResult]) -> dict:
             "pitch_continuation_from_s": r.table.s_continuation,
             "turns": r.turns,
             "converged": r.converged,
+            "outcome": r.result.outcome,
             "status": r.result.status.name.lower(),
             "message": r.result.message,
             "iterations": r.result.iterations,
@@ -270,7 +279,8 @@ def summary(results: Sequence[CaseResult]) -> dict:
     return {
         "pitch": "z-rise of the turn starting at s; past L the analytic continuation of the "
                  "closed form (integrated to 2 L)",
-        "all_converged": all(r.converged for r in results),
+        "all_converged": all(r.converged for r in results) and not interrupted,
+        "interrupted": interrupted,
         "cases": cases,
     }
 
