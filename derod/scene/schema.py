@@ -91,7 +91,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
     "start": {
         "perturbation": Key("the perturbation amplitude", 0.0,
-                            ">= 0: A·r0 for a helix, A·L for a straight rod, A rad for angles"),
+                            ">= 0: nodes moved normal to the rod by at most A·r0 (helix) or "
+                            "A·L (straight), edge lengths kept; angles by at most A rad"),
         "seed": Key("the random seed", 0, "integer >= 0"),
         "state": Key("a saved state to resume from", None, "path of a state.npz"),
     },
