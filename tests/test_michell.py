@@ -270,3 +270,28 @@ def test_buckled_ring_by_branch_switching():
             math.pi / n)) ** 2 / (2 * h)
         assert p.energy > e_circle
         assert np.max(np.abs(p.rod.nodes[:, 2] - p.rod.nodes[:, 2].mean())) > 1e-3  # not planar
+
+
+def test_closed_scene_through_sweep_show_export_and_every_solver(tmp_path, capsys):
+    """derod sweep over rod.twist (stable below Tw_c, index 2 above), derod show and export of a
+    closed state, and relax by dynamics (newton is used above) reach the twisted circle."""
+    (tmp_path / "sweep.toml").write_text(
+        'base = "michell"\nrun = ["relax", "stability"]\n[set]\n"rod.edges" = 60\n'
+        '[vary]\n"rod.twist" = [1.0, 2.0]\n', encoding="utf-8")
+    assert main(["sweep", str(tmp_path / "sweep.toml"), "--workers", "0", "--quiet",
+                 "--out", str(tmp_path / "sweep.jsonl")]) == 0
+    rows = [json.loads(x) for x in (tmp_path / "sweep.jsonl").read_text().splitlines()]
+    got = {r["params"]["rod.twist"]: r["stability"]["morse_index"] for r in rows}
+    assert got == {1.0: 0, 2.0: 2}  # Tw_c = √3 B/C = 1.732
+    out = tmp_path / "dyn"
+    assert main(["relax", "michell", "--out", str(out), "--quiet", "--set", "rod.edges=60",
+                 "--set", "solver.method=dynamics", "--set", "solver.max_iter=2000"]) == 0
+    rep = json.loads((out / "report.json").read_text())
+    assert rep["converged"] and rep["method"] == "dynamics"
+    L = 2 * math.pi
+    assert rep["energy"]["twist"] == pytest.approx((2 * math.pi * 1.5) ** 2 / (2 * L), rel=1e-9)
+    assert main(["show", str(out / "state.npz"), "--png", str(tmp_path / "ring.png"),
+                 "--field", "twist"]) == 0
+    assert (tmp_path / "ring.png").stat().st_size > 0
+    assert main(["export", str(out / "state.npz"), "--out", str(tmp_path / "x")]) == 0
+    assert (tmp_path / "x" / "tube.vtu").exists()

@@ -170,8 +170,14 @@ def _print_summary(scene, report: dict, out: Path) -> None:
     en = report["energy"]
     print(f"  energy: bend {en['bend']:.8g}  twist {en['twist']:.8g}  "
           f"stretch {en['stretch']:.3g}  load {en['load']:.8g}  total {en['total']:.10g}")
-    tip = report["tip"]
-    print(f"  tip (last node): ({tip[0]:.6g}, {tip[1]:.6g}, {tip[2]:.6g})")
+    closed = report.get("closed")
+    if closed:
+        wr, lk = closed["writhe"], closed["link_turns"]
+        print(f"  closed: twist {_fmt(closed['twist_turns'])} turns, writhe {_fmt(wr)}, "
+              f"link {_fmt(lk)} (Lk = Tw + Wr)")
+    else:
+        tip = report["tip"]
+        print(f"  tip (last node): ({tip[0]:.6g}, {tip[1]:.6g}, {tip[2]:.6g})")
     for side, r in report["reactions"].items():
         f, m = r["force"], r["moment"]
         print(f"  {side} {r['kind']} reaction: force ({f[0]:.4g}, {f[1]:.4g}, {f[2]:.4g})  "

@@ -56,7 +56,7 @@ def summary(scene: Scene) -> str:
         parts.append(f"shape from file, rest {rod.rest}")
     b = scene.boundary
     if rod.closed:
-        parts.append(f"closed, link {rod.twist:g} turns")
+        parts.append(f"closed, twist {rod.twist:g} turns")
     else:
         parts.append(f"ends {b.start}/{b.end}")
     parts.append(f"solver {scene.solver.method}")

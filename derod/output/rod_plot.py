@@ -77,6 +77,9 @@ def plot_rod(rod: Rod, field: str = "B", helix: LancretHelix | None = None,
                                                max(4 * rod.n_edges, 400) + 1))
     d1, _ = rod.material_frame()
     label = f"{field} ({UNITS[field]})" if field in UNITS else field
-    return tube_figure(rod.nodes, d1, fields[field], label, radius=radius, title=title,
+    values = fields[field]
+    if rod.closed:  # drawn as the open tube through x_0 … x_{N−1}, x_0 (capped at the seam)
+        values = np.concatenate([values, values[:1]])
+    return tube_figure(rod.edge_nodes(), d1, values, label, radius=radius, title=title,
                        cmap=cmap, overlay=overlay, elev=view[0], azim=view[1], dpi=dpi,
                        size=size)
