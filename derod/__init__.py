@@ -14,10 +14,12 @@ try:
 except PackageNotFoundError:  # running from a source tree that was never installed
     __version__ = "0+unknown"
 
+from derod.analysis.bifurcation import buckled_ring_branch
 from derod.analysis.compare import compare
 from derod.analysis.continuation import continue_branch
 from derod.analysis.critical import locate_crossings, sweep
 from derod.analysis.spectrum import spectrum
+from derod.analysis.writhe import total_twist, writhe
 from derod.energy.resultants import internal_resultants
 from derod.errors import DerodError, DerodWarning, ExpressionError, SceneError
 from derod.model.boundary import Boundary, End
@@ -34,7 +36,8 @@ from derod.solvers.relax import relax
 
 __all__ = [
     "Boundary", "DerodError", "DerodWarning", "End", "ExpressionError", "Iterate", "LancretHelix",
-    "RelaxResult", "Rod", "SceneError", "Status", "__version__", "compare", "continue_branch",
-    "internal_resultants", "load_scene", "locate_crossings", "perturb", "plot_rod", "relax",
-    "rod_on_helix", "setup", "spectrum", "straight_rod_M3", "sweep", "write_vtk",
+    "RelaxResult", "Rod", "SceneError", "Status", "__version__", "buckled_ring_branch", "compare",
+    "continue_branch", "internal_resultants", "load_scene", "locate_crossings", "perturb",
+    "plot_rod", "relax", "rod_on_helix", "setup", "spectrum", "straight_rod_M3", "sweep",
+    "total_twist", "write_vtk", "writhe",
 ]

@@ -328,3 +328,49 @@ def test_calugareanu_link_is_conserved_along_a_deformation(seed):
         rod.refresh_frames()
     assert abs(writhe(rod)) > 0.05  # the deformation made it writhe
     assert total_twist(rod) + writhe(rod) == pytest.approx(lk0, abs=1e-10)
+
+
+# ----------------------------------------------------------------------------- contact, states
+def test_self_contact_of_closed_rods_takes_the_arc_gap_both_ways():
+    """A circle does not touch itself (its nodes 0 and N−1 are neighbours across the seam); a
+    figure eight through the origin does."""
+    from derod.solvers.contact import self_contact
+
+    circle = Rod.ring(2 * np.pi, 200, 1.0, 1.0, radius=0.05)
+    sc = self_contact(circle)
+    assert not sc.self_intersecting and sc.min_distance > 1.9
+    n = 200
+    t = 2 * np.pi * (np.arange(n) + 0.25) / n
+    eight = np.column_stack([np.sin(t), np.sin(t) * np.cos(t), np.zeros(n)])
+    rod = Rod.ring(6.0, n, 1.0, 1.0, radius=0.05, nodes=eight)
+    sc = self_contact(rod)
+    assert sc.self_intersecting and sc.min_distance < 1e-2
+
+
+def test_damaged_closed_states_are_refused(tmp_path):
+    """A state's ``closed`` flag must be 0 or 1, and a closed state needs N rows per vertex."""
+    from derod.errors import DerodError
+    from derod.output.state import read_state, save_state
+
+    rod = Rod.ring(2 * np.pi, 12, 1.0, 1.0, twist=0.5)
+    good = tmp_path / "good.npz"
+    save_state(good, rod, Boundary())
+    st = read_state(good)
+    assert st.rod.closed and st.rod.closure == pytest.approx(rod.closure)
+    data = dict(np.load(good))
+    data["closed"] = np.array(2)
+    np.savez(tmp_path / "flag.npz", **data)
+    with pytest.raises(DerodError, match="'closed'.*must be 0 or 1, got 2"):
+        read_state(tmp_path / "flag.npz")
+    data = dict(np.load(good))
+    data["rest_twist"] = data["rest_twist"][:-1]
+    np.savez(tmp_path / "rows.npz", **data)
+    with pytest.raises(DerodError, match="rest_twist"):
+        read_state(tmp_path / "rows.npz")
+    data = dict(np.load(good))
+    data["boundary"] = np.array('{"start": {"kind": "clamp", "rotation": 0.0, "force": [0, 0, 0],'
+                                ' "couple": [0, 0, 0]}, "end": {"kind": "free", "rotation": 0.0,'
+                                ' "force": [0, 0, 0], "couple": [0, 0, 0]}}')
+    np.savez(tmp_path / "ends.npz", **data)
+    with pytest.raises(DerodError, match="closed rod has no ends"):
+        read_state(tmp_path / "ends.npz")

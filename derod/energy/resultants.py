@@ -28,6 +28,7 @@ from __future__ import annotations
 import numpy as np
 
 from derod.energy.rod_energy import RodEnergy
+from derod.errors import DerodError
 from derod.kernels.layout import unpack_q
 from derod.model.boundary import Boundary
 from derod.model.rod import Rod
@@ -37,6 +38,9 @@ def internal_resultants(rod: Rod, boundary: Boundary | None = None
                         ) -> tuple[np.ndarray, np.ndarray]:
     """(force (N, 3) per edge, moment (N+1, 3) per vertex) in the lab frame: what the part of
     the rod beyond each cut exerts on the part before it."""
+    if rod.closed:
+        raise DerodError("internal resultants: a closed rod cut once stays connected, so its "
+                         "force and moment are not sums over one side of the cut")
     r = rod.copy()
     r.refresh_frames()  # ∂E/∂θ is then the torque about the current tangents
     ev = RodEnergy(r, Boundary()).evaluate(r.q, 1)
