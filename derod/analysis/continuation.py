@@ -24,15 +24,19 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.linalg as sla
+from scipy.optimize import brentq
 
 from derod.analysis.spectrum import spectrum
 from derod.energy.banded import lu_solve, reduce_band
 from derod.energy.rod_energy import RodEnergy
+from derod.errors import DerodError
 from derod.kernels.assemble import band_matvec
 from derod.model.boundary import Boundary, End, axis_angle, clamp_frame, place_clamp
 from derod.model.rod import Rod
-from derod.solvers.problem import apply_end_rotations
+from derod.solvers.problem import DEFAULT_RTOL, apply_end_rotations, resolve_tol, roundoff_floor
 from derod.solvers.relax import relax
+from derod.solvers.result import ROUNDOFF_FACTOR
 
 PARAMS = ("end_rotation", "end_force", "end_displacement", "end_turn")
 
@@ -41,22 +45,12 @@ PARAMS = ("end_rotation", "end_force", "end_displacement", "end_turn")
 class BranchPoint:
     param: float
     rod: Rod = field(repr=False)
-    eigenvalues: np.ndarray
-    morse_index: int  # negative eigenvalues, not counting neutral (symmetry) ones
+    eigenvalues: np.ndarray  # on the complement of the symmetry zero modes
+    morse_index: int  # negative directions on that complement
     residual: float
     branch: int  # 0: the starting branch, 1: after the switch
-    neutral: int = 0  # eigenvalues within round-off of zero (e.g. a rotational symmetry)
-
-
-def _effective_index(sp) -> tuple[int, int]:
-    """(Morse index without neutral modes, number of neutral modes among the computed)."""
-    ev = np.asarray(sp.eigenvalues)
-    thr = 1e-7 * float(np.max(np.abs(ev))) if ev.size else 0.0
-    neutral = int(np.sum(np.abs(ev) <= thr))
-    if sp.morse_index < ev.size:  # all negative eigenvalues were computed
-        return int(np.sum(ev < -thr)), neutral
-    neg_neutral = int(np.sum((ev < 0) & (np.abs(ev) <= thr)))
-    return sp.morse_index - neg_neutral, neutral
+    neutral: int = 0  # zero modes from symmetry (the spectrum's nullity)
+    tangent_param: float = float("nan")  # dλ/ds of the unit branch tangent (0 at a fold)
 
 
 @dataclass(frozen=True)
@@ -76,12 +70,18 @@ class _Loaded:
     """Apply the parameter λ to a rod/boundary and give ∂g/∂λ on the free unknowns."""
 
     def __init__(self, rod: Rod, boundary: Boundary, param: str,
-                 direction: tuple[float, float, float]):
+                 direction: tuple[float, float, float] | None):
         if param not in PARAMS:
             raise ValueError(f"continuation parameter must be one of {PARAMS}, got {param!r}")
         self.param = param
         self.base_boundary = boundary
         n = rod.n_edges
+        if direction is None:
+            # along the end tangent t (outward at s = L): compressive for a positive value
+            # (force and displacement along −t); the turn axis is t itself
+            t = rod.nodes[n] - rod.nodes[n - 1]
+            t = t / np.linalg.norm(t)
+            direction = tuple(t if param == "end_turn" else -t)
         if param == "end_rotation":
             if boundary.end.kind != "clamp":
                 raise ValueError("end_rotation continuation needs a clamped end")
@@ -165,12 +165,112 @@ def _unit(d, what: str) -> np.ndarray:
     return d / np.linalg.norm(d)
 
 
-def _state(rod: Rod, boundary: Boundary, loaded: _Loaded):
+class _FamilyLoaded:
+    """A family ``value, edges -> (rod, boundary)`` (:mod:`derod.analysis.critical`) at a frozen
+    number of edges as a continuation parameter: at λ the rest state, stiffness and the fixed
+    unknowns (clamp poses, pinned nodes) are the family's, the free unknowns the branch's.
+    ∂g/∂λ by a central difference (step ``rel_step`` · max(|λ|, 1)); g itself is exact."""
+
+    def __init__(self, family, edges: int, name: str, rel_step: float = 1e-5):
+        self.family = family
+        self.edges = int(edges)
+        self.param = name
+        self.rel_step = rel_step
+        self._cache: dict[float, tuple[Rod, Boundary]] = {}
+
+    def member(self, lam: float) -> tuple[Rod, Boundary]:
+        lam = float(lam)
+        if lam not in self._cache:
+            if len(self._cache) > 16:
+                self._cache.pop(next(iter(self._cache)))
+            rod, b = self.family(lam, self.edges)
+            if rod.n_edges != self.edges:
+                raise ValueError(f"the family gave {rod.n_edges} edges at {lam!r}, "
+                                 f"expected {self.edges}")
+            self._cache[lam] = (rod, b)
+        return self._cache[lam]
+
+    def boundary(self, lam: float) -> Boundary:
+        return self.member(lam)[1]
+
+    def apply(self, rod: Rod, lam: float) -> None:
+        src, b = self.member(lam)
+        for name in ("B", "C", "EA", "rest_lengths", "rest_kappa", "rest_twist"):
+            setattr(rod, name, np.array(getattr(src, name)))
+        rod.s_start = src.s_start
+        n = rod.n_edges
+        for side, end in (("start", b.start), ("end", b.end)):
+            if end.kind == "clamp":
+                pos, frame = clamp_frame(src, side)
+                place_clamp(rod, side, pos, frame, ramp=False)
+            elif end.kind == "pin":
+                k = 0 if side == "start" else n
+                rod.nodes[k] = src.nodes[k]
+                rod.refresh_frames()
+
+    def _grad_at(self, rod: Rod, lam: float, lo: int, hi: int) -> np.ndarray:
+        r = rod.copy()
+        self.apply(r, lam)
+        q = r.q
+        q[lo:hi] = rod.q[lo:hi]
+        r.set_q(q)
+        return RodEnergy(r, self.boundary(lam)).evaluate(r.q, 1).grad[lo:hi]
+
+    def dg_dlam(self, rod: Rod, hband_full: np.ndarray, lo: int, hi: int,
+                lam: float | None = None, g: np.ndarray | None = None) -> np.ndarray:
+        """(g(λ + d) − g(λ − d))/(2d) at the free unknowns of ``rod``: two members more per
+        call. Central, because near a bifurcation the bordered system is ill conditioned and
+        an O(d) error in this column stalls Newton (measured on fig1a, N = 50)."""
+        d = self.rel_step * max(abs(lam), 1.0)
+        return (self._grad_at(rod, lam + d, lo, hi) - self._grad_at(rod, lam - d, lo, hi)) / (2 * d)
+
+
+def _state(rod: Rod, lam: float, loaded, pins: np.ndarray, dg: np.ndarray | None = None):
+    """(g, H, ∂g/∂λ, lo, hi) on the free unknowns at (rod, λ); the unknowns ``pins`` (indices
+    into the free range: the phase condition) are held, their rows and columns replaced by
+    the identity and their entries of g and ∂g/∂λ set to 0. ``dg``: a ∂g/∂λ to use instead
+    (a family's difference quotient, frozen inside one corrector)."""
     rod.refresh_frames()
+    boundary = loaded.boundary(lam)
     lo, hi = boundary.free_range(rod.n_edges)
     ev = RodEnergy(rod, boundary).evaluate(rod.q, 2)
     H = reduce_band(ev.hband, lo, hi)
-    return ev.grad[lo:hi].copy(), H, loaded.dg_dlam(rod, ev.hband, lo, hi), lo, hi
+    if dg is not None:
+        b = dg if dg.size else np.zeros(hi - lo)
+    elif isinstance(loaded, _FamilyLoaded):
+        b = loaded.dg_dlam(rod, ev.hband, lo, hi, lam, ev.grad[lo:hi])
+    else:
+        b = loaded.dg_dlam(rod, ev.hband, lo, hi)
+    g = ev.grad[lo:hi].copy()
+    if pins.size:
+        H = _pin_band(H, pins)
+        g[pins] = 0.0
+        b = np.array(b)
+        b[pins] = 0.0
+    return g, H, b, lo, hi
+
+
+def _pin_band(H: np.ndarray, pins: np.ndarray) -> np.ndarray:
+    """Upper band of H with the rows and columns ``pins`` replaced by those of the identity."""
+    out = np.array(H)
+    ku = out.shape[0] - 1
+    n = out.shape[1]
+    for i in pins:
+        out[:, i] = 0.0  # column i: H[r, i], r in [i − ku, i]
+        for c in range(i + 1, min(n, i + ku + 1)):  # row i: H[i, c], c in (i, i + ku]
+            out[ku + i - c, c] = 0.0
+        out[ku, i] = 1.0
+    return out
+
+
+def _phase_pins(sp) -> np.ndarray:
+    """One held unknown per symmetry zero mode (the phase condition q_I = q_I(predicted)):
+    the pivots of a column-pivoted QR of Zᵀ, so that Z[I, :] is well conditioned."""
+    Z = sp.zero_modes
+    if Z is None or Z.shape[1] == 0:
+        return np.zeros(0, dtype=int)
+    _, _, piv = sla.qr(Z.T, mode="economic", pivoting=True)
+    return np.sort(piv[: Z.shape[1]])
 
 
 def _tangent(H, b, prev=None):
@@ -192,104 +292,168 @@ def continue_branch(
     stop: float,
     ds: float | None = None,
     max_points: int = 400,
-    tol: float = 1e-9,
+    tol: float | None = None,
     k: int = 3,
-    direction: tuple[float, float, float] = (1.0, 0.0, 0.0),
+    direction: tuple[float, float, float] | None = None,
     switch: bool = True,
     callback: Callable[[BranchPoint], None] | None = None,
+    rtol: float = DEFAULT_RTOL,
+    family=None,
+    locate: bool = True,
+    first_only: bool = False,
+    steps: int = 40,
 ) -> Continuation:
     """Follow equilibria of ``rod`` from λ = ``start`` towards ``stop``.
 
-    ``rod`` should be an equilibrium at λ = start (it is relaxed by Newton first). ``ds`` is
-    the initial arclength step in (q, λ) (default (stop − start)/40); it adapts to the corrector.
+    ``param``: one of :data:`PARAMS`, or with ``family`` (a ``value, edges -> (rod,
+    boundary)`` map, :mod:`derod.analysis.critical`) the family's parameter at the rod's
+    number of edges (``param`` is then only its name). ``direction``: of the end force or
+    displacement, or the turn axis; default along the end tangent t at the start (outward at
+    s = L): force and displacement along −t, so a positive value compresses. ``tol``: absolute
+    residual tolerance of every point; None: relative, as :func:`derod.solvers.relax.relax`
+    (``rtol`` · force scale at that λ, never below the round-off floor). ``rod`` should be an
+    equilibrium at λ = start (it is relaxed by Newton first). ``ds`` is the initial arclength
+    step in (q, λ) (default: the step that moves λ by (stop − start)/``steps`` along the
+    initial tangent); it adapts to the corrector, up to 4 times the initial step. Every change of
+    the Morse index is located (``locate``) on the branch and classified (fold or
+    bifurcation); ``first_only`` stops after the first. A phase condition (one held unknown
+    per symmetry zero mode) removes neutral modes from the corrector.
     """
-    loaded = _Loaded(rod, boundary, param, direction)
+    if family is not None:
+        loaded = _FamilyLoaded(family, rod.n_edges, param)
+    else:
+        loaded = _Loaded(rod, boundary, param, direction)
     r = rod.copy()
     loaded.apply(r, start)
+
+    def tol_at(rr, ll):
+        return resolve_tol(rr, loaded.boundary(ll), tol, rtol)[0]
+
+    def tol_locate(rr, ll):
+        # the points of a critical-point search: LOCATE_TIGHTEN times tighter, above round-off
+        t = tol_at(rr, ll) / LOCATE_TIGHTEN
+        return max(t, ROUNDOFF_FACTOR * roundoff_floor(rr))
+
     b0 = loaded.boundary(start)
-    res = relax(r, b0, "newton", tol=tol, max_iter=60)
+    res = relax(r, b0, "newton", tol=tol, rtol=rtol, max_iter=60)
     if not res.accepted:
         return Continuation(param, [], [], "failed", f"no equilibrium at the start: {res.message}")
     r = res.rod
     sign = 1.0 if stop >= start else -1.0
-    ds = abs(ds) if ds else abs(stop - start) / 40.0
-    ds_max = 4.0 * ds
     lam = start
     points: list[BranchPoint] = []
     critical: list[dict] = []
     branch = 0
+    kk = max(k, 2)
 
-    def record(rr, ll, resid):
-        sp = spectrum(rr, loaded.boundary(ll), k=k, vectors=True, warn=False)
-        index, neutral = _effective_index(sp)
-        p = BranchPoint(float(ll), rr.copy(), sp.eigenvalues, index, resid, branch, neutral)
+    def record(rr, ll, resid, tau_l):
+        sp = spectrum(rr, loaded.boundary(ll), k=kk, vectors=True, warn=False)
+        p = BranchPoint(float(ll), rr.copy(), sp.eigenvalues, sp.morse_index, resid, branch,
+                        sp.nullity, float(tau_l))
         points.append(p)
         if callback is not None:
             callback(p)
         return sp
 
-    sp = record(r, lam, res.residual)
-    g, H, b, lo, hi = _state(r, loaded.boundary(lam), loaded)
+    pins = np.zeros(0, dtype=int)
+    g, H, b, lo, hi = _state(r, lam, loaded, pins)
+    sp = spectrum(r, loaded.boundary(lam), k=kk, vectors=True, warn=False)
+    pins = _phase_pins(sp)
+    g, H, b, lo, hi = _state(r, lam, loaded, pins)
     tau = _tangent(H, b)
     if tau is None:
-        return Continuation(param, points, critical, "failed", "singular Hessian at the start")
+        return Continuation(param, points, critical, "failed",
+                            f"singular Hessian at the start ({param} = {start:.6g}): the start "
+                            "is a critical point; start slightly before or after it")
     if tau[-1] * sign < 0:
         tau = -tau
-    switched = False
+    ds = abs(ds) if ds else abs(stop - start) / (steps * max(abs(tau[-1]), 1e-6))
+    ds_max = 4.0 * ds
+    sp = record(r, lam, res.residual, tau[-1])
     status, message = "done", f"reached {param} = {stop}"
-    while len(points) < max_points:
+    switched = False
+    while True:
         if (lam - stop) * sign >= 0:
             break
-        new = _corrector(r, lam, tau, ds, loaded, tol)
+        if len(points) >= max_points:
+            status, message = "stopped", (f"max_points={max_points} reached at {param} = "
+                                          f"{lam:.6g}: raise max_points or the step ds")
+            break
+        # do not step far past stop
+        step = ds
+        if tau[-1] * sign > 0:
+            step = min(ds, 1.05 * (stop - lam) / tau[-1]) if tau[-1] != 0 else ds
+            step = max(step, 1e-3 * ds)
+        new = _corrector(r, lam, tau, step, loaded, tol_at, pins)
         if new is None:
             ds *= 0.5
             if ds < 1e-8 * abs(stop - start):
-                status, message = "failed", "the corrector failed even with tiny steps"
+                status, message = "failed", (
+                    f"the corrector failed even with tiny steps at {param} = {lam:.6g} "
+                    f"(residual tolerance {tol_at(r, lam):.2e}): set a larger tol or rtol")
                 break
             continue
         r_new, lam_new, iters = new
-        prev_sp = sp
-        prev_index = points[-1].morse_index
-        sp = record(r_new, lam_new, 0.0)
-        index = points[-1].morse_index
-        if index != prev_index:
-            j = min(index, prev_index) + points[-1].neutral
-            j = min(j, len(sp.eigenvalues) - 1)
-            l0, l1 = prev_sp.eigenvalues[j], sp.eigenvalues[j]
-            frac = l0 / (l0 - l1) if l0 != l1 else 0.5
-            crit = lam + frac * (lam_new - lam)
-            critical.append({"param": float(crit), "bracket": [float(lam), float(lam_new)],
-                             "morse_before": prev_index, "morse_after": index,
-                             "branch": branch})
-            if switch and not switched and index > prev_index:
-                jumped = _switch(r_new, lam_new, sp, j, loaded, tol)
-                if jumped is not None:
-                    switched = True
-                    branch = 1
-                    r_new = jumped
-                    sp = record(r_new, lam_new, 0.0)
-        g, H, b, lo, hi = _state(r_new, loaded.boundary(lam_new), loaded)
+        prev_sp, prev_pt = sp, points[-1]
+        g, H, b, lo, hi = _state(r_new, lam_new, loaded, pins)
         t_new = _tangent(H, b, tau)
         if t_new is None:
             status, message = "failed", f"singular Hessian at {param} = {lam_new:.6g}"
             break
-        if switched and branch == 1 and len(points) and points[-1].branch == 1 and \
-                points[-2].branch == 0:
-            # first tangent on the new branch: keep going towards stop
-            if t_new[-1] * sign < 0:
-                t_new = -t_new
+        sp = record(r_new, lam_new, float(np.max(np.abs(g))) if g.size else 0.0, t_new[-1])
+        index = points[-1].morse_index
+        if index != prev_pt.morse_index:
+            cr = _critical(r, lam, tau, step, loaded, tol_locate, pins, prev_pt, points[-1],
+                           prev_sp, sp, branch, locate, tol_loose=tol_at)
+            critical.append(cr)
+            if first_only:
+                status, message = "done", f"located the first critical point ({cr['kind']})"
+                break
+            if switch and not switched and index > prev_pt.morse_index and \
+                    cr["kind"] == "bifurcation":
+                j = min(index, prev_pt.morse_index)
+                jumped = _switch(r_new, lam_new, sp, j, loaded, tol_at(r_new, lam_new))
+                if jumped is not None:
+                    switched = True
+                    branch = 1
+                    r_new = jumped
+                    sp = spectrum(r_new, loaded.boundary(lam_new), k=kk, vectors=True,
+                                  warn=False)
+                    pins = _phase_pins(sp)
+                    g, H, b, lo, hi = _state(r_new, lam_new, loaded, pins)
+                    t_new = _tangent(H, b)
+                    if t_new is None:
+                        status, message = "failed", ("singular Hessian on the new branch at "
+                                                     f"{param} = {lam_new:.6g}")
+                        break
+                    if t_new[-1] * sign < 0:  # keep going towards stop
+                        t_new = -t_new
+                    sp = record(r_new, lam_new, float(np.max(np.abs(g))), t_new[-1])
+        new_pins = _phase_pins(sp)
+        if not np.array_equal(new_pins, pins):
+            pins = new_pins
+            g, H, b, lo, hi = _state(r_new, lam_new, loaded, pins)
+            t2 = _tangent(H, b, t_new)
+            t_new = t2 if t2 is not None else t_new
         tau, r, lam = t_new, r_new, lam_new
-        ds = min(ds * 1.5, ds_max) if iters <= 3 else (ds * 0.5 if iters > 6 else ds)
-    else:
-        status, message = "stopped", f"max_points={max_points} reached at {param} = {lam:.6g}"
+        ds = min(ds * 1.5, ds_max) if iters <= 6 else (ds * 0.5 if iters > 10 else ds)
     return Continuation(param, points, critical, status, message)
 
 
-def _corrector(rod: Rod, lam: float, tau: np.ndarray, ds: float, loaded: _Loaded, tol: float,
-               max_iter: int = 12):
+def _corrector(rod: Rod, lam: float, tau: np.ndarray, ds: float, loaded, tol_at,
+               pins: np.ndarray, max_iter: int = 14):
+    """Newton on g = 0, τ·(y − y_pred) = 0 from the predictor y_pred = (q, λ) + ds τ;
+    (rod, λ, iterations), or None if it does not converge (or leaves the family's range)."""
+    try:
+        return _newton_corrector(rod, lam, tau, ds, loaded, tol_at, pins, max_iter)
+    except (DerodError, ValueError, FloatingPointError, np.linalg.LinAlgError):
+        return None
+
+
+def _newton_corrector(rod: Rod, lam: float, tau: np.ndarray, ds: float, loaded, tol_at,
+                      pins: np.ndarray, max_iter: int):
     r = rod.copy()
-    b0 = loaded.boundary(lam)
-    lo, hi = b0.free_range(r.n_edges)
+    lo, hi = loaded.boundary(lam).free_range(r.n_edges)
     q0 = r.q
     y_pred_q = q0[lo:hi] + ds * tau[:-1]
     lam_pred = lam + ds * tau[-1]
@@ -298,15 +462,30 @@ def _corrector(rod: Rod, lam: float, tau: np.ndarray, ds: float, loaded: _Loaded
     r.set_q(q)
     lam_c = lam_pred
     loaded.apply(r, lam_c)
+    tol_c = tol_at(r, lam_c)
+    family = isinstance(loaded, _FamilyLoaded)
+    fixed_lam = False
+    history: list[float] = []
     for it in range(1, max_iter + 1):
-        g, H, b, lo, hi = _state(r, loaded.boundary(lam_c), loaded)
+        # fixed λ: no ∂g/∂λ needed (for a family it costs two more members)
+        g, H, b, lo, hi = _state(r, lam_c, loaded, pins, np.zeros(0) if fixed_lam else None)
         if not np.isfinite(g).all():
             return None
         qf = r.q[lo:hi]
         resid = float(tau[:-1] @ (qf - y_pred_q) + tau[-1] * (lam_c - lam_pred))
-        if np.max(np.abs(g)) <= tol and abs(resid) <= 1e-10 * max(1.0, abs(ds)):
+        gmax = float(np.max(np.abs(g))) if g.size else 0.0
+        if gmax <= tol_c and (fixed_lam or abs(resid) <= 1e-10 * max(1.0, abs(ds))):
             return r, lam_c, it
+        history.append(gmax)
+        if len(history) >= 3 and history[-1] > history[-2] > history[-3]:
+            return None  # diverging: a smaller step will do better than more iterations
         y1 = lu_solve(H, -g)
+        if fixed_lam and y1 is not None:
+            q = r.q
+            q[lo:hi] += y1
+            r.set_q(q)
+            loaded.apply(r, lam_c)
+            continue
         y2 = lu_solve(H, -b)
         if y1 is None or y2 is None:
             return None
@@ -314,16 +493,144 @@ def _corrector(rod: Rod, lam: float, tau: np.ndarray, ds: float, loaded: _Loaded
         if denom == 0.0:
             return None
         dlam = (-resid - float(tau[:-1] @ y1)) / denom
+        if family and abs(dlam) <= 1e-11 * max(1.0, abs(lam_c)):
+            # λ has settled: a family member is sampled from a closed form whose round-off
+            # moves g by more than tol when λ changes in its last digits, so finish at this
+            # λ by Newton in q alone (the point is an equilibrium at λ, on the branch)
+            fixed_lam = True
+            dlam = 0.0
         dq = y1 + dlam * y2
         q = r.q
         q[lo:hi] += dq
         r.set_q(q)
         lam_c += dlam
         loaded.apply(r, lam_c)
+        tol_c = tol_at(r, lam_c)
     return None
 
 
-def _switch(rod: Rod, lam: float, sp, j: int, loaded: _Loaded, tol: float):
+#: critical values are located to this relative accuracy in the parameter
+LOCATE_RTOL = 1e-8
+#: the equilibria of that search are this many times tighter than the branch's (the test
+#: function, an eigenvalue, is only as accurate as the state)
+LOCATE_TIGHTEN = 1e3
+
+
+def _critical(r0, lam0, tau0, s1, loaded, tol_at, pins, p0: BranchPoint, p1: BranchPoint,
+              sp0, sp1, branch: int, locate: bool, tol_loose=None) -> dict:
+    """The critical point between branch points p0 (at arclength 0) and p1 (at s1 along τ0):
+    a root of the test function φ(s) = the eigenvalue that changes sign (number
+    min(index₀, index₁) on the complement of the zero modes), at Newton-corrected points of
+    the branch, by Brent's method (safeguarded secant/bisection). Kind: a fold when dλ/ds
+    changes sign between p0 and p1 (the branch turns back), else a bifurcation."""
+    a, b = p0.morse_index, p1.morse_index
+    j = min(a, b)
+    kind = "fold" if p0.tangent_param * p1.tangent_param < 0 else "bifurcation"
+    out = {"param": float(p1.param), "bracket": sorted([float(p0.param), float(p1.param)]),
+           "morse_before": a, "morse_after": b, "index_change": b - a,
+           "multiplicity": abs(b - a), "branch": branch, "kind": kind, "resolved": False,
+           "reason": None, "eigenvalue": None}
+    if not locate:
+        out["reason"] = "not located (locate=False)"
+        return out
+    cache: dict[float, tuple | None] = {}
+    kk = max(len(sp0.eigenvalues), len(sp1.eigenvalues), j + 2)
+
+    def correct(rc, lc, step):
+        got = _corrector(rc, lc, tau0, step, loaded, tol_at, pins, max_iter=20)
+        if got is None and tol_loose is not None:  # the tight tol may be below reach
+            got = _corrector(rc, lc, tau0, step, loaded, tol_loose, pins, max_iter=20)
+        return got
+
+    def at(s: float, depth: int = 0):
+        if s not in cache:
+            # start from the nearest point already on the branch: its hyperplane
+            # τ0·(y − y0) = s_c shifted by s − s_c is the one wanted
+            known = [c for c, v in cache.items() if v is not None]
+            sc = min(known, key=lambda c: abs(c - s))
+            got = correct(cache[sc][0], cache[sc][1], s - sc)
+            if got is None and depth < 3:
+                # a curved branch (near a fold): walk there through the midpoint
+                mid = 0.5 * (sc + s)
+                if at(mid, depth + 1) is not None:
+                    got = correct(cache[mid][0], cache[mid][1], s - mid)
+            if got is None:
+                cache[s] = None
+            else:
+                rr, ll, _ = got
+                sp = spectrum(rr, loaded.boundary(ll), k=kk, vectors=False, warn=False)
+                cache[s] = (rr, ll, sp)
+        return cache[s]
+
+    def value(sp, jj):
+        return float(sp.eigenvalues[jj]) if jj < len(sp.eigenvalues) else None
+
+    cache[0.0] = (r0, lam0, sp0)
+    cache[s1] = (p1.rod, p1.param, sp1)
+    lo_s, hi_s = 0.0, s1
+    f0, f1 = value(sp0, j), value(sp1, j)
+    if f0 is None or f1 is None or np.sign(f0) == np.sign(f1):
+        # more than one eigenvalue moved in this step: find the first of 8 sub-steps where
+        # the index changes, and the eigenvalue that changes sign there
+        prev_s, prev_index, found = 0.0, a, False
+        for i in range(1, 9):
+            si = s1 * i / 8 if i < 8 else s1
+            got = at(si)
+            if got is None:
+                break
+            idx = got[2].morse_index
+            if idx != prev_index:
+                j = min(prev_index, idx)
+                f0, f1 = value(at(prev_s)[2], j), value(got[2], j)
+                lo_s, hi_s = prev_s, si
+                found = f0 is not None and f1 is not None and np.sign(f0) != np.sign(f1)
+                out.update(morse_before=prev_index, morse_after=idx,
+                           index_change=idx - prev_index, multiplicity=abs(idx - prev_index))
+                break
+            prev_s, prev_index = si, idx
+        if not found:
+            out["reason"] = ("no eigenvalue changes sign alone inside the step (several "
+                             "crossings close together): use a smaller step ds")
+            return out
+
+    def phi(s: float) -> float:
+        got = at(s)
+        if got is None:
+            raise _LostBranch(s)
+        return float(got[2].eigenvalues[j])
+
+    scale = max(abs(p0.param), abs(p1.param), 1e-300)
+    # the parameter moves by |dλ/ds| per unit of s (≤ 1); at a fold it is quadratic in s
+    xtol = LOCATE_RTOL * 0.1 * scale / max(abs(tau0[-1]), 1e-3) if kind == "bifurcation" \
+        else np.sqrt(LOCATE_RTOL * 0.1 * scale) * abs(s1) ** 0.5 * 1e-2
+    xtol = max(xtol, 4 * np.spacing(abs(s1)))
+    try:
+        s_star = brentq(phi, min(lo_s, hi_s), max(lo_s, hi_s), xtol=xtol,
+                        rtol=4 * np.finfo(float).eps, maxiter=100)
+    except _LostBranch as exc:
+        out["reason"] = (f"the corrector lost the branch at arclength {exc.args[0]:.3g} inside "
+                         "the step: use a smaller step ds or a looser tol")
+        return out
+    except (ValueError, RuntimeError) as exc:
+        out["reason"] = f"the test function could not be bracketed ({exc}): use a smaller ds"
+        return out
+    rr, ll, sp = at(s_star)
+    out.update(param=float(ll), resolved=True, eigenvalue=float(sp.eigenvalues[j]),
+               arclength_tol=float(xtol),
+               bracket=[min(out["bracket"][0], float(ll)), max(out["bracket"][1], float(ll))])
+    if kind == "bifurcation":
+        # a multiple critical eigenvalue (symmetry) crosses together: count those at zero
+        ev = np.abs(sp.eigenvalues)
+        gap = max(abs(f0), abs(f1))
+        out["multiplicity"] = max(int(np.sum(ev <= 1e-3 * gap)), 1)
+    return out
+
+
+class _LostBranch(Exception):
+    pass
+
+
+def _switch(rod: Rod, lam: float, sp, j: int, loaded, tol: float):
     """Push along the critical mode j and descend the energy at fixed λ; the new equilibrium
     if it differs from the trivial one (else None)."""
     b = loaded.boundary(lam)

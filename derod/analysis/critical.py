@@ -4,10 +4,11 @@ A *family* maps a parameter value (and optionally a number of edges) to a rod ne
 equilibrium at that value and its boundary conditions: ``family(value, edges) -> (rod,
 boundary)``. :func:`derod.scene.family.scene_family` makes one from a scene key; any function
 of a rod built in Python serves as well. At each value the rod is relaxed by Newton to the
-nearby discrete equilibrium (which may be unstable) and its spectrum taken. Sign changes of
-an eigenvalue are then located by a safeguarded (Illinois) secant search on the discrete
-equilibrium branch, with the number of edges frozen inside each bracket so that the branch
-is smooth in the parameter.
+nearby discrete equilibrium (which may be unstable) and its spectrum taken. Each change of
+the Morse index is then located on the discrete equilibrium branch followed by
+pseudo-arclength continuation from the point before it, with the number of edges frozen
+inside the bracket so that the branch is smooth in the parameter; folds of that branch are
+followed, located and told from bifurcations.
 """
 
 from __future__ import annotations
@@ -70,13 +71,16 @@ def sweep(family: Family, values, k: int = 4,
 
 @dataclass(frozen=True)
 class Crossing:
-    """A located zero of eigenvalue number ``index`` (0: the lowest) between sweep values.
+    """A critical point between two sweep values where the Morse index changes.
 
-    ``bracket`` is the final interval on which both ends are converged discrete equilibria
-    with opposite signs of that eigenvalue; ``value`` is the secant root inside it. Where the
-    discrete branch folds near the critical value (the sampled closed form is not exactly a
-    discrete equilibrium, so the bifurcation is imperfect), Newton stops converging close to
-    it and ``resolved`` is False: the bracket width then measures that imperfection.
+    Located on the discrete equilibrium branch followed from the sweep point before it by
+    pseudo-arclength continuation in the parameter (N frozen at that point's edges), as the
+    root of the eigenvalue number ``index`` that changes sign, to a relative 1e-8
+    (:func:`derod.analysis.continuation.continue_branch`). ``kind``: "fold" where the branch
+    turns back in the parameter (dλ/ds changes sign; typical of a continuum bifurcation made
+    imperfect by the discretization), else "bifurcation"; ``multiplicity``: eigenvalues at
+    zero there; ``bracket``: the continuation step that contains it. ``resolved`` False comes
+    with a ``reason`` to act on.
     """
 
     value: float
@@ -87,6 +91,10 @@ class Crossing:
     direction: str  # "loss" (Morse index grows with the parameter) or "gain"
     morse_before: int
     morse_after: int
+    kind: str = "bifurcation"
+    multiplicity: int = 1
+    index_change: int = 0
+    reason: str | None = None
 
     def as_dict(self) -> dict:
         """JSON-ready (stability.json, sweep records)."""
@@ -97,65 +105,50 @@ class Crossing:
 
 
 def locate_crossings(family: Family, points: list[StudyPoint], xtol: float = 1e-6,
-                     max_steps: int = 60, tol: float | None = None,
+                     max_steps: int = 60, tol: float | None = None, name: str = "parameter",
                      **spectrum_options) -> list[Crossing]:
     """Every change of the Morse index between consecutive converged sweep points (points where
-    the relaxation failed are skipped, so a bracket may span them), located
-    by a safeguarded secant (Illinois) search on the eigenvalue that changes sign, with the
-    number of edges fixed inside the bracket."""
+    the relaxation failed are skipped, so a bracket may span them), located on the branch
+    followed from the first point of the bracket (N frozen there) towards the second.
+
+    ``xtol`` is kept for the callers: the location is always to a relative 1e-8 on the
+    followed branch. ``max_steps``: continuation steps allowed inside one bracket.
+    """
+    from derod.analysis.continuation import continue_branch
+
     out = []
     good = [p for p in points if p.converged]  # brackets skip points where Newton failed
     for a, b in zip(good[:-1], good[1:], strict=True):
         if a.morse_index == b.morse_index:
             continue
-        j = min(a.morse_index, b.morse_index)
         n = a.edges
-
-        def f(v, n=n, j=j):
-            try:
-                p = point(family, v, k=j + 1, edges=n, tol=tol, **spectrum_options)
-            except (ValueError, FloatingPointError, np.linalg.LinAlgError):
-                return None
-            return float(p.eigenvalues[j]) if p.converged else None
-
-        xa, xb = a.value, b.value
-        fa, fb = f(xa), f(xb)
-        if fa is None or fb is None or np.sign(fa) == np.sign(fb):
+        boundary, res = equilibrium_at(family, a.value, n, tol=tol)
+        direction = "loss" if b.morse_index > a.morse_index else "gain"
+        j = min(a.morse_index, b.morse_index)
+        if not res.accepted:
+            out.append(Crossing(float(0.5 * (a.value + b.value)), n, j, (a.value, b.value),
+                                False, direction, a.morse_index, b.morse_index,
+                                reason=f"no equilibrium at {a.value:g} with {n} edges: "
+                                       f"{res.message}"))
             continue
-        resolved = False
-        side = 0
-        width = xtol * max(1.0, abs(xa))
-        for _ in range(max_steps):
-            if abs(xb - xa) <= width:
-                resolved = True
-                break
-            xm = (xa * fb - xb * fa) / (fb - fa)
-            if not (min(xa, xb) < xm < max(xa, xb)):
-                xm = 0.5 * (xa + xb)
-            fm = f(xm)
-            if fm is None:
-                # Newton lost the branch: try the midpoint once, else stop here
-                xm = 0.5 * (xa + xb)
-                fm = f(xm)
-                if fm is None:
-                    break
-            if fm == 0.0:
-                xa = xb = xm
-                resolved = True
-                break
-            if np.sign(fm) == np.sign(fa):
-                xa, fa = xm, fm
-                if side == -1:
-                    fb *= 0.5
-                side = -1
-            else:
-                xb, fb = xm, fm
-                if side == 1:
-                    fa *= 0.5
-                side = 1
-        root = xa if xa == xb else (xa * fb - xb * fa) / (fb - fa)
-        out.append(Crossing(value=float(root), edges=n, index=j, bracket=(xa, xb),
-                            resolved=resolved,
-                            direction="loss" if b.morse_index > a.morse_index else "gain",
-                            morse_before=a.morse_index, morse_after=b.morse_index))
+        c = continue_branch(res.rod, boundary, name, a.value, b.value, family=family,
+                            tol=tol, first_only=True, switch=False, steps=6,
+                            max_points=max_steps, k=j + 2)
+        if not c.critical:
+            why = (f"the branch from {a.value:g} reached {b.value:g} without an index change "
+                   f"(the sweep's Newton at {b.value:g} found another branch): sample "
+                   "the parameter more densely") if c.status == "done" else (
+                f"continuation from {a.value:g} stopped: {c.message}")
+            out.append(Crossing(float(0.5 * (a.value + b.value)), n, j, (a.value, b.value),
+                                False, direction, a.morse_index, b.morse_index, reason=why))
+            continue
+        cr = c.critical[0]
+        out.append(Crossing(value=float(cr["param"]), edges=n,
+                            index=min(cr["morse_before"], cr["morse_after"]),
+                            bracket=tuple(cr["bracket"]), resolved=bool(cr["resolved"]),
+                            direction="loss" if cr["morse_after"] > cr["morse_before"]
+                            else "gain",
+                            morse_before=cr["morse_before"], morse_after=cr["morse_after"],
+                            kind=cr["kind"], multiplicity=int(cr["multiplicity"]),
+                            index_change=int(cr["index_change"]), reason=cr["reason"]))
     return out

@@ -44,9 +44,15 @@ def add_args(p: argparse.ArgumentParser) -> None:
                         "about --direction), with branch switching at the first loss of "
                         "stability")
     p.add_argument("--direction", "--force-direction", dest="force_direction",
-                   default="1,0,0", metavar="X,Y,Z",
+                   default=None, metavar="X,Y,Z",
                    help="direction of the end force or displacement, or the turn axis "
-                        "(default 1,0,0)")
+                        "(default: along the end tangent t at s = L, compressive for a "
+                        "positive value: force and displacement along −t, the turn about t)")
+    p.add_argument("--tol", type=positive_float,
+                   help="absolute residual tolerance of every equilibrium (solver.tol; "
+                        "default: relative, --rtol)")
+    p.add_argument("--rtol", type=positive_float,
+                   help="relative residual tolerance (solver.rtol, default 1e-9)")
     p.add_argument("--xtol", type=positive_float, default=1e-6,
                    help="relative tolerance of the located critical values (default 1e-6)")
     p.add_argument("--edges", type=int, help="number of edges (overrides rod.edges)")
@@ -106,16 +112,22 @@ def parse_continue(text: str) -> tuple[str, float, float]:
 
 
 def _continue(scene, args, out: Path, param: str, lo: float, hi: float) -> int:
-    try:
-        direction = tuple(float(v) for v in args.force_direction.split(","))
-    except ValueError:
-        raise DerodError(f"--force-direction: expected X,Y,Z, got {args.force_direction!r}") \
-            from None
+    direction = None
+    if args.force_direction is not None:
+        try:
+            direction = tuple(float(v) for v in args.force_direction.split(","))
+            if len(direction) != 3 or not np.all(np.isfinite(direction)) or \
+                    not np.any(direction):
+                raise ValueError
+        except ValueError:
+            raise DerodError("--direction: expected three finite numbers X,Y,Z, not all zero, "
+                             f"got {args.force_direction!r}") from None
     su = setup(scene)
     bar = tqdm(desc=f"continue {param}", disable=True if args.quiet else None, leave=False,
                unit="pt")
     c = continue_branch(su.rod, su.boundary, CONTINUABLE[param], lo, hi, k=min(args.modes, 4),
-                        direction=direction, callback=lambda p: bar.update(1))
+                        direction=direction, callback=lambda p: bar.update(1),
+                        tol=scene.solver.tol, rtol=scene.solver.rtol)
     bar.close()
     x0 = su.rod.nodes
     transverse = [float(np.max(np.linalg.norm(p.rod.nodes - x0, axis=1))) for p in c.points]
@@ -127,7 +139,8 @@ def _continue(scene, args, out: Path, param: str, lo: float, hi: float) -> int:
             "lowest_eigenvalue": [float(p.eigenvalues[0]) for p in c.points],
             "eigenvalues": [p.eigenvalues for p in c.points],
             "morse_index": [p.morse_index for p in c.points],
-            "neutral_modes": [p.neutral for p in c.points],
+            "nullity": [p.neutral for p in c.points],
+            "tangent_param": [p.tangent_param for p in c.points],
             "max_displacement": transverse,
         },
         "critical": c.critical, "provenance": provenance(scene.raw, None, None),
@@ -145,8 +158,10 @@ def _continue(scene, args, out: Path, param: str, lo: float, hi: float) -> int:
         print(f"{scene.title}: continuation in {param} from {lo:g} to {hi:g}: {c.status} "
               f"({c.message}), {len(c.points)} points")
         for cr in c.critical:
-            print(f"  critical {param} ≈ {cr['param']:.6g} on branch {cr['branch']} "
-                  f"(Morse index {cr['morse_before']} → {cr['morse_after']})")
+            how = "located" if cr["resolved"] else f"NOT located: {cr['reason']}"
+            print(f"  critical {param} = {cr['param']:.10g} on branch {cr['branch']}: "
+                  f"{cr['kind']}, multiplicity {cr['multiplicity']} (Morse index "
+                  f"{cr['morse_before']} → {cr['morse_after']}; {how})")
         switched = [p for p in c.points if p.branch == 1]
         if switched:
             print(f"  switched to the post-critical branch at {param} = {switched[0].param:.6g};"
@@ -160,6 +175,9 @@ def run(args) -> int:
     overrides = {"start.perturbation": 0.0}
     if args.edges is not None:
         overrides["rod.edges"] = args.edges
+    for key, attr in (("solver.tol", "tol"), ("solver.rtol", "rtol")):
+        if getattr(args, attr, None) is not None:
+            overrides[key] = getattr(args, attr)
     for item in args.set:
         k, v = parse_override(item)
         overrides[k] = v
@@ -246,11 +264,12 @@ def _sweep(scene, args, out: Path, mw: bool, param: str, values: np.ndarray) -> 
     opts = {"mass_weighted": mw, "density": scene.solver.density}
     bar = tqdm(total=len(values), desc=f"sweep {param}", disable=True if args.quiet else None,
                leave=False)
-    family = scene_family(scene, param)
+    family = scene_family(scene, param, max_value=float(np.max(values)))
     pts = sweep(family, values, k=k, callback=lambda p: bar.update(1), tol=scene.solver.tol,
                 **opts)
     bar.close()
-    crossings = locate_crossings(family, pts, xtol=args.xtol, tol=scene.solver.tol, **opts)
+    crossings = locate_crossings(family, pts, xtol=args.xtol, tol=scene.solver.tol, name=param,
+                                 **opts)
     report = {
         "scene": scene.name, "mass_weighted": mw,
         "sweep": {
@@ -275,10 +294,10 @@ def _sweep(scene, args, out: Path, mw: bool, param: str, values: np.ndarray) -> 
             print(f"  {p.value:12.6g} {p.edges:6d} {ev:>44} {p.morse_index:6d} "
                   f"{p.residual:9.1e}{flag}")
         for c in crossings:
-            note = "" if c.resolved else (f"; the discrete branch folds: bracket "
-                                          f"[{c.bracket[0]:.6g}, {c.bracket[1]:.6g}]")
-            print(f"  critical {param} = {c.value:.8g} (eigenvalue {c.index + 1} changes sign, "
-                  f"Morse index {c.morse_before} → {c.morse_after}, {c.edges} edges{note})")
+            note = "" if c.resolved else f"; NOT located: {c.reason}"
+            print(f"  critical {param} = {c.value:.10g}: {c.kind}, multiplicity "
+                  f"{c.multiplicity} (Morse index {c.morse_before} → {c.morse_after}, "
+                  f"{c.edges} edges{note})")
         if not crossings:
             print("  no sign change of the lowest eigenvalue in the sweep")
         print(f"  written to {out}/")

@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import copy
+
+import numpy as np
+
 from derod.analysis.critical import Family
 from derod.model.boundary import Boundary
 from derod.model.rod import Rod
 from derod.scene.load import scene_from_dict
-from derod.scene.setup import setup
+from derod.scene.setup import closed_form, length_independent_closed_form, restricted, setup
 from derod.scene.spec import Scene
 
 SWEEPABLE = ("rod.length", "lancret.kappa0", "lancret.M3", "lancret.K0")
@@ -20,18 +24,86 @@ def edges_for(scene: Scene, param: str, value: float) -> int:
     return max(4, int(round(value / h)))
 
 
-def scene_family(scene: Scene, param: str) -> Family:
+def scene_family(scene: Scene, param: str, max_value: float | None = None) -> Family:
     """``value, edges -> (rod, boundary)``: ``scene`` with ``param = value`` set up on its
-    unperturbed closed form (``edges`` None: :func:`edges_for`)."""
+    unperturbed closed form (``edges`` None: :func:`edges_for`).
+
+    Along ``rod.length`` with ``max_value`` (the largest length the caller will ask for) and a
+    stiffness given as a function of s, the closed form is integrated once, at max_value, and
+    restricted to each length (the integration is what a set-up costs: seconds at L = 130,
+    against milliseconds for the rod itself)."""
     if param not in SWEEPABLE:
         raise ValueError(f"cannot sweep {param!r}: choose one of {', '.join(SWEEPABLE)}")
+    shared = {}
+    if param == "rod.length" and max_value is not None and \
+            length_independent_closed_form(scene):
+        shared["at"] = float(max_value)
 
     def family(value: float, edges: int | None = None) -> tuple[Rod, Boundary]:
         n = edges if edges is not None else edges_for(scene, param, value)
         sc = scene_from_dict(scene.raw, scene.source,
                              overrides={param: float(value), "rod.edges": n,
                                         "start.perturbation": 0.0})
-        su = setup(sc)
+        helix = None
+        if "at" in shared and value <= shared["at"]:
+            if "helix" not in shared:
+                longest = scene_from_dict(scene.raw, scene.source,
+                                          overrides={param: shared["at"]})
+                shared["helix"] = closed_form(longest)
+                shared["helix"] = _vectorized(shared["helix"])
+            helix = restricted(shared["helix"], value)
+        su = setup(sc, helix=helix)
         return su.rod, su.boundary
 
     return family
+
+
+class _Dop853Table:
+    """The dense output of a DOP853 :class:`scipy.integrate.OdeSolution` evaluated for all
+    points at once: the same segment choice and the same arithmetic, in the same order, as
+    ``OdeSolution.__call__`` (so the same bits), without its Python loop over segments (which
+    is what a family member along rod.length costs)."""
+
+    def __init__(self, sol):
+        self.sol = sol
+        ip = sol.interpolants
+        self.t_old = np.array([f.t_old for f in ip])
+        self.h = np.array([f.h for f in ip])
+        self.F = np.stack([np.asarray(f.F) for f in ip])  # (segments, stages, states)
+        self.y_old = np.stack([f.y_old for f in ip])
+
+    def __call__(self, t):
+        t = np.asarray(t, dtype=float)
+        if t.ndim == 0:
+            return self.sol(t)
+        sol = self.sol
+        seg = np.searchsorted(sol.ts_sorted, t, side=sol.side) - 1
+        seg = np.clip(seg, 0, sol.n_segments - 1)
+        if not sol.ascending:
+            seg = sol.n_segments - 1 - seg
+        x = ((t - self.t_old[seg]) / self.h[seg])[:, None]
+        y = np.zeros((t.size, self.y_old.shape[1]))
+        F = self.F[seg]
+        for i in range(F.shape[1]):
+            y += F[:, F.shape[1] - 1 - i]
+            if i % 2 == 0:
+                y *= x
+            else:
+                y *= 1 - x
+        y += self.y_old[seg]
+        return y.T
+
+
+def _vectorized(helix):
+    """A copy of ``helix`` whose closed-form solution is evaluated by :class:`_Dop853Table`
+    (unchanged if it is not a plain DOP853 solution)."""
+    from scipy.integrate import OdeSolution
+    from scipy.integrate._ivp.rk import Dop853DenseOutput
+
+    sol = getattr(helix, "_sol", None)
+    if not isinstance(sol, OdeSolution) or not all(
+            isinstance(f, Dop853DenseOutput) for f in sol.interpolants):
+        return helix
+    out = copy.copy(helix)
+    out._sol = _Dop853Table(sol)
+    return out

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -96,16 +97,41 @@ def _moved(boundary: Boundary, rod: Rod, scene: Scene) -> Boundary:
     return Boundary(ends["start"], ends["end"])
 
 
-def setup(scene: Scene) -> Setup:
+def length_independent_closed_form(scene: Scene) -> bool:
+    """The scene's closed form on [0, L] is the restriction of the one on a longer rod (the
+    stiffness is a function of s, not per-edge values placed by L/N), so one integration
+    serves every rod.length up to it (:func:`restricted`)."""
+    rod = scene.rod
+
+    def free_of_length(fn, values):
+        return fn is not None or np.asarray(values).size == 1 or np.ptp(values) == 0.0
+
+    return scene.lancret is not None and free_of_length(rod.bending_fn, rod.bending) and \
+        free_of_length(rod.twisting_fn, rod.twisting)
+
+
+def restricted(helix: LancretHelix, length: float) -> LancretHelix:
+    """``helix`` seen as the closed form of a rod of ``length`` ≤ its own: the same
+    integration (on [0, span]), so the same curve on the shorter range."""
+    if not 0.0 < length <= helix.length:
+        raise ValueError(f"length must lie in (0, {helix.length}], got {length!r}")
+    out = copy.copy(helix)
+    out.length = float(length)
+    return out
+
+
+def setup(scene: Scene, helix: LancretHelix | None = None) -> Setup:
     """Build the rod of ``scene``: on the closed form (clamped at it) or from its shape.
 
     A clamped end edge is centred on its end point (docs/physics.md §4): the nodes of a
     straight rod or a helix sit at :meth:`Boundary.node_arclengths` and continuous stiffness
     profiles are sampled at those edge midpoints (per-edge arrays are taken as given).
+    ``helix``: the scene's closed form when already integrated (e.g. :func:`restricted` from
+    a longer rod of a length sweep), instead of integrating it again.
     """
     spec = scene.rod
     boundary = boundary_of(scene)
-    helix = closed_form(scene, boundary)
+    helix = closed_form(scene, boundary) if helix is None else helix
     sm = boundary.edge_midpoints(spec.length, spec.edges)
     B = np.array(spec.bending) if spec.bending_fn is None else np.asarray(spec.bending_fn(sm))
     C = np.array(spec.twisting) if spec.twisting_fn is None else np.asarray(spec.twisting_fn(sm))

@@ -142,7 +142,7 @@ def _critical(scene: Scene, opts: Mapping[str, Any], k: int, mw: bool) -> dict:
     param = opts["param"]
     values = [float(v) for v in opts["values"]]
     sopts = {"mass_weighted": mw, "density": scene.solver.density}
-    family = scene_family(scene, param)
+    family = scene_family(scene, param, max_value=max(values))
     sopts = {**sopts, "tol": scene.solver.tol}
     pts = sweep(family, values, k=k, **sopts)
     good = [p for p in pts if p.converged]
@@ -165,9 +165,9 @@ def _critical(scene: Scene, opts: Mapping[str, Any], k: int, mw: bool) -> dict:
     out["critical_sweep_bracket"] = [a.value, b.value]
     xtol = float(opts.get("xtol", 1e-6))
     if opts.get("all"):
-        crossings = locate_crossings(family, pts, xtol=xtol, **sopts)
+        crossings = locate_crossings(family, pts, xtol=xtol, name=param, **sopts)
     else:
-        crossings = locate_crossings(family, [a, b], xtol=xtol, **sopts)
+        crossings = locate_crossings(family, [a, b], xtol=xtol, name=param, **sopts)
     if opts.get("all"):
         out["crossings"] = [c.as_dict() for c in crossings]
     first = next((c for c in crossings if c.bracket[0] >= a.value - 1e-12 * abs(a.value)
@@ -179,8 +179,10 @@ def _critical(scene: Scene, opts: Mapping[str, Any], k: int, mw: bool) -> dict:
     out.update(critical=first.value, critical_bracket=list(first.bracket),
                critical_resolved=first.resolved, critical_edges=first.edges,
                critical_direction=first.direction,
-               critical_morse=[first.morse_before, first.morse_after])
-    note = "" if first.resolved else " (unresolved: the discrete branch folds)"
+               critical_morse=[first.morse_before, first.morse_after],
+               critical_kind=first.kind, critical_multiplicity=first.multiplicity,
+               critical_reason=first.reason)
+    note = f" ({first.kind})" if first.resolved else f" (not located: {first.reason})"
     out["_message"] = f"first critical {param} = {first.value:.8g}{note}"
     return out
 

@@ -1,0 +1,174 @@
+"""Branch following: critical points located on the branch and classified, tolerances as in
+relax, the default load direction, the phase condition (docs/physics.md §6)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+import derod
+from derod.analysis.continuation import continue_branch
+from derod.analysis.spectrum import spectrum
+from derod.model.boundary import Boundary, End
+from derod.model.rod import Rod
+from derod.solvers.relax import relax
+
+P_EULER = np.pi**2 / 4  # π² B / (4 L²), B = L = 1: the clamped–free column
+
+
+def _cantilever(n, EA=None, L=1.0):
+    b = Boundary(End("clamp"), End("free"))
+    return Rod.straight(L, n, 1.0, 1.0, EA=EA, boundary=b), b
+
+
+def _eigenvalue_root(rod, lo, hi):
+    """The load at which the lowest eigenvalue of the compressed straight column (an exact
+    equilibrium for every load) vanishes: Brent on λ_1(P), independent of the continuation."""
+
+    def lowest(P):
+        b = Boundary(End("clamp"), End("free", force=(0.0, 0.0, -P)))
+        r = relax(rod, b, "newton", rtol=1e-12)
+        return spectrum(r.rod, b, k=2, warn=False).eigenvalues[0]
+
+    return brentq(lowest, lo, hi, xtol=1e-14, rtol=1e-15)
+
+
+def _elastica_tip(P, L=1.0, B=1.0):
+    from scipy.integrate import solve_ivp
+
+    def shoot(k0):
+        s = solve_ivp(lambda s, y: [y[1], -P / B * np.sin(y[0]), np.sin(y[0]), np.cos(y[0])],
+                      (0.0, L), [0.0, k0, 0.0, 0.0], rtol=1e-12, atol=1e-13)
+        return s.y[:, -1]
+
+    ks = np.linspace(0.01, 4.5, 300)
+    m = [shoot(k)[1] for k in ks]
+    i = int(np.flatnonzero(np.sign(m[:-1]) != np.sign(m[1:]))[0])
+    k0 = brentq(lambda k: shoot(k)[1], ks[i], ks[i + 1], xtol=1e-13)
+    y = shoot(k0)
+    return float(y[2]), float(y[3])
+
+
+def test_continue_branch_is_exported():
+    assert derod.continue_branch is continue_branch
+
+
+@pytest.mark.parametrize(("n", "L"), [(40, 1.0), (60, 1.0), (100, 5.0)])
+def test_cantilever_critical_load_by_continuation_is_the_eigenvalue_root_to_1e_8(n, L):
+    rod, b = _cantilever(n, L=L)
+    P_e = P_EULER / L**2
+    # default direction: along the end tangent (+z), compressive for a positive value
+    c = continue_branch(rod, b, "end_force", 0.0, 2.0 * P_e, ds=0.1 * P_e, switch=False)
+    assert c.status == "done", c.message
+    first = c.critical[0]
+    assert first["resolved"] and first["reason"] is None
+    assert first["kind"] == "bifurcation"
+    assert (first["morse_before"], first["morse_after"]) == (0, 2)
+    assert first["multiplicity"] == 2  # the double Euler mode of an isotropic column
+    root = _eigenvalue_root(rod, 0.9 * P_e, 1.1 * P_e)
+    assert abs(first["param"] / root - 1.0) < 1e-8
+    # and the discrete root is Euler's load up to O(h²) and the axial compliance P/EA
+    EA = float(rod.EA[0])
+    assert abs(root / P_e - 1.0) < 2.0 / n**2 + 2.0 * P_e / EA
+
+
+def test_post_buckled_branch_is_followed_to_the_end_of_the_range_with_its_zero_mode():
+    rod, b = _cantilever(60)
+    stop = 2.0 * P_EULER
+    c = continue_branch(rod, b, "end_force", 0.0, stop, ds=0.1)
+    assert c.status == "done", c.message
+    after = [p for p in c.points if p.branch == 1]
+    assert after and after[-1].param >= stop
+    # stable, and the one zero mode (rotation about the load axis) is the nullity
+    assert all(p.morse_index == 0 for p in after)
+    assert all(p.neutral == 1 for p in after)
+    # Euler's elastica at the last load: B θ'' = −P sin θ, θ(0) = 0, θ'(L) = 0 (shooting on
+    # θ'(0), first mode); tip deflection δ = ∫ sin θ, height ∫ cos θ (inextensible)
+    P = after[-1].param
+    delta, height = _elastica_tip(P)
+    tip = after[-1].rod.nodes[-1]
+    assert np.hypot(tip[0], tip[1]) == pytest.approx(delta, rel=3e-3)
+    assert tip[2] == pytest.approx(height, abs=3e-3)
+
+
+def test_a_stiff_rod_at_large_n_follows_with_the_relative_tolerance():
+    """EA = 1e5 and N = 200: an absolute 1e-9 is below the round-off floor there; the relative
+    default (as in relax) is not."""
+    rod, b = _cantilever(200, EA=1e5)
+    c = continue_branch(rod, b, "end_force", 0.0, 1.5 * P_EULER, ds=0.1)
+    assert c.status == "done", c.message
+    assert c.critical and c.critical[0]["resolved"]
+    assert abs(c.critical[0]["param"] / P_EULER - 1) < 1e-3
+
+
+def test_a_too_small_absolute_tol_is_reported_with_what_to_do():
+    rod, b = _cantilever(200, EA=1e5)
+    c = continue_branch(rod, b, "end_force", 0.0, 1.5 * P_EULER, ds=0.1, tol=1e-15)
+    assert c.status == "failed"
+    assert "tol" in c.message
+
+
+def _buckled_strip(n=60, d=0.1):
+    """A clamped–clamped column shortened by d and buckled in the x–z plane (clamp edges
+    exactly on the axis, so the rotation about it is a symmetry)."""
+    b = Boundary(End("clamp"), End("clamp", position=(0.0, 0.0, 1.0 - d)))
+    rod = Rod.straight(1.0, n, 1.0, 1.0, boundary=Boundary.clamped())
+    z = rod.nodes[:, 2].copy()
+    rod.nodes[:, 2] *= 1 - d
+    w = 0.2 * np.sin(np.pi * np.clip(z, 0, 1)) ** 2
+    w[:2] = 0.0
+    w[-2:] = 0.0
+    rod.nodes[:, 0] += w
+    rod.refresh_frames()
+    res = relax(rod, b, "minimize", max_iter=5000)
+    return relax(res.rod, b, "newton").rod, b
+
+
+def test_snap_through_of_a_buckled_strip_is_a_fold_located_on_the_branch():
+    """Turning one clamp of a buckled strip about the normal of its plane: the arch snaps at a
+    limit point. At a fold the branch turns back (λ is a maximum along it) and the null
+    vector φ of H is not orthogonal to ∂g/∂λ (unlike a bifurcation)."""
+    rod, b = _buckled_strip()
+    sp0 = spectrum(rod, b, k=2, warn=False)
+    assert sp0.nullity == 1 and sp0.morse_index == 0
+    c = continue_branch(rod, b, "end_turn", 0.0, 2.0, ds=0.05, direction=(0.0, 1.0, 0.0),
+                        switch=False)
+    folds = [cr for cr in c.critical if cr["kind"] == "fold"]
+    assert folds, c.critical
+    f = folds[0]
+    assert f["resolved"] and f["index_change"] == 1
+    before = [p.param for p in c.points if p.param <= f["param"] + 1e-12]
+    # the largest turn reached on the branch is the fold's, up to the located accuracy
+    near = [p for p in c.points if abs(p.param - f["param"]) < 0.05]
+    assert near and max(p.param for p in near) <= f["param"] * (1 + 1e-8)
+    assert max(before) <= f["param"] * (1 + 1e-8)
+    # the same fold turned the other way round by symmetry: −λ* on the way back
+    others = [cr for cr in folds[1:] if cr["resolved"]]
+    if others:
+        assert min(abs(o["param"] + f["param"]) for o in others) < 1e-8 * abs(f["param"])
+
+
+def test_cli_continue_honours_tol_and_exits_0_when_the_range_is_covered(tmp_path):
+    from derod.cli.main import main
+
+    scene = tmp_path / "cant.toml"
+    scene.write_text('[rod]\nlength = 1.0\nedges = 50\nbending = 1.0\ntwisting = 1.0\n'
+                     '[boundary]\nstart = "clamp"\nend = "free"\n')
+    out = tmp_path / "c"
+    assert main(["stability", str(scene), "--continue", "boundary.end_force=0:4",
+                 "--quiet", "--out", str(out)]) == 0
+    rep = json.loads((out / "stability.json").read_text())
+    assert rep["status"] == "done"
+    (first, *_) = rep["critical"]
+    assert first["kind"] == "bifurcation" and first["resolved"]
+    assert first["param"] == pytest.approx(P_EULER, rel=2e-3)
+    assert max(rep["continuation"]["values"]) >= 4.0
+    # an impossible tol: a failed status, exit 1, and a message naming tol
+    out2 = tmp_path / "c2"
+    assert main(["stability", str(scene), "--continue", "boundary.end_force=0:4",
+                 "--tol", "1e-18", "--quiet", "--out", str(out2)]) == 1
+    rep2 = json.loads((out2 / "stability.json").read_text())
+    assert rep2["status"] == "failed" and "tol" in rep2["message"]
