@@ -87,8 +87,8 @@ class Buffers:
 def assemble_rod(rod: Rod, q: np.ndarray, want: int, buf: Buffers) -> float:
     """One call of the assembly kernel on the rod's stored frames and parameters."""
     return assemble(q, rod.ref_tangents, rod.ref_directors, rod.ref_twist, rod.rest_lengths,
-                    rod.B, rod.C, rod.EA, rod.rest_kappa, rod.rest_twist, want, buf.grad,
-                    buf.hband, buf.ref, buf.parts)
+                    *rod.bending_pair(), rod.C, rod.EA, rod.rest_kappa, rod.rest_twist, want,
+                    buf.grad, buf.hband, buf.ref, buf.parts)
 
 
 def clamped_range(rod: Rod) -> tuple[int, int]:

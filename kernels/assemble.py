@@ -66,8 +66,8 @@ def _stretch_edges(j0, j1, step, q, rest_len, EA, want, grad, hband):
 
 
 @jit
-def _bend_twist_vertices(i0, i1, step, q, u, a, ref_old, rest_len, B, C, kbar, mbar, want, grad,
-                         hband, ref_out, parts):
+def _bend_twist_vertices(i0, i1, step, q, u, a, ref_old, rest_len, B, B2, C, kbar, mbar, want,
+                         grad, hband, ref_out, parts):
     """Bending and twisting at the interior vertices i = i0, i0 + step, … < i1 (unknowns
     q[stencil_start(i) : +11]): adds their energies to parts, their gradient/Hessian to
     grad/hband (as wanted) and stores their reference twists in ref_out[i-1]. parts: (3,)
@@ -83,7 +83,7 @@ def _bend_twist_vertices(i0, i1, step, q, u, a, ref_old, rest_len, B, C, kbar, m
     for i in range(i0, i1, step):
         s0 = stencil_start(i)
         q11 = q[s0 : s0 + STENCIL_SIZE]
-        stencil_params(par, B[i - 1], B[i], 0.5 * (C[i - 1] + C[i]),
+        stencil_params(par, B[i - 1], B2[i - 1], B[i], B2[i], 0.5 * (C[i - 1] + C[i]),
                        0.5 * (rest_len[i - 1] + rest_len[i]), kbar[i - 1], mbar[i - 1],
                        ref_old[i - 1])
         if want == 0:
@@ -103,11 +103,13 @@ def _bend_twist_vertices(i0, i1, step, q, u, a, ref_old, rest_len, B, C, kbar, m
 
 
 @jit
-def assemble(q, u, a, ref_old, rest_len, B, C, EA, kbar, mbar, want, grad, hband, ref_out, parts):
+def assemble(q, u, a, ref_old, rest_len, B, B2, C, EA, kbar, mbar, want, grad, hband, ref_out,
+             parts):
     """Energy (returned), gradient and banded Hessian of a rod.
 
     q: unknowns (4N+3,); u, a: stored reference tangents/directors (N, 3); ref_old: stored
-    reference twists (N-1,); rest_len, B, C, EA: per edge (N,); kbar: rest material curvatures
+    reference twists (N-1,); rest_len, B, B2, C, EA: per edge (N,) (B: B1, the stiffness against
+k1; B2 against k2; the same array twice for an isotropic rod); kbar: rest material curvatures
     (N-1, 4); mbar: rest twists (N-1,). want: 0 energy only, 1 + gradient, 2 + Hessian.
     grad (4N+3,), hband (11, 4N+3) are overwritten (untouched when not wanted); ref_out (N-1,)
     receives the current reference twists; parts (3,) receives the energy parts at
@@ -126,8 +128,8 @@ def assemble(q, u, a, ref_old, rest_len, B, C, EA, kbar, mbar, want, grad, hband
             for c in range(n):
                 hband[r, c] = 0.0
     parts[PART_STRETCH] = _stretch_edges(0, n_edges, 1, q, rest_len, EA, want, grad, hband)
-    _bend_twist_vertices(1, n_edges, 1, q, u, a, ref_old, rest_len, B, C, kbar, mbar, want, grad,
-                         hband, ref_out, parts)
+    _bend_twist_vertices(1, n_edges, 1, q, u, a, ref_old, rest_len, B, B2, C, kbar, mbar, want,
+                         grad, hband, ref_out, parts)
     return parts[PART_BEND] + parts[PART_TWIST] + parts[PART_STRETCH]
 
 
@@ -171,7 +173,7 @@ def band_matvec(hband, x, out):
 
 
 @jit(parallel=True)
-def assemble_parallel(q, u, a, ref_old, rest_len, B, C, EA, kbar, mbar, want, grad, hband,
+def assemble_parallel(q, u, a, ref_old, rest_len, B, B2, C, EA, kbar, mbar, want, grad, hband,
                       ref_out, parts):
     """:func:`assemble` on all cores: stencils are coloured so that those of one colour share
     no unknowns (edges j, j+2 for stretching; vertices i, i+3 for bending–twisting), and each
@@ -202,8 +204,8 @@ def assemble_parallel(q, u, a, ref_old, rest_len, B, C, EA, kbar, mbar, want, gr
             lo = ch * m // nchunk
             hi = (ch + 1) * m // nchunk
             _bend_twist_vertices(1 + color + 3 * lo, min(1 + color + 3 * hi, n_edges), 3, q, u,
-                                 a, ref_old, rest_len, B, C, kbar, mbar, want, grad, hband,
-                                 ref_out, pp)
+                                 a, ref_old, rest_len, B, B2, C, kbar, mbar, want, grad,
+                                 hband, ref_out, pp)
             acc[ch, PART_BEND] += pp[PART_BEND]
             acc[ch, PART_TWIST] += pp[PART_TWIST]
     parts[PART_BEND] = 0.0
@@ -219,10 +221,10 @@ PARALLEL_MIN_EDGES = 4000
 """Below this many edges the threads cost more than they save."""
 
 
-def assemble_auto(q, u, a, ref_old, rest_len, B, C, EA, kbar, mbar, want, grad, hband,
+def assemble_auto(q, u, a, ref_old, rest_len, B, B2, C, EA, kbar, mbar, want, grad, hband,
                   ref_out, parts):
     """:func:`assemble_parallel` for long rods, :func:`assemble` otherwise (same results to
     round-off). Threads: numba's (``NUMBA_NUM_THREADS``; sweeps pin it to 1 per worker)."""
     fn = assemble_parallel if rest_len.shape[0] >= PARALLEL_MIN_EDGES else assemble
-    return fn(q, u, a, ref_old, rest_len, B, C, EA, kbar, mbar, want, grad, hband, ref_out,
+    return fn(q, u, a, ref_old, rest_len, B, B2, C, EA, kbar, mbar, want, grad, hband, ref_out,
               parts)

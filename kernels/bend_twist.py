@@ -9,7 +9,8 @@ Energy (docs/physics.md §3, Bergou et al. 2008 Eqs. (1), (7)):
 
 * curvature binormal ``κb = 2 e0 × e1 / (|e0||e1| + e0·e1)``;
 * material curvatures in frame j ∈ {0, 1}: ``ω^(j) = (κb·m2^j, −κb·m1^j)``;
-* ``E_bend = Σ_j B_j |ω^(j) − ω̄^(j)|² / (4 l̄)``;
+* ``E_bend = Σ_j [B2_j (ω^(j)_1 − ω̄^(j)_1)² + B1_j (ω^(j)_2 − ω̄^(j)_2)²] / (4 l̄)``: ω_1 ≈ l̄ k2
+  is bending about d2, ω_2 ≈ −l̄ k1 about d1 (B1 = B2 = B for an isotropic rod);
 * twist ``ψ = θ1 − θ0 + m_ref``; ``E_twist = C̄ (ψ − m̄)² / (2 l̄)``.
 
 Material frames ``m1 = cos θ A + sin θ A2``, ``m2 = −sin θ A + cos θ A2`` use the reference
@@ -77,14 +78,17 @@ from .linalg3 import (
 )
 
 # ---------------------------------------------------------------- per-stencil constants (par)
-P_B0 = 0  # bending stiffness B of edge i-1
-P_B1 = 1  # bending stiffness B of edge i
-P_CBAR = 2  # twisting stiffness at the vertex, (C_{i-1} + C_i)/2
-P_LBAR = 3  # Voronoi length l̄ = (|ē_{i-1}| + |ē_i|)/2
-P_KBAR = 4  # 4 rest material curvatures (ω̄^(0)_1, ω̄^(0)_2, ω̄^(1)_1, ω̄^(1)_2) at P_KBAR..+3
-P_MBAR = 8  # rest twist m̄
-P_REF_OLD = 9  # stored reference twist (the 2π unwrap of m_ref is taken next to it)
-N_PAR = 10
+# P_BEND..+3: the bending weights of the four material curvatures, in the order of the rest
+# values at P_KBAR: (ω^(0)_1, ω^(0)_2, ω^(1)_1, ω^(1)_2), frame 0 = edge i-1, frame 1 = edge i.
+# ω_1 = κb·m2 ≈ l̄ k2 is weighted by B2 of its edge and ω_2 = −κb·m1 ≈ −l̄ k1 by B1
+# (docs/physics.md §3, "Anisotropic bending"); an isotropic rod has B1 = B2 = B.
+P_BEND = 0
+P_CBAR = 4  # twisting stiffness at the vertex, (C_{i-1} + C_i)/2
+P_LBAR = 5  # Voronoi length l̄ = (|ē_{i-1}| + |ē_i|)/2
+P_KBAR = 6  # 4 rest material curvatures (ω̄^(0)_1, ω̄^(0)_2, ω̄^(1)_1, ω̄^(1)_2) at P_KBAR..+3
+P_MBAR = 10  # rest twist m̄
+P_REF_OLD = 11  # stored reference twist (the 2π unwrap of m_ref is taken next to it)
+N_PAR = 12
 
 # ---------------------------------------------------------------- offsets in z = (e0, e1, θ0, θ1)
 Z_E0 = 0  # e0 at Z_E0..+2
@@ -130,10 +134,15 @@ def new_scratch():
 
 
 @jit(inline="always")
-def stencil_params(par, B0, B1, Cbar, lbar, kbar, mbar, ref_old):
-    """Fill par (N_PAR,) with one stencil's constants (kbar: (4,) rest material curvatures)."""
-    par[P_B0] = B0
-    par[P_B1] = B1
+def stencil_params(par, B1a, B2a, B1b, B2b, Cbar, lbar, kbar, mbar, ref_old):
+    """Fill par (N_PAR,) with one stencil's constants: bending stiffness B1 (against k1,
+    bending about d1) and B2 (against k2, about d2) of edge i-1 (``a``) and edge i (``b``),
+    the vertex twisting stiffness, Voronoi length, rest curvatures kbar (4,), rest twist and
+    stored reference twist."""
+    par[P_BEND] = B2a
+    par[P_BEND + 1] = B1a
+    par[P_BEND + 2] = B2b
+    par[P_BEND + 3] = B1b
     par[P_CBAR] = Cbar
     par[P_LBAR] = lbar
     for k in range(4):
@@ -184,10 +193,9 @@ def bend_twist_energy_local(q11, u, a, par, V, out_parts):
         m1 = VE[EV_M1]
         m2 = VE[EV_M2]
         material_frame(np.cos(th), np.sin(th), A, A2, m1, m2)
-        Bj = par[P_B0] if j == 0 else par[P_B1]
         d1 = dot3(kb, m2) - par[P_KBAR + 2 * j]
         d2 = -dot3(kb, m1) - par[P_KBAR + 2 * j + 1]
-        eb += Bj * (d1 * d1 + d2 * d2) / (4.0 * lbar)
+        eb += (par[P_BEND + 2 * j] * d1 * d1 + par[P_BEND + 2 * j + 1] * d2 * d2) / (4.0 * lbar)
     mref = reference_twist(V[EV_T], V[N_EV + EV_T], V[EV_A], V[N_EV + EV_A], par[P_REF_OLD],
                            V[SV_TMP])
     psi = q11[theta_dof(1)] - q11[theta_dof(0)] + mref
@@ -259,8 +267,6 @@ def bend_twist_grad_hess_local(q11, u, a, par, want_hess, g11, H11, V, M, Z8, Z8
     for j in range(2):
         VE = VE0 if j == 0 else VE1
         ME = ME0 if j == 0 else ME1
-        Bj = par[P_B0] if j == 0 else par[P_B1]
-        coef = Bj / (4.0 * lbar)
         oj = Z_E0 if j == 0 else Z_E1
         othj = Z_TH0 if j == 0 else Z_TH1
         for k in range(3):
@@ -290,6 +296,7 @@ def bend_twist_grad_hess_local(q11, u, a, par, want_hess, g11, H11, V, M, Z8, Z8
                 gdv = VE[EV_GM2]
                 Jv = ME[EM_JM1]
                 Hv = ME[EM_HM1]
+            coef = par[P_BEND + 2 * j + comp] / (4.0 * lbar)
             df = sig * dot3(kb, v) - par[P_KBAR + 2 * j + comp]
             eb += coef * df * df
             # gradient of κb·v: Jκᵀ v (e0, e1) + ∇_e(κb·v) (e_j) + κb·∂v/∂θ (θ_j)

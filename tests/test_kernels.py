@@ -35,7 +35,7 @@ from derod.kernels.layout import (
     unpack_q,
 )
 from derod.kernels.stretch import stretch_energy_local, stretch_grad_hess_local
-from derod.model.boundary import Boundary, End
+from derod.model.boundary import Boundary, End, LineLoad
 from derod.model.rod import Rod
 
 SETTINGS = settings(max_examples=100, deadline=None)
@@ -78,11 +78,11 @@ def reference_energy(rod: Rod, q: np.ndarray) -> float:
         e0, e1 = e[i - 1], e[i]
         kb = 2.0 * np.cross(e0, e1) / (le[i - 1] * le[i] + e0 @ e1)
         lbar = 0.5 * (rl[i - 1] + rl[i])
+        B1, B2 = rod.bending_pair()
         for col, j in ((0, i - 1), (2, i)):
-            omega = np.array([kb @ m2[j], -(kb @ m1[j])])
-            energy += rod.B[j] * np.sum((omega - rod.rest_kappa[i - 1, col : col + 2]) ** 2) / (
-                4.0 * lbar
-            )
+            # ω = (κb·m2, −κb·m1) ≈ l̄ (k2, −k1): B2 weights the first, B1 the second
+            d = np.array([kb @ m2[j], -(kb @ m1[j])]) - rod.rest_kappa[i - 1, col : col + 2]
+            energy += (B2[j] * d[0] ** 2 + B1[j] * d[1] ** 2) / (4.0 * lbar)
         pa = _transport(t[i - 1], t[i], A[i - 1])
         ang = np.arctan2(np.cross(pa, A[i]) @ t[i], pa @ A[i])
         old = rod.ref_twist[i - 1]
@@ -422,8 +422,8 @@ def _local_fns(frames, p):
     u, a = np.array([u0, u1]), np.array([a0, a1])
     V, M, Z8, Z88 = new_scratch()
     par = np.empty(N_PAR)
-    stencil_params(par, p["B0"], p["B1"], p["Cbar"], p["lbar"], p["kbar"], p["mbar"],
-                   p["ref_old"])
+    stencil_params(par, p["B0"], p.get("B20", p["B0"]), p["B1"], p.get("B21", p["B1"]),
+                   p["Cbar"], p["lbar"], p["kbar"], p["mbar"], p["ref_old"])
 
     def full(q, want_hess):
         g = np.empty(11)
@@ -606,7 +606,8 @@ def _term_magnitudes(rod: Rod) -> tuple[np.ndarray, np.ndarray]:
     g11, H11 = np.empty(11), np.empty((11, 11))
     for i in range(1, n):
         s0 = 4 * i - 4
-        stencil_params(par, rod.B[i - 1], rod.B[i], 0.5 * (rod.C[i - 1] + rod.C[i]),
+        B1, B2 = rod.bending_pair()
+        stencil_params(par, B1[i - 1], B2[i - 1], B1[i], B2[i], 0.5 * (rod.C[i - 1] + rod.C[i]),
                        0.5 * (rod.rest_lengths[i - 1] + rod.rest_lengths[i]),
                        rod.rest_kappa[i - 1], rod.rest_twist[i - 1], rod.ref_twist[i - 1])
         bend_twist_grad_hess_local(q[s0 : s0 + 11], rod.ref_tangents[i - 1 : i + 1],
@@ -636,7 +637,7 @@ def test_parallel_assembly_equals_serial(make_random_rod, make_perturbed, n_edge
     rng = np.random.default_rng(n_edges)
     rod = make_perturbed(make_random_rod(rng, n_edges), rng, 0.2)
     args = (rod.q, rod.ref_tangents, rod.ref_directors, rod.ref_twist, rod.rest_lengths,
-            rod.B, rod.C, rod.EA, rod.rest_kappa, rod.rest_twist, want)
+            *rod.bending_pair(), rod.C, rod.EA, rod.rest_kappa, rod.rest_twist, want)
     out = []
     for fn in (assemble, assemble_parallel):
         g = np.full(rod.n_dofs, np.nan)
@@ -658,3 +659,138 @@ def test_parallel_assembly_equals_serial(make_random_rod, make_perturbed, n_edge
         assert np.all(np.abs(g2 - g1) <= tol * sg)
         if want >= 2:
             assert np.all(np.abs(H2 - H1) <= tol * sh)
+
+
+# ----------------------------------------------------------------------------- 9. anisotropy, loads
+def _anisotropic(rod: Rod, rng) -> Rod:
+    """The rod with its own B2 per edge in [0.3, 3] (B stays B1)."""
+    out = rod.copy()
+    out.B2 = rng.uniform(0.3, 3.0, rod.n_edges)
+    return out
+
+
+def _line_load(rng):
+    """A LineLoad with one constant and two s-dependent components (plain callables)."""
+    a, b, c = rng.standard_normal(3)
+    return LineLoad((a, lambda s: b * np.sin(s), lambda s: c * (1.0 + s * s)))
+
+
+@SETTINGS
+@given(seed=SEEDS, n_edges=N_EDGES, frac=FRAC, refreshed=st.booleans())
+def test_anisotropic_energy_equals_formula(make_random_rod, make_perturbed, seed, n_edges, frac,
+                                           refreshed):
+    """With B1 ≠ B2 the assembled energy is Σ [B2 (ω_1 − ω̄_1)² + B1 (ω_2 − ω̄_2)²]/(4 l̄) + …
+    (docs/physics.md §3; NumPy version in :func:`reference_energy`), and the distributed load
+    adds −Σ w_i q(s_i)·x_i with the lumped node lengths w_i (written out here)."""
+    rod, rng = _rod_state(make_random_rod, make_perturbed, seed, n_edges, frac, refreshed)
+    rod = _anisotropic(rod, rng)
+    load = _line_load(rng)
+    q = rod.q
+    ref = reference_energy(rod, q)
+    ev = RodEnergy(rod, Boundary()).evaluate(q, 0)
+    assert abs(ev.energy - ref) <= 1e-12 * ref
+    # the load, free ends: w = half of each adjacent rest edge
+    le = rod.rest_lengths
+    w = np.concatenate([[0.0], le]) / 2 + np.concatenate([le, [0.0]]) / 2
+    s = rod.s_start + np.concatenate([[0.0], np.cumsum(le)])
+    qs = np.column_stack([np.full(s.size, load.per_length[0]), load.per_length[1](s),
+                          load.per_length[2](s)])
+    work = -float(np.sum(w[:, None] * qs * rod.nodes))
+    ev = RodEnergy(rod, Boundary(load=load)).evaluate(q, 0)
+    assert abs(ev.work - work) <= 1e-13 * np.abs(w[:, None] * qs * rod.nodes).sum()
+    assert abs(ev.energy - (ref + work)) <= 1e-12 * (ref + abs(work))
+    # a clamped end's outer node lies outside [0, L]: weight 0
+    b = Boundary(End("clamp"), End("free"), load=load)
+    assert b.load_weights(le)[0] == 0.0 and b.load_weights(le)[1] == w[1]
+
+
+@SETTINGS
+@given(seed=SEEDS, n_edges=N_EDGES, frac=FRAC, refreshed=st.booleans())
+def test_anisotropic_loaded_derivatives_match_finite_differences(
+    make_random_rod, make_perturbed, seed, n_edges, frac, refreshed
+):
+    """Anisotropic bending plus a distributed load: Taylor remainders of order 2 for g and H,
+    and central differences (the load's gradient is −f, its Hessian zero)."""
+    rod, rng = _rod_state(make_random_rod, make_perturbed, seed, n_edges, frac, refreshed)
+    rod = _anisotropic(rod, rng)
+    E, g, H = _energy_fns(rod, Boundary(load=_line_load(rng)))
+    q = rod.q
+    v = rng.standard_normal(q.size)
+    s1, s2, r1, r2 = taylor_slopes(E, g, H, q, v)
+    assert s1 > 1.8, (s1, r1)
+    assert s2 > 1.8, (s2, r2)
+    g0, H0 = g(q), H(q)
+    assert np.abs(fd_gradient(E, q) - g0).max() <= 1e-6 * np.abs(g0).max()
+    assert np.abs(fd_jacobian(g, q) - H0).max() <= 1e-6 * np.abs(H0).max()
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_bend_twist_local_kernel_anisotropic(seed):
+    """One stencil with four different bending weights (B1, B2 of both edges): both kernels
+    agree, the derivatives pass the Taylor and finite-difference checks."""
+    rng = np.random.default_rng(100 + seed)
+    q11, frames, p = _local_stencil(rng)
+    p.update(B20=rng.uniform(0.3, 3), B21=rng.uniform(0.3, 3))
+    full, energy = _local_fns(frames, p)
+    E0, g0, H0, _ = full(q11, True)
+    assert abs(energy(q11)[0] - E0) <= 1e-13 * E0
+    assert np.abs(H0 - H0.T).max() <= 1e-14 * np.abs(H0).max()
+    v = rng.standard_normal(11)
+    s1, s2, r1, r2 = taylor_slopes(lambda q: energy(q)[0], lambda q: full(q, False)[1],
+                                   lambda q: full(q, True)[2], q11, v)
+    assert s1 > 1.8 and s2 > 1.8, (s1, s2, r1, r2)
+    assert np.abs(fd_gradient(lambda q: energy(q)[0], q11) - g0).max() <= 1e-6 * np.abs(g0).max()
+    assert (np.abs(fd_jacobian(lambda q: full(q, False)[1], q11) - H0).max()
+            <= 1e-6 * np.abs(H0).max())
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_anisotropic_energy_invariant_under_rigid_rotation_with_its_frame(
+        make_random_rod, make_perturbed, seed):
+    """Rotating the nodes and the stored frames of an anisotropic rod by R (and translating)
+    leaves E unchanged and rotates the forces; turning every material frame about its tangent
+    (θ → θ + π/2, the frame does not follow a rigid motion) changes it: the anisotropy is
+    seen by the energy."""
+    rng = np.random.default_rng(seed)
+    rod = make_perturbed(make_random_rod(rng, 12, rest_strain=0.0), rng, 0.2)
+    rod.rest_kappa[:] = 0.0
+    rod.rest_twist[:] = 0.0
+    rod = _anisotropic(rod, rng)
+    rod.B2 = 4.0 * rod.B
+    R = _random_rotation(rng)
+    moved = rod.copy()
+    moved.nodes = rod.nodes @ R.T + 10.0 * rng.standard_normal(3)
+    moved.ref_tangents = rod.ref_tangents @ R.T
+    moved.ref_directors = rod.ref_directors @ R.T
+    ev0 = RodEnergy(rod, Boundary()).evaluate(rod.q, 1)
+    E0, g0 = ev0.energy, ev0.grad.copy()
+    ev1 = RodEnergy(moved, Boundary()).evaluate(moved.q, 1)
+    assert abs(ev1.energy - E0) <= 1e-12 * E0
+    gx0, gt0 = unpack_q(g0)
+    gx1, gt1 = unpack_q(ev1.grad)
+    assert np.abs(gx1 - gx0 @ R.T).max() <= 1e-10 * np.abs(g0).max()
+    assert np.abs(gt1 - gt0).max() <= 1e-10 * np.abs(g0).max()
+    turned = rod.copy()
+    turned.theta = rod.theta + 0.5 * np.pi
+    e_turned = RodEnergy(turned, Boundary()).evaluate(turned.q, 0).energy
+    assert abs(e_turned - E0) > 1e-3 * E0
+    iso = rod.copy()
+    iso.B2 = None
+    iso_turned = turned.copy()
+    iso_turned.B2 = None
+    e_iso = RodEnergy(iso, Boundary()).evaluate(iso.q, 0).energy
+    assert abs(RodEnergy(iso_turned, Boundary()).evaluate(iso_turned.q, 0).energy - e_iso) <= (
+        1e-12 * e_iso)
+
+
+def test_bad_anisotropic_and_load_input():
+    x = np.column_stack([np.zeros(5), np.zeros(5), np.arange(5.0)])
+    with pytest.raises(ValueError, match=r"^B2 .*-1\.0"):
+        Rod.from_nodes(x, 1.0, 1.0, B2=[1, 1, -1.0, 1])
+    with pytest.raises(ValueError, match=r"3 components"):
+        LineLoad((1.0, 2.0))
+    with pytest.raises(ValueError, match=r"finite"):
+        LineLoad((1.0, np.nan, 0.0))
+    with pytest.raises(ValueError, match=r"per_length\[1\] is not finite"):
+        LineLoad((0.0, lambda s: np.full_like(s, np.inf), 0.0)).values(np.arange(3.0))
+    assert Boundary(load=(0.0, 0.0, 0.0)).load is None

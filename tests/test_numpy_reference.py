@@ -70,8 +70,8 @@ def kernel_eval(rod: Rod, q: np.ndarray, want: int):
     ref = np.zeros(rod.n_edges - 1)
     parts = np.zeros(3)
     e = assemble(q, rod.ref_tangents, rod.ref_directors, rod.ref_twist, rod.rest_lengths,
-                 rod.B, rod.C, rod.EA, rod.rest_kappa, rod.rest_twist, want, grad, hband, ref,
-                 parts)
+                 *rod.bending_pair(), rod.C, rod.EA, rod.rest_kappa, rod.rest_twist, want, grad,
+                 hband, ref, parts)
     return e, grad, hband, ref, parts
 
 

@@ -21,7 +21,7 @@ critical one, the rod is pushed along the critical mode and relaxed by energy de
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -112,12 +112,12 @@ class _Loaded:
     def boundary(self, lam: float) -> Boundary:
         e = self.base_boundary.end
         if self.param == "end_force":
-            return Boundary(self.base_boundary.start,
-                            End(e.kind, e.rotation, tuple(lam * self.direction), e.couple))
+            return replace(self.base_boundary,
+                           end=End(e.kind, e.rotation, tuple(lam * self.direction), e.couple))
         if self.param in ("end_displacement", "end_turn"):
             pos, frame = self._clamp(lam)
-            return Boundary(self.base_boundary.start,
-                            End("clamp", e.rotation, position=tuple(pos), orientation=frame))
+            return replace(self.base_boundary,
+                           end=End("clamp", e.rotation, position=tuple(pos), orientation=frame))
         return self.base_boundary
 
     def apply(self, rod: Rod, lam: float) -> None:

@@ -12,7 +12,7 @@ import numpy as np
 
 from derod.errors import DerodError
 from derod.kernels.assemble import assemble_auto, band_matvec
-from derod.kernels.layout import HALF_BANDWIDTH
+from derod.kernels.layout import HALF_BANDWIDTH, unpack_q
 from derod.model.boundary import Boundary
 from derod.model.rod import Rod
 
@@ -44,6 +44,8 @@ def check_kernel_sizes(rod: Rod, q: np.ndarray | None = None) -> None:
     want = {"nodes": (n + 1, 3), "theta": (n,), "B": (n,), "C": (n,), "EA": (n,),
             "rest_lengths": (n,), "rest_kappa": (n - 1, 4), "rest_twist": (n - 1,),
             "ref_tangents": (n, 3), "ref_directors": (n, 3), "ref_twist": (n - 1,)}
+    if rod.B2 is not None:
+        want["B2"] = (n,)
     arrays = {k: getattr(rod, k) for k in want}
     if q is not None:
         want["q"] = (rod.n_dofs,)
@@ -122,12 +124,11 @@ class RodEnergy:
         self._couples = self._end_couples()
 
     def _load_vector(self) -> np.ndarray:
-        """Generalized dead forces f on the end nodes: their potential is −f·q."""
-        rod, n = self.rod, self.rod.n_edges
-        f = np.zeros(rod.n_dofs)
-        for end, node in ((self.boundary.start, 0), (self.boundary.end, n)):
-            f[4 * node : 4 * node + 3] += np.asarray(end.force)
-        return f
+        """Generalized dead forces f: the end forces on the end nodes and the distributed
+        load lumped on every node, f_i = w_i q(s_i) (weights :meth:`Boundary.load_weights`,
+        s_i the rest arclengths). Their potential is −f·q: linear, so its gradient is −f and
+        its Hessian zero (docs/physics.md §4)."""
+        return load_vector(self.rod, self.boundary)
 
     def _end_couples(self) -> list[tuple[EndCouple, int, int, int]]:
         """(couple, outer node, inner node, angle dof, sign of θ) for each loaded end.
@@ -185,8 +186,9 @@ class RodEnergy:
         if self._grad.shape != q.shape:
             raise DerodError(f"rod arrays: the rod has {r.n_edges} edges but this energy was "
                              f"built for {(self._grad.size - 3) // 4}")
+        B1, B2 = r.bending_pair()
         e = assemble_auto(
-            q, r.ref_tangents, r.ref_directors, r.ref_twist, r.rest_lengths, r.B, r.C, r.EA,
+            q, r.ref_tangents, r.ref_directors, r.ref_twist, r.rest_lengths, B1, B2, r.C, r.EA,
             r.rest_kappa, r.rest_twist, want, self._grad, self._hband, self._ref, self._parts,
         )
         work = -float(self._load @ q)
@@ -205,6 +207,21 @@ class RodEnergy:
         return band_matvec(hband, x, np.empty_like(x))
 
 
+def load_vector(rod: Rod, boundary: Boundary) -> np.ndarray:
+    """The generalized dead forces f (n_dofs,) of ``boundary`` on ``rod`` (see
+    :meth:`RodEnergy._load_vector`); zero on the angles."""
+    n = rod.n_edges
+    f = np.zeros(rod.n_dofs)
+    for end, node in ((boundary.start, 0), (boundary.end, n)):
+        f[4 * node : 4 * node + 3] += np.asarray(end.force)
+    if boundary.load is not None:
+        w = boundary.load_weights(rod.rest_lengths)
+        q = boundary.load.values(rod.arclength_nodes())
+        fx, _ = unpack_q(f)
+        fx += w[:, None] * q
+    return f
+
+
 def dense_from_band(hband: np.ndarray) -> np.ndarray:
     """Dense symmetric matrix from the upper band (tests and small problems only)."""
     ku = hband.shape[0] - 1
@@ -218,9 +235,10 @@ def dense_from_band(hband: np.ndarray) -> np.ndarray:
 
 
 def end_reactions(rod: Rod, boundary: Boundary) -> dict[str, np.ndarray]:
-    """Force and moment that each supported end exerts on the rod (elastic forces only).
+    """Force and moment that each supported end exerts on the rod.
 
-    At a support the reaction on a fixed node is R_k = ∂E/∂x_k (equilibrium of that node), and
+    At a support the reaction on a fixed node is R_k = ∂E/∂x_k − f_k (equilibrium of that
+    node under the elastic forces and the dead load f_k lumped on it), and
     on a clamp's fixed angle the moment ∂E/∂θ about the edge tangent; a pin takes no moment.
     Returns ``start_force``, ``start_moment``, ``end_force``, ``end_moment``, moments about the
     clamp point (the midpoint of the centred clamp edge, s = 0 or s = L, docs/physics.md §4)
@@ -230,7 +248,7 @@ def end_reactions(rod: Rod, boundary: Boundary) -> dict[str, np.ndarray]:
     rod = rod.copy()
     rod.refresh_frames()  # the moment (∂E/∂θ) t needs the frames at this configuration
     ev = RodEnergy(rod, Boundary()).evaluate(rod.q, 1)
-    g = ev.grad
+    g = ev.grad - load_vector(rod, boundary)  # ∂E/∂q − f: what the supports must supply
     n = rod.n_edges
     t = rod.tangents()
     out: dict[str, np.ndarray] = {}

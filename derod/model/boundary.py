@@ -7,7 +7,9 @@ point (the edge midpoint) and the whole end frame (d1, d2, t). Optional: an abso
 ``rotation`` of the end about its tangent (relative, applied once). ``pin``: the end node
 sits at the end point and is held. ``free``: nothing is held. Loads on a non-clamped end: a
 dead ``force`` on the end node and a conservative ``couple`` (see
-:mod:`derod.energy.rod_energy`). Fixed unknowns are always a prefix and a suffix of ``q``, so
+:mod:`derod.energy.rod_energy`). Along the rod: a dead load per unit length (:class:`LineLoad`,
+``Boundary(load=...)``), lumped on the nodes with the weights of
+:meth:`Boundary.load_weights`. Fixed unknowns are always a prefix and a suffix of ``q``, so
 the free unknowns are one contiguous range and the reduced Hessian stays banded.
 
 Placement: with ``c`` clamped ends, N edges of length h = L/(N − c/2) cover [0, L] plus half
@@ -126,11 +128,85 @@ class End:
 
 
 @dataclass(frozen=True)
+class LineLoad:
+    """A dead load per unit length q(s) (force / length, lab frame), e.g. the self-weight
+    (0, 0, −ρg).
+
+    ``per_length``: three components (qx, qy, qz), each a finite number or a vectorized
+    callable of the rest arclength s (an array in, an array of the same shape out). Its
+    potential is −∫ q(s)·x(s) ds (docs/physics.md §4, "Distributed load").
+    """
+
+    per_length: tuple = (0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        comps = self.per_length
+        if isinstance(comps, np.ndarray):
+            comps = comps.tolist()
+        if not isinstance(comps, list | tuple) or len(comps) != 3:
+            raise DerodError(f"load per_length must have 3 components, got {comps!r}")
+        out = []
+        for c in comps:
+            if callable(c):
+                out.append(c)
+                continue
+            try:
+                x = float(c)
+            except (TypeError, ValueError):
+                raise DerodError(f"load per_length components must be numbers or callables "
+                                 f"of s, got {c!r}") from None
+            if not np.isfinite(x):
+                raise DerodError(f"load per_length must be finite, got {c!r}")
+            out.append(x)
+        object.__setattr__(self, "per_length", tuple(out))
+
+    @property
+    def is_zero(self) -> bool:
+        return all(not callable(c) and c == 0.0 for c in self.per_length)
+
+    def values(self, s: np.ndarray) -> np.ndarray:
+        """q at the arclengths ``s`` (n,): an (n, 3) array; DerodError if not finite."""
+        s = np.asarray(s, dtype=float)
+        out = np.empty((s.shape[0], 3))
+        for k, c in enumerate(self.per_length):
+            out[:, k] = np.broadcast_to(np.asarray(c(s) if callable(c) else c, dtype=float),
+                                        s.shape)
+        if not np.isfinite(out).all():
+            i, k = np.argwhere(~np.isfinite(out))[0]
+            raise DerodError(f"load per_length[{k}] is not finite at s = {s[i]!r}")
+        return out
+
+
+@dataclass(frozen=True)
 class Boundary:
-    """Conditions at both ends (start: node 0, end: node N)."""
+    """Conditions at both ends (start: node 0, end: node N) and the distributed dead load
+    ``load`` (a :class:`LineLoad`, its ``per_length`` 3-tuple, or None)."""
 
     start: End = field(default_factory=End)
     end: End = field(default_factory=End)
+    load: LineLoad | None = None
+
+    def __post_init__(self) -> None:
+        if self.load is not None and not isinstance(self.load, LineLoad):
+            object.__setattr__(self, "load", LineLoad(self.load))
+        if self.load is not None and self.load.is_zero:
+            object.__setattr__(self, "load", None)
+
+    def load_weights(self, rest_lengths: np.ndarray) -> np.ndarray:
+        """Quadrature weights (N+1,) of ∫_0^L f(s) ds on the nodes: each node's lumped
+        length (half of each adjacent rest edge) inside [0, L]. The outer node of a centred
+        clamp edge lies at s = ∓h/2 outside the rod and gets 0; every other node gets its
+        Voronoi length (half an edge at a pinned or free end): the trapezoid / midpoint rule,
+        second order (docs/physics.md §4)."""
+        le = np.asarray(rest_lengths, dtype=float)
+        w = np.zeros(le.shape[0] + 1)
+        w[:-1] += 0.5 * le
+        w[1:] += 0.5 * le
+        if self.start.kind == "clamp":
+            w[0] = 0.0
+        if self.end.kind == "clamp":
+            w[-1] = 0.0
+        return w
 
     @classmethod
     def clamped(cls, start_rotation: float = 0.0, end_rotation: float = 0.0) -> Boundary:

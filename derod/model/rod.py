@@ -2,7 +2,9 @@
 
 A rod with ``N = n_edges`` edges has nodes ``x`` (N+1, 3) and one twist angle ``θ^j`` per
 edge, measured from a reference director ``a_j`` that is carried along by parallel transport
-(PHYSICS.md §3). Per-edge stiffness ``B`` (bending), ``C`` (twisting), ``EA`` (stretching);
+(PHYSICS.md §3). Per-edge stiffness ``B`` (bending), ``C`` (twisting), ``EA`` (stretching), and
+for an anisotropic section ``B2``: then ``B`` is B1, resisting the curvature k1 (bending about
+d1), and ``B2`` resists k2 (bending about d2) (docs/physics.md §3, "Anisotropic bending");
 rest strains at the interior vertices: material curvatures ``rest_kappa`` (N-1, 4) in the two
 adjacent frames and twists ``rest_twist`` (N-1,), with rest lengths ``rest_lengths`` (N,).
 The unknown vector ``q`` (4N+3,) interleaves nodes and angles (see :mod:`derod.kernels.layout`).
@@ -88,6 +90,7 @@ class Rod:
     meta: dict = field(default_factory=dict)
     radius: float = DEFAULT_RADIUS  # section radius (EA default, rotational inertia ρr²/2)
     s_start: float = 0.0  # rest arclength of node 0 (−h/2 after a centred clamp)
+    B2: np.ndarray | None = None  # (N,) stiffness against k2 (about d2); None: isotropic, = B
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -102,8 +105,13 @@ class Rod:
         d1_first=None,
         rest: str | Rod = "initial",
         radius: float = DEFAULT_RADIUS,
+        B2=None,
     ) -> Rod:
         """A rod through ``nodes`` (N+1, 3).
+
+        Stiffness per edge (a number or an (N,) array): ``B`` bending (B1, against k1, when
+        ``B2`` is given: an anisotropic section whose B2 resists k2), ``C`` twisting, ``EA``
+        stretching (default 4 √(B1 B2)/radius², docs/physics.md §3).
 
         Material frame: ``d1`` (N, 3) per edge (projected normal to each edge), or a frame
         transported in space from ``d1_first`` (zero twist). ``rest``: ``"initial"`` (this
@@ -113,8 +121,10 @@ class Rod:
         x = _check_nodes(nodes)
         n = x.shape[0] - 1
         Bv = _per_edge("B", B, n)
+        B2v = None if B2 is None else _per_edge("B2", B2, n)
         Cv = _per_edge("C", C, n)
-        EAv = default_stretching(Bv, radius) if EA is None else _per_edge("EA", EA, n)
+        Bmean = Bv if B2v is None else np.sqrt(Bv * B2v)
+        EAv = default_stretching(Bmean, radius) if EA is None else _per_edge("EA", EA, n)
         t = np.empty((n, 3))
         a = np.empty((n, 3))
         if d1 is None:
@@ -139,7 +149,7 @@ class Rod:
             nodes=x.copy(), theta=np.zeros(n), B=Bv, C=Cv, EA=EAv,
             rest_lengths=np.linalg.norm(np.diff(x, axis=0), axis=1),
             rest_kappa=np.zeros((n - 1, 4)), rest_twist=np.zeros(n - 1),
-            ref_tangents=t, ref_directors=a, ref_twist=ref, radius=float(radius),
+            ref_tangents=t, ref_directors=a, ref_twist=ref, radius=float(radius), B2=B2v,
         )
         if isinstance(rest, Rod):
             rod.set_rest_from(rest)
@@ -151,15 +161,18 @@ class Rod:
 
     @classmethod
     def straight(cls, length: float, n_edges: int, B, C, EA=None, *,
-                 radius: float = DEFAULT_RADIUS, boundary=None) -> Rod:
+                 radius: float = DEFAULT_RADIUS, boundary=None, B2=None,
+                 director=(1.0, 0.0, 0.0)) -> Rod:
         """A straight, untwisted, stress-free rod along +z, the continuum rod on [0, L] with
         s = z.
 
         ``boundary`` (a :class:`~derod.model.boundary.Boundary`) places the nodes for its end
         conditions (:meth:`~derod.model.boundary.Boundary.node_arclengths`: a clamped end edge
         is centred on its end point, docs/physics.md §4). Without it the nodes sit at
-        s_i = i L/N (right for pinned and free ends only). ``B``, ``C``, ``EA`` may be callables
-        of s, sampled at the edge midpoints.
+        s_i = i L/N (right for pinned and free ends only). ``B``, ``C``, ``EA`` (and ``B2`` of an
+        anisotropic rod, as in :meth:`from_nodes`) may be callables of s, sampled at the edge
+        midpoints. ``director``: the material d1 of every edge (projected normal to +z; default
+        +x, so d2 = +y).
         """
         if not (np.isfinite(length) and length > 0):
             raise ValueError(f"length must be positive, got {length!r}")
@@ -172,10 +185,10 @@ class Rod:
             boundary.check(n)
             z = boundary.node_arclengths(length, n)
         sm = 0.5 * (z[:-1] + z[1:])
-        B, C, EA = (v(sm) if callable(v) else v for v in (B, C, EA))
+        B, C, EA, B2 = (v(sm) if callable(v) else v for v in (B, C, EA, B2))
         x = np.column_stack([np.zeros_like(z), np.zeros_like(z), z])
-        rod = cls.from_nodes(x, B, C, EA, d1_first=(1.0, 0.0, 0.0), rest="straight",
-                             radius=radius)
+        rod = cls.from_nodes(x, B, C, EA, d1_first=director, rest="straight", radius=radius,
+                             B2=B2)
         rod.s_start = float(z[0])
         return rod
 
@@ -211,9 +224,21 @@ class Rod:
         self.nodes[:] = nodes
         self.theta[:] = theta
 
+    @property
+    def anisotropic(self) -> bool:
+        """True when the rod has its own B2 (B1 = ``B`` and B2 may differ)."""
+        return self.B2 is not None
+
+    def bending_pair(self) -> tuple[np.ndarray, np.ndarray]:
+        """(B1, B2), each (N,): the stiffness against k1 (about d1) and against k2 (about
+        d2); both are ``B`` for an isotropic rod (not copies)."""
+        return self.B, (self.B if self.B2 is None else self.B2)
+
     def __repr__(self) -> str:
+        bend = (f"B={span(self.B)}" if self.B2 is None
+                else f"B1={span(self.B)}, B2={span(self.B2)}")
         return (f"Rod(edges={self.n_edges}, length={float(np.sum(self.rest_lengths)):.6g}, "
-                f"B={span(self.B)}, C={span(self.C)}, EA={span(self.EA)})")
+                f"{bend}, C={span(self.C)}, EA={span(self.EA)})")
 
     def is_finite(self) -> bool:
         """All arrays that define the state (positions, angles, reference frames) are finite."""
@@ -222,7 +247,8 @@ class Rod:
 
     def copy(self) -> Rod:
         return replace(
-            self, **{k: np.array(getattr(self, k)) for k in _ARRAY_FIELDS}, meta=dict(self.meta)
+            self, **{k: np.array(getattr(self, k)) for k in _ARRAY_FIELDS}, meta=dict(self.meta),
+            B2=None if self.B2 is None else np.array(self.B2),
         )
 
     # ------------------------------------------------------------------ frames and strains

@@ -48,7 +48,7 @@ def section_radius(rod: Rod) -> float:
     if r is None:
         r = rod.meta.get("radius") if isinstance(rod.meta, dict) else None
     if r is None:
-        r = float(np.min(2.0 * np.sqrt(rod.B / rod.EA)))
+        r = float(np.min(2.0 * np.sqrt(np.minimum(*rod.bending_pair()) / rod.EA)))
     return float(r)
 
 

@@ -248,7 +248,8 @@ def roundoff_floor(rod: Rod) -> float:
     max |x|, and an ulp moves the forces by about ulp · (EA/|ē| + B/|ē|³)."""
     ulp = float(np.spacing(np.max(np.abs(rod.nodes))))
     le = rod.rest_lengths
-    return 2.0 * ulp * float(np.max(rod.EA / le + rod.B / le**3))
+    B = np.maximum(*rod.bending_pair())
+    return 2.0 * ulp * float(np.max(rod.EA / le + B / le**3))
 
 
 def _length_multipliers(t: np.ndarray, free: np.ndarray, change: np.ndarray):
@@ -287,12 +288,17 @@ def _nodes_of(q: np.ndarray, n: int) -> np.ndarray:
 
 def force_scale(rod: Rod, boundary: Boundary) -> float:
     """Force scale of a rod (force units, as the residual): B_max / L² (the Euler buckling
-    load scale) plus the dead end loads |F| + |M| / L."""
+    load scale) plus the dead end loads |F| + |M| / L and the total distributed load
+    ∫ |q| ds."""
     L = float(np.sum(rod.rest_lengths))
-    f = float(np.max(rod.B)) / L**2
+    f = float(np.max(np.maximum(*rod.bending_pair()))) / L**2
     for end in (boundary.start, boundary.end):
         if end.loaded:
             f += float(np.linalg.norm(end.force)) + float(np.linalg.norm(end.couple)) / L
+    if boundary.load is not None:
+        w = boundary.load_weights(rod.rest_lengths)
+        q = boundary.load.values(rod.arclength_nodes())
+        f += float(w @ np.linalg.norm(q, axis=1))
     return f
 
 
