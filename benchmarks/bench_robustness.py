@@ -33,7 +33,8 @@ from derod.scene import load_scene
 from derod.scene.setup import setup
 from derod.solvers.relax import relax
 
-SCENES = ("fig1a", "fig1b", "fig1c", "cantilever", "intrinsic", "twisted_straight")
+SCENES = ("fig1a", "fig1b", "fig1c", "cantilever", "intrinsic", "twisted_straight",
+          "self_weight")
 HELICES = ("fig1a", "fig1b", "fig1c")
 EDGES = (50, 100, 200, 400, 1000, 2000, 4000)
 SEEDS = (1, 2, 3, 4, 5)

@@ -274,11 +274,11 @@ def corpus() -> dict[str, tuple[Writer, tuple[str, ...]]]:
     cases["boundary-bad-kind"] = (_variant(_set("boundary", bad_kind)), ("'boundary'", "glue"))
     cases["boundary-no-end"] = (_variant(_set("boundary", no_end)), ("'boundary'", "end"))
     cases["boundary-end-list"] = (_variant(_set("boundary", end_not_object)), ("'boundary'",))
-    for name, value in (("3", np.array(3)), ("float", np.array(1.0)),
+    for name, value in (("4", np.array(4)), ("float", np.array(1.0)),
                         ("array", np.array([1])), ("text", np.array("1"))):
         cases[f"format_version-{name}"] = (
             _variant(_set("format_version", lambda a, m, v=value: v)), ("version",)
-            if name == "3" else ("'format_version'",))
+            if name == "4" else ("'format_version'",))
     cases["format_version-missing"] = (_variant(_drop("format_version")), ("'format_version'",))
     cases["format_version-pickled"] = (_variant(_set("format_version", _pickled)),
                                        ("'format_version'", "pickle"))
@@ -339,7 +339,7 @@ def test_the_corpus_is_generated_and_the_good_state_loads(corpus_dir, good, tmp_
     path = tmp_path / "good.npz"
     _savez(path, good)
     st = read_state(path)
-    assert st.rod.n_edges == EDGES and st.status == "converged" and st.version == 2
+    assert st.rod.n_edges == EDGES and st.status == "converged" and st.version == 3
     # real dtypes that convert exactly are accepted; so is a compressed archive
     lowered = dict(good, B=good["B"].astype(np.float32), theta=good["theta"].astype(np.int64))
     _savez(tmp_path / "f32.npz", lowered)

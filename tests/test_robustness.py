@@ -16,7 +16,8 @@ from derod.solvers.problem import ROUNDOFF_FACTOR, roundoff_floor
 from derod.solvers.relax import relax
 from derod.solvers.result import Status
 
-SCENES = ("fig1a", "fig1b", "fig1c", "cantilever", "intrinsic", "twisted_straight")
+SCENES = ("fig1a", "fig1b", "fig1c", "cantilever", "intrinsic", "twisted_straight",
+          "self_weight")
 
 
 def scene_setup(name: str, edges: int, seed: int = 1, perturbation: float | None = None):

@@ -111,6 +111,11 @@ def test_special_scenes():
     assert cant.boundary.end_force == (0.5, 0.0, 0.0)
     assert (cant.rod.length, cant.rod.edges) == (1.0, 50)
 
+    sw = load_scene("self_weight")
+    assert sw.lancret is None and sw.load.per_length == (-3.0, 0.0, 0.0)
+    assert sw.raw["load"] == {"per_length": [-3.0, 0.0, 0.0]}
+    assert (sw.boundary.start, sw.boundary.end) == ("clamp", "free")
+
 
 def test_resolve_scene_path(tmp_path, monkeypatch):
     assert resolve_scene_path("fig1b").name == "fig1b.toml"

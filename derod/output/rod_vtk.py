@@ -8,14 +8,16 @@ Fields of ``rod.vtu`` (lab frame, scaled units; docs/physics.md §8):
   moment at each vertex: what the part beyond exerts on the part before, about the vertex),
   ``moment_magnitude``; with a closed form ``*_closed_form`` and ``*_error`` for curvature,
   torsion and twist, and ``centerline_error`` (|x − X(s)|);
-* cell data (per edge): ``edge_length``, ``strain``, ``B``, ``C``, ``force`` (the internal force
+* cell data (per edge): ``edge_length``, ``strain``, ``B`` (an anisotropic rod has ``B1``, the
+  stiffness against k1, and ``B2``, against k2, instead), ``C``, ``force`` (the internal force
   resultant on the edge: what the part beyond exerts on the part before) and
   ``force_magnitude``.
 
 ``tube.vtu`` carries the scalar point fields plus ``B``, ``C`` (node averages), ``d1``, ``d2``
 and ``Normals`` (the active normals); its radius is ``tube_radius`` (default: the rod's section
 radius, :data:`derod.model.rod.DEFAULT_RADIUS` unless the scene sets ``rod.radius``), scaled
-along the rod by (B/B(0))^(1/4) as for a solid section of one material.
+along the rod by (B/B(0))^(1/4) as for a solid section of one material (√(B1 B2) for B of an
+anisotropic rod).
 """
 
 from __future__ import annotations
@@ -88,10 +90,12 @@ def rod_fields(rod: Rod, helix: LancretHelix | None = None,
         err = np.full(n + 1, np.nan)
         err[inside] = np.linalg.norm(rod.nodes[inside] - helix.centerline(sn[inside]), axis=1)
         pd["centerline_error"] = err
+    B1, B2 = rod.bending_pair()
+    bending = {"B1": B1, "B2": B2} if rod.anisotropic else {"B": rod.B}
     cd = {
         "edge_length": np.linalg.norm(np.diff(rod.nodes, axis=0), axis=1),
         "strain": rod.strain(),
-        "B": rod.B,
+        **bending,
         "C": rod.C,
         "force": force,
         "force_magnitude": np.linalg.norm(force, axis=1),
@@ -128,7 +132,8 @@ def write_vtk(rod: Rod, out_dir: str | Path, helix: LancretHelix | None = None,
     d1, _ = rod.material_frame()
     nodal = node_fields(rod, helix, boundary)
     r0 = DEFAULT_RADIUS if tube_radius is None else float(tube_radius)
-    radius = scaled_radius(nodal["B"], r0)
+    B = nodal["B"] if "B" in nodal else np.sqrt(nodal["B1"] * nodal["B2"])
+    radius = scaled_radius(B, r0)
     tube_pd = {k: v for k, v in nodal.items() if v.ndim == 1 or k in ("d1", "d2")}
     written.append(write_mesh(out / "tube.vtu", tube_mesh(rod.nodes, d1, radius,
                                                           point_data=tube_pd), fd, note))

@@ -1,16 +1,20 @@
 """``state.npz``: everything needed to export or resume a rod, in a versioned format.
 
-Format version 2 (all arrays float64 unless noted; version 1, without ``radius``, ``s_start``
-and ``meta``, is still read, with the defaults 0.05, 0 and no couple tangents):
+Format version 3 (all arrays float64 unless noted). Older versions are still read: version 2
+has no ``B2`` (an isotropic rod), version 1 neither ``radius``, ``s_start`` nor ``meta`` (the
+defaults 0.05, 0 and no couple tangents):
 
 ========================  =========  ==============================================
 key                       shape      meaning
 ========================  =========  ==============================================
 ``format``                ()         the string ``"derod-state"``
-``format_version``        () int     2
+``format_version``        () int     3
 ``nodes``                 (N+1, 3)   node positions
 ``theta``                 (N,)       twist angles from the reference directors
-``B``, ``C``, ``EA``      (N,)       stiffness per edge
+``B``, ``C``, ``EA``      (N,)       stiffness per edge (``B``: B1, against k1)
+``B2``                    (N,)       B2, against k2 (= ``B`` for an isotropic rod); v3
+                                     (the material frame d1, d2 of every edge is that of
+                                     ``ref_directors`` turned by ``theta``)
 ``rest_lengths``          (N,)       rest edge lengths
 ``rest_kappa``            (N-1, 4)   rest material curvatures
 ``rest_twist``            (N-1,)     rest twists
@@ -22,7 +26,10 @@ key                       shape      meaning
 ``s_start``               ()         rest arclength of node 0 (−h/2 after a centred clamp)
 ``meta``                  () str     JSON: the reference tangents of end couples
 ``boundary``              () str     JSON of the boundary conditions (kinds, rotations,
-                                     loads, clamp positions and orientations)
+                                     loads, clamp positions and orientations) and of the
+                                     distributed load ``load.per_length``: per component a
+                                     number, ``{"expression", "L"}`` or samples ``{"s",
+                                     "values"}`` (a Python callable, sampled at the nodes)
 ``scene``                 () str     JSON of the resolved scene (may be ``{}``)
 ``status``                () str     status of the run that wrote it
 ========================  =========  ==============================================
@@ -52,16 +59,17 @@ from typing import IO, Any
 import numpy as np
 import numpy.lib.format as npy_format
 
-from derod.errors import DerodError
-from derod.model.boundary import Boundary, End
+from derod.errors import DerodError, ExpressionError
+from derod.model.boundary import Boundary, End, LineLoad
 from derod.model.rod import Rod
 from derod.output.files import atomic_savez, open_regular_file, to_jsonable
+from derod.scene.expressions import BoundExpression, parse_expression
 
 __all__ = ["FORMAT_VERSION", "StateFile", "boundary_from_dict", "boundary_to_dict",
            "load_start", "load_state", "read_state", "save_state"]
 
-FORMAT_VERSION = 2
-_READABLE_VERSIONS = (1, 2)
+FORMAT_VERSION = 3
+_READABLE_VERSIONS = (1, 2, 3)
 MAX_EDGES = 10_000_000  # as rod.edges in a scene
 _ROD_KEYS = ("nodes", "theta", "B", "C", "EA", "rest_lengths", "rest_kappa", "rest_twist",
              "ref_tangents", "ref_directors", "ref_twist")
@@ -100,7 +108,67 @@ class StateFile:
     version: int
 
 
-def boundary_to_dict(b: Boundary) -> dict:
+class SampledLoad:
+    """A load component given by samples: linear interpolation in s (picklable)."""
+
+    def __init__(self, s: np.ndarray, values: np.ndarray) -> None:
+        self.s = np.asarray(s, dtype=float)
+        self.values = np.asarray(values, dtype=float)
+        if (self.s.ndim != 1 or self.s.shape != self.values.shape or self.s.size < 2
+                or not (np.diff(self.s) > 0).all() or not np.isfinite(self.values).all()):
+            raise ValueError("load samples must be finite, with increasing s, of equal length")
+
+    def __call__(self, s: np.ndarray) -> np.ndarray:
+        return np.interp(s, self.s, self.values)
+
+
+def _load_to_json(load: LineLoad | None, s_nodes: np.ndarray | None) -> dict | None:
+    """The JSON form of a distributed load (see the module table); a component that is
+    neither a number nor a scene expression is sampled at ``s_nodes``."""
+    if load is None:
+        return None
+    comps: list = []
+    for c in load.per_length:
+        if not callable(c):
+            comps.append(float(c))
+        elif isinstance(c, BoundExpression):
+            comps.append({"expression": c.text, "L": c.L})
+        elif isinstance(c, SampledLoad):
+            comps.append({"s": c.s.tolist(), "values": c.values.tolist()})
+        elif s_nodes is not None:
+            comps.append({"s": list(map(float, s_nodes)),
+                          "values": list(map(float, np.broadcast_to(c(s_nodes),
+                                                                    s_nodes.shape)))})
+        else:
+            raise ValueError("a load given by a Python callable needs the node arclengths")
+    return {"per_length": comps}
+
+
+def _load_from_json(d: Any) -> LineLoad | None:
+    if d is None:
+        return None
+    if not isinstance(d, dict) or not isinstance(d.get("per_length"), list):
+        raise TypeError("'load' must be a JSON object with a list 'per_length'")
+    comps: list = []
+    for c in d["per_length"]:
+        if isinstance(c, dict) and "expression" in c:
+            try:
+                comps.append(parse_expression(str(c["expression"]), where="load.per_length")
+                             .bind(float(c["L"])))
+            except ExpressionError as exc:
+                raise ValueError(str(exc)) from None
+        elif isinstance(c, dict):
+            comps.append(SampledLoad(c["s"], c["values"]))
+        elif isinstance(c, int | float) and not isinstance(c, bool):
+            comps.append(float(c))
+        else:
+            raise TypeError(f"a load component must be a number or an object, got {c!r}")
+    return LineLoad(tuple(comps))
+
+
+def boundary_to_dict(b: Boundary, s_nodes: np.ndarray | None = None) -> dict:
+    """JSON form of ``b``; ``s_nodes``: where a load component given as a Python callable
+    is sampled."""
     out = {}
     for side, e in (("start", b.start), ("end", b.end)):
         d = {"kind": e.kind, "rotation": e.rotation, "force": list(e.force),
@@ -110,6 +178,9 @@ def boundary_to_dict(b: Boundary) -> dict:
         if e.orientation is not None:
             d["orientation"] = [list(r) for r in e.orientation]
         out[side] = d
+    load = _load_to_json(b.load, s_nodes)
+    if load is not None:
+        out["load"] = load
     return out
 
 
@@ -125,20 +196,21 @@ def boundary_from_dict(d: dict) -> Boundary:
         ends.append(End(str(e["kind"]), float(e["rotation"]), tuple(e["force"]),
                         tuple(e["couple"]), position=e.get("position"),
                         orientation=e.get("orientation")))
-    return Boundary(*ends)
+    return Boundary(*ends, load=_load_from_json(d.get("load")))
 
 
 def save_state(path: str | Path, rod: Rod, boundary: Boundary, scene: dict | None = None,
                status: str = "") -> Path:
     """Write ``rod`` and ``boundary`` atomically to ``path``."""
     arrays = {k: getattr(rod, k) for k in _ROD_KEYS}
+    arrays["B2"] = rod.bending_pair()[1]
     return atomic_savez(
         path, format=np.array("derod-state"), format_version=np.array(FORMAT_VERSION),
         applied_rotation=np.asarray(rod.meta.get("applied_rotation", (0.0, 0.0)), dtype=float),
         radius=np.array(float(rod.radius)), s_start=np.array(float(rod.s_start)),
         meta=np.array(json.dumps(to_jsonable(
             {"couple_tangents": rod.meta.get("couple_tangents", {})}))),
-        boundary=np.array(json.dumps(boundary_to_dict(boundary))),
+        boundary=np.array(json.dumps(boundary_to_dict(boundary, rod.arclength_nodes()))),
         scene=np.array(json.dumps(to_jsonable(scene or {}))), status=np.array(status),
         **arrays,
     )
@@ -317,6 +389,15 @@ def _validate(a: _Archive, path: Path) -> StateFile:
     applied = tuple(float(v) for v in arrays.pop("applied_rotation"))
     meta: dict[str, Any] = {"applied_rotation": applied}
     extra: dict[str, float] = {}
+    extra_b2 = None
+    if version >= 3:
+        B2 = a.numeric("B2", (n,), f"one per edge; 'nodes' has {n} edges")
+        if not (B2 > 0).all():
+            j = int(np.argmax(~(B2 > 0)))
+            raise a.error(f"must be positive on every edge, got {float(B2[j]):g} at edge {j}",
+                          "B2")
+        if not np.array_equal(B2, arrays["B"]):
+            extra_b2 = B2
     if version >= 2:
         radius = float(a.numeric("radius", ()).reshape(-1)[0])
         if not radius > 0:
@@ -332,7 +413,7 @@ def _validate(a: _Archive, path: Path) -> StateFile:
         if tangents:
             meta["couple_tangents"] = {k: tuple(float(c) for c in v)
                                        for k, v in tangents.items()}
-    rod = Rod(**arrays, meta=meta, **extra)
+    rod = Rod(**arrays, meta=meta, **extra, B2=extra_b2)
     return StateFile(path=path, rod=rod, boundary=boundary, scene=scene, status=status,
                      version=version)
 

@@ -31,6 +31,7 @@ from derod.scene.schema import (
 from derod.scene.spec import (
     BoundarySpec,
     LancretSpec,
+    LoadSpec,
     OutputSpec,
     RodSpec,
     Scene,
@@ -65,6 +66,7 @@ def build(data: Mapping[str, Any], source: str, checker: Checker) -> Scene:
     rod = _rod(data, checker, has_lancret)
     lancret = _lancret(data, checker, rod) if has_lancret else None
     boundary = _boundary(data, checker, has_lancret, rod.get("edges"))
+    load = _load(data, checker, rod["length"], rod["edges"], boundary)
     start = _start(data, checker)
     solver = _solver(data, checker)
     output = _output(data, checker, name, rod["radius"])
@@ -76,8 +78,11 @@ def build(data: Mapping[str, Any], source: str, checker: Checker) -> Scene:
         twisting=readonly(rod["twisting"]), stretching=readonly(rod["stretching"]),
         radius=rod["radius"], shape=None if rod["shape"] is None else readonly(rod["shape"]),
         rest=rod["rest"], bending_fn=rod["bending_fn"], twisting_fn=rod["twisting_fn"],
+        bending2=None if rod["bending2"] is None else readonly(rod["bending2"]),
+        bending2_fn=rod["bending2_fn"], director=rod["director"],
     )
-    raw_rod: dict[str, Any] = {k: rod["raw"][k] for k in ("length", "edges", "bending",
+    bend_keys = ("bending",) if rod["bending2"] is None else ("bending1", "bending2")
+    raw_rod: dict[str, Any] = {k: rod["raw"][k] for k in ("length", "edges", *bend_keys,
                                                           "twisting")}
     if rod["raw"]["stretching"] is not None:
         raw_rod["stretching"] = rod["raw"]["stretching"]
@@ -85,28 +90,34 @@ def build(data: Mapping[str, Any], source: str, checker: Checker) -> Scene:
     if lancret is None:
         raw_rod["shape"] = rod["raw"]["shape"]
         raw_rod["rest"] = rod["rest"]
+        if rod["director"] is not None:
+            raw_rod["director"] = list(rod["director"])
     raw: dict[str, Any] = {"title": title, "rod": raw_rod}
     if lancret is not None:
         raw["lancret"] = {"M3": lancret.M3, "kappa0": lancret.kappa0, "K0": lancret.K0}
     raw["boundary"] = {k: (list(v) if isinstance(v, tuple) else v)
                        for k, v in vars(boundary).items()}
+    if load is not None:
+        raw["load"] = {"per_length": [c if isinstance(c, float) else c.text
+                                      for c in load.per_length]}
     raw["start"] = {"perturbation": start.perturbation, "seed": start.seed}
     if start.state is not None:
         raw["start"]["state"] = str(start.state)
     raw["solver"] = {k: v for k, v in vars(solver).items() if v is not None}  # TOML: no null
     raw["output"] = {"dir": str(output.dir), "tube_radius": output.tube_radius}
     return Scene(title=title, source=source, rod=rod_spec, lancret=lancret, boundary=boundary,
-                 start=start, solver=solver, output=output, raw=raw)
+                 start=start, solver=solver, output=output, raw=raw, load=load)
 
 
 def _rod(data: Mapping[str, Any], checker: Checker, has_lancret: bool) -> dict[str, Any]:
     """The [rod] values (None where missing or invalid) and their ``raw`` forms."""
     out: dict[str, Any] = dict.fromkeys(
         ("length", "edges", "radius", "bending", "twisting", "stretching", "bending_fn",
-         "twisting_fn", "shape"))
+         "twisting_fn", "shape", "bending2", "bending2_fn"))
     out["rest"] = "straight"
+    out["director"] = None  # not given: +x (a rod.shape whose first edge is near x: +y)
     out["raw"] = {"length": None, "edges": None, "bending": None, "twisting": None,
-                  "stretching": None, "shape": "straight"}
+                  "stretching": None, "shape": "straight", "bending1": None, "bending2": None}
     rod = table(data, "rod")
     if "rod" not in data:
         required = ", ".join(f"rod.{k}" for k in REQUIRED["rod"])
@@ -132,7 +143,8 @@ def _rod(data: Mapping[str, Any], checker: Checker, has_lancret: bool) -> dict[s
                      checker.real(rod, "rod", "radius", default("rod.radius"), positive=True))
     out.update(length=length, edges=edges, radius=radius)
     out["raw"].update(length=length, edges=edges)
-    for key in ("bending", "twisting", "stretching"):
+    _bending(rod, checker, length, edges, has_lancret, out)
+    for key in ("twisting", "stretching"):
         arr, fn, raw = checker.stiffness(rod, key, length, edges, key != "stretching")
         out[key] = arr
         out["raw"][key] = raw
@@ -147,6 +159,7 @@ def _rod(data: Mapping[str, Any], checker: Checker, has_lancret: bool) -> dict[s
                 )
     _shape(rod, checker, edges, out)
     out["rest"] = checker.choice(rod, "rod", "rest", default("rod.rest"), ("straight", "initial"))
+    _director(rod, checker, has_lancret, out)
     shape = out["shape"]
     if out["rest"] == "initial" and shape is not None and length is not None:
         polyline = float(np.sum(np.linalg.norm(np.diff(shape, axis=0), axis=1)))
@@ -155,21 +168,88 @@ def _rod(data: Mapping[str, Any], checker: Checker, has_lancret: bool) -> dict[s
                 f"rod.length = {num(length)} differs from the length {num(polyline)} of "
                 "rod.shape, which is the rest shape (rod.rest = 'initial')"
             )
+    anisotropic = out["raw"]["bending1"] is not None or out["raw"]["bending2"] is not None
     if (out["stretching"] is None and out["bending"] is not None and radius is not None
-            and out["raw"]["stretching"] is None):
+            and out["raw"]["stretching"] is None
+            and (out["bending2"] is not None or not anisotropic)):
         with np.errstate(all="ignore"):
-            ea = 4.0 * out["bending"] / radius**2  # docs/physics.md §3: EA = 4B/r²
+            # docs/physics.md §3: EA = 4B/r², 4 √(B1 B2)/r² for an anisotropic section
+            b = (out["bending"] if out["bending2"] is None
+                 else np.sqrt(out["bending"] * out["bending2"]))
+            ea = 4.0 * b / radius**2
         if np.all(np.isfinite(ea)) and np.max(ea) <= STIFFNESS_MAX:
             out["stretching"] = ea
         else:
             checker.add(f"rod.radius = {show(radius)} makes the default EA = 4 B / radius² "
                         f"exceed {STIFFNESS_MAX:g}: give rod.stretching, or a larger radius")
-    for key in ("bending", "twisting", "stretching"):
+    for key in ("bending", "bending2", "twisting", "stretching"):
         arr = out[key]
         if arr is not None and np.max(arr) > STIFFNESS_MAX:
-            checker.add(f"rod.{key}: at most {STIFFNESS_MAX:g}, got {num(np.max(arr))}")
+            name = "bending1" if key == "bending" and anisotropic else key
+            checker.add(f"rod.{name}: at most {STIFFNESS_MAX:g}, got {num(np.max(arr))}")
             out[key] = None
     return out
+
+
+def _bending(rod: Mapping, checker: Checker, length: float | None, edges: int | None,
+             has_lancret: bool, out: dict[str, Any]) -> None:
+    """``rod.bending`` (isotropic), or ``rod.bending1`` and ``rod.bending2`` (anisotropic:
+    ``out["bending"]`` is then B1 and ``out["bending2"]`` B2)."""
+    given = [k for k in ("bending1", "bending2") if k in rod]
+    if "bending" in rod and given:
+        checker.add(f"rod.{given[0]} conflicts with rod.bending: give rod.bending (an "
+                    "isotropic section) or rod.bending1 and rod.bending2, not both")
+        return
+    if not given:
+        if "bending" not in rod:
+            checker.add("missing required key 'rod.bending' (B(s), the bending stiffness; or "
+                        "rod.bending1 and rod.bending2 for an anisotropic section)")
+            return
+        arr, fn, raw = checker.stiffness(rod, "bending", length, edges, True)
+        out.update(bending=arr, bending_fn=fn)
+        out["raw"]["bending"] = raw
+        return
+    if has_lancret:
+        checker.add(f"rod.{given[0]} conflicts with [lancret] (the Lancret closed form is for "
+                    "an isotropic section): use rod.bending")
+        return
+    if len(given) == 1:
+        other = "bending2" if given[0] == "bending1" else "bending1"
+        checker.add(f"missing key 'rod.{other}' (rod.{given[0]} is given: an anisotropic "
+                    "section needs both rod.bending1 and rod.bending2)")
+    results = {}
+    for key in given:
+        arr, fn, raw = checker.stiffness(rod, key, length, edges, True)
+        results[key] = arr, fn
+        out["raw"][key] = raw
+    if len(given) == 2:
+        (b1, f1), (b2, f2) = results["bending1"], results["bending2"]
+        if b1 is not None and b2 is not None:
+            out.update(bending=b1, bending_fn=f1, bending2=b2, bending2_fn=f2)
+
+
+def _director(rod: Mapping, checker: Checker, has_lancret: bool, out: dict[str, Any]) -> None:
+    """``rod.director``: a finite 3-vector normal to the first edge (+z for a straight
+    start, the first edge of rod.shape)."""
+    if "director" not in rod:
+        return
+    if has_lancret:
+        checker.add("rod.director conflicts with [lancret] (the Lancret closed form sets the "
+                    "material frame): remove it")
+        return
+    vec = checker.vector(rod, "rod", "director", default("rod.director"))
+    if vec is None:
+        return
+    d = np.array(vec)
+    shape = out["shape"]
+    t = np.array([0.0, 0.0, 1.0]) if shape is None else np.diff(shape[:2], axis=0)[0]
+    t = t / np.linalg.norm(t)
+    where = "+z, the straight rod" if shape is None else "the first edge of rod.shape"
+    if not np.linalg.norm(d - (d @ t) * t) > 1e-9 * max(np.linalg.norm(d), 1e-300):
+        checker.add(f"rod.director: must not be parallel to the rod ({where}), got "
+                    f"{show(list(vec))}")
+        return
+    out["director"] = vec
 
 
 def _shape(rod: Mapping, checker: Checker, edges: int | None, out: dict[str, Any]) -> None:
@@ -290,6 +370,32 @@ def _boundary(data: Mapping[str, Any], checker: Checker, has_lancret: bool,
     if any(v is None for v in values.values()):
         return None
     return BoundarySpec(**values)
+
+
+def _load(data: Mapping[str, Any], checker: Checker, length: float | None, edges: int | None,
+          boundary: BoundarySpec | None) -> LoadSpec | None:
+    """[load]: ``per_length``, checked finite at the nodes where it will be evaluated (the
+    rest arclengths of the rod as placed for its ends, docs/physics.md §4)."""
+    lt = table(data, "load")
+    if lt is None:
+        return None
+    comps = checker.vector_profile(lt, "load", "per_length", length)
+    if comps is None or length is None or edges is None or boundary is None:
+        return None
+    c = (boundary.start == "clamp") + (boundary.end == "clamp")
+    h = length / (edges - 0.5 * c)
+    s = (-0.5 * h if boundary.start == "clamp" else 0.0) + h * np.arange(edges + 1)
+    for fn in comps:
+        if isinstance(fn, float):
+            continue
+        try:
+            fn(s)
+        except ExpressionError as exc:
+            checker.add(str(exc))
+            return None
+    if all(isinstance(fn, float) and fn == 0.0 for fn in comps):
+        return None
+    return LoadSpec(per_length=comps)
 
 
 def _start(data: Mapping[str, Any], checker: Checker) -> StartSpec | None:

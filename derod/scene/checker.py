@@ -157,8 +157,10 @@ class Checker:
             return None
         return value
 
-    def vector(self, table: Mapping, section: str, key: str) -> tuple[float, float, float] | None:
-        value = table.get(key, (0.0, 0.0, 0.0))
+    def vector(self, table: Mapping, section: str, key: str,
+               default: tuple[float, float, float] = (0.0, 0.0, 0.0)
+               ) -> tuple[float, float, float] | None:
+        value = table.get(key, default)
         name = f"{section}.{key}"
         if (
             not isinstance(value, list | tuple | np.ndarray)
@@ -172,6 +174,37 @@ class Checker:
             self.add(f"{name}: expected finite numbers, got {show(list(vec))}")
             return None
         return vec  # type: ignore[return-value]
+
+    def vector_profile(self, table: Mapping, section: str, key: str, length: float | None
+                       ) -> tuple | None:
+        """A list of 3 numbers or expressions in s and L (default zeros): each component a
+        float or the expression bound to ``length``; None after reporting a problem."""
+        value = table.get(key, (0.0, 0.0, 0.0))
+        name = f"{section}.{key}"
+        if not isinstance(value, list | tuple) or len(value) != 3:
+            self.add(f"{name}: expected a list of 3 numbers or expressions in s and L, got "
+                     f"{show(value)}")
+            return None
+        out: list = []
+        for k, v in enumerate(value):
+            where = f"{name}[{k}]"
+            if is_real(v):
+                if not math.isfinite(float(v)):
+                    self.add(f"{where}: expected a finite number, got {show(float(v))}")
+                    return None
+                out.append(float(v))
+            elif isinstance(v, str):
+                try:
+                    expr = parse_expression(v, where=where)
+                except ExpressionError as exc:
+                    self.add(str(exc))
+                    return None
+                out.append(None if length is None else expr.bind(length))
+            else:
+                self.add(f"{where}: expected a number or an expression in s and L, got "
+                         f"{show(v)}")
+                return None
+        return tuple(out)
 
     # -- files -------------------------------------------------------------------------------
 

@@ -4,7 +4,8 @@ A scene is a TOML file with a top-level ``title`` and the sections below; every 
 optional unless it is *required*. :data:`SCHEMA` is the one source for the key names, their
 help text and their defaults: the builders (:mod:`derod.scene.build`) read defaults from it,
 ``derod validate --keys`` prints it, and a test checks that the README's scene-format table
-names every key. Stiffness profiles (``rod.bending``, ``rod.twisting``, ``rod.stretching``) are
+names every key. Stiffness profiles (``rod.bending`` or ``rod.bending1`` with ``rod.bending2``,
+``rod.twisting``, ``rod.stretching``) are
 an expression in ``s`` and ``L``, a number, a list of one value per edge, or the path of a
 ``.npy``/``.csv`` file; they are sampled at the edge midpoints ``s_j = (j + 1/2) L / edges``.
 Relative file paths are taken relative to the scene file (to the current directory for
@@ -50,7 +51,14 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "length": Key("the rod length L", MISSING, "> 0"),
         "edges": Key("the number of edges", MISSING,
                      "integer >= 3 (>= 4 with both ends clamped)"),
-        "bending": Key("B(s), the bending stiffness", MISSING, "profile, > 0 everywhere"),
+        "bending": Key("B(s), the bending stiffness", None,
+                       "profile, > 0 everywhere; required unless rod.bending1 and rod.bending2 "
+                       "are given instead"),
+        "bending1": Key("B1(s), the stiffness against the curvature k1 (bending about d1)", None,
+                        "profile, > 0; with rod.bending2 for an anisotropic section, instead of "
+                        "rod.bending; not with [lancret] (docs/physics.md §3)"),
+        "bending2": Key("B2(s), the stiffness against the curvature k2 (bending about d2)", None,
+                        "as bending1: a force along d1 bends the rod about d2, against B2"),
         "twisting": Key("C(s), the twisting stiffness", MISSING, "profile, > 0 everywhere"),
         "stretching": Key("EA(s), the stretching stiffness", None,
                           "profile; default 4 B / radius²"),
@@ -61,6 +69,12 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "rest": Key("the rest shape", "straight",
                     '"straight" or "initial" (the initial shape is stress free); '
                     "not with [lancret]"),
+        "director": Key("the material director d1 at the start", (1.0, 0.0, 0.0),
+                        "[dx, dy, dz] not parallel to the first edge (+z for a straight rod), "
+                        "projected normal to it: d1 of every edge of a straight start, of the "
+                        "first edge of rod.shape (transported along it); default +x, so "
+                        "d2 = +y (+y for a rod.shape whose first edge is within 26° of x); "
+                        "not with [lancret]"),
     },
     "lancret": {
         "M3": Key("the torsional moment", MISSING, "!= 0"),
@@ -88,6 +102,12 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "start_turn": Key("the turn of a clamped start", _ZERO3,
                           "axis-angle [rx, ry, rz] (rad) about the end point (clamps only)"),
         "end_turn": Key("the turn of a clamped end", _ZERO3, "as start_turn"),
+    },
+    "load": {
+        "per_length": Key("the dead load per unit length q(s)", _ZERO3,
+                          "[qx, qy, qz] (force/length, lab frame): numbers or expressions in s "
+                          "and L, e.g. [0, 0, -1] (self-weight along -z); lumped on the nodes "
+                          "(docs/physics.md §4)"),
     },
     "start": {
         "perturbation": Key("the perturbation amplitude", 0.0,

@@ -7,10 +7,11 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from derod.errors import DerodError
-from derod.model.boundary import Boundary, End, EndError, axis_angle, clamp_frame
+from derod.model.boundary import Boundary, End, EndError, LineLoad, axis_angle, clamp_frame
 from derod.model.discretize import perturb, rod_on_helix
 from derod.model.lancret import LancretHelix
 from derod.model.rod import Rod
+from derod.scene.schema import default
 from derod.scene.spec import Scene
 
 
@@ -63,8 +64,10 @@ def _end(b, side: str) -> End:
 
 
 def boundary_of(scene: Scene) -> Boundary:
+    """The scene's end conditions and its distributed load ([load], if any)."""
     b = scene.boundary
-    return Boundary(_end(b, "start"), _end(b, "end"))
+    load = None if scene.load is None else LineLoad(scene.load.per_length)
+    return Boundary(_end(b, "start"), _end(b, "end"), load=load)
 
 
 def _moved(boundary: Boundary, rod: Rod, scene: Scene) -> Boundary:
@@ -93,7 +96,7 @@ def _moved(boundary: Boundary, rod: Rod, scene: Scene) -> Boundary:
             ends[side] = replace(end, position=tuple(pos), orientation=R @ frame)
         except DerodError as exc:
             raise DerodError(f"boundary.{side}_{moves[-1][0]}: {exc}") from None
-    return Boundary(ends["start"], ends["end"])
+    return replace(boundary, start=ends["start"], end=ends["end"])
 
 
 def setup(scene: Scene) -> Setup:
@@ -109,19 +112,27 @@ def setup(scene: Scene) -> Setup:
     sm = boundary.edge_midpoints(spec.length, spec.edges)
     B = np.array(spec.bending) if spec.bending_fn is None else np.asarray(spec.bending_fn(sm))
     C = np.array(spec.twisting) if spec.twisting_fn is None else np.asarray(spec.twisting_fn(sm))
+    B2 = None
+    if spec.bending2 is not None:
+        B2 = (np.array(spec.bending2) if spec.bending2_fn is None
+              else np.asarray(spec.bending2_fn(sm)))
     EA = np.array(spec.stretching)
-    if np.allclose(EA, 4.0 * np.asarray(spec.bending) / spec.radius**2, rtol=1e-14, atol=0.0):
-        EA = 4.0 * B / spec.radius**2  # the derived default follows the resampled B
+    bmean = (np.asarray(spec.bending) if spec.bending2 is None
+             else np.sqrt(np.asarray(spec.bending) * np.asarray(spec.bending2)))
+    if np.allclose(EA, 4.0 * bmean / spec.radius**2, rtol=1e-14, atol=0.0):
+        # the derived default follows the resampled B (√(B1 B2) for an anisotropic section)
+        EA = 4.0 * (B if B2 is None else np.sqrt(B * B2)) / spec.radius**2
     if helix is not None:
         rod = rod_on_helix(helix, spec.edges, B, C, EA, radius=spec.radius, boundary=boundary)
         scale = helix.r0 if helix.kappa0 > 0 else spec.length
     else:
         if spec.shape is None:
             rod = Rod.straight(spec.length, spec.edges, B, C, EA, radius=spec.radius,
-                               boundary=boundary)
+                               boundary=boundary, B2=B2,
+                               director=spec.director or default("rod.director"))
         else:
             rod = Rod.from_nodes(np.array(spec.shape), B, C, EA, rest=spec.rest,
-                                 radius=spec.radius)
+                                 radius=spec.radius, B2=B2, d1_first=spec.director)
         scale = spec.length
     boundary = _moved(boundary, rod, scene)
     fixed = (2 if boundary.start.kind == "clamp" else 1 if boundary.start.kind == "pin" else 0,

@@ -26,9 +26,16 @@ class RodSpec:
     rest: str  # "straight" | "initial"
     bending_fn: Callable[[np.ndarray], np.ndarray] | None  # continuous B(s); None for arrays
     twisting_fn: Callable[[np.ndarray], np.ndarray] | None
+    # anisotropic section (rod.bending1/bending2): ``bending`` holds B1, these B2; else None
+    bending2: np.ndarray | None = None
+    bending2_fn: Callable[[np.ndarray], np.ndarray] | None = None
+    director: tuple[float, float, float] | None = None  # rod.director, d1 at the start (None:
+    #   not given: +x, or +y for a rod.shape whose first edge is within 26° of x)
 
     def __repr__(self) -> str:
-        return (f"RodSpec(edges={self.edges}, length={self.length:.6g}, B={span(self.bending)}, "
+        bend = (f"B={span(self.bending)}" if self.bending2 is None
+                else f"B1={span(self.bending)}, B2={span(self.bending2)}")
+        return (f"RodSpec(edges={self.edges}, length={self.length:.6g}, {bend}, "
                 f"C={span(self.twisting)}, EA={span(self.stretching)})")
 
     @property
@@ -65,6 +72,14 @@ class BoundarySpec:
     end_displacement: tuple[float, float, float] = (0.0, 0.0, 0.0)
     start_turn: tuple[float, float, float] = (0.0, 0.0, 0.0)
     end_turn: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class LoadSpec:
+    """[load]: q(s) per unit length, each component a number or a function of s (the scene's
+    expression bound to L)."""
+
+    per_length: tuple
 
 
 @dataclass(frozen=True)
@@ -117,6 +132,7 @@ class Scene:
     solver: SolverSpec
     output: OutputSpec
     raw: dict
+    load: LoadSpec | None = None  # None: no distributed load
 
     def __repr__(self) -> str:
         return (f"Scene({self.name!r}, edges={self.rod.edges}, length={self.rod.length:.6g}, "
