@@ -257,3 +257,16 @@ def test_state_round_trip_of_callable_loads_and_isotropic_rods(tmp_path):
     mid = 0.5 * (s[:-1] + s[1:])
     np.testing.assert_allclose(st.boundary.load.values(mid)[:, 1],
                                0.5 * (s[:-1] ** 2 + s[1:] ** 2), rtol=1e-15)
+
+
+def test_an_override_of_one_bending_form_replaces_the_other():
+    """--set rod.bending1=…/rod.bending2=… on a scene with rod.bending makes it anisotropic
+    (overrides win over the base scene), and --set rod.bending=… makes it isotropic again;
+    in the scene file itself both forms together stay an error."""
+    from derod.scene import load_scene
+
+    sc = load_scene("self_weight", overrides={"rod.bending1": 4.0, "rod.bending2": 1.0})
+    assert sc.rod.bending2 is not None and "bending" not in sc.raw["rod"]
+    back = scene_from_dict(sc.raw, overrides={"rod.bending": 2.0})
+    assert back.rod.bending2 is None and "bending1" not in back.raw["rod"]
+    np.testing.assert_array_equal(back.rod.bending, 2.0)

@@ -15,7 +15,7 @@ from derod.errors import DerodError, SceneError
 from derod.output.files import open_regular_file
 from derod.scene.build import build
 from derod.scene.checker import Checker, show, suggest_key
-from derod.scene.schema import ALL_KEYS, SCHEMA
+from derod.scene.schema import ALL_KEYS, OVERRIDE_REPLACES, SCHEMA
 from derod.scene.spec import Scene
 
 
@@ -173,6 +173,9 @@ def apply_overrides(
         else:
             table[key] = value
             checker.override_keys.add(dotted)
+            for other in OVERRIDE_REPLACES.get(str(dotted), ()):
+                if other not in overrides:  # e.g. rod.bending1 replaces the base's rod.bending
+                    table.pop(other.split(".")[1], None)
     return out
 
 

@@ -138,6 +138,13 @@ SCHEMA: dict[str, dict[str, Key]] = {
                            "> 0; default rod.radius (scaled along the rod by (B/B(0))^(1/4))"),
     },
 }
+#: an override of one of these keys removes the others from the base scene (the isotropic and
+#: the anisotropic bending stiffness exclude each other; overrides win)
+OVERRIDE_REPLACES: dict[str, tuple[str, ...]] = {
+    "rod.bending": ("rod.bending1", "rod.bending2"),
+    "rod.bending1": ("rod.bending",),
+    "rod.bending2": ("rod.bending",),
+}
 REQUIRED: dict[str, tuple[str, ...]] = {
     sec: tuple(k for k, key in keys.items() if key.required) for sec, keys in SCHEMA.items()
 }
