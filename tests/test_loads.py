@@ -270,3 +270,109 @@ def test_an_override_of_one_bending_form_replaces_the_other():
     back = scene_from_dict(sc.raw, overrides={"rod.bending": 2.0})
     assert back.rod.bending2 is None and "bending1" not in back.raw["rod"]
     np.testing.assert_array_equal(back.rod.bending, 2.0)
+
+
+def test_state_versions_2_and_3(tmp_path):
+    """Format 3 carries B2 (an anisotropic rod reads back with its B2 and frame); a format 2
+    file (no B2) still reads, as an isotropic rod; a bad B2 is a one-line error naming it."""
+    from derod.errors import DerodError
+
+    rod = Rod.straight(L, 8, 1.0, 1.0, B2=np.linspace(2.0, 3.0, 8), director=(1.0, 1.0, 0.0))
+    save_state(tmp_path / "v3.npz", rod, Boundary())
+    st = read_state(tmp_path / "v3.npz")
+    assert st.version == 3
+    np.testing.assert_array_equal(st.rod.B2, rod.B2)
+    np.testing.assert_allclose(st.rod.material_frame()[0], rod.material_frame()[0], atol=1e-15)
+    with np.load(tmp_path / "v3.npz") as z:
+        arrays = {k: z[k] for k in z.files}
+    old = dict(arrays, format_version=np.array(2))
+    del old["B2"]
+    np.savez(tmp_path / "v2.npz", **old)
+    st2 = read_state(tmp_path / "v2.npz")
+    assert st2.version == 2 and st2.rod.B2 is None
+    bad = dict(arrays, B2=-arrays["B2"])
+    np.savez(tmp_path / "bad.npz", **bad)
+    with pytest.raises(DerodError, match=r"array 'B2': must be positive on every edge") as e:
+        read_state(tmp_path / "bad.npz")
+    assert "\n" not in str(e.value)
+    del bad["B2"]
+    np.savez(tmp_path / "missing.npz", **bad)
+    with pytest.raises(DerodError, match=r"array 'B2': is missing"):
+        read_state(tmp_path / "missing.npz")
+
+
+# ------------------------------------------------------------------ stability under loads
+def greenhill_load(EA: float) -> float:
+    """q L³/B at which a column clamped at its foot (s = 0) buckles under its own weight q
+    (Greenhill 1881; 7.8373 for EA = ∞). The compression beyond s is N = q (L − s) and the
+    axial strain −N/EA; the linearized moment balance of the slope θ is
+    B θ'' + (1 − N/EA) N θ = 0, θ(0) = 0, θ'(L) = 0: shooting on q."""
+    from scipy.integrate import solve_ivp
+    from scipy.optimize import brentq
+
+    def end_moment(q):
+        def f(s, y):
+            N = q * (L - s)
+            return [y[1], -(1 - N / EA) * N * y[0] / B]
+
+        return solve_ivp(f, (0, L), [0.0, 1.0], rtol=1e-12, atol=1e-14).y[1, -1]
+
+    return brentq(end_moment, 6.0, 9.0, xtol=1e-13)
+
+
+def _lowest_eigenvalue(rod, bnd):
+    from derod.analysis.spectrum import spectrum
+
+    res = relax(rod, bnd, "newton", tol=1e-11, max_iter=50)
+    assert res.accepted, res.message
+    return spectrum(res.rod, bnd, k=1, vectors=False, warn=False).eigenvalues[0]
+
+
+def test_greenhill_self_weight_buckling_is_second_order():
+    """A vertical column clamped at its foot, free at the top, under its own weight q along
+    −z: the lowest eigenvalue of the Hessian (the load enters through the prestressed
+    equilibrium; its own Hessian is zero) crosses zero at Greenhill's qL³/B = 7.837."""
+    from scipy.optimize import brentq
+
+    r = 0.005
+    exact = greenhill_load(4 * B / r**2)
+    assert abs(greenhill_load(np.inf) - 7.8373) < 1e-4  # the classical value
+    errs = []
+    for n in (25, 50, 100):
+        rod = Rod.straight(L, n, B, B, radius=r, boundary=Boundary(End("clamp"), End("free")))
+        crit = brentq(lambda q, rod=rod: _lowest_eigenvalue(
+            rod, Boundary(End("clamp"), End("free"), load=(0.0, 0.0, -q))), 7.0, 8.5,
+            xtol=1e-12)
+        errs.append(crit / exact - 1)
+    assert abs(errs[-1]) < 1e-3, errs
+    assert all(3.5 <= r <= 4.5 for r in _ratios(errs)), errs
+
+
+def test_anisotropic_column_buckles_about_its_soft_axis():
+    """A compressed cantilever with B1 = 1, B2 = 3: the Euler load is π² min(B1, B2)/(4L²)
+    (extensible: P (1 − P/EA)), and the buckling mode moves the tip along d2 (bending about
+    d1, against B1)."""
+    from scipy.optimize import brentq
+
+    from derod.analysis.spectrum import spectrum
+
+    r, B1, B2 = 0.005, 1.0, 3.0
+    EA = 4 * np.sqrt(B1 * B2) / r**2
+    c = np.pi**2 * B1 / (4 * L**2)
+    exact = 0.5 * EA * (1 - np.sqrt(1 - 4 * c / EA))
+    d1 = np.array([np.cos(0.4), np.sin(0.4), 0.0])
+    errs = []
+    for n in (25, 50, 100):
+        rod = Rod.straight(L, n, B1, 1.0, radius=r, B2=B2, director=d1,
+                           boundary=Boundary(End("clamp"), End("free")))
+        crit = brentq(lambda P, rod=rod: _lowest_eigenvalue(
+            rod, Boundary(End("clamp"), End("free", force=(0.0, 0.0, -P)))), 2.0, 3.0,
+            xtol=1e-12)
+        errs.append(crit / exact - 1)
+    assert abs(errs[-1]) < 1e-3, errs
+    assert all(3.5 <= r <= 4.5 for r in _ratios(errs)), errs
+    bnd = Boundary(End("clamp"), End("free", force=(0.0, 0.0, -0.9 * exact)))
+    res = relax(rod, bnd, "newton", tol=1e-11)
+    tip = spectrum(res.rod, bnd, k=1).mode_displacement(res.rod, 0)[-1]
+    d2 = np.cross([0.0, 0.0, 1.0], d1)
+    assert abs(tip @ d2) >= 0.999 * np.linalg.norm(tip), (tip, d2)

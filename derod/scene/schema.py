@@ -121,7 +121,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
                    "> 0: max |generalized force| on the free unknowns; unset: the relative "
                    "default rtol · force scale, never below 10 × the round-off floor"),
         "rtol": Key("the relative residual tolerance", 1e-9,
-                    "> 0: with tol unset, max |force| ≤ rtol · (B/L² + |F| + |M|/L)"),
+                    "> 0: with tol unset, max |force| ≤ rtol · (B/L² + |F| + |M|/L + ∫|q| ds)"),
         "stall_iter": Key("the stagnation window", 8,
                           "integer >= 1: stop when neither the residual nor the step has "
                           "halved in this many iterations (newton)"),
