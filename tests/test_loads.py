@@ -376,3 +376,18 @@ def test_anisotropic_column_buckles_about_its_soft_axis():
     tip = spectrum(res.rod, bnd, k=1).mode_displacement(res.rod, 0)[-1]
     d2 = np.cross([0.0, 0.0, 1.0], d1)
     assert abs(tip @ d2) >= 0.999 * np.linalg.norm(tip), (tip, d2)
+
+
+def test_a_load_below_the_round_off_tolerance_is_flagged():
+    """2000 edges, qL³/B = 1e-3: the round-off floor sets the tolerance (3.6e-5) above the
+    load lumped on one node (5e-7), so the residual cannot see the load: the result says so
+    (here it is still right: the tip is qL⁴/(8B) to 1e-5)."""
+    n, q = 2000, 1e-3
+    rod = Rod.straight(L, n, B, B, boundary=Boundary(End("clamp"), End("free")))
+    res = relax(rod, Boundary(End("clamp"), End("free"), load=(q, 0.0, 0.0)))
+    assert res.accepted and res.limited_by == "round-off"
+    assert "distributed load on one node (at most 5.0e-07) is below this tolerance" in res.message
+    assert abs(res.rod.nodes[-1, 0] / (q * L**4 / (8 * B)) - 1) < 1e-5
+    big = relax(Rod.straight(L, 50, B, B, boundary=Boundary(End("clamp"), End("free"))),
+                Boundary(End("clamp"), End("free"), load=(q, 0.0, 0.0)))
+    assert "distributed load" not in big.message

@@ -256,11 +256,13 @@ class _Run:
             if not final and res <= tol:
                 return Status.SUCCESS, ev, pd
             if final and res <= p.tol and (
-                    not p.tol_is_floor or p.at_roundoff(res_hist, window=2)
+                    not p.tol_is_floor
+                    or (p.at_roundoff(res_hist, window=2) and not p.load_unresolved)
                     or (d is not None and p.norm(d) <= VANISHING_STEP)):
                 # at a tolerance set by the floor, also the step must vanish (or the
                 # residual have stopped falling): res ≤ 10 × floor alone can leave the
-                # ill-conditioned soft modes of a fine rod far from converged
+                # ill-conditioned soft modes of a fine rod far from converged; a residual
+                # plateau proves nothing when the load on a node is below tol
                 p.converged(res)
                 return Status.SUCCESS, ev, pd
             if d is None or not np.isfinite(d).all():

@@ -63,6 +63,15 @@ class Problem:
         self.tol, self.tol_is_floor = resolve_tol(self.rod, boundary, tol, rtol, self.floor)
         self.tol_rel = rtol * force_scale(self.rod, boundary)
         self.limited_by: str | None = None
+        # the largest distributed load lumped on one node (None: no distributed load)
+        self.node_load = None
+        if boundary.load is not None:
+            w = boundary.load_weights(self.rod.rest_lengths)
+            q = boundary.load.values(self.rod.arclength_nodes())
+            self.node_load = float(np.max(w * np.linalg.norm(q, axis=1)))
+        # the residual cannot see the distributed load: newton then accepts a floor-set
+        # tolerance only with a vanishing step, not on a residual plateau
+        self.load_unresolved = self.node_load is not None and self.node_load <= self.tol
         # (f, q0): an extra dead load f on the free unknowns, potential −f·(q − q0)
         self.homotopy_load: tuple[np.ndarray, np.ndarray] | None = None
         h = float(np.mean(self.rod.rest_lengths))
@@ -215,6 +224,10 @@ class Problem:
                        f"the round-off floor of this rod sets (10 × about {floor:.1e}; "
                        f"rtol · force scale, {self.tol_rel:.1e}, is below what double "
                        "precision can resolve)")
+            if self.node_load is not None and self.node_load <= self.tol:
+                message += (f"; warning: the distributed load on one node (at most "
+                            f"{self.node_load:.1e}) is below this tolerance, so the residual "
+                            "does not resolve it: compare with a run on fewer edges")
         if status in (Status.MAX_ITER, Status.LINE_SEARCH, Status.STAGNATED) and \
                 res <= PLATEAU_FACTOR * floor:
             message = MESSAGES[status] + (
