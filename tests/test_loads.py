@@ -391,3 +391,18 @@ def test_a_load_below_the_round_off_tolerance_is_flagged():
     big = relax(Rod.straight(L, 50, B, B, boundary=Boundary(End("clamp"), End("free"))),
                 Boundary(End("clamp"), End("free"), load=(q, 0.0, 0.0)))
     assert "distributed load" not in big.message
+
+
+def test_the_outer_clamp_node_carries_no_load_and_is_not_evaluated():
+    """q(s) = sqrt(s) is not finite at the outer node of a centred clamp (s = −h/2), which
+    lies outside the rod and has weight 0: the scene is valid and the load acts on [0, L]
+    only (its total is ∫0^L sqrt(s) ds = 2/3 to the quadrature's O(h^1.5) accuracy)."""
+    sc = scene_from_dict({"rod": {"length": L, "edges": 400, "bending": B, "twisting": B},
+                          "boundary": {"start": "clamp", "end": "free"},
+                          "load": {"per_length": ["sqrt(s)", 0.0, 0.0]}})
+    su = setup(sc)
+    from derod.energy.rod_energy import lumped_load
+
+    f = lumped_load(su.rod, su.boundary)
+    assert f[0, 0] == 0.0
+    assert abs(f[:, 0].sum() - 2.0 / 3.0) < 1e-3

@@ -215,11 +215,22 @@ def load_vector(rod: Rod, boundary: Boundary) -> np.ndarray:
     for end, node in ((boundary.start, 0), (boundary.end, n)):
         f[4 * node : 4 * node + 3] += np.asarray(end.force)
     if boundary.load is not None:
-        w = boundary.load_weights(rod.rest_lengths)
-        q = boundary.load.values(rod.arclength_nodes())
         fx, _ = unpack_q(f)
-        fx += w[:, None] * q
+        fx += lumped_load(rod, boundary)
     return f
+
+
+def lumped_load(rod: Rod, boundary: Boundary) -> np.ndarray:
+    """w_i q(s_i) (N+1, 3): the distributed load lumped on the nodes (zeros without one);
+    q is evaluated only where the weight is positive (not at the outer node of a centred
+    clamp, which lies outside [0, L])."""
+    out = np.zeros((rod.n_nodes, 3))
+    if boundary.load is None:
+        return out
+    w = boundary.load_weights(rod.rest_lengths)
+    inside = w > 0
+    out[inside] = w[inside, None] * boundary.load.values(rod.arclength_nodes()[inside])
+    return out
 
 
 def dense_from_band(hband: np.ndarray) -> np.ndarray:

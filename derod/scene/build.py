@@ -385,6 +385,7 @@ def _load(data: Mapping[str, Any], checker: Checker, length: float | None, edges
     c = (boundary.start == "clamp") + (boundary.end == "clamp")
     h = length / (edges - 0.5 * c)
     s = (-0.5 * h if boundary.start == "clamp" else 0.0) + h * np.arange(edges + 1)
+    s = s[(s >= -1e-12 * length) & (s <= length * (1 + 1e-12))]  # not the outer clamp node
     for fn in comps:
         if isinstance(fn, float):
             continue

@@ -8,7 +8,7 @@ import numpy as np
 from scipy.linalg import solve_banded
 
 from derod.energy.banded import cholesky_solve, lu_solve, reduce_band, shift_band
-from derod.energy.rod_energy import Evaluation, RodEnergy
+from derod.energy.rod_energy import Evaluation, RodEnergy, lumped_load
 from derod.model.boundary import Boundary, clamp_edge, place_clamp
 from derod.model.rod import Rod
 from derod.solvers.contact import self_contact
@@ -66,9 +66,8 @@ class Problem:
         # the largest distributed load lumped on one node (None: no distributed load)
         self.node_load = None
         if boundary.load is not None:
-            w = boundary.load_weights(self.rod.rest_lengths)
-            q = boundary.load.values(self.rod.arclength_nodes())
-            self.node_load = float(np.max(w * np.linalg.norm(q, axis=1)))
+            self.node_load = float(np.max(np.linalg.norm(lumped_load(self.rod, boundary),
+                                                         axis=1)))
         # the residual cannot see the distributed load: newton then accepts a floor-set
         # tolerance only with a vanishing step, not on a residual plateau
         self.load_unresolved = self.node_load is not None and self.node_load <= self.tol
@@ -309,9 +308,7 @@ def force_scale(rod: Rod, boundary: Boundary) -> float:
         if end.loaded:
             f += float(np.linalg.norm(end.force)) + float(np.linalg.norm(end.couple)) / L
     if boundary.load is not None:
-        w = boundary.load_weights(rod.rest_lengths)
-        q = boundary.load.values(rod.arclength_nodes())
-        f += float(w @ np.linalg.norm(q, axis=1))
+        f += float(np.sum(np.linalg.norm(lumped_load(rod, boundary), axis=1)))
     return f
 
 
