@@ -20,7 +20,7 @@ from derod.analysis.critical import locate_crossings, sweep
 from derod.analysis.spectrum import spectrum
 from derod.energy.resultants import internal_resultants
 from derod.errors import DerodError, DerodWarning, ExpressionError, SceneError
-from derod.model.boundary import Boundary, End
+from derod.model.boundary import Boundary, End, LineLoad
 from derod.model.discretize import perturb, rod_on_helix
 from derod.model.lancret import LancretHelix, straight_rod_M3
 from derod.model.rod import Rod
@@ -32,7 +32,7 @@ from derod.solvers import RelaxResult, Status
 from derod.solvers.relax import relax
 
 __all__ = [
-    "Boundary", "DerodError", "DerodWarning", "End", "ExpressionError", "LancretHelix",
+    "Boundary", "DerodError", "DerodWarning", "End", "ExpressionError", "LancretHelix", "LineLoad",
     "RelaxResult", "Rod", "SceneError", "Status", "__version__", "compare", "continue_branch",
     "internal_resultants", "load_scene", "locate_crossings", "perturb", "plot_rod", "relax",
     "rod_on_helix", "setup", "spectrum", "straight_rod_M3", "sweep", "write_vtk",
