@@ -1,6 +1,13 @@
 """Energy descent: Newton with a diagonal shift for indefinite Hessians and an Armijo line
 search on the energy. Stops only at local minima: at a saddle (small residual, Hessian not
-positive definite) it steps along the direction of negative curvature."""
+positive definite) it steps along the direction of negative curvature.
+
+The shift is about twice the most negative eigenvalue (bisection on Cholesky successes), not
+a fixed fraction of diag H: at 4000 edges the soft bending modes sit ~14 orders below the
+diagonal, and a shift of 1e-8 · mean diag H damped them so much that the descent from a 5 %
+cantilever start gained a factor 0.95 per iteration (100 iterations, residual 9e-2); with it,
+20 iterations to 2e-5 (issue 12). Trial steps are the better of the Cartesian step and the
+same step with its second-order stretch removed (:meth:`Problem.step_keep_lengths`)."""
 
 from __future__ import annotations
 
