@@ -60,14 +60,14 @@ def stencil_dofs(i, n_edges, out):
 
 
 @jit
-def assemble_closed(q, u, a, ref_old, rest_len, B, C, EA, kbar, mbar, closure, want, grad,
+def assemble_closed(q, u, a, ref_old, rest_len, B, B2, C, EA, kbar, mbar, closure, want, grad,
                     hband, ref_out, parts):
     """Energy (returned), gradient and banded Hessian of a closed rod.
 
     q: unknowns (4N,) (folded layout); u, a: stored reference tangents/directors (N, 3);
-    ref_old: stored reference twists (N,), row i for vertex i; rest_len, B, C, EA: per edge
-    (N,); kbar (N, 4), mbar (N,): rest material curvatures and twists per vertex; closure: Φ
-    (rad). want: 0 energy only, 1 + gradient, 2 + Hessian. grad (4N,) and hband
+    ref_old: stored reference twists (N,), row i for vertex i; rest_len, B (B1), B2, C, EA:
+    per edge (N,); kbar (N, 4), mbar (N,): rest material curvatures and twists per vertex;
+    closure: Φ (rad). want: 0 energy only, 1 + gradient, 2 + Hessian. grad (4N,) and hband
     (ku + 1, 4N) are overwritten (untouched when not wanted); ref_out (N,) receives the
     reference twists; parts (3,) the energy parts (:mod:`.layout`).
     """
@@ -131,8 +131,8 @@ def assemble_closed(q, u, a, ref_old, rest_len, B, C, EA, kbar, mbar, closure, w
             u2[1, k] = u[i, k]
             a2[0, k] = a[im, k]
             a2[1, k] = a[i, k]
-        stencil_params(par, B[im], B[i], 0.5 * (C[im] + C[i]), 0.5 * (rest_len[im] + rest_len[i]),
-                       kbar[i], mbar[i], ref_old[i])
+        stencil_params(par, B[im], B2[im], B[i], B2[i], 0.5 * (C[im] + C[i]),
+                       0.5 * (rest_len[im] + rest_len[i]), kbar[i], mbar[i], ref_old[i])
         if want == 0:
             ref_out[i] = bend_twist_energy_local(q11, u2, a2, par, V, parts)
             continue
@@ -148,7 +148,7 @@ def assemble_closed(q, u, a, ref_old, rest_len, B, C, EA, kbar, mbar, closure, w
 
 
 @jit
-def closure_gradient_column(q, u, a, ref_old, rest_len, B, C, kbar, mbar, closure, out):
+def closure_gradient_column(q, u, a, ref_old, rest_len, B, B2, C, kbar, mbar, closure, out):
     """out (4N,) = ∂g/∂Φ: the derivative of the gradient in the closure angle Φ.
 
     Φ enters only the stencil of vertex 0, as a shift of its local θ^N, so ∂g/∂Φ is that
@@ -176,8 +176,8 @@ def closure_gradient_column(q, u, a, ref_old, rest_len, B, C, kbar, mbar, closur
         u2[1, k] = u[0, k]
         a2[0, k] = a[im, k]
         a2[1, k] = a[0, k]
-    stencil_params(par, B[im], B[0], 0.5 * (C[im] + C[0]), 0.5 * (rest_len[im] + rest_len[0]),
-                   kbar[0], mbar[0], ref_old[0])
+    stencil_params(par, B[im], B2[im], B[0], B2[0], 0.5 * (C[im] + C[0]),
+                   0.5 * (rest_len[im] + rest_len[0]), kbar[0], mbar[0], ref_old[0])
     bend_twist_grad_hess_local(q11, u2, a2, par, True, g11, H11, V, M, Z8, Z88, parts)
     for k in range(STENCIL_SIZE):
         out[idx[k]] += H11[k, 7]

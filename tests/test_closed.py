@@ -69,7 +69,9 @@ def periodic_energy(rod: Rod, q: np.ndarray) -> float:
             m1 = np.cos(th) * A[j] + np.sin(th) * A2[j]
             m2 = -np.sin(th) * A[j] + np.cos(th) * A2[j]
             w = np.array([kb @ m2, -kb @ m1]) - rod.rest_kappa[i, 2 * k : 2 * k + 2]
-            energy += rod.B[j] * float(w @ w) / (4.0 * lbar)
+            # ω_1 = κb·m2 ≈ l̄ k2 is resisted by B2, ω_2 = −κb·m1 ≈ −l̄ k1 by B1 (= B)
+            b1, b2 = rod.B[j], (rod.B if rod.B2 is None else rod.B2)[j]
+            energy += (b2 * w[0] ** 2 + b1 * w[1] ** 2) / (4.0 * lbar)
         mref = _signed(_transport(t[j0], t[j1], A[j0]), A[j1], t[j1])
         mref += 2 * np.pi * np.round((rod.ref_twist[i] - mref) / (2 * np.pi))
         m = th1 - th0 + mref
@@ -78,13 +80,16 @@ def periodic_energy(rod: Rod, q: np.ndarray) -> float:
 
 
 def random_ring(seed: int, n: int, frac: float) -> tuple[Rod, np.ndarray]:
-    """A ring with random stiffness, rest strains and twist, and a perturbed state q."""
+    """A ring with random stiffness (anisotropic half the time), rest strains and twist, and
+    a perturbed state q."""
     rng = np.random.default_rng(seed)
     L = 2 * np.pi * rng.uniform(0.5, 2.0)
     rod = Rod.ring(L, n, rng.uniform(0.5, 2.0, n), rng.uniform(0.5, 2.0, n),
                    rng.uniform(50.0, 200.0, n), twist=rng.uniform(-2.0, 2.0))
     rod.rest_kappa = rng.normal(0.0, 0.3, (n, 4)) * (L / n)
     rod.rest_twist = rng.normal(0.0, 0.3, n) * (L / n)
+    if rng.uniform() < 0.5:  # an anisotropic section (the kernels' B2 weight)
+        rod.B2 = rng.uniform(0.5, 2.0, n)
     h = L / n
     q = rod.q
     q4 = q.reshape(n, 4)
@@ -252,8 +257,9 @@ def test_closure_gradient_column_matches_finite_differences():
 
     rod, q = random_ring(3, 9, 0.2)
     out = np.empty(q.size)
+    B1, B2 = rod.bending_pair()
     closure_gradient_column(q, rod.ref_tangents, rod.ref_directors, rod.ref_twist,
-                            rod.rest_lengths, rod.B, rod.C, rod.rest_kappa, rod.rest_twist,
+                            rod.rest_lengths, B1, B2, rod.C, rod.rest_kappa, rod.rest_twist,
                             float(rod.closure), out)
     h = 1e-6
     grads = []

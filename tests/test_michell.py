@@ -112,6 +112,8 @@ def test_bad_closed_keys_are_one_line_errors(tmp_path, capsys, extra, needle):
     ("[lancret]\nM3 = 0.1\nkappa0 = 0.2\n", "[lancret] conflicts with rod.closed = true"),
     ('[boundary]\nstart = "clamp"\n', "boundary.start = 'clamp': a closed rod"),
     ("[boundary]\nend_force = [1.0, 0.0, 0.0]\n", "boundary.end_force = [1.0, 0.0, 0.0]: a closed"),
+    ("[load]\nper_length = [0.0, 0.0, -1.0]\n", "[load] conflicts with rod.closed = true"),
+    ("director = [0.0, 1.0, 0.0]\n", "rod.director = [0.0, 1.0, 0.0] conflicts with rod.closed"),
 ])
 def test_closed_rods_refuse_lancret_and_ends(tmp_path, capsys, extra, needle):
     (tmp_path / "s.toml").write_text(RING.format(length=1.0, edges=20, B=1.0, C=1.0, twist=0.5)

@@ -74,8 +74,9 @@ def _evaluate(rod: Rod, link: float):
     q = rod.q
     ev = RodEnergy(rod, Boundary()).evaluate(q, 2)
     b = np.empty(q.size)
+    B1, B2 = rod.bending_pair()
     closure_gradient_column(q, rod.ref_tangents, rod.ref_directors, rod.ref_twist,
-                            rod.rest_lengths, rod.B, rod.C, rod.rest_kappa, rod.rest_twist,
+                            rod.rest_lengths, B1, B2, rod.C, rod.rest_kappa, rod.rest_twist,
                             rod.closure, b)
     return ev.grad.copy(), ev.hband.copy(), 2.0 * np.pi * b, ev.energy
 

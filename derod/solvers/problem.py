@@ -7,7 +7,7 @@ import time
 import numpy as np
 
 from derod.energy.banded import cholesky_solve, lu_solve, reduce_band, shift_band
-from derod.energy.rod_energy import Evaluation, RodEnergy
+from derod.energy.rod_energy import Evaluation, RodEnergy, lumped_load
 from derod.model.boundary import Boundary, clamp_edge, place_clamp
 from derod.model.lengths import length_multipliers, project_to_lengths, tangent_moves
 from derod.model.rod import Rod
@@ -63,6 +63,14 @@ class Problem:
         self.tol, self.tol_is_floor = resolve_tol(self.rod, boundary, tol, rtol, self.floor)
         self.tol_rel = rtol * force_scale(self.rod, boundary)
         self.limited_by: str | None = None
+        # the largest distributed load lumped on one node (None: no distributed load)
+        self.node_load = None
+        if boundary.load is not None:
+            self.node_load = float(np.max(np.linalg.norm(lumped_load(self.rod, boundary),
+                                                         axis=1)))
+        # the residual cannot see the distributed load: newton then accepts a floor-set
+        # tolerance only with a vanishing step, not on a residual plateau
+        self.load_unresolved = self.node_load is not None and self.node_load <= self.tol
         # (f, q0): an extra dead load f on the free unknowns, potential −f·(q − q0)
         self.homotopy_load: tuple[np.ndarray, np.ndarray] | None = None
         h = float(np.mean(self.rod.rest_lengths))
@@ -210,6 +218,10 @@ class Problem:
                        f"the round-off floor of this rod sets (10 × about {floor:.1e}; "
                        f"rtol · force scale, {self.tol_rel:.1e}, is below what double "
                        "precision can resolve)")
+            if self.node_load is not None and self.node_load <= self.tol:
+                message += (f"; warning: the distributed load on one node (at most "
+                            f"{self.node_load:.1e}) is below this tolerance, so the residual "
+                            "does not resolve it: compare with a run on fewer edges")
         if status in (Status.MAX_ITER, Status.LINE_SEARCH, Status.STAGNATED) and \
                 res <= PLATEAU_FACTOR * floor:
             message = MESSAGES[status] + (
@@ -243,7 +255,8 @@ def roundoff_floor(rod: Rod) -> float:
     max |x|, and an ulp moves the forces by about ulp · (EA/|ē| + B/|ē|³)."""
     ulp = float(np.spacing(np.max(np.abs(rod.nodes))))
     le = rod.rest_lengths
-    return 2.0 * ulp * float(np.max(rod.EA / le + rod.B / le**3))
+    B = np.maximum(*rod.bending_pair())
+    return 2.0 * ulp * float(np.max(rod.EA / le + B / le**3))
 
 
 def _nodes_of(q: np.ndarray, n: int) -> np.ndarray:
@@ -256,12 +269,15 @@ def _nodes_of(q: np.ndarray, n: int) -> np.ndarray:
 
 def force_scale(rod: Rod, boundary: Boundary) -> float:
     """Force scale of a rod (force units, as the residual): B_max / L² (the Euler buckling
-    load scale) plus the dead end loads |F| + |M| / L."""
+    load scale) plus the dead end loads |F| + |M| / L and the total distributed load
+    ∫ |q| ds."""
     L = float(np.sum(rod.rest_lengths))
-    f = float(np.max(rod.B)) / L**2
+    f = float(np.max(np.maximum(*rod.bending_pair()))) / L**2
     for end in (boundary.start, boundary.end):
         if end.loaded:
             f += float(np.linalg.norm(end.force)) + float(np.linalg.norm(end.couple)) / L
+    if boundary.load is not None:
+        f += float(np.sum(np.linalg.norm(lumped_load(rod, boundary), axis=1)))
     return f
 
 
