@@ -380,3 +380,20 @@ def test_damaged_closed_states_are_refused(tmp_path):
     np.savez(tmp_path / "ends.npz", **data)
     with pytest.raises(DerodError, match="closed rod has no ends"):
         read_state(tmp_path / "ends.npz")
+
+
+@pytest.mark.parametrize("method", ["newton", "minimize"])
+def test_solvers_do_not_drift_a_ring_along_its_zero_modes(method):
+    """From 5 % off the circle, newton and minimize reach the twisted circle (Tw = 1, E of the
+    closed form) with the centroid where it started: the steps carry no rigid motion."""
+    from derod.model.discretize import perturb
+    from derod.solvers.relax import relax
+
+    L, n = 2 * np.pi, 400
+    start = perturb(Rod.ring(L, n, 1.0, 1.0, twist=1.0), 0.05, 2, L)
+    res = relax(start, Boundary(), method, max_iter=300)
+    assert res.accepted and res.status.name == "SUCCESS"
+    assert np.linalg.norm(res.rod.nodes.mean(axis=0) - start.nodes.mean(axis=0)) < 1e-9
+    h = L / n
+    e_circle = (2 * np.pi) ** 2 / (2 * L) + n * (2 * np.tan(np.pi / n)) ** 2 / (2 * h)
+    assert res.energy == pytest.approx(e_circle, rel=1e-9)

@@ -29,7 +29,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from derod.kernels.assemble import band_matvec
-from derod.kernels.layout import pack_q
 from derod.model.rod import Rod
 
 #: a candidate is a symmetry when |A v| ≤ SYMMETRY_RTOL · (elastic eigenvalue scale) |v|, or
@@ -76,21 +75,9 @@ def rod_extent(rod: Rod) -> float:
 def generators(rod: Rod) -> np.ndarray:
     """The 7 candidate generators (n_dofs, 7) at the state of ``rod``: translations x, y, z,
     rotations about x, y, z through the centroid (unit angular rate times the rod's extent, so
-    that node moves are O(1)), uniform twist. Frames are those of the last refresh."""
-    n = rod.n_edges
-    x = rod.nodes
-    c = x.mean(axis=0)
-    extent = rod_extent(rod)
-    t = rod.tangents()
-    G = np.zeros((rod.n_dofs, 7))
-    zero_x, zero_th = np.zeros_like(x), np.zeros(n)
-    for k in range(3):  # packed by the layout's owner (the folded order of a closed rod)
-        e = np.zeros(3)
-        e[k] = 1.0
-        G[:, k] = pack_q(zero_x + e, zero_th, rod.closed)
-        G[:, 3 + k] = pack_q(np.cross(e, x - c) / extent, t[:, k] / extent, rod.closed)
-    G[:, 6] = pack_q(zero_x, zero_th + 1.0, rod.closed)
-    return G
+    that node moves are O(1)), uniform twist. Frames are those of the last refresh.
+    (:meth:`Rod.symmetry_generators`, their one home.)"""
+    return rod.symmetry_generators()
 
 
 def find_symmetries(rod: Rod, A: np.ndarray, lo: int, hi: int, w: np.ndarray,

@@ -339,6 +339,29 @@ class Rod:
         # assigned together at the end, so an interrupt never leaves them inconsistent
         self.ref_tangents, self.ref_directors, self.ref_twist = u, a, new
 
+    def symmetry_generators(self) -> np.ndarray:
+        """The 7 candidate zero-mode generators (n_dofs, 7) at this state, in the layout of q:
+        translations x, y, z; rotations about x, y, z through the centroid (unit angular rate
+        times the largest node distance from the centroid, so node moves are O(1)), with the
+        spin δθ^j = e·t^j of the material frame that the time-parallel reference frame does
+        not carry; a uniform twist δθ^j = 1. Frames are those of the last refresh. (The one
+        home of these generators: stability's zero modes, docs/physics.md §6, and the
+        Newton step of closed rods, §9.)"""
+        n = self.n_edges
+        x = self.nodes
+        c = x.mean(axis=0)
+        extent = max(float(np.max(np.linalg.norm(x - c, axis=1))), 1e-300)
+        t = self.tangents()
+        G = np.zeros((self.n_dofs, 7))
+        zero_x, zero_th = np.zeros_like(x), np.zeros(n)
+        for k in range(3):
+            e = np.zeros(3)
+            e[k] = 1.0
+            G[:, k] = pack_q(zero_x + e, zero_th, self.closed)
+            G[:, 3 + k] = pack_q(np.cross(e, x - c) / extent, t[:, k] / extent, self.closed)
+        G[:, 6] = pack_q(zero_x, zero_th + 1.0, self.closed)
+        return G
+
     def material_frame(self) -> tuple[np.ndarray, np.ndarray]:
         """Material directors (d1, d2), each (N, 3)."""
         d1 = np.empty((self.n_edges, 3))

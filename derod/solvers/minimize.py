@@ -20,6 +20,10 @@ from derod.solvers.callback import Callback, Iterate, StopRequested, notify
 from derod.solvers.problem import DEFAULT_RTOL, Problem, finite
 from derod.solvers.result import RelaxResult, Status
 
+ZERO_MODE_SHIFT = 1e3 * float(np.finfo(float).eps)
+"""A shift below this (relative to max diag H) that makes a closed rod's H positive definite
+is round-off on its exact zero modes: the rod is at a minimum on their complement."""
+
 
 def _shifted_cholesky_direction(H, g, max_tries: int = 60, bisections: int = 12):
     """(d, shift, H + shift·I): d = −(H + μI)⁻¹ g with μ = 0 if H is positive definite, else
@@ -111,7 +115,12 @@ def minimize(
             d, mu, Hs = _shifted_cholesky_direction(H, g)
             if d is None:
                 return p.result("minimize", Status.SINGULAR, residuals, ev, it, False)
+            d = p.off_zero_modes(d)  # a closed rod's rigid drift (docs/physics.md §9)
             pd = mu == 0.0
+            if p.rod.closed and not pd:
+                # a ring's exact zero modes (docs/physics.md §9) keep H singular: positive
+                # definite on their complement when a round-off shift suffices
+                pd = mu <= ZERO_MODE_SHIFT * float(np.max(np.abs(H[-1])))
             if res <= tol and pd:
                 return p.result("minimize", Status.SUCCESS, residuals, ev, it, True)
             if it >= max_iter:
@@ -119,7 +128,7 @@ def minimize(
             slope = float(g @ d)
             if res <= 10 * tol or slope > -1e-14 * abs(ev.energy):
                 # at (or near) a saddle: add negative curvature, oriented downhill
-                v = _negative_curvature(H, Hs, seed=it)
+                v = p.off_zero_modes(_negative_curvature(H, Hs, seed=it))
                 Hv = p.energy.hess_matvec(H, v)
                 if float(v @ Hv) < 0:
                     scale = np.sqrt(max(abs(ev.energy), 1e-12) / max(-float(v @ Hv), 1e-300))

@@ -131,18 +131,36 @@ class Problem:
         return reduce_band(ev.hband, self.lo, self.hi)
 
     def newton_direction(self, ev: Evaluation) -> tuple[np.ndarray | None, bool]:
-        """Solve H d = −g on the free unknowns; (d, positive definite). d None: singular."""
+        """Solve H d = −g on the free unknowns; (d, positive definite). d None: singular.
+
+        On a closed rod the components of d along its exact zero modes (rigid motions, and
+        the uniform twist of an isotropic, naturally straight ring; docs/physics.md §9) are
+        removed: H is singular there, so they are round-off amplified by the solve and would
+        move the ring rigidly, far enough to lose digits in the coordinates."""
         H = self.reduced_hessian(ev)
         g = self.free(ev.grad)
         d = cholesky_solve(H, -g)
         if d is not None:
-            return d, True
+            return self.off_zero_modes(d), True
         d = lu_solve(H, -g)
         if d is None:
             # exactly singular (e.g. a symmetric zero mode): a tiny Levenberg shift
             scale = max(float(np.max(np.abs(H[-1]))), 1e-300)
             d = lu_solve(shift_band(H, 1e-12 * scale), -g)
-        return d, False
+        return (None if d is None else self.off_zero_modes(d)), False
+
+    def off_zero_modes(self, d: np.ndarray) -> np.ndarray:
+        """d minus its least-squares fit by the zero-mode generators of a closed rod (d
+        unchanged for an open rod)."""
+        rod = self.rod
+        if not rod.closed or not np.isfinite(d).all():
+            return d
+        G = rod.symmetry_generators()
+        isotropic = rod.B2 is None and not np.any(rod.rest_kappa)
+        if not isotropic:
+            G = G[:, :6]  # the uniform twist is a symmetry only of isotropic, straight rings
+        coef, *_ = np.linalg.lstsq(G, d, rcond=None)
+        return d - G @ coef
 
     def step(self, q: np.ndarray, d: np.ndarray, alpha: float) -> np.ndarray:
         out = q.copy()
