@@ -39,17 +39,16 @@ def turns(helix: LancretHelix, length: float) -> float:
 
 
 def crossings_json(cr) -> list[dict]:
-    return [{"value": c.value, "edges": c.edges, "eigenvalue_index": c.index,
-             "bracket": list(c.bracket), "resolved": c.resolved, "direction": c.direction,
-             "morse_before": c.morse_before, "morse_after": c.morse_after} for c in cr]
+    return [c.as_dict() for c in cr]
 
 
 def run_case(case: str, out: Path) -> dict:
     t0 = time.perf_counter()
     base = load_scene(SCENES[case])
     lengths = np.arange(5.0, 130.0 + 1e-9, 2.5)
-    pts = sweep(scene_family(base, "rod.length"), lengths, k=4)
-    cr = locate_crossings(scene_family(base, "rod.length"), pts, xtol=1e-6)
+    family = scene_family(base, "rod.length", max_value=130.0)
+    pts = sweep(family, lengths, k=4)
+    cr = locate_crossings(family, pts, name="rod.length")
     result: dict = {
         "case": case, "scene": SCENES[case], "edge_length": base.rod.length / base.rod.edges,
         "lengths": [p.value for p in pts], "edges": [p.edges for p in pts],
@@ -67,8 +66,9 @@ def run_case(case: str, out: Path) -> dict:
         for factor in (1, 2, 4):
             sc = scene_from_dict(base.raw, base.source,
                                  overrides={"rod.edges": base.rod.edges * factor})
-            p2 = sweep(scene_family(sc, "rod.length"), [lc - 1.5, lc + 1.5], k=2)
-            c2 = locate_crossings(scene_family(sc, "rod.length"), p2, xtol=1e-7)
+            fam2 = scene_family(sc, "rod.length", max_value=lc + 1.5)
+            p2 = sweep(fam2, [lc - 1.5, lc + 1.5], k=2)
+            c2 = locate_crossings(fam2, p2, name="rod.length")
             conv.append({"edges_at_130": base.rod.edges * factor,
                          "critical": c2[0].value if c2 else None,
                          "resolved": c2[0].resolved if c2 else None,
@@ -81,8 +81,9 @@ def run_case(case: str, out: Path) -> dict:
     for f in FRACTIONS:
         sc = scene_from_dict(base.raw, base.source, overrides={"lancret.K0": f * k0max})
         lk = np.arange(5.0, 130.0 + 1e-9, 5.0)
-        pk = sweep(scene_family(sc, "rod.length"), lk, k=2)
-        ck = locate_crossings(scene_family(sc, "rod.length"), pk, xtol=1e-6)
+        famk = scene_family(sc, "rod.length", max_value=130.0)
+        pk = sweep(famk, lk, k=2)
+        ck = locate_crossings(famk, pk, name="rod.length")
         kstudy.append({"fraction": f, "K0": f * k0max,
                        "first_critical": ck[0].value if ck else None,
                        "critical": crossings_json(ck),

@@ -172,3 +172,30 @@ def test_cli_continue_honours_tol_and_exits_0_when_the_range_is_covered(tmp_path
                  "--tol", "1e-18", "--quiet", "--out", str(out2)]) == 1
     rep2 = json.loads((out2 / "stability.json").read_text())
     assert rep2["status"] == "failed" and "tol" in rep2["message"]
+
+
+@pytest.mark.slow
+def test_every_crossing_of_helix_b_up_to_130_is_located_and_classified():
+    """fig1b (B = 1 + 0.007 s) at its h = 0.13: every change of the Morse index between the 26
+    samples of L in [5, 130] is located on the followed branch; each is a fold (the continuum
+    bifurcation made imperfect by the discretization: dλ/ds changes sign there), and the index
+    grows by one at each."""
+    from derod.analysis.critical import locate_crossings, sweep
+    from derod.scene import load_scene
+    from derod.scene.family import scene_family
+
+    sc = load_scene("fig1b", {"start.perturbation": 0.0})
+    fam = scene_family(sc, "rod.length", max_value=130.0)
+    pts = sweep(fam, np.linspace(5.0, 130.0, 26), k=4)
+    assert all(p.converged for p in pts)
+    crossings = locate_crossings(fam, pts, name="rod.length")
+    changes = sum(a.morse_index != b.morse_index for a, b in zip(pts[:-1], pts[1:]))
+    assert len(crossings) == changes == pts[-1].morse_index == 5
+    for c in crossings:
+        assert c.resolved, c.reason
+        assert c.kind == "fold" and c.multiplicity == 1 and c.index_change == 1
+        assert c.bracket[0] <= c.value <= c.bracket[1]
+    values = [c.value for c in crossings]
+    assert values == sorted(values)
+    # the first: within the sample bracket, and near the continuum bifurcation (h² away)
+    assert 30.0 < values[0] < 35.0

@@ -25,7 +25,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg as sla
-from scipy.optimize import brentq
 
 from derod.analysis.spectrum import spectrum
 from derod.energy.banded import lu_solve, reduce_band
@@ -537,9 +536,9 @@ def _critical(r0, lam0, tau0, s1, loaded, tol_at, pins, p0: BranchPoint, p1: Bra
     kk = max(len(sp0.eigenvalues), len(sp1.eigenvalues), j + 2)
 
     def correct(rc, lc, step):
-        got = _corrector(rc, lc, tau0, step, loaded, tol_at, pins, max_iter=20)
+        got = _corrector(rc, lc, tau0, step, loaded, tol_at, pins, max_iter=14)
         if got is None and tol_loose is not None:  # the tight tol may be below reach
-            got = _corrector(rc, lc, tau0, step, loaded, tol_loose, pins, max_iter=20)
+            got = _corrector(rc, lc, tau0, step, loaded, tol_loose, pins, max_iter=14)
         return got
 
     def at(s: float, depth: int = 0):
@@ -593,28 +592,26 @@ def _critical(r0, lam0, tau0, s1, loaded, tol_at, pins, p0: BranchPoint, p1: Bra
                              "crossings close together): use a smaller step ds")
             return out
 
-    def phi(s: float) -> float:
+    def phi(s: float) -> float | None:
         got = at(s)
-        if got is None:
-            raise _LostBranch(s)
-        return float(got[2].eigenvalues[j])
+        return None if got is None else float(got[2].eigenvalues[j])
 
     scale = max(abs(p0.param), abs(p1.param), 1e-300)
     # the parameter moves by |dλ/ds| per unit of s (≤ 1); at a fold it is quadratic in s
     xtol = LOCATE_RTOL * 0.1 * scale / max(abs(tau0[-1]), 1e-3) if kind == "bifurcation" \
         else np.sqrt(LOCATE_RTOL * 0.1 * scale) * abs(s1) ** 0.5 * 1e-2
     xtol = max(xtol, 4 * np.spacing(abs(s1)))
-    try:
-        s_star = brentq(phi, min(lo_s, hi_s), max(lo_s, hi_s), xtol=xtol,
-                        rtol=4 * np.finfo(float).eps, maxiter=100)
-    except _LostBranch as exc:
-        out["reason"] = (f"the corrector lost the branch at arclength {exc.args[0]:.3g} inside "
-                         "the step: use a smaller step ds or a looser tol")
+    s_star, failed_at = _bracketed_root(phi, lo_s, f0, hi_s, f1, xtol)
+    if s_star is None:
+        out["reason"] = (f"the corrector lost the branch at arclength {failed_at:.3g} inside "
+                         "the step and at every fallback point: use a smaller step ds or a "
+                         "looser tol")
         return out
-    except (ValueError, RuntimeError) as exc:
-        out["reason"] = f"the test function could not be bracketed ({exc}): use a smaller ds"
-        return out
-    rr, ll, sp = at(s_star)
+    got = at(s_star)
+    if got is None:  # the root's own point did not converge: the nearest one found (≤ xtol)
+        got = cache[min((c for c, v in cache.items() if v is not None),
+                        key=lambda c: abs(c - s_star))]
+    rr, ll, sp = got
     out.update(param=float(ll), resolved=True, eigenvalue=float(sp.eigenvalues[j]),
                arclength_tol=float(xtol),
                bracket=[min(out["bracket"][0], float(ll)), max(out["bracket"][1], float(ll))])
@@ -626,8 +623,45 @@ def _critical(r0, lam0, tau0, s1, loaded, tol_at, pins, p0: BranchPoint, p1: Bra
     return out
 
 
-class _LostBranch(Exception):
-    pass
+def _bracketed_root(phi, a: float, fa: float, b: float, fb: float, xtol: float,
+                    max_iter: int = 100) -> tuple[float | None, float]:
+    """A root of phi in the bracket [a, b] (fa·fb < 0) to ``xtol``: Illinois (regula falsi
+    with the stale end's value halved, superlinear), tolerant of points where phi cannot be
+    evaluated (None: the corrector did not converge there, e.g. right at a bifurcation, where
+    the bordered system is singular): other points of the bracket are tried instead.
+    (root or None, where it last failed)."""
+    side = 0
+    failed_at = float("nan")
+    for _ in range(max_iter):
+        if abs(b - a) <= xtol:
+            return (a * fb - b * fa) / (fb - fa), failed_at
+        m = (a * fb - b * fa) / (fb - fa)
+        lo, hi = min(a, b), max(a, b)
+        if not (lo + 0.01 * (hi - lo) < m < hi - 0.01 * (hi - lo)) and abs(b - a) > 8 * xtol:
+            m = 0.5 * (a + b)
+        fm = phi(m)
+        if fm is None:
+            failed_at = m
+            for frac in (0.5, 0.25, 0.75, 0.125, 0.875):
+                m = a + frac * (b - a)
+                fm = phi(m)
+                if fm is not None:
+                    break
+            if fm is None:
+                return None, failed_at
+        if fm == 0.0:
+            return m, failed_at
+        if np.sign(fm) == np.sign(fa):
+            a, fa = m, fm
+            if side == -1:
+                fb *= 0.5
+            side = -1
+        else:
+            b, fb = m, fm
+            if side == 1:
+                fa *= 0.5
+            side = 1
+    return (None if abs(b - a) > 100 * xtol else (a * fb - b * fa) / (fb - fa)), failed_at
 
 
 def _switch(rod: Rod, lam: float, sp, j: int, loaded, tol: float):

@@ -117,7 +117,7 @@ def locate_crossings(family: Family, points: list[StudyPoint], xtol: float = 1e-
     from derod.analysis.continuation import continue_branch
 
     out = []
-    good = [p for p in points if p.converged]  # brackets skip points where Newton failed
+    good = _on_one_branch([p for p in points if p.converged])  # skip where Newton failed
     for a, b in zip(good[:-1], good[1:], strict=True):
         if a.morse_index == b.morse_index:
             continue
@@ -152,3 +152,17 @@ def locate_crossings(family: Family, points: list[StudyPoint], xtol: float = 1e-
                             kind=cr["kind"], multiplicity=int(cr["multiplicity"]),
                             index_change=int(cr["index_change"]), reason=cr["reason"]))
     return out
+
+
+def _on_one_branch(points: list[StudyPoint]) -> list[StudyPoint]:
+    """The points without the isolated ones whose Morse index jumps by more than one from both
+    neighbours while those agree within one: Newton from the closed form went to another
+    branch there (seen on fig1a at h = 0.5: index 10 between 1 and 2)."""
+    keep = []
+    for i, p in enumerate(points):
+        if 0 < i < len(points) - 1:
+            a, b = points[i - 1].morse_index, points[i + 1].morse_index
+            if abs(p.morse_index - a) > 1 and abs(p.morse_index - b) > 1 and abs(a - b) <= 1:
+                continue
+        keep.append(p)
+    return keep
