@@ -189,7 +189,7 @@ def test_every_crossing_of_helix_b_up_to_130_is_located_and_classified():
     pts = sweep(fam, np.linspace(5.0, 130.0, 26), k=4)
     assert all(p.converged for p in pts)
     crossings = locate_crossings(fam, pts, name="rod.length")
-    changes = sum(a.morse_index != b.morse_index for a, b in zip(pts[:-1], pts[1:]))
+    changes = sum(a.morse_index != b.morse_index for a, b in zip(pts[:-1], pts[1:], strict=True))
     assert len(crossings) == changes == pts[-1].morse_index == 5
     for c in crossings:
         assert c.resolved, c.reason
