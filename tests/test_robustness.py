@@ -66,6 +66,40 @@ def test_newton_last_steps_are_quadratic():
     assert res.iterations <= 10
 
 
+@pytest.mark.parametrize("name", ["cantilever", "fig1b", "twisted_straight"])
+def test_the_perturbed_start_is_a_shape_perturbation(name):
+    """Nodes move normal to the rod by at most A·scale and the edge lengths of the start are
+    kept (to 1e-10), whether one end or both are held; a straight rod held at both ends
+    cannot keep them (a curve between fixed points at distance L longer than L), so it keeps
+    the normal move, which only lengthens edges. Held nodes do not move."""
+    amp = 0.05
+    _, su = scene_setup(name, 200, seed=3, perturbation=amp)
+    base, start = su.rod, su.start
+    moved = np.linalg.norm(start.nodes - base.nodes, axis=1)
+    assert moved.max() <= amp * su.length_scale * (1 + 1e-9)
+    assert moved.max() >= 0.1 * amp * su.length_scale  # it did perturb
+    lengths = np.linalg.norm(np.diff(start.nodes, axis=0), axis=1)
+    lengths0 = np.linalg.norm(np.diff(base.nodes, axis=0), axis=1)
+    held = 2 if su.boundary.start.kind == "clamp" else 0
+    assert np.all(moved[:held] == 0.0)
+    if name == "twisted_straight":
+        assert np.all(lengths >= lengths0 * (1 - 1e-12))
+        assert np.all(moved[-2:] == 0.0)
+    else:
+        np.testing.assert_allclose(lengths, lengths0, rtol=1e-10)
+
+
+def test_descent_from_a_bent_fine_cantilever_does_not_crawl():
+    """minimize from a 5 % start at 4000 edges, where the Hessian has a tiny negative
+    eigenvalue (~-3e-4 against diag H ~1e11): a shift of 2|λ_min| keeps the soft modes;
+    the former shift of 1e-8 · mean diag H made it gain 5 % per iteration (residual 0.08
+    after 100 iterations). Measured: 20 iterations."""
+    _, su = scene_setup("cantilever", 4000, seed=1, perturbation=0.05)
+    res = relax(su.start, su.boundary, "minimize", max_iter=60)
+    assert res.success, res.message
+    assert res.iterations <= 40
+
+
 # ----------------------------------------------------------------------------- round-off
 def test_roundoff_criterion_cantilever_4000_edges():
     """At 4000 edges the round-off floor is far above the relative default rtol · force
