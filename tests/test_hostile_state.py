@@ -633,7 +633,8 @@ def test_sigterm_and_sighup_write_the_state_and_an_interrupted_report(signame, s
     # newton below the round-off floor never converges
     proc = subprocess.Popen(
         [sys.executable, "-m", "derod.cli.main", "relax", "fig1b", "--edges", "40", "--tol",
-         "1e-30", "--max-iter", "10000000", "--quiet", "--out", "out"],
+         "1e-30", "--max-iter", "10000000", "--set", "solver.stall_iter=1000000", "--quiet",
+         "--out", "out"],
         cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         preexec_fn=_default_signals)  # even if this suite runs under nohup
     try:

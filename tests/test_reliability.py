@@ -408,7 +408,9 @@ def wait_ready(proc: subprocess.Popen, ready: Path, timeout: float = 120.0) -> N
 
 # newton below the round-off floor stops only when it stagnates; dynamics from a tiny time step
 SLOW = {
-    "newton": ["fig1b", "--edges", "60", "--tol", "1e-30", "--max-iter", "10000000"],
+    # below the round-off floor and never stagnating: runs until the signal
+    "newton": ["fig1b", "--edges", "60", "--tol", "1e-30", "--max-iter", "10000000",
+               "--set", "solver.stall_iter=1000000"],
     "dynamics": ["cantilever", "--method", "dynamics", "--set", "solver.dt=1e-4",
                  "--max-iter", "10000000"],
 }
