@@ -696,6 +696,27 @@ def test_a_signal_during_derod_paper_writes_an_interrupted_summary(signame, stat
     assert not list((tmp_path / "p").glob("*.png"))
 
 
+@pytest.mark.parametrize("mode", ["single", "sweep"])
+def test_a_signal_during_derod_stability_writes_an_interrupted_report(mode, tmp_path):
+    if mode == "single":  # the relaxation below the floor runs until the signal
+        argv = ["stability", "fig1b", "--edges", "40", "--tol", "1e-30", "--set",
+                "solver.max_iter=1000000", "--set", "solver.stall_iter=1000000", "--out", "s"]
+    else:
+        argv = ["stability", "fig1a", "--edges", "40", "--sweep", "rod.length=20:60:200",
+                "--out", "s"]
+    rc, err = _signal_when_solving(argv, signal.SIGTERM, tmp_path)
+    assert rc == 143, err
+    assert "interrupted" in err and "Traceback" not in err
+    report = json.loads((tmp_path / "s" / "stability.json").read_text())
+    assert report["status"] == "interrupted" and report["signal"] == signal.SIGTERM
+    if mode == "single":
+        assert report["relax_status"] == "interrupted"
+        assert read_state(tmp_path / "s" / "state.npz").status == "interrupted"
+    else:
+        assert 1 <= len(report["sweep"]["values"]) < 200
+        assert report["sweep"]["values"][0] == 20.0
+
+
 # --------------------------------------------------------------------------------------------
 # 5. the closed form's integration is bounded
 

@@ -4,11 +4,17 @@ Without ``--sweep``: relax the scene (from its closed form when it has one) and 
 lowest eigenvalues of the mass-weighted Hessian, the Morse index and whether it is stable;
 write ``DIR/stability.json``, the state and the lowest modes as VTK. With
 ``--sweep PARAM=LO:HI:N``: the same at N values, the located critical values, and a plot.
+
+SIGINT, SIGTERM and SIGHUP stop the run (at the next Newton iteration of the relaxation, or
+after the sweep or continuation point being computed): ``stability.json`` then has
+``"status": "interrupted"`` and what was done (the relaxed state so far in ``state.npz``, or
+the finished points), and the exit status is 128 + the signal (130, 143, 129).
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +34,7 @@ from derod.output.vtk import mode_meshes, write_mesh, write_series
 from derod.scene import load_scene, parse_override
 from derod.scene.family import SWEEPABLE, scene_family
 from derod.scene.setup import setup
+from derod.solvers.interrupt import Interrupted, SolverInterrupt, deferred_signals
 from derod.solvers.relax import relax
 
 
@@ -111,7 +118,8 @@ def parse_continue(text: str) -> tuple[str, float, float]:
     return param, lo, hi
 
 
-def _continue(scene, args, out: Path, param: str, lo: float, hi: float) -> int:
+def _continue(scene, args, out: Path, param: str, lo: float, hi: float,
+              on_point=None) -> int:
     direction = None
     if args.force_direction is not None:
         try:
@@ -126,7 +134,7 @@ def _continue(scene, args, out: Path, param: str, lo: float, hi: float) -> int:
     bar = tqdm(desc=f"continue {param}", disable=True if args.quiet else None, leave=False,
                unit="pt")
     c = continue_branch(su.rod, su.boundary, CONTINUABLE[param], lo, hi, k=min(args.modes, 4),
-                        direction=direction, callback=lambda p: bar.update(1),
+                        direction=direction, callback=lambda p: _progress(bar, on_point, p),
                         tol=scene.solver.tol, rtol=scene.solver.rtol)
     bar.close()
     x0 = su.rod.nodes
@@ -188,17 +196,60 @@ def run(args) -> int:
     out = args.out if args.out is not None else Path(f"{scene.output.dir}_stability")
     out = prepare_output_dir(out, force=args.force)
     mw = not args.no_mass_weighting
-    if args.cont:
-        return _continue(scene, args, out, *parse_continue(args.cont))
-    if sweep_spec is None:
-        return _single(scene, args, out, mw)
-    return _sweep(scene, args, out, mw, *sweep_spec)
+    cont = parse_continue(args.cont) if args.cont else None
+    done: list = []  # the points of a sweep or continuation finished so far
+    with SolverInterrupt() as stop:
+        point_done = stop.wrap(done.append)  # keeps the point, then stops on a signal
+        try:
+            if cont is not None:
+                return _continue(scene, args, out, *cont, on_point=point_done)
+            if sweep_spec is None:
+                return _single(scene, args, out, mw, stop)
+            return _sweep(scene, args, out, mw, *sweep_spec, on_point=point_done)
+        except Interrupted as exc:
+            with deferred_signals():
+                _interrupted_report(out, scene, cont, sweep_spec, done, exc.signum)
+            return exc.exit_status
 
 
-def _single(scene, args, out: Path, mw: bool) -> int:
+def _interrupted_report(out: Path, scene, cont, sweep_spec, done: list, signum) -> None:
+    """stability.json of a sweep or continuation stopped by a signal: the points done."""
+    report = {"scene": scene.name, "status": "interrupted", "signal": int(signum),
+              "message": f"interrupted after {len(done)} points; rerun to complete",
+              "provenance": provenance(scene.raw, None, None)}
+    if cont is not None:
+        report["continuation"] = {"param": cont[0], "values": [p.param for p in done],
+                                  "morse_index": [p.morse_index for p in done]}
+    elif sweep_spec is not None:
+        report["sweep"] = {"param": sweep_spec[0], "values": [p.value for p in done],
+                           "morse_index": [p.morse_index for p in done],
+                           "lowest_eigenvalue": [float(p.eigenvalues[0]) for p in done]}
+    atomic_write_json(out / "stability.json", report)
+    print(f"derod stability: interrupted after {len(done)} points; stability.json written to "
+          f"{out}/", file=sys.stderr)
+
+
+def _progress(bar, on_point, p) -> None:
+    bar.update(1)
+    if on_point is not None:
+        on_point(p)
+
+
+def _single(scene, args, out: Path, mw: bool, stop: SolverInterrupt | None = None) -> int:
     su = setup(scene)
     res = relax(su.start, su.boundary, "newton", tol=scene.solver.tol,
-                max_iter=scene.solver.max_iter)
+                max_iter=scene.solver.max_iter,
+                callback=None if stop is None else stop.wrap(None))
+    if stop is not None and stop.requested:  # a signal: the relaxed state so far, no spectrum
+        with deferred_signals():
+            save_state(out / "state.npz", res.rod, su.boundary, scene.raw, res.outcome)
+            atomic_write_json(out / "stability.json", {
+                "scene": scene.name, "edges": res.rod.n_edges, "status": "interrupted",
+                "relax_status": res.outcome, "signal": stop.signum, "message": res.message,
+                "residual": res.residual, "provenance": provenance(scene.raw, None, None)})
+        print(f"derod stability: interrupted while relaxing; the last state is in "
+              f"{out}/state.npz", file=sys.stderr)
+        return stop.exit_status()
     sp = spectrum(res.rod, su.boundary, k=args.modes, mass_weighted=mw,
                   density=scene.solver.density, warn=False)
     report = {
@@ -259,13 +310,15 @@ def _single(scene, args, out: Path, mw: bool) -> int:
     return 0 if sp.equilibrium else 1
 
 
-def _sweep(scene, args, out: Path, mw: bool, param: str, values: np.ndarray) -> int:
+def _sweep(scene, args, out: Path, mw: bool, param: str, values: np.ndarray,
+           on_point=None) -> int:
     k = min(args.modes, 4)
     opts = {"mass_weighted": mw, "density": scene.solver.density}
     bar = tqdm(total=len(values), desc=f"sweep {param}", disable=True if args.quiet else None,
                leave=False)
     family = scene_family(scene, param, max_value=float(np.max(values)))
-    pts = sweep(family, values, k=k, callback=lambda p: bar.update(1), tol=scene.solver.tol,
+    pts = sweep(family, values, k=k, callback=lambda p: _progress(bar, on_point, p),
+                tol=scene.solver.tol,
                 **opts)
     bar.close()
     crossings = locate_crossings(family, pts, xtol=args.xtol, tol=scene.solver.tol, name=param,
