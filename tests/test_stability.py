@@ -175,6 +175,18 @@ def test_stability_cli_writes_report_and_modes(tmp_path):
         lam = float(meshio.read(out / f"mode_{j}.vtu").field_data["eigenvalue"][0])
         assert lam == pytest.approx(rep["eigenvalues"][j - 1], rel=1e-12)
     assert not (out / "mode_0.vtu").exists() and not (out / "mode_5.vtu").exists()
+    # every animation frame carries the equilibrium's fields and its eigenvalue
+    from derod.output.vtk import read_series
+
+    series = read_series(out / "mode_2_animation.pvd")
+    assert len(series) == 24
+    for t, frame in series[:3]:
+        m = meshio.read(frame)
+        assert {"moment", "curvature", "twist", "mode", "displacement"} <= set(m.point_data)
+        assert {"force", "strain"} <= set(m.cell_data)
+        assert float(m.field_data["eigenvalue"][0]) == pytest.approx(rep["eigenvalues"][1],
+                                                                    rel=1e-12)
+        assert float(m.field_data["TimeValue"][0]) == t
     out2 = tmp_path / "sw"
     code = main(["stability", "twisted_straight", "--quiet", "--out", str(out2),
                  "--set", "rod.edges=60", "--set", "rod.twisting=1.0",

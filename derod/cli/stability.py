@@ -271,9 +271,11 @@ def _single(scene, args, out: Path, mw: bool, stop: SolverInterrupt | None = Non
         write_mesh(out / f"mode_{j + 1}.vtu",
                    centerline_of(res.rod, None, {**pd, "mode": dx}, cd), lam)
         amp = 0.1 * (su.length_scale or 1.0)
+        # the equilibrium's fields (internal force and moment included) ride on every frame
         meshes, times = mode_meshes(res.rod.nodes, dx, amp, n_frames=24,
-                                    point_data={"s": s}, closed=res.rod.closed)
-        write_series(out / f"mode_{j + 1}_animation.pvd", meshes, times)
+                                    point_data={**pd, "s": s}, closed=res.rod.closed,
+                                    cell_data=cd)
+        write_series(out / f"mode_{j + 1}_animation.pvd", meshes, times, lam)
     if args.dynamic:
         dc = dynamic_confirmation(res.rod, su.boundary, sp, density=scene.solver.density)
         report["dynamic"] = {"mode": dc.mode, "eigenvalue": dc.eigenvalue,

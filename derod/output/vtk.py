@@ -530,6 +530,7 @@ def write_series(
     path_pvd: str | os.PathLike[str],
     meshes: Sequence[meshio.Mesh],
     times: Sequence[float],
+    field_data: Mapping[str, float] | None = None,
 ) -> Path:
     """Write a time series as ``.vtu`` frames plus a ParaView ``.pvd`` collection.
 
@@ -538,6 +539,7 @@ def write_series(
     one ``<DataSet timestep=... file=...>`` per frame, relative POSIX paths, times written with
     ``repr`` so they read back exactly) is written atomically last, so it never names a missing
     frame. Frames left over in that directory from an earlier, longer series are not removed.
+    ``field_data`` (e.g. an eigenvalue) goes into every frame beside ``TimeValue``.
     """
     pvd = Path(path_pvd)
     if pvd.suffix.lower() != ".pvd":
@@ -556,7 +558,7 @@ def write_series(
     collection = ET.SubElement(root, "Collection")
     for k, (mesh, t) in enumerate(zip(meshes, ts, strict=True)):
         frame = frames_dir / f"frame_{k:05d}.vtu"
-        write_mesh(frame, mesh, {"TimeValue": t})
+        write_mesh(frame, mesh, {**(field_data or {}), "TimeValue": t})
         rel = f"{frames_dir.name}/{frame.name}"
         ET.SubElement(collection, "DataSet", timestep=repr(t), group="", part="0", file=rel)
     ET.indent(root)
@@ -602,6 +604,7 @@ def mode_meshes(
     n_frames: int = 24,
     point_data: Mapping[str, ArrayLike] | None = None,
     closed: bool = False,
+    cell_data: Mapping[str, ArrayLike] | None = None,
 ) -> tuple[list[meshio.Mesh], list[float]]:
     """Centerline meshes animating a mode shape, for :func:`write_series`.
 
@@ -610,7 +613,8 @@ def mode_meshes(
     the largest nodal displacement swings between ±``amplitude`` (reached exactly when
     ``n_frames`` is a multiple of 4) and frame 0 is ``x``. Every frame carries the point vectors
     ``"mode"`` (= ``mode_dx``) and ``"displacement"`` (its offset from ``x``) plus the fields in
-    ``point_data``. Times are the phase ``k / n_frames`` (fraction of a period). ``closed``:
+    ``point_data`` (and the cell fields of ``cell_data``, one value per edge). Times are the phase
+    ``k / n_frames`` (fraction of a period). ``closed``:
     the nodes (N, 3) of a closed rod (:func:`closed_centerline_mesh`).
     """
     pts = _nodes(x)
@@ -635,6 +639,6 @@ def mode_meshes(
         offset = (amplitude * math.sin(2.0 * math.pi * k / n_frames)) * unit
         pdata = {"mode": dx, "displacement": offset, **(point_data or {})}
         mesh = closed_centerline_mesh if closed else centerline_mesh
-        meshes.append(mesh(pts + offset, point_data=pdata))
+        meshes.append(mesh(pts + offset, point_data=pdata, cell_data=cell_data))
         times.append(k / n_frames)
     return meshes, times
