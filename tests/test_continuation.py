@@ -199,3 +199,16 @@ def test_every_crossing_of_helix_b_up_to_130_is_located_and_classified():
     assert values == sorted(values)
     # the first: within the sample bracket, and near the continuum bifurcation (h² away)
     assert 30.0 < values[0] < 35.0
+
+
+def test_richardson_recovers_the_limit_and_order_of_a_second_order_sequence():
+    from derod.analysis.critical import richardson
+
+    exact, A, B = 8.9868189, 0.37, 0.05
+    c = [exact + A * h**2 + B * h**3 for h in (0.1, 0.05, 0.025)]
+    r = richardson(c)
+    assert r["order"] == pytest.approx(2.0, abs=0.1)
+    assert abs(r["value"] - exact) < abs(c[2] - exact) / 10
+    assert r["error"] >= abs(r["value"] - exact)  # the estimate bounds the actual error here
+    bad = richardson([1.0, 1.1, 1.0])
+    assert bad["value"] is None and "order" in bad["reason"]

@@ -166,3 +166,24 @@ def _on_one_branch(points: list[StudyPoint]) -> list[StudyPoint]:
                 continue
         keep.append(p)
     return keep
+
+
+def richardson(values: list[float], ratio: float = 2.0) -> dict:
+    """Richardson extrapolation of critical values at h, h/ratio, h/ratio² (docs/physics.md
+    §6): the observed order p = log(d₁/d₂)/log(ratio) from the differences d₁ = c₀ − c₁,
+    d₂ = c₁ − c₂, the extrapolated value c₂ + (c₂ − c₁)/(ratio^p − 1), and its error estimate
+    |value − c₂| (the remaining error of the finest value, if the order holds). Without a
+    consistent order (differences of opposite sign or zero) only the values come back, with a
+    reason."""
+    c0, c1, c2 = (float(v) for v in values)
+    d1, d2 = c0 - c1, c1 - c2
+    out: dict = {"values": [c0, c1, c2], "order": None, "value": None, "error": None,
+                 "reason": None}
+    if d1 == 0.0 or d2 == 0.0 or np.sign(d1) != np.sign(d2):
+        out["reason"] = ("the differences between the three values do not have one sign: no "
+                         "asymptotic order (refine further or check the crossings are the same)")
+        return out
+    p = float(np.log(d1 / d2) / np.log(ratio))
+    value = c2 + (c2 - c1) / (ratio**p - 1.0)
+    out.update(order=p, value=float(value), error=float(abs(value - c2)))
+    return out

@@ -53,6 +53,10 @@ def add_args(p: argparse.ArgumentParser) -> None:
                         "default: relative, --rtol)")
     p.add_argument("--rtol", type=positive_float,
                    help="relative residual tolerance (solver.rtol, default 1e-9)")
+    p.add_argument("--extrapolate", action="store_true",
+                   help="with --sweep: locate every critical value again at h/2 and h/4 (twice "
+                        "and four times the edges) and report the observed order and the "
+                        "Richardson value with an error estimate")
     p.add_argument("--xtol", type=positive_float, default=1e-6,
                    help="relative tolerance of the located critical values (default 1e-6)")
     p.add_argument("--edges", type=int, help="number of edges (overrides rod.edges)")
@@ -259,6 +263,48 @@ def _single(scene, args, out: Path, mw: bool) -> int:
     return 0 if sp.equilibrium else 1
 
 
+def _extrapolate(scene, param: str, pts, crossing, args, opts) -> dict:
+    """The crossing located again with 2× and 4× the edges (h/2, h/4), between the same two
+    sweep values, and :func:`richardson` of the three values."""
+    from derod.analysis.critical import point, richardson
+    from derod.scene.load import scene_from_dict
+
+    if not crossing.resolved:
+        return {"values": [crossing.value, None, None], "order": None, "value": None,
+                "error": None, "reason": "not located at h"}
+    # one sample spacing beyond the crossing on each side: at h/2 and h/4 it moves (by the
+    # discretization error) and may leave the sweep bracket it had at h
+    good = [p for p in pts if p.converged]
+    step = float(np.max(np.diff([p.value for p in pts]))) if len(pts) > 1 else 0.0
+    a = max((p for p in good if p.value <= crossing.value - step), key=lambda p: p.value,
+            default=min(good, key=lambda p: p.value) if good else None)
+    b = min((p for p in good if p.value >= crossing.value + step), key=lambda p: p.value,
+            default=max(good, key=lambda p: p.value) if good else None)
+    values, edges = [crossing.value], [crossing.edges]
+    for factor in (2, 4):
+        sc = scene_from_dict(scene.raw, scene.source,
+                             overrides={"rod.edges": scene.rod.edges * factor,
+                                        "start.perturbation": 0.0})
+        if a is None or b is None:
+            break
+        fam = scene_family(sc, param, max_value=b.value)
+        ends = [point(fam, v, k=4, tol=scene.solver.tol, **opts) for v in (a.value, b.value)]
+        found = [c for c in locate_crossings(fam, ends, tol=scene.solver.tol, name=param, **opts)
+                 if c.resolved and (c.morse_before, c.morse_after) ==
+                 (crossing.morse_before, crossing.morse_after)]
+        if not found:
+            break
+        values.append(found[0].value)
+        edges.append(found[0].edges)
+    if len(values) < 3:
+        return {"values": values + [None] * (3 - len(values)), "edges": edges, "order": None,
+                "value": None, "error": None,
+                "reason": "the crossing was not located again at a finer h"}
+    out = richardson(values)
+    out["edges"] = edges
+    return out
+
+
 def _sweep(scene, args, out: Path, mw: bool, param: str, values: np.ndarray) -> int:
     k = min(args.modes, 4)
     opts = {"mass_weighted": mw, "density": scene.solver.density}
@@ -270,6 +316,11 @@ def _sweep(scene, args, out: Path, mw: bool, param: str, values: np.ndarray) -> 
     bar.close()
     crossings = locate_crossings(family, pts, xtol=args.xtol, tol=scene.solver.tol, name=param,
                                  **opts)
+    if args.extrapolate:
+        for c, d in zip(crossings, crit := [c.as_dict() for c in crossings], strict=True):
+            d["extrapolated"] = _extrapolate(scene, param, pts, c, args, opts)
+    else:
+        crit = [c.as_dict() for c in crossings]
     report = {
         "scene": scene.name, "mass_weighted": mw,
         "sweep": {
@@ -279,7 +330,7 @@ def _sweep(scene, args, out: Path, mw: bool, param: str, values: np.ndarray) -> 
             "morse_index": [p.morse_index for p in pts],
             "residual": [p.residual for p in pts], "converged": [p.converged for p in pts],
         },
-        "critical": [c.as_dict() for c in crossings],
+        "critical": crit,
         "provenance": provenance(scene.raw, None, None),
     }
     atomic_write_json(out / "stability.json", report)
@@ -298,6 +349,14 @@ def _sweep(scene, args, out: Path, mw: bool, param: str, values: np.ndarray) -> 
             print(f"  critical {param} = {c.value:.10g}: {c.kind}, multiplicity "
                   f"{c.multiplicity} (Morse index {c.morse_before} → {c.morse_after}, "
                   f"{c.edges} edges{note})")
+            ex = next((d.get("extrapolated") for d in crit if d["value"] == c.value), None)
+            if ex is not None:
+                vals = ", ".join(f"{v:.10g}" if v is not None else "—" for v in ex["values"])
+                if ex["value"] is not None:
+                    print(f"    at h, h/2, h/4: {vals}; observed order {ex['order']:.2f}, "
+                          f"Richardson {ex['value']:.10g} ± {ex['error']:.1e}")
+                else:
+                    print(f"    at h, h/2, h/4: {vals}; not extrapolated: {ex['reason']}")
         if not crossings:
             print("  no sign change of the lowest eigenvalue in the sweep")
         print(f"  written to {out}/")
