@@ -28,15 +28,16 @@ def scene_family(scene: Scene, param: str, max_value: float | None = None) -> Fa
     """``value, edges -> (rod, boundary)``: ``scene`` with ``param = value`` set up on its
     unperturbed closed form (``edges`` None: :func:`edges_for`).
 
-    Along ``rod.length`` with ``max_value`` (the largest length the caller will ask for) and a
-    stiffness given as a function of s, the closed form is integrated once, at max_value, and
-    restricted to each length (the integration is what a set-up costs: seconds at L = 130,
-    against milliseconds for the rod itself)."""
+    Along ``rod.length`` with a stiffness given as a function of s, the closed form is
+    integrated once, at ``max_value`` (the largest length the caller will ask for; without it
+    at 1.5 × the largest length asked so far, again when exceeded), and restricted to each
+    length (the integration is what a set-up costs: seconds at L = 130, against milliseconds
+    for the rod itself)."""
     if param not in SWEEPABLE:
         raise ValueError(f"cannot sweep {param!r}: choose one of {', '.join(SWEEPABLE)}")
-    shared = {}
-    if param == "rod.length" and max_value is not None and \
-            length_independent_closed_form(scene):
+    shared: dict = {}
+    cached = param == "rod.length" and length_independent_closed_form(scene)
+    if cached and max_value is not None:
         shared["at"] = float(max_value)
 
     def family(value: float, edges: int | None = None) -> tuple[Rod, Boundary]:
@@ -45,12 +46,17 @@ def scene_family(scene: Scene, param: str, max_value: float | None = None) -> Fa
                              overrides={param: float(value), "rod.edges": n,
                                         "start.perturbation": 0.0})
         helix = None
-        if "at" in shared and value <= shared["at"]:
+        if cached:
+            if value > shared.get("at", 0.0):
+                # without max_value (or beyond it): integrate to 1.5 × this length, so that a
+                # sweep or a continuation nearby integrates only a few times
+                shared["at"] = max(float(value), 1.5 * float(value) if max_value is None
+                                   or value > max_value else float(max_value))
+                shared.pop("helix", None)
             if "helix" not in shared:
                 longest = scene_from_dict(scene.raw, scene.source,
                                           overrides={param: shared["at"]})
-                shared["helix"] = closed_form(longest)
-                shared["helix"] = _vectorized(shared["helix"])
+                shared["helix"] = _vectorized(closed_form(longest))
             helix = restricted(shared["helix"], value)
         su = setup(sc, helix=helix)
         return su.rod, su.boundary
