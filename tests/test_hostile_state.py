@@ -274,11 +274,11 @@ def corpus() -> dict[str, tuple[Writer, tuple[str, ...]]]:
     cases["boundary-bad-kind"] = (_variant(_set("boundary", bad_kind)), ("'boundary'", "glue"))
     cases["boundary-no-end"] = (_variant(_set("boundary", no_end)), ("'boundary'", "end"))
     cases["boundary-end-list"] = (_variant(_set("boundary", end_not_object)), ("'boundary'",))
-    for name, value in (("4", np.array(4)), ("float", np.array(1.0)),
+    for name, value in (("5", np.array(5)), ("float", np.array(1.0)),
                         ("array", np.array([1])), ("text", np.array("1"))):
         cases[f"format_version-{name}"] = (
             _variant(_set("format_version", lambda a, m, v=value: v)), ("version",)
-            if name == "4" else ("'format_version'",))
+            if name == "5" else ("'format_version'",))
     cases["format_version-missing"] = (_variant(_drop("format_version")), ("'format_version'",))
     cases["format_version-pickled"] = (_variant(_set("format_version", _pickled)),
                                        ("'format_version'", "pickle"))

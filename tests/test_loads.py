@@ -19,7 +19,7 @@ from derod.cli.main import main
 from derod.energy.rod_energy import end_reactions
 from derod.model.boundary import Boundary, End, LineLoad
 from derod.model.rod import Rod
-from derod.output.state import read_state, save_state
+from derod.output.state import FORMAT_VERSION, read_state, save_state
 from derod.scene.load import scene_from_dict
 from derod.scene.setup import setup
 from derod.solvers.relax import relax
@@ -221,7 +221,7 @@ def test_relax_report_state_and_vtk_of_a_loaded_anisotropic_rod(tmp_path, monkey
     report = json.loads((tmp_path / "o" / "report.json").read_text())
     st = read_state(tmp_path / "o" / "state.npz")
     rod = st.rod
-    assert st.version == 3 and rod.anisotropic
+    assert st.version == FORMAT_VERSION and rod.anisotropic
     np.testing.assert_array_equal(rod.B2, 2.0)
     h = L / (40 - 0.5)
     s = -h / 2 + h * np.arange(41)
@@ -280,7 +280,7 @@ def test_state_versions_2_and_3(tmp_path):
     rod = Rod.straight(L, 8, 1.0, 1.0, B2=np.linspace(2.0, 3.0, 8), director=(1.0, 1.0, 0.0))
     save_state(tmp_path / "v3.npz", rod, Boundary())
     st = read_state(tmp_path / "v3.npz")
-    assert st.version == 3
+    assert st.version == FORMAT_VERSION >= 3  # the current format (4: + closed rods) has B2
     np.testing.assert_array_equal(st.rod.B2, rod.B2)
     np.testing.assert_allclose(st.rod.material_frame()[0], rod.material_frame()[0], atol=1e-15)
     with np.load(tmp_path / "v3.npz") as z:
