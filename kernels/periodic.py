@@ -59,6 +59,15 @@ def stencil_dofs(i, n_edges, out):
     out[7] = closed_theta_dof(i, n_edges)
 
 
+@jit(inline="always")
+def _vertex_scratch():
+    """Work arrays of one periodic bend–twist stencil (allocated once per call, outside the
+    loops): parameters, local gradient/Hessian/unknowns, DOF indices, two edges' frames."""
+    return (np.empty(N_PAR), np.empty(STENCIL_SIZE), np.empty((STENCIL_SIZE, STENCIL_SIZE)),
+            np.empty(STENCIL_SIZE), np.empty(STENCIL_SIZE, dtype=np.int64), np.empty((2, 3)),
+            np.empty((2, 3)))
+
+
 @jit
 def assemble_closed(q, u, a, ref_old, rest_len, B, B2, C, EA, kbar, mbar, closure, want, grad,
                     hband, ref_out, parts):
@@ -111,13 +120,7 @@ def assemble_closed(q, u, a, ref_old, rest_len, B, B2, C, EA, kbar, mbar, closur
                     _add_upper(hband, ku, o1 + r, o0 + c, -h)
     parts[PART_STRETCH] = es
     # bending and twisting at every vertex
-    par = np.empty(N_PAR)
-    g11 = np.empty(STENCIL_SIZE)
-    H11 = np.empty((STENCIL_SIZE, STENCIL_SIZE))
-    q11 = np.empty(STENCIL_SIZE)
-    idx = np.empty(STENCIL_SIZE, dtype=np.int64)
-    u2 = np.empty((2, 3))
-    a2 = np.empty((2, 3))
+    par, g11, H11, q11, idx, u2, a2 = _vertex_scratch()
     V, M, Z8, Z88 = new_scratch()
     for i in range(n_edges):
         im = (i - 1) % n_edges
@@ -157,13 +160,7 @@ def closure_gradient_column(q, u, a, ref_old, rest_len, B, B2, C, kbar, mbar, cl
     n_edges = rest_len.shape[0]
     for k in range(out.shape[0]):
         out[k] = 0.0
-    par = np.empty(N_PAR)
-    g11 = np.empty(STENCIL_SIZE)
-    H11 = np.empty((STENCIL_SIZE, STENCIL_SIZE))
-    q11 = np.empty(STENCIL_SIZE)
-    idx = np.empty(STENCIL_SIZE, dtype=np.int64)
-    u2 = np.empty((2, 3))
-    a2 = np.empty((2, 3))
+    par, g11, H11, q11, idx, u2, a2 = _vertex_scratch()
     parts = np.zeros(3)
     V, M, Z8, Z88 = new_scratch()
     im = n_edges - 1
