@@ -140,9 +140,14 @@ def test_snap_through_of_a_buckled_strip_is_a_fold_located_on_the_branch():
     assert folds, c.critical
     f = folds[0]
     assert f["resolved"] and f["index_change"] == 1
-    before = [p.param for p in c.points if p.param <= f["param"] + 1e-12]
+    # the pass through the fold: the branch goes on round (more folds, higher indices) and
+    # may come back near this λ on another part of the loop
+    stop = next((i for i, p in enumerate(c.points) if p.morse_index > f["morse_after"]),
+                len(c.points))
+    first_pass = c.points[:stop]
+    before = [p.param for p in first_pass if p.param <= f["param"] + 1e-12]
     # the largest turn reached on the branch is the fold's, up to the located accuracy
-    near = [p for p in c.points if abs(p.param - f["param"]) < 0.05]
+    near = [p for p in first_pass if abs(p.param - f["param"]) < 0.05]
     assert near and max(p.param for p in near) <= f["param"] * (1 + 1e-8)
     assert max(before) <= f["param"] * (1 + 1e-8)
     # the same fold turned the other way round by symmetry: −λ* on the way back
@@ -199,6 +204,66 @@ def test_every_crossing_of_helix_b_up_to_130_is_located_and_classified():
     assert values == sorted(values)
     # the first: within the sample bracket, and near the continuum bifurcation (h² away)
     assert 30.0 < values[0] < 35.0
+
+
+def test_every_crossing_of_helix_c_up_to_130_is_located_and_classified():
+    """fig1c (oscillating B) at its own h: every change of the Morse index between the 26
+    samples of L in [5, 130] is located and classified, the index growing by one each time."""
+    from derod.analysis.critical import locate_crossings, sweep
+    from derod.scene import load_scene
+    from derod.scene.family import scene_family
+
+    sc = load_scene("fig1c", {"start.perturbation": 0.0})
+    fam = scene_family(sc, "rod.length", max_value=130.0)
+    pts = sweep(fam, np.linspace(5.0, 130.0, 26), k=4)
+    assert all(p.converged for p in pts)
+    crossings = locate_crossings(fam, pts, name="rod.length")
+    changes = sum(a.morse_index != b.morse_index for a, b in zip(pts[:-1], pts[1:], strict=True))
+    assert len(crossings) == changes >= 5
+    for c in crossings:
+        assert c.resolved, c.reason
+        assert c.kind in ("fold", "bifurcation") and c.multiplicity >= 1
+        assert c.index_change == c.morse_after - c.morse_before == 1
+    values = [c.value for c in crossings]
+    assert values == sorted(values)
+
+
+def _fold_helix(eps: float):
+    """fig1b's helix with B = 1 + eps s, C = 0.9 B, M3 = 0.05, κ0 = 0.24 (the ε-map example)."""
+    from derod.scene import load_scene
+    from derod.scene.family import scene_family
+
+    sc = load_scene("fig1b", {"start.perturbation": 0.0, "rod.bending": f"1 + {eps}*s",
+                              "rod.twisting": f"0.9*(1 + {eps}*s)", "lancret.M3": 0.05,
+                              "lancret.kappa0": 0.24})
+    return scene_family(sc, "rod.length", max_value=45.0)
+
+
+def test_fold_of_an_imperfect_bifurcation_past_the_sample_is_located_and_classified():
+    """At ε = 0.015 the discrete branches near the continuum bifurcation fold on either side
+    of the samples: the stable branch from L = 30 folds at L ≈ 35.3, past the sample at 35,
+    where Newton from the closed form lands on the other branch (index 1, which folds just
+    below 30). The crossing is the fold of the branch followed from 30: there λ is a maximum
+    along the branch and the lowest eigenvalue vanishes."""
+    from derod.analysis.critical import equilibrium_at, locate_crossings, point
+
+    fam = _fold_helix(0.015)
+    pts = [point(fam, v, k=4) for v in (25.0, 30.0, 35.0, 40.0)]
+    assert [p.morse_index for p in pts] == [0, 0, 1, 1]
+    (c,) = locate_crossings(fam, pts, name="rod.length")
+    assert c.resolved, c.reason
+    assert c.kind == "fold" and (c.morse_before, c.morse_after) == (0, 1)
+    assert c.followed_from == 30.0 and c.edges == pts[1].edges
+    assert 35.0 < c.value < 36.0
+    # independently: the branch from 30, followed with small steps, turns back at c.value
+    b, res = equilibrium_at(fam, 30.0, pts[1].edges)
+    br = continue_branch(res.rod, b, "rod.length", 30.0, 40.0, family=fam, switch=False,
+                         locate=False, steps=40, max_points=40, k=2)
+    first_pass = br.points[: next(i for i, p in enumerate(br.points) if p.tangent_param < 0)]
+    top = max(p.param for p in br.points)
+    assert top <= c.value * (1 + 1e-8)
+    assert c.value - top < 5e-3  # the steps' own spacing near the turn
+    assert all(p.morse_index == 0 for p in first_pass)
 
 
 def test_richardson_recovers_the_limit_and_order_of_a_second_order_sequence():

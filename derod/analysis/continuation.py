@@ -440,23 +440,43 @@ def continue_branch(
     return Continuation(param, points, critical, status, message)
 
 
+#: a corrected point may lie at most this fraction of the step from its predictor: a smooth
+#: branch is within κ ds²/2 of it, so this bounds the turn of one step to about 0.2 rad, and a
+#: corrector that lands farther has jumped to another branch (measured near the transcritical
+#: crossing of fig1b-like helices: 0.2–0.23 on a jump, 0.03 on the steps of one branch)
+MAX_MOVE = 0.1
+
+
 def _corrector(rod: Rod, lam: float, tau: np.ndarray, ds: float, loaded, tol_at,
-               pins: np.ndarray, max_iter: int = 14):
-    """Newton on g = 0, τ·(y − y_pred) = 0 from the predictor y_pred = (q, λ) + ds τ;
-    (rod, λ, iterations), or None if it does not converge (or leaves the family's range)."""
+               pins: np.ndarray, max_iter: int = 14, max_move: float = MAX_MOVE,
+               along: np.ndarray | None = None):
+    """Newton on g = 0, τ·(y − y_pred) = 0 from the predictor y_pred = (q, λ) + ds τ (or the
+    point of the line along ``along`` on that hyperplane: the local tangent when τ is
+    another point's); (rod, λ, iterations), or None if it does not converge, leaves the
+    family's range or lands more than ``max_move`` · |ds| from the predictor (another
+    branch)."""
+    step = ds * tau if along is None else along * (ds / float(tau @ along))
     try:
-        return _newton_corrector(rod, lam, tau, ds, loaded, tol_at, pins, max_iter)
+        got = _newton_corrector(rod, lam, tau, step, loaded, tol_at, pins, max_iter)
+        if got is None:
+            return None
+        lo, hi = loaded.boundary(lam).free_range(rod.n_edges, rod.closed)
+        move = np.concatenate([got[0].q[lo:hi] - rod.q[lo:hi], [got[1] - lam]]) - step
+        return got if float(np.linalg.norm(move)) <= max_move * abs(ds) else None
     except (DerodError, ValueError, FloatingPointError, np.linalg.LinAlgError):
         return None
 
 
-def _newton_corrector(rod: Rod, lam: float, tau: np.ndarray, ds: float, loaded, tol_at,
-                      pins: np.ndarray, max_iter: int):
+def _newton_corrector(rod: Rod, lam: float, tau: np.ndarray, step: np.ndarray, loaded,
+                      tol_at, pins: np.ndarray, max_iter: int):
+    """The corrector from the predictor (q, λ) + ``step`` on the hyperplane through it normal
+    to τ."""
     r = rod.copy()
     lo, hi = loaded.boundary(lam).free_range(r.n_edges, r.closed)
     q0 = r.q
-    y_pred_q = q0[lo:hi] + ds * tau[:-1]
-    lam_pred = lam + ds * tau[-1]
+    y_pred_q = q0[lo:hi] + step[:-1]
+    lam_pred = lam + step[-1]
+    ds = float(np.linalg.norm(step))
     q = q0.copy()
     q[lo:hi] = y_pred_q
     r.set_q(q)
@@ -536,10 +556,25 @@ def _critical(r0, lam0, tau0, s1, loaded, tol_at, pins, p0: BranchPoint, p1: Bra
     cache: dict[float, tuple | None] = {}
     kk = max(len(sp0.eigenvalues), len(sp1.eigenvalues), j + 2)
 
-    def correct(rc, lc, step):
-        got = _corrector(rc, lc, tau0, step, loaded, tol_at, pins, max_iter=14)
+    tangents: dict[float, np.ndarray | None] = {0.0: tau0}
+
+    def correct(sc, step):
+        rc, lc = cache[sc][0], cache[sc][1]
+        if sc not in tangents:  # the branch's own tangent there: the predictor's direction
+            _, H, b, _, _ = _state(rc, lc, loaded, pins)
+            tangents[sc] = _tangent(H, b, tau0)
+        along = tangents[sc]
+        if along is not None and float(tau0 @ along) < 0.5:
+            along = None  # turned by more than 60° from τ0: s is no longer a coordinate there
+        # a long move from the predictor is a jump to another branch; near the root the
+        # steps are tiny and the points' own error (along the nearly singular mode) is larger
+        # than any fraction of them, so only the longer steps are checked
+        move = 3 * MAX_MOVE if abs(step) >= abs(s1) / 16 else np.inf
+        got = _corrector(rc, lc, tau0, step, loaded, tol_at, pins, max_iter=14, along=along,
+                         max_move=move)
         if got is None and tol_loose is not None:  # the tight tol may be below reach
-            got = _corrector(rc, lc, tau0, step, loaded, tol_loose, pins, max_iter=14)
+            got = _corrector(rc, lc, tau0, step, loaded, tol_loose, pins, max_iter=14,
+                             along=along, max_move=move)
         return got
 
     def at(s: float, depth: int = 0):
@@ -548,12 +583,12 @@ def _critical(r0, lam0, tau0, s1, loaded, tol_at, pins, p0: BranchPoint, p1: Bra
             # τ0·(y − y0) = s_c shifted by s − s_c is the one wanted
             known = [c for c, v in cache.items() if v is not None]
             sc = min(known, key=lambda c: abs(c - s))
-            got = correct(cache[sc][0], cache[sc][1], s - sc)
+            got = correct(sc, s - sc)
             if got is None and depth < 3:
                 # a curved branch (near a fold): walk there through the midpoint
                 mid = 0.5 * (sc + s)
                 if at(mid, depth + 1) is not None:
-                    got = correct(cache[mid][0], cache[mid][1], s - mid)
+                    got = correct(mid, s - mid)
             if got is None:
                 cache[s] = None
             else:

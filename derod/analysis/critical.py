@@ -14,7 +14,7 @@ followed, located and told from bifurcations.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
@@ -79,8 +79,9 @@ class Crossing:
     (:func:`derod.analysis.continuation.continue_branch`). ``kind``: "fold" where the branch
     turns back in the parameter (dλ/ds changes sign; typical of a continuum bifurcation made
     imperfect by the discretization), else "bifurcation"; ``multiplicity``: eigenvalues at
-    zero there; ``bracket``: the continuation step that contains it. ``resolved`` False comes
-    with a ``reason`` to act on.
+    zero there; ``bracket``: the continuation step that contains it; ``followed_from``: the
+    sweep value whose branch it lies on (the upper one when the lower one's branch passes the
+    bracket without a critical point). ``resolved`` False comes with a ``reason`` to act on.
     """
 
     value: float
@@ -95,6 +96,7 @@ class Crossing:
     multiplicity: int = 1
     index_change: int = 0
     reason: str | None = None
+    followed_from: float | None = None  # the sweep value whose branch was followed
 
     def as_dict(self) -> dict:
         """JSON-ready (stability.json, sweep records)."""
@@ -106,44 +108,52 @@ class Crossing:
 
 def locate_crossings(family: Family, points: list[StudyPoint], xtol: float = 1e-6,
                      max_steps: int = 60, tol: float | None = None, name: str = "parameter",
-                     **spectrum_options) -> list[Crossing]:
+                     first_only: bool = False, **spectrum_options) -> list[Crossing]:
     """Every change of the Morse index between consecutive converged sweep points (points where
     the relaxation failed are skipped, so a bracket may span them), located on the branch
-    followed from the first point of the bracket (N frozen there) towards the second.
+    followed from the first point of the bracket (N frozen there) towards the second; when
+    that branch passes the second point without the change (the sweep's Newton found another
+    branch there), on the second point's branch followed back, then on either followed one
+    sample spacing further. ``followed_from`` tells which. ``first_only``: only the first
+    change of the index (the others are not searched).
 
     ``xtol`` is kept for the callers: the location is always to a relative 1e-8 on the
     followed branch. ``max_steps``: continuation steps allowed inside one bracket.
     """
-    from derod.analysis.continuation import continue_branch
-
-    out = []
+    out: list[Crossing] = []
     good = _on_one_branch([p for p in points if p.converged])  # skip where Newton failed
+    lo_all = min((p.value for p in good), default=0.0)
+    hi_all = max((p.value for p in good), default=0.0)
     for a, b in zip(good[:-1], good[1:], strict=True):
         if a.morse_index == b.morse_index:
             continue
-        n = a.edges
-        boundary, res = equilibrium_at(family, a.value, n, tol=tol)
         direction = "loss" if b.morse_index > a.morse_index else "gain"
         j = min(a.morse_index, b.morse_index)
-        if not res.accepted:
-            out.append(Crossing(float(0.5 * (a.value + b.value)), n, j, (a.value, b.value),
-                                False, direction, a.morse_index, b.morse_index,
-                                reason=f"no equilibrium at {a.value:g} with {n} edges: "
-                                       f"{res.message}"))
-            continue
-        c = continue_branch(res.rod, boundary, name, a.value, b.value, family=family,
-                            tol=tol, first_only=True, switch=False, steps=6,
-                            max_points=max_steps, k=j + 2)
-        if not c.critical:
-            why = (f"the branch from {a.value:g} reached {b.value:g} without an index change "
-                   f"(the sweep's Newton at {b.value:g} found another branch): sample "
-                   "the parameter more densely") if c.status == "done" else (
-                f"continuation from {a.value:g} stopped: {c.message}")
-            out.append(Crossing(float(0.5 * (a.value + b.value)), n, j, (a.value, b.value),
-                                False, direction, a.morse_index, b.morse_index, reason=why))
+        span = b.value - a.value
+        # a's branch towards b; if it passes b without this index change, the sweep's Newton
+        # went to another branch at b (near an imperfect bifurcation the discrete branches
+        # fold on either side of the sample): b's branch back towards a; then each of the
+        # two one sample spacing further (measured on fig1b-like helices: a's branch folds
+        # just past b while b's folds just before a)
+        tries = ((a, b.value), (b, a.value), (a, min(b.value + span, hi_all)),
+                 (b, max(a.value - span, lo_all)))
+        c = failure = None
+        for p_from, stop in tries:
+            if stop == p_from.value:
+                continue
+            got, why = _first_critical(family, p_from, stop, name, tol, max_steps, j,
+                                       (a.morse_index, b.morse_index))
+            if got is not None:
+                c, n = got, p_from.edges
+                break
+            failure = failure or why
+        if c is None:
+            out.append(Crossing(float(0.5 * (a.value + b.value)), a.edges, j, (a.value, b.value),
+                                False, direction, a.morse_index, b.morse_index, reason=failure))
             continue
         cr = c.critical[0]
-        out.append(Crossing(value=float(cr["param"]), edges=n,
+        from_ = float(c.points[0].param)
+        out.append(Crossing(value=float(cr["param"]), edges=n, followed_from=from_,
                             index=min(cr["morse_before"], cr["morse_after"]),
                             bracket=tuple(cr["bracket"]), resolved=bool(cr["resolved"]),
                             direction="loss" if cr["morse_after"] > cr["morse_before"]
@@ -151,7 +161,46 @@ def locate_crossings(family: Family, points: list[StudyPoint], xtol: float = 1e-
                             morse_before=cr["morse_before"], morse_after=cr["morse_after"],
                             kind=cr["kind"], multiplicity=int(cr["multiplicity"]),
                             index_change=int(cr["index_change"]), reason=cr["reason"]))
+        if out[-1].resolved and any(
+                c.resolved and c is not out[-1] and abs(c.value - out[-1].value) <=
+                1e-7 * abs(c.value) and (c.morse_before, c.morse_after) ==
+                (out[-1].morse_before, out[-1].morse_after) for c in out):
+            out.pop()  # found again from the next bracket, one spacing further
+        if first_only:
+            break
     return out
+
+
+def _first_critical(family: Family, p_from: StudyPoint, stop: float, name: str, tol,
+                    max_steps: int, j: int, indices: tuple[int, int]):
+    """The branch of ``p_from`` (at its edges) followed towards ``stop`` to its first critical
+    point, if that point changes the Morse index between ``indices`` (as seen with the
+    parameter increasing): (the continuation, with that critical point in the order of the
+    increasing parameter, None) or (None, why not)."""
+    from derod.analysis.continuation import continue_branch
+
+    boundary, res = equilibrium_at(family, p_from.value, p_from.edges, tol=tol)
+    if not res.accepted:
+        return None, (f"no equilibrium at {p_from.value:g} with {p_from.edges} edges: "
+                      f"{res.message}")
+    # about six steps per sample spacing, whichever the distance
+    c = continue_branch(res.rod, boundary, name, p_from.value, stop, family=family, tol=tol,
+                        first_only=True, switch=False, steps=6, max_points=max_steps, k=j + 2)
+    if not c.critical:
+        if c.status != "done":
+            return None, f"continuation from {p_from.value:g} stopped: {c.message}"
+        return None, (f"the branch from {p_from.value:g} reached {stop:g} without an index "
+                      "change, and so did the other sample's branch (the sweep's Newton found "
+                      "different branches): sample the parameter more densely")
+    cr = dict(c.critical[0])
+    if stop < p_from.value:  # followed downwards: read before/after with λ increasing
+        cr["morse_before"], cr["morse_after"] = cr["morse_after"], cr["morse_before"]
+        cr["index_change"] = cr["morse_after"] - cr["morse_before"]
+    if (cr["morse_before"], cr["morse_after"]) != indices and cr["resolved"]:
+        return None, (f"the branch from {p_from.value:g} has another critical point first "
+                      f"(Morse index {cr['morse_before']} → {cr['morse_after']} at "
+                      f"{cr['param']:.8g})")
+    return replace(c, critical=[cr]), None
 
 
 def _on_one_branch(points: list[StudyPoint]) -> list[StudyPoint]:

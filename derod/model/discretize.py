@@ -44,37 +44,55 @@ def _stiffness_outside(helix: LancretHelix, which: str, s: float) -> float:
 def _continued_nodes(helix: LancretHelix, s: np.ndarray, rest: bool) -> np.ndarray:
     """Closed-form (or rest) centerline at arclengths outside [0, L(1 + extend)], (m, 3):
     the Frenet–Serret equations of the closed form integrated from the nearest end (analytic
-    continuation past the clamps, for the nodes of a centred clamp edge)."""
+    continuation past the clamps, for the nodes of a centred clamp edge). The dense solution
+    is kept on ``helix`` and reused for any arclength it reaches (a length family asks for
+    a slightly different one at every member)."""
+    out = np.empty((s.size, 3))
+    for k, sk in enumerate(s):
+        side = "start" if sk < 0 else "end"
+        key = (side, bool(rest))
+        sol, reach = helix.continuations.get(key, (None, 0.0))
+        dist = -float(sk) if side == "start" else float(sk) - helix.span
+        if sol is None or dist > reach:
+            reach = 2.0 * dist  # a little further than asked: the next member reuses it
+            sol = _integrate_continuation(helix, side, rest, reach)
+            helix.continuations[key] = (sol, reach)
+        out[k] = sol(float(sk))[9:12]
+    return out
+
+
+def _integrate_continuation(helix: LancretHelix, side: str, rest: bool, reach: float):
+    """Dense DOP853 solution of the Frenet–Serret equations from the end ``side`` outwards
+    over ``reach`` (rtol 1e-12): state (t, n, b, x), 12 values."""
     from scipy.integrate import solve_ivp
 
     kb0 = helix.kappa0 * helix.B0
-    out = np.empty((s.size, 3))
-    for k, sk in enumerate(s):
-        s_end = 0.0 if sk < 0 else helix.span
+    s_end = 0.0 if side == "start" else helix.span
+    if rest:
+        d1, d2, t = helix.rest_material_frame(np.array([s_end]))
+        xi = helix.xi(np.array([s_end]))[0]
+        c, sn = np.cos(xi), np.sin(xi)
+        n_ = c * d1[0] - sn * d2[0]
+        b_ = sn * d1[0] + c * d2[0]
+        y0 = np.concatenate([t[0], n_, b_, helix.rest_centerline(np.array([s_end]))[0]])
+    else:
+        t, n_, b_ = helix.frenet(np.array([s_end]))
+        y0 = np.concatenate([t[0], n_[0], b_[0], helix.centerline(np.array([s_end]))[0]])
+
+    def rhs(si, y):
+        bs = _stiffness_outside(helix, "B", si)
         if rest:
-            d1, d2, t = helix.rest_material_frame(np.array([s_end]))
-            xi = helix.xi(np.array([s_end]))[0]
-            c, sn = np.cos(xi), np.sin(xi)
-            n_ = c * d1[0] - sn * d2[0]
-            b_ = sn * d1[0] + c * d2[0]
-            y0 = np.concatenate([t[0], n_, b_, helix.rest_centerline(np.array([s_end]))[0]])
+            kf = helix.K0 / bs
+            tf = helix.M3 / bs - helix.m3 / _stiffness_outside(helix, "C", si)
         else:
-            t, n_, b_ = helix.frenet(np.array([s_end]))
-            y0 = np.concatenate([t[0], n_[0], b_[0], helix.centerline(np.array([s_end]))[0]])
+            kf, tf = kb0 / bs, helix.M3 / bs
+        t_, n__, b__ = y[0:3], y[3:6], y[6:9]
+        return np.concatenate((kf * n__, tf * b__ - kf * t_, -tf * n__, t_))
 
-        def rhs(si, y):
-            bs = _stiffness_outside(helix, "B", si)
-            if rest:
-                kf = helix.K0 / bs
-                tf = helix.M3 / bs - helix.m3 / _stiffness_outside(helix, "C", si)
-            else:
-                kf, tf = kb0 / bs, helix.M3 / bs
-            t_, n__, b__ = y[0:3], y[3:6], y[6:9]
-            return np.concatenate((kf * n__, tf * b__ - kf * t_, -tf * n__, t_))
-
-        sol = solve_ivp(rhs, (s_end, float(sk)), y0, method="DOP853", rtol=1e-12, atol=1e-13)
-        out[k] = sol.y[9:12, -1]
-    return out
+    s_far = s_end - reach if side == "start" else s_end + reach
+    sol = solve_ivp(rhs, (s_end, s_far), y0, method="DOP853", rtol=1e-12, atol=1e-13,
+                    dense_output=True)
+    return sol.sol
 
 
 def _centerline(helix: LancretHelix, s: np.ndarray, rest: bool = False) -> np.ndarray:

@@ -231,6 +231,9 @@ class LancretHelix:
         self.length = length
         self.extend = extend
         self.span = length * (1.0 + extend)
+        # dense continuations of the closed form past 0 and span (derod.model.discretize),
+        # keyed (side, rest); shared by the copies (restricted) of this closed form
+        self.continuations: dict = {}
         if not np.isfinite(self.span):
             raise DerodError(f"closed form: the integration range length * (1 + extend) = "
                              f"{length!r} * {1.0 + extend!r} overflows; use a shorter rod.length")

@@ -164,14 +164,13 @@ def _critical(scene: Scene, opts: Mapping[str, Any], k: int, mw: bool) -> dict:
     a, b = pairs[0]
     out["critical_sweep_bracket"] = [a.value, b.value]
     xtol = float(opts.get("xtol", 1e-6))
-    if opts.get("all"):
-        crossings = locate_crossings(family, pts, xtol=xtol, name=param, **sopts)
-    else:
-        crossings = locate_crossings(family, [a, b], xtol=xtol, name=param, **sopts)
+    crossings = locate_crossings(family, pts, xtol=xtol, name=param,
+                                 first_only=not opts.get("all"), **sopts)
     if opts.get("all"):
         out["crossings"] = [c.as_dict() for c in crossings]
-    first = next((c for c in crossings if c.bracket[0] >= a.value - 1e-12 * abs(a.value)
-                  and c.bracket[1] <= b.value + 1e-12 * abs(b.value)), None)
+    # the first crossing (it may lie up to one sample spacing past the first bracket: the
+    # branch followed from a folds just past b, see locate_crossings)
+    first = crossings[0] if crossings else None
     if first is None:
         out["_message"] = (f"the Morse index changes between {param} = {a.value:g} and "
                            f"{b.value:g} but the crossing could not be located")
@@ -181,7 +180,7 @@ def _critical(scene: Scene, opts: Mapping[str, Any], k: int, mw: bool) -> dict:
                critical_direction=first.direction,
                critical_morse=[first.morse_before, first.morse_after],
                critical_kind=first.kind, critical_multiplicity=first.multiplicity,
-               critical_reason=first.reason)
+               critical_reason=first.reason, critical_followed_from=first.followed_from)
     note = f" ({first.kind})" if first.resolved else f" (not located: {first.reason})"
     out["_message"] = f"first critical {param} = {first.value:.8g}{note}"
     return out
