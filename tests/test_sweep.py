@@ -303,6 +303,31 @@ critical = { param = "rod.length", values = [25.0, 31.0], xtol = 1e-4 }
     assert rec["message"].startswith("first critical rod.length = ")
 
 
+def test_critical_length_extrapolated_in_the_sweep_record(tmp_path):
+    """extrapolate = true: the first crossing located again at h/2 and h/4, the observed
+    order (second order, docs/physics.md §4) and the Richardson value in the record."""
+    path = write(tmp_path, """
+base = "fig1a"
+run = ["stability"]
+[set]
+"rod.edges" = 60
+"rod.length" = 30.0
+[stability]
+modes = 2
+critical = { param = "rod.length", values = [25.0, 31.0], extrapolate = true }
+""")
+    rec = run_sweep(load_sweep(path), workers=0, progress=False).records[0]
+    st = rec["stability"]
+    ex = st["critical_extrapolated"]
+    assert ex["values"][0] == st["critical"] and None not in ex["values"], ex
+    assert ex["edges"][1] == 2 * ex["edges"][0] and ex["edges"][2] == 4 * ex["edges"][0]
+    assert 1.5 < ex["order"] < 2.5, ex
+    # the estimate is the last difference divided by 2^p − 1: below that difference
+    assert ex["error"] == pytest.approx(abs(ex["value"] - ex["values"][2]))
+    assert ex["error"] < abs(ex["values"][2] - ex["values"][1])
+    assert st["sweep"]["nullity"] == [0, 0]
+
+
 def test_meshes_are_written_per_case(tmp_path):
     path = write(tmp_path, TINY + '"rod.length" = 10.0\n[output]\nmeshes = true\n')
     rec = run_sweep(load_sweep(path), workers=0, progress=False).records[0]

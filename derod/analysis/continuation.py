@@ -346,12 +346,12 @@ def continue_branch(
     branch = 0
     kk = max(k, 2)
 
-    def record(rr, ll, resid, tau_l):
+    def record(rr, ll, resid, tau_l, notify=True):
         sp = spectrum(rr, loaded.boundary(ll), k=kk, vectors=True, warn=False)
         p = BranchPoint(float(ll), rr.copy(), sp.eigenvalues, sp.morse_index, resid, branch,
                         sp.nullity, float(tau_l))
         points.append(p)
-        if callback is not None:
+        if notify and callback is not None:
             callback(p)
         return sp
 
@@ -372,6 +372,7 @@ def continue_branch(
     sp = record(r, lam, res.residual, tau[-1])
     status, message = "done", f"reached {param} = {stop}"
     switched = False
+    probe = None  # a step being redone shorter: {"step", "retries", "gave_up"}
     while True:
         if (lam - stop) * sign >= 0:
             break
@@ -386,6 +387,12 @@ def continue_branch(
             step = max(step, 1e-3 * ds)
         new = _corrector(r, lam, tau, step, loaded, tol_at, pins)
         if new is None:
+            if probe is not None and not probe["gave_up"] and ds * 0.5 < probe["step"] / 64:
+                # the shorter steps fail too: a bifurcation point, where the bordered system
+                # is singular, not a jumped fold. Step over it as first tried.
+                probe["gave_up"] = True
+                ds = probe["step"]
+                continue
             ds *= 0.5
             if ds < 1e-8 * abs(stop - start):
                 status, message = "failed", (
@@ -400,12 +407,28 @@ def continue_branch(
         if t_new is None:
             status, message = "failed", f"singular Hessian at {param} = {lam_new:.6g}"
             break
-        sp = record(r_new, lam_new, float(np.max(np.abs(g))) if g.size else 0.0, t_new[-1])
+        sp = record(r_new, lam_new, float(np.max(np.abs(g))) if g.size else 0.0, t_new[-1],
+                    notify=False)
         index = points[-1].morse_index
         if index != prev_pt.morse_index:
             cr = _critical(r, lam, tau, step, loaded, tol_locate, pins, prev_pt, points[-1],
                            prev_sp, sp, branch, locate, tol_loose=tol_at)
+            if locate and not cr["resolved"] and (probe is None or not probe["gave_up"]) \
+                    and (probe is None or probe["retries"] < MAX_RETRIES):
+                # the search lost the branch inside the step: typically the step jumped over
+                # a fold onto another branch (fig1a near L = 95.2: the branch from 95 turns
+                # back at 95.216, the 0.4 step landed past it). Redo it shorter.
+                probe = probe or {"step": step, "retries": 0, "gave_up": False}
+                probe["retries"] += 1
+                points.pop()
+                sp = prev_sp
+                ds = step / 4
+                continue
             critical.append(cr)
+            probe = None
+        if callback is not None:
+            callback(points[-1])
+        if index != prev_pt.morse_index:
             if first_only:
                 status, message = "done", f"located the first critical point ({cr['kind']})"
                 break
@@ -529,6 +552,10 @@ def _newton_corrector(rod: Rod, lam: float, tau: np.ndarray, step: np.ndarray, l
     return None
 
 
+#: a step whose critical point could not be located is redone this many times, each 4×
+#: shorter, before the point is reported unresolved (or once the shorter steps fail: then
+#: the original step is taken)
+MAX_RETRIES = 3
 #: critical values are located to this relative accuracy in the parameter
 LOCATE_RTOL = 1e-8
 #: the equilibria of that search are this many times tighter than the branch's (the test

@@ -36,6 +36,7 @@ class StudyPoint:
     residual: float
     converged: bool
     spectrum: Spectrum | None = field(default=None, repr=False)
+    nullity: int = 0  # zero modes from symmetry, not counted in morse_index
 
 
 def equilibrium_at(family: Family, value: float, edges: int | None = None,
@@ -53,7 +54,8 @@ def point(family: Family, value: float, k: int = 4, edges: int | None = None,
                   **spectrum_options)
     return StudyPoint(value=float(value), edges=res.rod.n_edges, eigenvalues=sp.eigenvalues,
                       morse_index=sp.morse_index, residual=res.residual,
-                      converged=res.accepted, spectrum=sp if keep_spectrum else None)
+                      converged=res.accepted, spectrum=sp if keep_spectrum else None,
+                      nullity=sp.nullity)
 
 
 def sweep(family: Family, values, k: int = 4,

@@ -36,6 +36,7 @@ from derod.scene.family import SWEEPABLE, scene_family
 from derod.scene.setup import setup
 from derod.solvers.interrupt import Interrupted, SolverInterrupt, deferred_signals
 from derod.solvers.relax import relax
+from derod.studies.extrapolation import extrapolate_crossing
 
 
 def add_args(p: argparse.ArgumentParser) -> None:
@@ -316,48 +317,6 @@ def _single(scene, args, out: Path, mw: bool, stop: SolverInterrupt | None = Non
     return 0 if sp.equilibrium else 1
 
 
-def _extrapolate(scene, param: str, pts, crossing, args, opts) -> dict:
-    """The crossing located again with 2× and 4× the edges (h/2, h/4), between the same two
-    sweep values, and :func:`richardson` of the three values."""
-    from derod.analysis.critical import point, richardson
-    from derod.scene.load import scene_from_dict
-
-    if not crossing.resolved:
-        return {"values": [crossing.value, None, None], "order": None, "value": None,
-                "error": None, "reason": "not located at h"}
-    # one sample spacing beyond the crossing on each side: at h/2 and h/4 it moves (by the
-    # discretization error) and may leave the sweep bracket it had at h
-    good = [p for p in pts if p.converged]
-    step = float(np.max(np.diff([p.value for p in pts]))) if len(pts) > 1 else 0.0
-    a = max((p for p in good if p.value <= crossing.value - step), key=lambda p: p.value,
-            default=min(good, key=lambda p: p.value) if good else None)
-    b = min((p for p in good if p.value >= crossing.value + step), key=lambda p: p.value,
-            default=max(good, key=lambda p: p.value) if good else None)
-    values, edges = [crossing.value], [crossing.edges]
-    for factor in (2, 4):
-        sc = scene_from_dict(scene.raw, scene.source,
-                             overrides={"rod.edges": scene.rod.edges * factor,
-                                        "start.perturbation": 0.0})
-        if a is None or b is None:
-            break
-        fam = scene_family(sc, param, max_value=b.value)
-        ends = [point(fam, v, k=4, tol=scene.solver.tol, **opts) for v in (a.value, b.value)]
-        found = [c for c in locate_crossings(fam, ends, tol=scene.solver.tol, name=param, **opts)
-                 if c.resolved and (c.morse_before, c.morse_after) ==
-                 (crossing.morse_before, crossing.morse_after)]
-        if not found:
-            break
-        values.append(found[0].value)
-        edges.append(found[0].edges)
-    if len(values) < 3:
-        return {"values": values + [None] * (3 - len(values)), "edges": edges, "order": None,
-                "value": None, "error": None,
-                "reason": "the crossing was not located again at a finer h"}
-    out = richardson(values)
-    out["edges"] = edges
-    return out
-
-
 def _sweep(scene, args, out: Path, mw: bool, param: str, values: np.ndarray,
            on_point=None) -> int:
     k = min(args.modes, 4)
@@ -373,7 +332,7 @@ def _sweep(scene, args, out: Path, mw: bool, param: str, values: np.ndarray,
                                  **opts)
     if args.extrapolate:
         for c, d in zip(crossings, crit := [c.as_dict() for c in crossings], strict=True):
-            d["extrapolated"] = _extrapolate(scene, param, pts, c, args, opts)
+            d["extrapolated"] = extrapolate_crossing(scene, param, pts, c, opts)
     else:
         crit = [c.as_dict() for c in crossings]
     report = {
@@ -383,6 +342,7 @@ def _sweep(scene, args, out: Path, mw: bool, param: str, values: np.ndarray,
             "lowest_eigenvalue": [float(p.eigenvalues[0]) for p in pts],
             "eigenvalues": [p.eigenvalues for p in pts],
             "morse_index": [p.morse_index for p in pts],
+            "nullity": [p.nullity for p in pts],
             "residual": [p.residual for p in pts], "converged": [p.converged for p in pts],
         },
         "critical": crit,

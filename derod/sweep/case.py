@@ -142,6 +142,7 @@ def _critical(scene: Scene, opts: Mapping[str, Any], k: int, mw: bool) -> dict:
     param = opts["param"]
     values = [float(v) for v in opts["values"]]
     sopts = {"mass_weighted": mw, "density": scene.solver.density}
+    sopts_spectrum = dict(sopts)
     family = scene_family(scene, param, max_value=max(values))
     sopts = {**sopts, "tol": scene.solver.tol}
     pts = sweep(family, values, k=k, **sopts)
@@ -152,6 +153,7 @@ def _critical(scene: Scene, opts: Mapping[str, Any], k: int, mw: bool) -> dict:
         "sweep": {"values": [p.value for p in pts], "edges": [p.edges for p in pts],
                   "morse_index": [p.morse_index for p in pts],
                   "lowest_eigenvalue": [float(p.eigenvalues[0]) for p in pts],
+                  "nullity": [p.nullity for p in pts],
                   "converged": [p.converged for p in pts]},
         "critical": None, "critical_bracket": None, "critical_resolved": None,
         "critical_edges": None, "critical_direction": None, "critical_morse": None,
@@ -166,8 +168,15 @@ def _critical(scene: Scene, opts: Mapping[str, Any], k: int, mw: bool) -> dict:
     xtol = float(opts.get("xtol", 1e-6))
     crossings = locate_crossings(family, pts, xtol=xtol, name=param,
                                  first_only=not opts.get("all"), **sopts)
+    extrap = {}
+    if opts.get("extrapolate"):
+        from derod.studies.extrapolation import extrapolate_crossing
+
+        extrap = {id(c): extrapolate_crossing(scene, param, pts, c, sopts_spectrum)
+                  for c in crossings}
     if opts.get("all"):
-        out["crossings"] = [c.as_dict() for c in crossings]
+        out["crossings"] = [c.as_dict() | ({"extrapolated": extrap[id(c)]} if extrap else {})
+                            for c in crossings]
     # the first crossing (it may lie up to one sample spacing past the first bracket: the
     # branch followed from a folds just past b, see locate_crossings)
     first = crossings[0] if crossings else None
@@ -181,6 +190,8 @@ def _critical(scene: Scene, opts: Mapping[str, Any], k: int, mw: bool) -> dict:
                critical_morse=[first.morse_before, first.morse_after],
                critical_kind=first.kind, critical_multiplicity=first.multiplicity,
                critical_reason=first.reason, critical_followed_from=first.followed_from)
+    if extrap:
+        out["critical_extrapolated"] = extrap[id(first)]
     note = f" ({first.kind})" if first.resolved else f" (not located: {first.reason})"
     out["_message"] = f"first critical {param} = {first.value:.8g}{note}"
     return out

@@ -429,11 +429,16 @@ class _Builder:
         if not isinstance(all_c, bool):
             self.add(f"stability.critical.all: expected true or false, got {_show(all_c)}")
             all_c = False
+        extrap = cr.get("extrapolate", False)
+        if not isinstance(extrap, bool):
+            self.add("stability.critical.extrapolate: expected true or false, got "
+                     f"{_show(extrap)}")
+            extrap = False
         if param is None or values is None:
             return opts
         return StabilityOptions(modes=opts.modes, mass_weighted=mw, critical_param=param,
                                 critical_values=tuple(float(v) for v in values),
-                                xtol=float(xtol), all_crossings=all_c)
+                                xtol=float(xtol), all_crossings=all_c, extrapolate=extrap)
 
     def critical_ends(self, scene: Scene, st: StabilityOptions) -> None:
         """Validate the scene at both ends of the critical sweep (raises SceneError)."""

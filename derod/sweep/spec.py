@@ -31,7 +31,9 @@ A sweep file (TOML) names a base scene, the scene keys to vary and what to run p
                               #   derod.analysis.critical.locate_crossings (param: rod.length,
                               #   lancret.kappa0, lancret.M3, lancret.K0; along rod.length the
                               #   edge length of the case is kept); optional keys: values = [...]
-                              #   instead of range, xtol = 1e-6, all = false (all crossings)
+                              #   instead of range, xtol = 1e-6, all = false (all crossings),
+                              #   extrapolate = false (each located again at h/2, h/4:
+                              #   observed order, Richardson value and error estimate)
 
     [output]
     results = "sweep.jsonl"   # JSON Lines results, relative to this file (default: the sweep
@@ -86,7 +88,7 @@ BLAS_ENV = {
 }
 _TOP_KEYS = ("base", "title", "run", "set", "vary", "case", "template", "stability", "output")
 _STABILITY_KEYS = ("modes", "mass_weighted", "critical")
-_CRITICAL_KEYS = ("param", "range", "values", "xtol", "all")
+_CRITICAL_KEYS = ("param", "range", "values", "xtol", "all", "extrapolate")
 _OUTPUT_KEYS = ("results", "meshes", "mesh_dir")
 _SCENE_KEYS = [f"{sec}.{key}" for sec, keys in SCHEMA.items() for key in keys]
 _PATH_KEYS = ("rod.shape", "rod.bending", "rod.twisting", "rod.stretching", "start.state")
@@ -122,13 +124,14 @@ class StabilityOptions:
     critical_values: tuple[float, ...] = ()
     xtol: float = 1e-6
     all_crossings: bool = False
+    extrapolate: bool = False
 
     def as_dict(self) -> dict:
         out: dict[str, Any] = {"modes": self.modes, "mass_weighted": self.mass_weighted}
         if self.critical_param is not None:
             out["critical"] = {"param": self.critical_param,
                                "values": list(self.critical_values), "xtol": self.xtol,
-                               "all": self.all_crossings}
+                               "all": self.all_crossings, "extrapolate": self.extrapolate}
         return out
 
 

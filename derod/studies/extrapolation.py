@@ -1,0 +1,57 @@
+"""A located critical value again at h/2 and h/4, with its Richardson extrapolation
+(docs/physics.md §6, *Extrapolation*)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from derod.analysis.critical import Crossing, StudyPoint, locate_crossings, point, richardson
+from derod.scene.family import scene_family
+from derod.scene.load import scene_from_dict
+from derod.scene.spec import Scene
+
+
+def extrapolate_crossing(scene: Scene, param: str, points: Sequence[StudyPoint],
+                         crossing: Crossing,
+                         spectrum_options: Mapping[str, Any] | None = None) -> dict:
+    """``crossing`` (found on the sweep ``points`` of ``scene`` along ``param``) located again
+    with 2× and 4× the scene's edges (h/2, h/4), between the converged samples one sample
+    spacing beyond it on each side (the crossing moves with h and may leave its bracket), and
+    :func:`derod.analysis.critical.richardson` of the three values, plus their ``edges``.
+    Without a value at every h: ``order``/``value``/``error`` None and a ``reason``."""
+    opts = dict(spectrum_options or {})
+    if not crossing.resolved:
+        return {"values": [crossing.value, None, None], "edges": [crossing.edges],
+                "order": None, "value": None, "error": None, "reason": "not located at h"}
+    good = [p for p in points if p.converged]
+    step = float(np.max(np.diff([p.value for p in points]))) if len(points) > 1 else 0.0
+    a = max((p for p in good if p.value <= crossing.value - step), key=lambda p: p.value,
+            default=min(good, key=lambda p: p.value) if good else None)
+    b = min((p for p in good if p.value >= crossing.value + step), key=lambda p: p.value,
+            default=max(good, key=lambda p: p.value) if good else None)
+    values, edges = [crossing.value], [crossing.edges]
+    if a is not None and b is not None:
+        for factor in (2, 4):
+            sc = scene_from_dict(scene.raw, scene.source,
+                                 overrides={"rod.edges": scene.rod.edges * factor,
+                                            "start.perturbation": 0.0})
+            fam = scene_family(sc, param, max_value=b.value)
+            ends = [point(fam, v, k=4, tol=scene.solver.tol, **opts) for v in (a.value, b.value)]
+            found = [c for c in locate_crossings(fam, ends, tol=scene.solver.tol, name=param,
+                                                 **opts)
+                     if c.resolved and (c.morse_before, c.morse_after) ==
+                     (crossing.morse_before, crossing.morse_after)]
+            if not found:
+                break
+            values.append(found[0].value)
+            edges.append(found[0].edges)
+    if len(values) < 3:
+        return {"values": values + [None] * (3 - len(values)), "edges": edges, "order": None,
+                "value": None, "error": None,
+                "reason": "the crossing was not located again at a finer h"}
+    out = richardson(values)
+    out["edges"] = edges
+    return out
