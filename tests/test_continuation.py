@@ -206,6 +206,44 @@ def test_every_crossing_of_helix_b_up_to_130_is_located_and_classified():
     assert 30.0 < values[0] < 35.0
 
 
+def test_every_crossing_of_helix_a_up_to_130_is_located_and_classified():
+    """fig1a (uniform B: the circular helix) at h = 0.13: all eight changes of the Morse index
+    below L = 130 located, bifurcations (the helix's symmetry keeps them) and folds, each
+    checked to be a zero of the eigenvalue that changes sign. Three of them were lost before:
+    at L ≈ 95.2 a continuation step jumped over a fold onto another branch; near 82.6 and
+    109.3 the search lost the branch at the bifurcation (docs/physics.md §6)."""
+    from derod.analysis.critical import locate_crossings, sweep
+    from derod.scene import load_scene
+    from derod.scene.family import scene_family
+
+    sc = load_scene("fig1a", {"start.perturbation": 0.0})
+    fam = scene_family(sc, "rod.length", max_value=130.0)
+    pts = sweep(fam, np.linspace(5.0, 130.0, 26), k=4)
+    assert all(p.converged for p in pts)
+    crossings = locate_crossings(fam, pts, name="rod.length")
+    changes = sum(a.morse_index != b.morse_index for a, b in zip(pts[:-1], pts[1:], strict=True))
+    assert len(crossings) == changes == pts[-1].morse_index == 8
+    kinds = set()
+    for c in crossings:
+        assert c.resolved, c.reason
+        assert c.index_change == 1 and c.multiplicity == 1
+        kinds.add(c.kind)
+    assert kinds == {"fold", "bifurcation"}
+    values = [c.value for c in crossings]
+    assert values == sorted(values)
+    # the first, a bifurcation of the symmetric helix, is a zero of the lowest eigenvalue of
+    # the discrete equilibrium: independently, Newton from the closed form at λ*(1 ∓ 1e-6)
+    # with the same edges finds it stable just before and unstable just after
+    from derod.analysis.critical import point
+
+    first = crossings[0]
+    assert first.kind == "bifurcation"
+    before = point(fam, first.value * (1 - 1e-6), k=2, edges=first.edges)
+    after = point(fam, first.value * (1 + 1e-6), k=2, edges=first.edges)
+    assert before.converged and after.converged
+    assert before.eigenvalues[0] > 0 > after.eigenvalues[0]
+
+
 def test_every_crossing_of_helix_c_up_to_130_is_located_and_classified():
     """fig1c (oscillating B) at its own h: every change of the Morse index between the 26
     samples of L in [5, 130] is located and classified, the index growing by one each time."""
