@@ -185,7 +185,7 @@ def _first_critical(family: Family, p_from: StudyPoint, stop: float, name: str, 
     if not res.accepted:
         return None, (f"no equilibrium at {p_from.value:g} with {p_from.edges} edges: "
                       f"{res.message}")
-    # about six steps per sample spacing, whichever the distance
+    # six initial steps over the distance followed (one sample spacing, or two when extended)
     c = continue_branch(res.rod, boundary, name, p_from.value, stop, family=family, tol=tol,
                         first_only=True, switch=False, steps=6, max_points=max_steps, k=j + 2)
     if not c.critical:
