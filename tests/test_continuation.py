@@ -305,3 +305,91 @@ def test_richardson_recovers_the_limit_and_order_of_a_second_order_sequence():
     assert r["error"] >= abs(r["value"] - exact)  # the estimate bounds the actual error here
     bad = richardson([1.0, 1.1, 1.0])
     assert bad["value"] is None and "order" in bad["reason"]
+
+
+def _length_family(name: str):
+    from derod.scene import load_scene
+    from derod.scene.family import scene_family
+
+    return scene_family(load_scene(name, {"start.perturbation": 0.0}), "rod.length",
+                        max_value=130.0)
+
+
+def test_a_branch_followed_in_the_length_is_the_familys_own_equilibrium():
+    """Along rod.length the rest lengths grow with λ: every point of the followed branch is the
+    equilibrium that Newton finds from the family's own closed form at that length and N (the
+    clamped edges included: they once kept their old length, a stretch that grew with the
+    distance followed, 0.11 in energy 0.6 away)."""
+    from derod.analysis.critical import equilibrium_at
+    from derod.energy.rod_energy import RodEnergy
+
+    fam, n = _length_family("fig1a"), 120
+    b, res = equilibrium_at(fam, 20.0, n)
+    br = continue_branch(res.rod, b, "rod.length", 20.0, 24.0, family=fam, switch=False,
+                         locate=False, steps=6, k=2)
+    assert br.status == "done" and br.points[-1].param >= 24.0
+    for p in br.points[1:]:
+        bp, ref = equilibrium_at(fam, p.param, n)
+        assert ref.accepted
+        assert np.abs(p.rod.nodes - ref.rod.nodes).max() < 1e-8 * p.param
+        e_branch = RodEnergy(p.rod, bp).evaluate(p.rod.q, 0).energy
+        e_ref = RodEnergy(ref.rod, bp).evaluate(ref.rod.q, 0).energy
+        assert abs(e_branch - e_ref) < 1e-10 * e_ref
+
+
+def test_a_bifurcation_located_in_the_length_is_the_root_of_the_eigenvalue_at_fixed_length():
+    """fig1a's first crossing, independently: Newton from the closed form at fixed L and N on
+    either side (relative offsets 1e-4 … 1e-3, where the branch is well conditioned), the
+    lowest eigenvalue fitted by a quadratic in L; its root is the located value to 1e-8."""
+    from derod.analysis.critical import locate_crossings, point
+
+    fam = _length_family("fig1a")
+    (c,) = locate_crossings(fam, [point(fam, v, k=4) for v in (25.0, 30.0)], name="rod.length")
+    assert c.resolved and c.kind == "bifurcation"
+    rel = np.array([-1e-3, -3e-4, -1e-4, 1e-4, 3e-4, 1e-3])
+    lam = []
+    for r in rel:
+        p = point(fam, c.value * (1 + r), k=3, edges=c.edges)
+        assert p.converged and p.morse_index == (0 if r < 0 else 1)
+        lam.append(p.eigenvalues[0])
+    roots = np.roots(np.polyfit(rel, lam, 2))
+    root = roots[np.argmin(abs(roots))].real
+    assert abs(root) < 1e-8
+
+
+def test_a_fold_located_in_the_length_is_where_the_branch_at_fixed_length_ends():
+    """fig1b's first crossing, independently of the pseudo-arclength code: Newton at fixed L,
+    each started from the last (natural continuation in L), approaches the located fold; there
+    the lowest eigenvalue goes as √(L* − L), so λ² is linear in L: its root from the three
+    closest points (1e-6 … 5e-7 · L* below) is the located value to 1e-7 (the eigenvalues,
+    about 1e-7 there, carry the round-off of the spectrum), and a step past L* leaves the
+    branch."""
+    from derod.analysis.continuation import _FamilyLoaded
+    from derod.analysis.critical import equilibrium_at, locate_crossings, point
+
+    fam = _length_family("fig1b")
+    (c,) = locate_crossings(fam, [point(fam, v, k=4) for v in (30.0, 35.0)], name="rod.length")
+    assert c.resolved and c.kind == "fold" and c.followed_from == 30.0
+    loaded = _FamilyLoaded(fam, c.edges, "rod.length")
+    _, res = equilibrium_at(fam, 30.0, c.edges)
+    rod = res.rod
+    near = [2e-6, 1e-6, 5e-7]
+    lengths = list(np.linspace(30.0, c.value * (1 - 1e-3), 25)) + [
+        c.value * (1 - d) for d in [5e-4, 1e-4, 2e-5, 5e-6, *near]]
+    lam2 = []
+    for L in lengths:
+        r = rod.copy()
+        loaded.apply(r, L)
+        out = relax(r, loaded.boundary(L), "newton")
+        assert out.accepted, (L, out.message)
+        rod = out.rod
+        if L >= c.value * (1 - 3e-6):
+            sp = spectrum(rod, loaded.boundary(L), k=2, warn=False)
+            assert sp.morse_index == 0
+            lam2.append(sp.eigenvalues[0] ** 2)
+    slope, icpt = np.polyfit(-np.array(near), lam2, 1)
+    assert abs(-icpt / slope) < 1e-7  # the root, as a relative offset from the located fold
+    r = rod.copy()
+    loaded.apply(r, c.value * (1 + 1e-5))
+    past = relax(r, loaded.boundary(c.value * (1 + 1e-5)), "newton")
+    assert not past.accepted or np.abs(past.rod.nodes - rod.nodes).max() > 1e-3

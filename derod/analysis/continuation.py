@@ -31,7 +31,14 @@ from derod.energy.banded import lu_solve, reduce_band
 from derod.energy.rod_energy import RodEnergy
 from derod.errors import DerodError
 from derod.kernels.assemble import band_matvec
-from derod.model.boundary import Boundary, End, axis_angle, clamp_frame, place_clamp
+from derod.model.boundary import (
+    Boundary,
+    End,
+    axis_angle,
+    clamp_edge,
+    clamp_frame,
+    place_clamp,
+)
 from derod.model.rod import Rod
 from derod.solvers.problem import DEFAULT_RTOL, apply_end_rotations, resolve_tol, roundoff_floor
 from derod.solvers.relax import relax
@@ -200,9 +207,11 @@ class _FamilyLoaded:
         rod.closure = src.closure  # a closed rod: rod.twist enters through the frame's closure
         n = rod.n_edges
         for side, end in (("start", b.start), ("end", b.end)):
-            if end.kind == "clamp":
+            if end.kind == "clamp":  # the family's clamped edge: its pose and its length
+                i, k, _ = clamp_edge(n, side)
                 pos, frame = clamp_frame(src, side)
-                place_clamp(rod, side, pos, frame, ramp=False)
+                place_clamp(rod, side, pos, frame, ramp=False,
+                            length=float(np.linalg.norm(src.nodes[k] - src.nodes[i])))
             elif end.kind == "pin":
                 k = 0 if side == "start" else n
                 rod.nodes[k] = src.nodes[k]

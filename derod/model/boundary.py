@@ -293,18 +293,22 @@ def _angle_near(rod, j: int, d1: np.ndarray, near: float) -> float:
     return near + float(np.mod(raw - near + np.pi, 2.0 * np.pi) - np.pi)
 
 
-def place_clamp(rod, side: str, position=None, frame=None, ramp: bool = True) -> None:
+def place_clamp(rod, side: str, position=None, frame=None, ramp: bool = True,
+                length: float | None = None) -> None:
     """Move the clamped edge at ``side`` in place to end point ``position`` (3,) and frame
     ``frame`` (3, 3, columns d1, d2, t); None keeps the current one. The edge keeps its
-    length; the angle is chosen nearest its current value (so steps below π keep the winding).
-    ``ramp``: the free nodes follow the end point's displacement linearly in the node index
-    (a better start for a translated clamp)."""
+    length unless ``length`` is given (a family whose rest lengths change with its parameter:
+    the clamped edge is the family's, not the old one stretched); the angle is chosen nearest
+    its current value (so steps below π keep the winding). ``ramp``: the free nodes follow the
+    end point's displacement linearly in the node index (a better start for a translated
+    clamp)."""
     n = rod.n_edges
     i, k, j = clamp_edge(n, side)
     c, R = clamp_frame(rod, side)
     pos = c if position is None else np.asarray(position, dtype=float)
     Rn = R if frame is None else np.asarray(frame, dtype=float)
-    half = 0.5 * float(np.linalg.norm(rod.nodes[k] - rod.nodes[i]))
+    half = 0.5 * float(np.linalg.norm(rod.nodes[k] - rod.nodes[i]) if length is None
+                       else length)
     shift = pos - c
     if ramp and np.any(shift != 0.0):
         w = np.arange(n + 1) / n
