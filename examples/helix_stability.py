@@ -6,9 +6,9 @@ critical length below 130 (with the number of turns at the first), the Morse ind
 the convergence in N of the first critical length (h, h/2, h/4); and, with helical intrinsic
 curvature (same deformed helix, K0 = f·kF(0)B(0)), how the first critical length moves with f.
 
-Run: ``python studies/helix_stability.py CASE [--out DIR]`` with CASE in a, b, c (one process
-per case; about three minutes each on one core). Writes ``DIR/stability_<case>.json``; then
-``python studies/helix_stability.py plot`` draws ``docs/stability_*.png`` from the JSON files.
+Run: ``python examples/helix_stability.py CASE [--out DIR]`` with CASE in a, b, c (one process
+per case, minutes each on one core). Writes ``DIR/stability_<case>.json``; then
+``python examples/helix_stability.py plot --out DIR`` draws ``docs/stability_*.png`` from them.
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ from derod.output.files import atomic_write_json
 from derod.scene import load_scene, scene_from_dict
 from derod.scene.family import scene_family
 from derod.scene.setup import closed_form
+from derod.studies.extrapolation import extrapolate_crossing
 
 SCENES = {"a": "fig1a", "b": "fig1b", "c": "fig1c"}
 FRACTIONS = (0.0, 0.25, 0.5, 0.75, 0.9, 1.0)
@@ -45,7 +46,7 @@ def crossings_json(cr) -> list[dict]:
 def run_case(case: str, out: Path) -> dict:
     t0 = time.perf_counter()
     base = load_scene(SCENES[case])
-    lengths = np.arange(5.0, 130.0 + 1e-9, 2.5)
+    lengths = np.arange(5.0, 130.0 + 1e-9, 5.0)
     family = scene_family(base, "rod.length", max_value=130.0)
     pts = sweep(family, lengths, k=4)
     cr = locate_crossings(family, pts, name="rod.length")
@@ -61,19 +62,9 @@ def run_case(case: str, out: Path) -> dict:
         lc = cr[0].value
         sc = scene_from_dict(base.raw, base.source, overrides={"rod.length": lc})
         result["turns_at_first_critical"] = turns(closed_form(sc), lc)
-        # convergence in N of the first critical length: h, h/2, h/4
-        conv = []
-        for factor in (1, 2, 4):
-            sc = scene_from_dict(base.raw, base.source,
-                                 overrides={"rod.edges": base.rod.edges * factor})
-            fam2 = scene_family(sc, "rod.length", max_value=lc + 1.5)
-            p2 = sweep(fam2, [lc - 1.5, lc + 1.5], k=2)
-            c2 = locate_crossings(fam2, p2, name="rod.length")
-            conv.append({"edges_at_130": base.rod.edges * factor,
-                         "critical": c2[0].value if c2 else None,
-                         "resolved": c2[0].resolved if c2 else None,
-                         "edges": c2[0].edges if c2 else None})
-        result["first_critical_convergence"] = conv
+        # convergence in N of the first critical length: h, h/2, h/4 and Richardson
+        result["first_critical_convergence"] = extrapolate_crossing(base, "rod.length", pts,
+                                                                    cr[0])
     # intrinsic curvature: same deformed helix, K0 = f kF(0) B(0)
     helix = closed_form(base)
     k0max = helix.kappa0 * helix.B0
@@ -83,7 +74,7 @@ def run_case(case: str, out: Path) -> dict:
         lk = np.arange(5.0, 130.0 + 1e-9, 5.0)
         famk = scene_family(sc, "rod.length", max_value=130.0)
         pk = sweep(famk, lk, k=2)
-        ck = locate_crossings(famk, pk, name="rod.length")
+        ck = locate_crossings(famk, pk, name="rod.length", first_only=True)
         kstudy.append({"fraction": f, "K0": f * k0max,
                        "first_critical": ck[0].value if ck else None,
                        "critical": crossings_json(ck),
