@@ -402,3 +402,21 @@ def test_straight_rod_M3_arrays_and_constants():
         straight_rod_M3(0.9, -1.0, 1.0)
     with pytest.raises(ValueError, match="twisting"):
         straight_rod_M3(lambda s: s - 1.0, 10.0, 1.0)
+
+
+@pytest.mark.parametrize("value", [
+    "1 + 0.1*sin(0.04*s + 2)", "exp(-s/L) + 0.5", 1.3, [1.0, 1.2, 0.9, 1.1],
+    lambda s: 1.0 + 0.01 * np.asarray(s) ** 2])
+def test_the_scalar_stiffness_path_of_the_ode_is_the_vectorized_value_exactly(value):
+    """The closed form's right-hand side reads B(s) and C(s) through ``scalar`` (a scene
+    expression skips the per-call array checks); it is the same number as the array path."""
+    from derod.model.lancret import _Stiffness
+    from derod.scene.expressions import parse_expression
+
+    length = 40.0
+    if isinstance(value, str):
+        value = parse_expression(value).bind(length)
+    stiff = _Stiffness(value, "bending", length)
+    s = np.linspace(0.0, length, 97)
+    vec = stiff(s)
+    assert [stiff.scalar(float(x)) for x in s] == vec.tolist()

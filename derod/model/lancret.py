@@ -101,11 +101,15 @@ class _Stiffness:
         self.spacing: float | None = None  # midpoint spacing for per-edge input
         if callable(value):
             self._f = value
+            # a parsed scene expression has a fast scalar path (the ODE calls it per step)
+            fast = getattr(value, "scalar", None)
+            self.scalar = fast if callable(fast) else self._scalar_of_callable
             return
         arr = np.asarray(value, dtype=float)
         if arr.ndim == 0:
             c = float(arr)
             self._f = lambda s: np.full(np.shape(s), c)
+            self.scalar = lambda s: c
             return
         if arr.ndim != 1 or arr.size == 0:
             raise DerodError(
@@ -116,6 +120,7 @@ class _Stiffness:
         if n == 1:
             c = float(arr[0])
             self._f = lambda s: np.full(np.shape(s), c)
+            self.scalar = lambda s: c
             return
         h = length / n
         mid = (np.arange(n) + 0.5) * h
@@ -126,6 +131,11 @@ class _Stiffness:
         self.knots = (xp, fp)
         self.spacing = h
         self._f = lambda s: np.interp(s, xp, fp)
+        self.scalar = lambda s: float(np.interp(s, xp, fp))
+
+    def _scalar_of_callable(self, s: float) -> float:
+        """The value at one arc length (a scalar s -> float, same value as ``self([s])[0]``)."""
+        return float(self(np.array([s]))[0])
 
     def __call__(self, s: ArrayLike) -> Array:
         s = np.asarray(s, dtype=float)
@@ -283,10 +293,9 @@ class LancretHelix:
         m3 = self.m3
 
         def rhs(s: float, y: Array) -> Array:
-            sv = np.array([s])
-            bs = B(sv)[0]
+            bs = B.scalar(s)
             kf, tf = kb0 / bs, M3 / bs
-            xp = m3 / C(sv)[0] - M3 / bs  # xi' = k3 - tauF = -tau°F
+            xp = m3 / C.scalar(s) - M3 / bs  # xi' = k3 - tauF = -tau°F
             t, n, b = y[0:3], y[3:6], y[6:9]
             return np.concatenate((kf * n, tf * b - kf * t, -tf * n, t, [xp]))
 
@@ -328,17 +337,18 @@ class LancretHelix:
                 raise _StepLimit
             return rhs(s, y)
 
-        try:
-            res = solve_ivp(
-                counted,
-                (0.0, self.span),
-                y0,
-                method="DOP853",
-                rtol=self.rtol,
-                atol=self.atol,
-                dense_output=True,
-                max_step=self._max_step,
-            )
+        try:  # the stiffness was checked finite and positive on the span (``check``)
+            with np.errstate(all="ignore"):
+                res = solve_ivp(
+                    counted,
+                    (0.0, self.span),
+                    y0,
+                    method="DOP853",
+                    rtol=self.rtol,
+                    atol=self.atol,
+                    dense_output=True,
+                    max_step=self._max_step,
+                )
         except _StepLimit:
             raise DerodError(
                 f"closed form: the integration over [0, {self.span:g}] did not finish within "
@@ -541,9 +551,8 @@ class LancretHelix:
             B, K0, M3, m3, C = self._B, self.K0, self.M3, self.m3, self._C
 
             def rhs(s_: float, y: Array) -> Array:
-                sv = np.array([s_])
-                bs = B(sv)[0]
-                kf, tf = K0 / bs, M3 / bs - m3 / C(sv)[0]
+                bs = B.scalar(s_)
+                kf, tf = K0 / bs, M3 / bs - m3 / C.scalar(s_)
                 t, n, b = y[0:3], y[3:6], y[6:9]
                 return np.concatenate((kf * n, tf * b - kf * t, -tf * n, t))
 

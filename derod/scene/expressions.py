@@ -168,6 +168,12 @@ class BoundExpression:
     def __call__(self, s: np.ndarray) -> np.ndarray:
         return self.expression(s, self.L)
 
+    def scalar(self, s: float) -> float:
+        """The value at one arc length, without the finiteness check of ``__call__`` (for an
+        ODE right-hand side over a range where the values were checked already); numpy's
+        floating-point warnings as the caller's ``np.errstate`` sets them."""
+        return float(self.expression._fn(np.float64(s), np.float64(self.L)))
+
 
 def parse_expression(text: str, *, where: str = "expression") -> Expression:
     """Parse ``text`` into an :class:`Expression` of ``s`` and ``L``.
