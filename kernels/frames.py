@@ -36,6 +36,13 @@ def transport(u, t, v, out):
     out[2] = c * v[2] + (b0 * v[1] - b1 * v[0]) + f * b2
 
 
+@jit
+def transport_rows(u, t, v, out):
+    """out[j] = P_{u[j]→t[j]}(v[j]) for each row j of the (m, 3) arrays."""
+    for j in range(u.shape[0]):
+        transport(u[j], t[j], v[j], out[j])
+
+
 @jit(inline="always")
 def edge_tangent(x, j, out):
     """out = unit tangent of edge j of the nodes x (N+1, 3); returns the edge length."""

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from derod.kernels.frames import transport
+from derod.kernels.frames import transport_rows
 from derod.model.boundary import Boundary
 from derod.model.lancret import LancretHelix
 from derod.model.lengths import integrate_lengths, project_to_lengths
@@ -21,10 +21,9 @@ def _chord_directors(t_mid: np.ndarray, d1_mid: np.ndarray, x: np.ndarray) -> np
     """Transport each closed-form d1 from the curve tangent onto the chord tangent (N, 3)."""
     chords = np.diff(x, axis=0)
     chords /= np.linalg.norm(chords, axis=1)[:, None]
-    out = np.empty_like(d1_mid)
-    for j in range(len(chords)):
-        transport(np.ascontiguousarray(t_mid[j]), np.ascontiguousarray(chords[j]),
-                  np.ascontiguousarray(d1_mid[j]), out[j])
+    out = np.empty((len(chords), 3))
+    transport_rows(np.ascontiguousarray(t_mid, dtype=float), chords,
+                   np.ascontiguousarray(d1_mid, dtype=float), out)
     return out
 
 

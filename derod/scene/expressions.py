@@ -23,6 +23,7 @@ the first ``s`` where that happens.
 from __future__ import annotations
 
 import ast
+import functools
 import math
 import warnings
 from collections.abc import Callable
@@ -183,6 +184,14 @@ def parse_expression(text: str, *, where: str = "expression") -> Expression:
     """
     if not isinstance(text, str):
         raise ExpressionError(f"{where}: expected an expression as text, got {text!r}")
+    return _parse(text, where)
+
+
+@functools.lru_cache(maxsize=512)
+def _parse(text: str, where: str) -> Expression:
+    """:func:`parse_expression` of a string, memoized (an Expression is immutable and its
+    closures pure; a family of scenes re-reads the same texts at every member). Errors are
+    raised again at every call, not cached."""
     if len(text) > MAX_LENGTH:
         raise ExpressionError(
             f'{where}: expression "{_show(text, 40)}" is {len(text)} characters long '
