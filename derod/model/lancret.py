@@ -301,8 +301,10 @@ class LancretHelix:
 
         y0 = np.concatenate((self._t0, self._n0, self._b0, self._x0, [0.0]))
         self._sol = self._integrate(rhs, y0)
-        self._rest_sol = None
-        self._phi_grid: tuple[Array, Array] | None = None
+        # the rest curve's integration and the polar-angle grid, made on first use; like
+        # ``continuations`` shared by the copies (a length family restricts one closed form
+        # to every member: each would integrate the rest curve again)
+        self._lazy: dict = {}
 
     # -- integration helpers -------------------------------------------------------------
     def __repr__(self) -> str:
@@ -446,7 +448,7 @@ class LancretHelix:
 
     def _polar(self) -> tuple[Array, Array]:
         """Fine grid and unwrapped, increasing polar angle psi = sign(alpha) atan2(y, x)."""
-        if self._phi_grid is None:
+        if "polar" not in self._lazy:
             n = max(20001, int(8 * self.span / self._max_step) + 1)
             while True:
                 g = np.linspace(0.0, self.span, n)
@@ -455,8 +457,8 @@ class LancretHelix:
                 if np.max(np.abs(np.diff(psi))) < 0.25 or n > 2**22:
                     break
                 n = 2 * n - 1
-            self._phi_grid = (g, psi)
-        return self._phi_grid
+            self._lazy["polar"] = (g, psi)
+        return self._lazy["polar"]
 
     def _psi_near(self, s: Array, psi_ref: Array) -> Array:
         """Polar angle at s, unwrapped to within pi of psi_ref; and d psi/ds."""
@@ -547,7 +549,7 @@ class LancretHelix:
         """Rest-curve state (12, m): t°, n°, b°, x°. Integrated on first use with k°F, tau°F
         from the same initial frame and x(0) as the deformed rod (a rigid-motion choice: the
         rest helix's own axis is then not e_z unless K0 = kappa0 B(0))."""
-        if self._rest_sol is None:
+        if "rest" not in self._lazy:
             B, K0, M3, m3, C = self._B, self.K0, self.M3, self.m3, self._C
 
             def rhs(s_: float, y: Array) -> Array:
@@ -557,9 +559,9 @@ class LancretHelix:
                 return np.concatenate((kf * n, tf * b - kf * t, -tf * n, t))
 
             y0 = np.concatenate((self._t0, self._n0, self._b0, self._x0))
-            self._rest_sol = self._integrate(rhs, y0)
+            self._lazy["rest"] = self._integrate(rhs, y0)
         s = np.atleast_1d(self._s(s))
-        return self._rest_sol(s).reshape(12, s.size)
+        return self._lazy["rest"](s).reshape(12, s.size)
 
     def rest_centerline(self, s: ArrayLike) -> Array:
         """Rest (unstressed) centerline, (m, 3); starts at x(0) with tangent t(0)."""
