@@ -425,8 +425,8 @@ def continue_branch(
             if locate and not cr["resolved"] and (probe is None or not probe["gave_up"]) \
                     and (probe is None or probe["retries"] < MAX_RETRIES):
                 # the search lost the branch inside the step: typically the step jumped over
-                # a fold onto another branch (fig1a near L = 95.2: the branch from 95 turns
-                # back at 95.216, the 0.4 step landed past it). Redo it shorter.
+                # a fold onto another branch (seen on fig1a near L = 95.2, a fold inside a
+                # step of 0.4). Redo it shorter.
                 probe = probe or {"step": step, "retries": 0, "gave_up": False}
                 probe["retries"] += 1
                 points.pop()
