@@ -180,80 +180,62 @@ def test_cli_continue_honours_tol_and_exits_0_when_the_range_is_covered(tmp_path
 
 
 @pytest.mark.slow
+def _length_family(name: str):
+    from derod.scene import load_scene
+    from derod.scene.family import scene_family
+
+    return scene_family(load_scene(name, {"start.perturbation": 0.0}), "rod.length",
+                        max_value=130.0)
+
+
+def _helix_crossings(name: str):
+    """The 26 samples of L in [5, 130] of a paper helix at its own h, every change of their
+    Morse index located on the followed branch, and the number of changes."""
+    from derod.analysis.critical import locate_crossings, sweep
+
+    fam = _length_family(name)
+    pts = sweep(fam, np.linspace(5.0, 130.0, 26), k=4)
+    assert all(p.converged for p in pts)
+    crossings = locate_crossings(fam, pts, name="rod.length")
+    changes = sum(a.morse_index != b.morse_index for a, b in zip(pts[:-1], pts[1:], strict=True))
+    for c in crossings:
+        assert c.resolved, c.reason
+        assert c.bracket[0] <= c.value <= c.bracket[1]
+        assert c.index_change == c.morse_after - c.morse_before == 1
+    values = [c.value for c in crossings]
+    assert values == sorted(values)
+    return pts, crossings, changes
+
+
 def test_every_crossing_of_helix_b_up_to_130_is_located_and_classified():
     """fig1b (B = 1 + 0.007 s) at its h = 0.13: every change of the Morse index between the 26
     samples of L in [5, 130] is located on the followed branch; each is a fold (the continuum
     bifurcation made imperfect by the discretization: dλ/ds changes sign there), and the index
     grows by one at each."""
-    from derod.analysis.critical import locate_crossings, sweep
-    from derod.scene import load_scene
-    from derod.scene.family import scene_family
-
-    sc = load_scene("fig1b", {"start.perturbation": 0.0})
-    fam = scene_family(sc, "rod.length", max_value=130.0)
-    pts = sweep(fam, np.linspace(5.0, 130.0, 26), k=4)
-    assert all(p.converged for p in pts)
-    crossings = locate_crossings(fam, pts, name="rod.length")
-    changes = sum(a.morse_index != b.morse_index for a, b in zip(pts[:-1], pts[1:], strict=True))
+    pts, crossings, changes = _helix_crossings("fig1b")
     assert len(crossings) == changes == pts[-1].morse_index == 5
-    for c in crossings:
-        assert c.resolved, c.reason
-        assert c.kind == "fold" and c.multiplicity == 1 and c.index_change == 1
-        assert c.bracket[0] <= c.value <= c.bracket[1]
-    values = [c.value for c in crossings]
-    assert values == sorted(values)
+    assert all(c.kind == "fold" and c.multiplicity == 1 for c in crossings)
     # the first: within the sample bracket, and near the continuum bifurcation (h² away)
-    assert 30.0 < values[0] < 35.0
+    assert 30.0 < crossings[0].value < 35.0
 
 
 def test_every_crossing_of_helix_a_up_to_130_is_located_and_classified():
     """fig1a (uniform B: the circular helix) at h = 0.13: all eight changes of the Morse index
-    below L = 130 located, bifurcations (the helix's symmetry keeps them) and folds. Three of
-    them were lost or misplaced before:
-    at L ≈ 95.2 a continuation step jumped over a fold onto another branch; near 82.6 and
-    109.3 the search lost the branch at the bifurcation (docs/physics.md §6)."""
-    from derod.analysis.critical import locate_crossings, sweep
-    from derod.scene import load_scene
-    from derod.scene.family import scene_family
-
-    sc = load_scene("fig1a", {"start.perturbation": 0.0})
-    fam = scene_family(sc, "rod.length", max_value=130.0)
-    pts = sweep(fam, np.linspace(5.0, 130.0, 26), k=4)
-    assert all(p.converged for p in pts)
-    crossings = locate_crossings(fam, pts, name="rod.length")
-    changes = sum(a.morse_index != b.morse_index for a, b in zip(pts[:-1], pts[1:], strict=True))
+    below L = 130 located, bifurcations (the helix's symmetry keeps them) and folds
+    (docs/physics.md §6)."""
+    pts, crossings, changes = _helix_crossings("fig1a")
     assert len(crossings) == changes == pts[-1].morse_index == 8
-    kinds = set()
-    for c in crossings:
-        assert c.resolved, c.reason
-        assert c.index_change == 1 and c.multiplicity == 1
-        kinds.add(c.kind)
-    assert kinds == {"fold", "bifurcation"}
-    values = [c.value for c in crossings]
-    assert values == sorted(values)
+    assert all(c.multiplicity == 1 for c in crossings)
+    assert {c.kind for c in crossings} == {"fold", "bifurcation"}
     assert crossings[0].kind == "bifurcation"
 
 
 def test_every_crossing_of_helix_c_up_to_130_is_located_and_classified():
     """fig1c (oscillating B) at its own h: every change of the Morse index between the 26
     samples of L in [5, 130] is located and classified, the index growing by one each time."""
-    from derod.analysis.critical import locate_crossings, sweep
-    from derod.scene import load_scene
-    from derod.scene.family import scene_family
-
-    sc = load_scene("fig1c", {"start.perturbation": 0.0})
-    fam = scene_family(sc, "rod.length", max_value=130.0)
-    pts = sweep(fam, np.linspace(5.0, 130.0, 26), k=4)
-    assert all(p.converged for p in pts)
-    crossings = locate_crossings(fam, pts, name="rod.length")
-    changes = sum(a.morse_index != b.morse_index for a, b in zip(pts[:-1], pts[1:], strict=True))
+    _, crossings, changes = _helix_crossings("fig1c")
     assert len(crossings) == changes >= 5
-    for c in crossings:
-        assert c.resolved, c.reason
-        assert c.kind in ("fold", "bifurcation") and c.multiplicity >= 1
-        assert c.index_change == c.morse_after - c.morse_before == 1
-    values = [c.value for c in crossings]
-    assert values == sorted(values)
+    assert all(c.kind in ("fold", "bifurcation") and c.multiplicity >= 1 for c in crossings)
 
 
 def _fold_helix(eps: float):
@@ -305,14 +287,6 @@ def test_richardson_recovers_the_limit_and_order_of_a_second_order_sequence():
     assert r["error"] >= abs(r["value"] - exact)  # the estimate bounds the actual error here
     bad = richardson([1.0, 1.1, 1.0])
     assert bad["value"] is None and "order" in bad["reason"]
-
-
-def _length_family(name: str):
-    from derod.scene import load_scene
-    from derod.scene.family import scene_family
-
-    return scene_family(load_scene(name, {"start.perturbation": 0.0}), "rod.length",
-                        max_value=130.0)
 
 
 def test_a_branch_followed_in_the_length_is_the_familys_own_equilibrium():
@@ -393,3 +367,28 @@ def test_a_fold_located_in_the_length_is_where_the_branch_at_fixed_length_ends()
     loaded.apply(r, c.value * (1 + 1e-5))
     past = relax(r, loaded.boundary(c.value * (1 + 1e-5)), "newton")
     assert not past.accepted or np.abs(past.rod.nodes - rod.nodes).max() > 1e-3
+
+
+def test_a_step_between_the_two_branches_of_an_imperfect_bifurcation_is_no_critical_point():
+    """fig1b at h/2: the branch from L = 25 folds at 30.98842, while the other half of the
+    imperfect bifurcation lies close by. Six steps to 35 once jumped onto it and the search
+    converged to the jump of the eigenvalue (a 'bifurcation' at 30.93783, the two last points
+    9.2 apart at 3e-7 in s). The jump is now refused and the step redone shorter: the located
+    crossing is the fold that the branch followed with 100 short steps reaches."""
+    from derod.analysis.critical import equilibrium_at, locate_crossings, point
+    from derod.scene import load_scene, scene_from_dict
+    from derod.scene.family import scene_family
+
+    base = load_scene("fig1b")
+    sc = scene_from_dict(base.raw, base.source, overrides={"rod.edges": 2 * base.rod.edges,
+                                                           "start.perturbation": 0.0})
+    fam = scene_family(sc, "rod.length", max_value=36.0)
+    pts = [point(fam, v, k=4) for v in (25.0, 35.0)]
+    (c,) = locate_crossings(fam, pts, name="rod.length")
+    assert c.resolved and c.kind == "fold" and c.followed_from == 25.0, c
+    b, res = equilibrium_at(fam, 25.0, pts[0].edges)
+    fine = continue_branch(res.rod, b, "rod.length", 25.0, 36.0, family=fam, switch=False,
+                           first_only=True, steps=100, max_points=400, k=2)
+    (cr,) = fine.critical
+    assert cr["kind"] == "fold"
+    assert abs(c.value - cr["param"]) < 1e-8 * c.value

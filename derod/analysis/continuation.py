@@ -673,7 +673,7 @@ def _critical(r0, lam0, tau0, s1, loaded, tol_at, pins, p0: BranchPoint, p1: Bra
     xtol = LOCATE_RTOL * 0.1 * scale / max(abs(tau0[-1]), 1e-3) if kind == "bifurcation" \
         else np.sqrt(LOCATE_RTOL * 0.1 * scale) * abs(s1) ** 0.5 * 1e-2
     xtol = max(xtol, 4 * np.spacing(abs(s1)))
-    s_star, failed_at = _bracketed_root(phi, lo_s, f0, hi_s, f1, xtol)
+    s_star, failed_at, ends = _bracketed_root(phi, lo_s, f0, hi_s, f1, xtol)
     if s_star is None:
         out["reason"] = (f"the corrector lost the branch at arclength {failed_at:.3g} inside "
                          "the step and at every fallback point: use a smaller step ds or a "
@@ -684,6 +684,21 @@ def _critical(r0, lam0, tau0, s1, loaded, tol_at, pins, p0: BranchPoint, p1: Bra
         got = cache[min((c for c, v in cache.items() if v is not None),
                         key=lambda c: abs(c - s_star))]
     rr, ll, sp = got
+    # the two last points of the search lie on one branch: on it they are within about
+    # √(their distance) of each other even at a fold, while a step that crossed between two
+    # nearby branches (the two halves of an imperfect bifurcation) puts a jump of φ between
+    # them, which the search converges to (seen on fig1b at h/2: 9.2 apart at 3e-7 in s,
+    # against 5e-3 at 3e-6 at the true fold)
+    ya, yb = cache.get(ends[0]), cache.get(ends[1])
+    if ya is not None and yb is not None:
+        lo, hi = loaded.boundary(ll).free_range(rr.n_edges, rr.closed)
+        dy = float(np.linalg.norm(np.concatenate([ya[0].q[lo:hi] - yb[0].q[lo:hi],
+                                                  [ya[1] - yb[1]]])))
+        if dy > MAX_MOVE * abs(s1):
+            out["reason"] = (f"the eigenvalue's sign change inside the step is a jump between "
+                             f"two branches ({dy:.3g} apart at the change), not a critical "
+                             "point: use a smaller step ds")
+            return out
     out.update(param=float(ll), resolved=True, eigenvalue=float(sp.eigenvalues[j]),
                arclength_tol=float(xtol),
                bracket=[min(out["bracket"][0], float(ll)), max(out["bracket"][1], float(ll))])
@@ -696,17 +711,17 @@ def _critical(r0, lam0, tau0, s1, loaded, tol_at, pins, p0: BranchPoint, p1: Bra
 
 
 def _bracketed_root(phi, a: float, fa: float, b: float, fb: float, xtol: float,
-                    max_iter: int = 100) -> tuple[float | None, float]:
+                    max_iter: int = 100) -> tuple[float | None, float, tuple[float, float]]:
     """A root of phi in the bracket [a, b] (fa·fb < 0) to ``xtol``: Illinois (regula falsi
     with the stale end's value halved, superlinear), tolerant of points where phi cannot be
     evaluated (None: the corrector did not converge there, e.g. right at a bifurcation, where
     the bordered system is singular): other points of the bracket are tried instead.
-    (root or None, where it last failed)."""
+    (root or None, where it last failed, the last bracket)."""
     side = 0
     failed_at = float("nan")
     for _ in range(max_iter):
         if abs(b - a) <= xtol:
-            return (a * fb - b * fa) / (fb - fa), failed_at
+            return (a * fb - b * fa) / (fb - fa), failed_at, (a, b)
         m = (a * fb - b * fa) / (fb - fa)
         lo, hi = min(a, b), max(a, b)
         if not (lo + 0.01 * (hi - lo) < m < hi - 0.01 * (hi - lo)) and abs(b - a) > 8 * xtol:
@@ -720,9 +735,9 @@ def _bracketed_root(phi, a: float, fa: float, b: float, fb: float, xtol: float,
                 if fm is not None:
                     break
             if fm is None:
-                return None, failed_at
+                return None, failed_at, (a, b)
         if fm == 0.0:
-            return m, failed_at
+            return m, failed_at, (m, m)
         if np.sign(fm) == np.sign(fa):
             a, fa = m, fm
             if side == -1:
@@ -733,7 +748,7 @@ def _bracketed_root(phi, a: float, fa: float, b: float, fb: float, xtol: float,
             if side == 1:
                 fa *= 0.5
             side = 1
-    return (None if abs(b - a) > 100 * xtol else (a * fb - b * fa) / (fb - fa)), failed_at
+    return (None if abs(b - a) > 100 * xtol else (a * fb - b * fa) / (fb - fa)), failed_at, (a, b)
 
 
 def _switch(rod: Rod, lam: float, sp, j: int, loaded, tol: float):
