@@ -392,3 +392,22 @@ def test_a_step_between_the_two_branches_of_an_imperfect_bifurcation_is_no_criti
     (cr,) = fine.critical
     assert cr["kind"] == "fold"
     assert abs(c.value - cr["param"]) < 1e-8 * c.value
+
+
+def test_extrapolation_refines_at_exactly_twice_and_four_times_the_crossings_edges():
+    """Along rod.length the edges are frozen at the sample a branch is followed from; the
+    refinements use 2N and 4N of the crossing's own N (they once took the scene's h at the
+    sample one spacing below, 20 here: N ratios 1.6 and 2, an order of 1.08 instead of 2)."""
+    from derod.analysis.critical import locate_crossings, point
+    from derod.scene import load_scene
+    from derod.scene.family import scene_family
+    from derod.studies.extrapolation import extrapolate_crossing
+
+    sc = load_scene("fig1a", {"start.perturbation": 0.0, "rod.edges": 60, "rod.length": 30.0})
+    fam = scene_family(sc, "rod.length", max_value=35.0)
+    pts = [point(fam, v, k=4) for v in (20.0, 25.0, 30.0, 35.0)]
+    (c,) = locate_crossings(fam, pts, name="rod.length", first_only=True)
+    assert c.followed_from == 25.0 and c.edges == pts[1].edges != pts[0].edges
+    ex = extrapolate_crossing(sc, "rod.length", pts, c)
+    assert ex["edges"] == [c.edges, 2 * c.edges, 4 * c.edges], ex
+    assert 1.8 < ex["order"] < 2.2, ex

@@ -18,8 +18,10 @@ def extrapolate_crossing(scene: Scene, param: str, points: Sequence[StudyPoint],
                          crossing: Crossing,
                          spectrum_options: Mapping[str, Any] | None = None) -> dict:
     """``crossing`` (found on the sweep ``points`` of ``scene`` along ``param``) located again
-    with 2× and 4× the scene's edges (h/2, h/4), between the converged samples one sample
-    spacing beyond it on each side (the crossing moves with h and may leave its bracket), and
+    with exactly 2× and 4× its own edges (h/2, h/4 at the crossing: along ``rod.length`` the
+    edges are frozen at the sample a branch is followed from, so the scene's h would give
+    other ratios), between the converged samples one sample spacing beyond it on each side
+    (the crossing moves with h and may leave its bracket), and
     :func:`derod.analysis.critical.richardson` of the three values, plus their ``edges``.
     Without a value at every h: ``order``/``value``/``error`` None and a ``reason``."""
     opts = dict(spectrum_options or {})
@@ -34,12 +36,12 @@ def extrapolate_crossing(scene: Scene, param: str, points: Sequence[StudyPoint],
             default=max(good, key=lambda p: p.value) if good else None)
     values, edges = [crossing.value], [crossing.edges]
     if a is not None and b is not None:
+        sc = scene_from_dict(scene.raw, scene.source, overrides={"start.perturbation": 0.0})
+        fam = scene_family(sc, param, max_value=b.value)
         for factor in (2, 4):
-            sc = scene_from_dict(scene.raw, scene.source,
-                                 overrides={"rod.edges": scene.rod.edges * factor,
-                                            "start.perturbation": 0.0})
-            fam = scene_family(sc, param, max_value=b.value)
-            ends = [point(fam, v, k=4, tol=scene.solver.tol, **opts) for v in (a.value, b.value)]
+            n = factor * crossing.edges
+            ends = [point(fam, v, k=4, edges=n, tol=scene.solver.tol, **opts)
+                    for v in (a.value, b.value)]
             found = [c for c in locate_crossings(fam, ends, tol=scene.solver.tol, name=param,
                                                  **opts)
                      if c.resolved and (c.morse_before, c.morse_after) ==
