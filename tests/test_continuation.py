@@ -411,3 +411,24 @@ def test_extrapolation_refines_at_exactly_twice_and_four_times_the_crossings_edg
     ex = extrapolate_crossing(sc, "rod.length", pts, c)
     assert ex["edges"] == [c.edges, 2 * c.edges, 4 * c.edges], ex
     assert 1.8 < ex["order"] < 2.2, ex
+
+
+def test_two_separate_crossings_in_one_bracket_the_first_is_located_the_rest_reported():
+    """fig1a sampled at 25 and 45 only: the Morse index goes 0 → 2 through two separate
+    crossings (27.975 and 39.82). The first is located (it is what a first-critical-length
+    study wants); the rest of the bracket comes back unresolved, saying what to do."""
+    from derod.analysis.critical import locate_crossings, point
+
+    fam = _length_family("fig1a")
+    pts = [point(fam, v, k=4) for v in (25.0, 45.0)]
+    assert [p.morse_index for p in pts] == [0, 2]
+    (first,) = locate_crossings(fam, pts, name="rod.length", first_only=True)
+    assert first.resolved and (first.morse_before, first.morse_after) == (0, 1)
+    assert 27.9 < first.value < 28.0
+    both = locate_crossings(fam, pts, name="rod.length")
+    assert [c.resolved for c in both] == [True, False]
+    assert both[0].value == pytest.approx(first.value, rel=1e-8)  # the location's accuracy
+    rest = both[1]
+    assert rest.bracket == (both[0].value, 45.0)
+    assert (rest.morse_before, rest.morse_after) == (1, 2)
+    assert "sample more densely" in rest.reason

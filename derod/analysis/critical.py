@@ -116,8 +116,10 @@ def locate_crossings(family: Family, points: list[StudyPoint], xtol: float = 1e-
     followed from the first point of the bracket (N frozen there) towards the second; when
     that branch passes the second point without the change (the sweep's Newton found another
     branch there), on the second point's branch followed back, then on either followed one
-    sample spacing further. ``followed_from`` tells which. ``first_only``: only the first
-    change of the index (the others are not searched).
+    sample spacing further. ``followed_from`` tells which. Where the index changes by more
+    than one at separate points inside a bracket, the first change from below is located and
+    the rest of the bracket is reported unresolved, with a reason. ``first_only``: only the
+    first change of the index (the others are not searched).
 
     ``xtol`` is kept for the callers: the location is always to a relative 1e-8 on the
     followed branch. ``max_steps``: continuation steps allowed inside one bracket.
@@ -152,6 +154,8 @@ def locate_crossings(family: Family, points: list[StudyPoint], xtol: float = 1e-
         if c is None:
             out.append(Crossing(float(0.5 * (a.value + b.value)), a.edges, j, (a.value, b.value),
                                 False, direction, a.morse_index, b.morse_index, reason=failure))
+            if first_only:
+                break
             continue
         cr = c.critical[0]
         from_ = float(c.points[0].param)
@@ -163,11 +167,25 @@ def locate_crossings(family: Family, points: list[StudyPoint], xtol: float = 1e-
                             morse_before=cr["morse_before"], morse_after=cr["morse_after"],
                             kind=cr["kind"], multiplicity=int(cr["multiplicity"]),
                             index_change=int(cr["index_change"]), reason=cr["reason"]))
-        if out[-1].resolved and any(
-                c.resolved and c is not out[-1] and abs(c.value - out[-1].value) <=
-                1e-7 * abs(c.value) and (c.morse_before, c.morse_after) ==
-                (out[-1].morse_before, out[-1].morse_after) for c in out):
+        got = out[-1]
+        if got.resolved and any(
+                c.resolved and c is not got and abs(c.value - got.value) <= 1e-7 * abs(c.value)
+                and (c.morse_before, c.morse_after) == (got.morse_before, got.morse_after)
+                for c in out):
             out.pop()  # found again from the next bracket, one spacing further
+        elif got.resolved and not first_only and (got.morse_before, got.morse_after) != (
+                a.morse_index, b.morse_index):
+            # one of several changes inside the bracket (the first from below, or the last
+            # from above): the others are not searched
+            if from_ < got.value:
+                rest, idx = (got.value, b.value), (got.morse_after, b.morse_index)
+            else:
+                rest, idx = (a.value, got.value), (a.morse_index, got.morse_before)
+            out.append(Crossing(
+                float(0.5 * sum(rest)), n, min(idx), rest, False, direction, *idx,
+                reason=(f"the Morse index changes by {b.morse_index - a.morse_index} between "
+                        f"{a.value:g} and {b.value:g}; only the change at {got.value:.8g} "
+                        "was located: sample more densely there")))
         if first_only:
             break
     return out
@@ -198,7 +216,12 @@ def _first_critical(family: Family, p_from: StudyPoint, stop: float, name: str, 
     if stop < p_from.value:  # followed downwards: read before/after with λ increasing
         cr["morse_before"], cr["morse_after"] = cr["morse_after"], cr["morse_before"]
         cr["index_change"] = cr["morse_after"] - cr["morse_before"]
-    if (cr["morse_before"], cr["morse_after"]) != indices and cr["resolved"]:
+    lo_i, hi_i = min(indices), max(indices)
+    if stop > p_from.value:  # from the lower sample: the first change must leave its index
+        on_the_way = cr["morse_before"] == indices[0] and lo_i <= cr["morse_after"] <= hi_i
+    else:  # from the upper sample, read with λ increasing: it must arrive at that index
+        on_the_way = cr["morse_after"] == indices[1] and lo_i <= cr["morse_before"] <= hi_i
+    if not on_the_way and cr["resolved"]:
         return None, (f"the branch from {p_from.value:g} has another critical point first "
                       f"(Morse index {cr['morse_before']} → {cr['morse_after']} at "
                       f"{cr['param']:.8g})")
