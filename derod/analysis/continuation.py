@@ -640,6 +640,15 @@ def _critical(r0, lam0, tau0, s1, loaded, tol_at, pins, p0: BranchPoint, p1: Bra
     cache[s1] = (p1.rod, p1.param, sp1)
     lo_s, hi_s = 0.0, s1
     f0, f1 = value(sp0, j), value(sp1, j)
+    for f, sp_, p_, other in ((f0, sp0, p0, p1), (f1, sp1, p1, p0)):
+        if f is not None and np.sign(f0) == np.sign(f1) and abs(f) <= sp_.zero_window:
+            # an end of the step is itself critical to round-off (its eigenvalue inside the
+            # zero window, so not counted in its index): seen at a fold of fig1b at h/2, a
+            # branch point 1e-9 from it. A fold if the branch is (nearly) vertical there.
+            fold = abs(p_.tangent_param) <= 1e-2 * abs(other.tangent_param)
+            out.update(param=float(p_.param), resolved=True, eigenvalue=float(f),
+                       kind="fold" if fold else "bifurcation", arclength_tol=0.0)
+            return out
     if f0 is None or f1 is None or np.sign(f0) == np.sign(f1):
         # more than one eigenvalue moved in this step: find the first of 8 sub-steps where
         # the index changes, and the eigenvalue that changes sign there
@@ -684,20 +693,24 @@ def _critical(r0, lam0, tau0, s1, loaded, tol_at, pins, p0: BranchPoint, p1: Bra
         got = cache[min((c for c, v in cache.items() if v is not None),
                         key=lambda c: abs(c - s_star))]
     rr, ll, sp = got
-    # the two last points of the search lie on one branch: on it they are within about
-    # √(their distance) of each other even at a fold, while a step that crossed between two
-    # nearby branches (the two halves of an imperfect bifurcation) puts a jump of φ between
-    # them, which the search converges to (seen on fig1b at h/2: 9.2 apart at 3e-7 in s,
-    # against 5e-3 at 3e-6 at the true fold)
+    # the two last points of the search lie on one branch: there they are much closer than
+    # the step's two ends (the branch between them is a part of the branch inside the step),
+    # while a step that crossed between two nearby branches (the two halves of an imperfect
+    # bifurcation) puts a jump of φ between them, which the search converges to (seen on
+    # fig1b at h/2: 9.2 apart at 3e-7 in s; at the true fold 5e-3 apart at 3e-6)
     ya, yb = cache.get(ends[0]), cache.get(ends[1])
     if ya is not None and yb is not None:
         lo, hi = loaded.boundary(ll).free_range(rr.n_edges, rr.closed)
-        dy = float(np.linalg.norm(np.concatenate([ya[0].q[lo:hi] - yb[0].q[lo:hi],
-                                                  [ya[1] - yb[1]]])))
-        if dy > MAX_MOVE * abs(s1):
+
+        def dist(u, v) -> float:
+            return float(np.linalg.norm(np.concatenate([u[0].q[lo:hi] - v[0].q[lo:hi],
+                                                        [u[1] - v[1]]])))
+
+        dy, chord = dist(ya, yb), dist(cache[0.0], cache[s1])
+        if dy > 0.5 * chord:
             out["reason"] = (f"the eigenvalue's sign change inside the step is a jump between "
-                             f"two branches ({dy:.3g} apart at the change), not a critical "
-                             "point: use a smaller step ds")
+                             f"two branches ({dy:.3g} apart at the change, the step's ends "
+                             f"{chord:.3g}), not a critical point: use a smaller step ds")
             return out
     out.update(param=float(ll), resolved=True, eigenvalue=float(sp.eigenvalues[j]),
                arclength_tol=float(xtol),
