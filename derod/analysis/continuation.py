@@ -617,9 +617,17 @@ def _critical(r0, lam0, tau0, s1, loaded, tol_at, pins, p0: BranchPoint, p1: Bra
         if s not in cache:
             # start from the nearest point already on the branch: its hyperplane
             # τ0·(y − y0) = s_c shifted by s − s_c is the one wanted
-            known = [c for c, v in cache.items() if v is not None]
-            sc = min(known, key=lambda c: abs(c - s))
+            known = sorted((c for c, v in cache.items() if v is not None),
+                           key=lambda c: abs(c - s))
+            sc = known[0]
             got = correct(sc, s - sc)
+            for other in known[1:3] if got is None else ():
+                # the nearest may sit on the critical point itself (the bordered system is
+                # singular at a bifurcation: measured on fig1a at 768 edges, every correction
+                # from a point 1e-9 from it failed): start from the next ones instead
+                got = correct(other, s - other)
+                if got is not None:
+                    break
             if got is None and depth < 3:
                 # a curved branch (near a fold): walk there through the midpoint
                 mid = 0.5 * (sc + s)
