@@ -648,8 +648,9 @@ def _critical(r0, lam0, tau0, s1, loaded, tol_at, pins, p0: BranchPoint, p1: Bra
     cache[s1] = (p1.rod, p1.param, sp1)
     lo_s, hi_s = 0.0, s1
     f0, f1 = value(sp0, j), value(sp1, j)
+    same_sign = f0 is not None and f1 is not None and np.sign(f0) == np.sign(f1)
     for f, sp_, p_, other in ((f0, sp0, p0, p1), (f1, sp1, p1, p0)):
-        if f is not None and np.sign(f0) == np.sign(f1) and abs(f) <= sp_.zero_window:
+        if same_sign and abs(f) <= sp_.zero_window:
             # an end of the step is itself critical to round-off (its eigenvalue inside the
             # zero window, so not counted in its index): seen at a fold of fig1b at h/2, a
             # branch point 1e-9 from it. A fold if the branch is (nearly) vertical there.
