@@ -139,14 +139,27 @@ def locate_crossings(family: Family, points: list[StudyPoint], xtol: float = 1e-
         # fold on either side of the sample): b's branch back towards a; then each of the
         # two one sample spacing further (measured on fig1b-like helices: a's branch folds
         # just past b while b's folds just before a)
+        # (a's branch is followed once, to the further stop: a critical point found past b
+        # is kept for the third try, taken only if b's branch back to a has none)
         tries = ((a, b.value), (b, a.value), (a, min(b.value + span, hi_all)),
                  (b, max(a.value - span, lo_all)))
         c = failure = None
-        for p_from, stop in tries:
+        past_b = None  # (a's branch followed to the further stop, why not) once it was
+        for i, (p_from, stop) in enumerate(tries):
             if stop == p_from.value:
                 continue
-            got, why = _first_critical(family, p_from, stop, name, tol, max_steps, j,
-                                       (a.morse_index, b.morse_index))
+            if i == 0 and tries[2][1] > b.value:
+                past_b = _first_critical(family, p_from, tries[2][1], name, tol, 2 * max_steps,
+                                         j, (a.morse_index, b.morse_index), steps=12)
+                got, why = past_b
+                if got is not None and got.critical[0]["param"] > b.value:
+                    got, why = None, (f"the branch from {a.value:g} reached {b.value:g} "
+                                      "without an index change")
+            elif i == 2 and past_b is not None:
+                got, why = past_b
+            else:
+                got, why = _first_critical(family, p_from, stop, name, tol, max_steps, j,
+                                           (a.morse_index, b.morse_index))
             if got is not None:
                 c, n = got, p_from.edges
                 break
@@ -192,20 +205,21 @@ def locate_crossings(family: Family, points: list[StudyPoint], xtol: float = 1e-
 
 
 def _first_critical(family: Family, p_from: StudyPoint, stop: float, name: str, tol,
-                    max_steps: int, j: int, indices: tuple[int, int]):
+                    max_steps: int, j: int, indices: tuple[int, int], steps: int = 6):
     """The branch of ``p_from`` (at its edges) followed towards ``stop`` to its first critical
     point, if that point changes the Morse index between ``indices`` (as seen with the
     parameter increasing): (the continuation, with that critical point in the order of the
-    increasing parameter, None) or (None, why not)."""
+    increasing parameter, None) or (None, why not). ``steps``: initial steps over the
+    distance."""
     from derod.analysis.continuation import continue_branch
 
     boundary, res = equilibrium_at(family, p_from.value, p_from.edges, tol=tol)
     if not res.accepted:
         return None, (f"no equilibrium at {p_from.value:g} with {p_from.edges} edges: "
                       f"{res.message}")
-    # six initial steps over the distance followed (one sample spacing, or two when extended)
     c = continue_branch(res.rod, boundary, name, p_from.value, stop, family=family, tol=tol,
-                        first_only=True, switch=False, steps=6, max_points=max_steps, k=j + 2)
+                        first_only=True, switch=False, steps=steps, max_points=max_steps,
+                        k=j + 2)
     if not c.critical:
         if c.status != "done":
             return None, f"continuation from {p_from.value:g} stopped: {c.message}"

@@ -8,9 +8,17 @@ import numpy as np
 
 from derod.analysis.critical import Family
 from derod.model.boundary import Boundary
+from derod.model.lancret import LancretHelix
 from derod.model.rod import Rod
 from derod.scene.load import scene_from_dict
-from derod.scene.setup import closed_form, length_independent_closed_form, restricted, setup
+from derod.scene.schema import SCALE_MAX, SCALE_MIN
+from derod.scene.setup import (
+    closed_form,
+    length_independent_closed_form,
+    placed_rod,
+    restricted,
+    setup,
+)
 from derod.scene.spec import Scene
 
 SWEEPABLE = ("rod.length", "lancret.kappa0", "lancret.M3", "lancret.K0", "rod.twist")
@@ -24,7 +32,8 @@ def edges_for(scene: Scene, param: str, value: float) -> int:
     return max(4, int(round(value / h)))
 
 
-def scene_family(scene: Scene, param: str, max_value: float | None = None) -> Family:
+def scene_family(scene: Scene, param: str, max_value: float | None = None,
+                 helix: LancretHelix | None = None) -> Family:
     """``value, edges -> (rod, boundary)``: ``scene`` with ``param = value`` set up on its
     unperturbed closed form (``edges`` None: :func:`edges_for`).
 
@@ -32,20 +41,26 @@ def scene_family(scene: Scene, param: str, max_value: float | None = None) -> Fa
     integrated once, at ``max_value`` (the largest length the caller will ask for; without it
     at 1.5 × the largest length asked so far, again when exceeded), and restricted to each
     length (the integration is what a set-up costs: seconds at L = 130, against milliseconds
-    for the rod itself)."""
+    for the rod itself). ``helix``: the scene's own closed form when the scene's length is
+    ``max_value`` (its :func:`setup`'s), which is then that integration, not done again."""
     if param not in SWEEPABLE:
         raise ValueError(f"cannot sweep {param!r}: choose one of {', '.join(SWEEPABLE)}")
     shared: dict = {}
     cached = param == "rod.length" and length_independent_closed_form(scene)
     if cached and max_value is not None:
         shared["at"] = float(max_value)
+        if (helix is not None and scene.rod.length == shared["at"]
+                and helix.length == shared["at"]):
+            shared["helix"] = _vectorized(helix)
+
+    # along rod.length, the scene validated once per number of edges; the members at other
+    # lengths are placed on it (placed_rod) unless their length or stiffness looks wrong,
+    # when the full validation reports it
+    validated: dict[int, Scene] = {}
 
     def family(value: float, edges: int | None = None) -> tuple[Rod, Boundary]:
         n = edges if edges is not None else edges_for(scene, param, value)
-        sc = scene_from_dict(scene.raw, scene.source,
-                             overrides={param: float(value), "rod.edges": n,
-                                        "start.perturbation": 0.0})
-        helix = None
+        on = None  # the closed form restricted to this length
         if cached:
             if value > shared.get("at", 0.0):
                 # without max_value (or beyond it): integrate to 1.5 × this length, so that a
@@ -57,8 +72,22 @@ def scene_family(scene: Scene, param: str, max_value: float | None = None) -> Fa
                 longest = scene_from_dict(scene.raw, scene.source,
                                           overrides={param: shared["at"]})
                 shared["helix"] = _vectorized(closed_form(longest))
-            helix = restricted(shared["helix"], value)
-        su = setup(sc, helix=helix)
+            on = restricted(shared["helix"], value)
+            sc = validated.get(n)
+            if sc is not None and SCALE_MIN <= value <= SCALE_MAX and value / n >= SCALE_MIN:
+                try:
+                    rod, boundary, _ = placed_rod(sc, on, length=float(value))
+                except ValueError:
+                    rod = None
+                if rod is not None and all(np.all(np.isfinite(a)) and np.min(a) > 0.0
+                                           for a in (rod.B, rod.C, rod.EA)):
+                    return rod, boundary
+        sc = scene_from_dict(scene.raw, scene.source,
+                             overrides={param: float(value), "rod.edges": n,
+                                        "start.perturbation": 0.0})
+        if cached:
+            validated.setdefault(n, sc)
+        su = setup(sc, helix=on)
         return su.rod, su.boundary
 
     return family

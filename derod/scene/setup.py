@@ -155,12 +155,32 @@ def setup(scene: Scene, helix: LancretHelix | None = None) -> Setup:
     ``helix``: the scene's closed form when already integrated (e.g. :func:`restricted` from
     a longer rod of a length sweep), instead of integrating it again.
     """
-    spec = scene.rod
-    if spec.closed:
+    if scene.rod.closed:
         return _setup_closed(scene)
+    helix = closed_form(scene) if helix is None else helix
+    rod, boundary, scale = placed_rod(scene, helix)
+    fixed = (2 if boundary.start.kind == "clamp" else 1 if boundary.start.kind == "pin" else 0,
+             2 if boundary.end.kind == "clamp" else 1 if boundary.end.kind == "pin" else 0)
+    start = perturb(rod, scene.start.perturbation, scene.start.seed, scale,
+                    fixed=(max(fixed[0], 1), max(fixed[1], 1)), held=fixed)
+    return Setup(rod=rod, start=start, boundary=boundary, helix=helix, length_scale=scale)
+
+
+def placed_rod(scene: Scene, helix: LancretHelix | None = None,
+               length: float | None = None) -> tuple[Rod, Boundary, float]:
+    """The unperturbed open rod of :func:`setup` on ``helix`` (None: the scene has no
+    closed form), its boundary (clamp motions applied) and its length scale.
+
+    ``length``: the rod at this rod.length instead of the scene's, on ``helix`` restricted to
+    it, for a scene whose stiffness is a function of s (:func:`length_independent_closed_form`)
+    and whose EA is constant or the default 4B/r²: a member of a family along rod.length,
+    without validating the scene again at each length."""
+    spec = scene.rod
+    if length is not None and (helix is None or helix.length != length):
+        raise ValueError("placed_rod: a length needs the closed form restricted to it")
+    L = spec.length if length is None else float(length)
     boundary = boundary_of(scene)
-    helix = closed_form(scene, boundary) if helix is None else helix
-    sm = boundary.edge_midpoints(spec.length, spec.edges)
+    sm = boundary.edge_midpoints(L, spec.edges)
     B = np.array(spec.bending) if spec.bending_fn is None else np.asarray(spec.bending_fn(sm))
     C = np.array(spec.twisting) if spec.twisting_fn is None else np.asarray(spec.twisting_fn(sm))
     B2 = None
@@ -173,9 +193,12 @@ def setup(scene: Scene, helix: LancretHelix | None = None) -> Setup:
     if np.allclose(EA, 4.0 * bmean / spec.radius**2, rtol=1e-14, atol=0.0):
         # the derived default follows the resampled B (√(B1 B2) for an anisotropic section)
         EA = 4.0 * (B if B2 is None else np.sqrt(B * B2)) / spec.radius**2
+    elif length is not None and np.ptp(EA) != 0.0:
+        raise ValueError("placed_rod: EA sampled at the scene's own length cannot be moved "
+                         "to another length")
     if helix is not None:
         rod = rod_on_helix(helix, spec.edges, B, C, EA, radius=spec.radius, boundary=boundary)
-        scale = helix.r0 if helix.kappa0 > 0 else spec.length
+        scale = helix.r0 if helix.kappa0 > 0 else L
     else:
         if spec.shape is None:
             rod = Rod.straight(spec.length, spec.edges, B, C, EA, radius=spec.radius,
@@ -185,9 +208,4 @@ def setup(scene: Scene, helix: LancretHelix | None = None) -> Setup:
             rod = Rod.from_nodes(np.array(spec.shape), B, C, EA, rest=spec.rest,
                                  radius=spec.radius, B2=B2, d1_first=spec.director)
         scale = spec.length
-    boundary = _moved(boundary, rod, scene)
-    fixed = (2 if boundary.start.kind == "clamp" else 1 if boundary.start.kind == "pin" else 0,
-             2 if boundary.end.kind == "clamp" else 1 if boundary.end.kind == "pin" else 0)
-    start = perturb(rod, scene.start.perturbation, scene.start.seed, scale,
-                    fixed=(max(fixed[0], 1), max(fixed[1], 1)), held=fixed)
-    return Setup(rod=rod, start=start, boundary=boundary, helix=helix, length_scale=scale)
+    return rod, _moved(boundary, rod, scene), scale

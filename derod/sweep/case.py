@@ -116,7 +116,7 @@ def _compute(task: Mapping[str, Any]) -> dict:
         st["mass_weighted"] = mw
         st["edges"] = eq_rod.n_edges
         if opts.get("critical"):
-            crit = _critical(scene, opts["critical"], k, mw)
+            crit = _critical(scene, opts["critical"], k, mw, su.helix)
             note = crit.pop("_message")
             st.update(crit)
             message = note if status == "converged" or not message else f"{message}; {note}"
@@ -134,8 +134,9 @@ def _compute(task: Mapping[str, Any]) -> dict:
     return out
 
 
-def _critical(scene: Scene, opts: Mapping[str, Any], k: int, mw: bool) -> dict:
-    """critical.sweep along the parameter, then the first (or every) Morse-index change."""
+def _critical(scene: Scene, opts: Mapping[str, Any], k: int, mw: bool, helix=None) -> dict:
+    """critical.sweep along the parameter, then the first (or every) Morse-index change
+    (``helix``: the scene's closed form, if set up already)."""
     from derod.analysis.critical import locate_crossings, sweep
     from derod.scene.family import scene_family
 
@@ -143,7 +144,7 @@ def _critical(scene: Scene, opts: Mapping[str, Any], k: int, mw: bool) -> dict:
     values = [float(v) for v in opts["values"]]
     sopts = {"mass_weighted": mw, "density": scene.solver.density}
     sopts_spectrum = dict(sopts)
-    family = scene_family(scene, param, max_value=max(values))
+    family = scene_family(scene, param, max_value=max(values), helix=helix)
     sopts = {**sopts, "tol": scene.solver.tol}
     pts = sweep(family, values, k=k, **sopts)
     good = [p for p in pts if p.converged]
