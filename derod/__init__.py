@@ -14,25 +14,75 @@ try:
 except PackageNotFoundError:  # running from a source tree that was never installed
     __version__ = "0+unknown"
 
-from derod.analysis.bifurcation import buckled_ring_branch
-from derod.analysis.compare import compare
-from derod.analysis.continuation import continue_branch
-from derod.analysis.critical import locate_crossings, sweep
-from derod.analysis.spectrum import spectrum
-from derod.analysis.writhe import total_twist, writhe
-from derod.energy.resultants import internal_resultants
+from typing import TYPE_CHECKING
+
 from derod.errors import DerodError, DerodWarning, ExpressionError, SceneError
-from derod.model.boundary import Boundary, End, LineLoad
-from derod.model.discretize import perturb, rod_on_helix
-from derod.model.lancret import LancretHelix, straight_rod_M3
-from derod.model.rod import Rod
-from derod.output.rod_plot import plot_rod
-from derod.output.rod_vtk import write_vtk
-from derod.scene import load_scene
-from derod.scene.setup import setup
-from derod.solvers import RelaxResult, Status
-from derod.solvers.callback import Iterate
-from derod.solvers.relax import relax
+
+# the public names and their modules, imported on first use: ``import derod`` (and the CLI,
+# and every sweep worker it starts) does not pay for Numba, SciPy and Matplotlib up front
+_LAZY = {
+    "buckled_ring_branch": "derod.analysis.bifurcation",
+    "compare": "derod.analysis.compare",
+    "continue_branch": "derod.analysis.continuation",
+    "locate_crossings": "derod.analysis.critical",
+    "sweep": "derod.analysis.critical",
+    "spectrum": "derod.analysis.spectrum",
+    "total_twist": "derod.analysis.writhe",
+    "writhe": "derod.analysis.writhe",
+    "internal_resultants": "derod.energy.resultants",
+    "Boundary": "derod.model.boundary",
+    "End": "derod.model.boundary",
+    "LineLoad": "derod.model.boundary",
+    "perturb": "derod.model.discretize",
+    "rod_on_helix": "derod.model.discretize",
+    "LancretHelix": "derod.model.lancret",
+    "straight_rod_M3": "derod.model.lancret",
+    "Rod": "derod.model.rod",
+    "plot_rod": "derod.output.rod_plot",
+    "write_vtk": "derod.output.rod_vtk",
+    "load_scene": "derod.scene",
+    "setup": "derod.scene.setup",
+    "RelaxResult": "derod.solvers",
+    "Status": "derod.solvers",
+    "Iterate": "derod.solvers.callback",
+    "relax": "derod.solvers.relax",
+}
+
+if TYPE_CHECKING:
+    from derod.analysis.bifurcation import buckled_ring_branch
+    from derod.analysis.compare import compare
+    from derod.analysis.continuation import continue_branch
+    from derod.analysis.critical import locate_crossings, sweep
+    from derod.analysis.spectrum import spectrum
+    from derod.analysis.writhe import total_twist, writhe
+    from derod.energy.resultants import internal_resultants
+    from derod.model.boundary import Boundary, End, LineLoad
+    from derod.model.discretize import perturb, rod_on_helix
+    from derod.model.lancret import LancretHelix, straight_rod_M3
+    from derod.model.rod import Rod
+    from derod.output.rod_plot import plot_rod
+    from derod.output.rod_vtk import write_vtk
+    from derod.scene import load_scene
+    from derod.scene.setup import setup
+    from derod.solvers import RelaxResult, Status
+    from derod.solvers.callback import Iterate
+    from derod.solvers.relax import relax
+
+
+def __getattr__(name: str):
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'derod' has no attribute {name!r}")
+    from importlib import import_module
+
+    value = getattr(import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))
+
 
 __all__ = [
     "Boundary", "DerodError", "DerodWarning", "End", "ExpressionError", "Iterate", "LancretHelix",

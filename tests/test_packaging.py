@@ -74,3 +74,26 @@ def test_layers_import_one_way():
                     if rank[parts[1]] > own:
                         bad.append(f"{'/'.join(rel)} imports {m}")
     assert not bad, bad
+
+
+def test_import_derod_and_its_cli_load_no_numba():
+    """The public names are imported on first use: ``import derod`` and the CLI's entry module
+    (which every sweep worker imports again when it starts) load neither Numba, SciPy nor
+    Matplotlib."""
+    code = ("import sys, derod, derod.cli.main; "
+            "print([m for m in ('numba', 'scipy', 'matplotlib') if m in sys.modules])")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True)
+    assert out.stdout.strip() == "[]"
+
+
+def test_every_public_name_resolves():
+    import derod.solvers
+
+    for name in derod.__all__:
+        assert getattr(derod, name) is not None, name
+    assert set(derod.__all__) <= set(dir(derod))
+    for name in derod.solvers.__all__:
+        assert getattr(derod.solvers, name) is not None, name
+    with pytest.raises(AttributeError):
+        _ = derod.no_such_name

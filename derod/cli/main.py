@@ -43,12 +43,18 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The parser of every subcommand, or (``only``) with the arguments of that one alone:
+    the others are listed by name and help, without importing their modules (which load
+    Numba, SciPy or Matplotlib)."""
     parser = _Parser(prog="derod", description="Discrete elastic rods and Lancret helices.")
     parser.add_argument("--version", action="version", version=f"derod {__version__}")
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, (modname, help_text) in SUBCOMMANDS.items():
+        if only is not None and name != only:
+            sub.add_parser(name, help=help_text, description=help_text)
+            continue
         try:
             module = importlib.import_module(modname)
         except ModuleNotFoundError as exc:
@@ -77,7 +83,10 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else [str(a) for a in argv]
     debug = "--debug" in argv
     try:
-        parser = build_parser()
+        # the command: the first argument that is not an option (derod's own options take no
+        # value); only its module is imported
+        command = next((a for a in argv if not a.startswith("-")), None)
+        parser = build_parser(command if command in SUBCOMMANDS else "")
         try:
             args = parser.parse_args(argv)
         except SystemExit as exc:  # --help, --version, usage errors

@@ -15,10 +15,14 @@ overrides); ``output.dir`` is relative to the current directory.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from derod.model.rod import DEFAULT_RADIUS
+
+if TYPE_CHECKING:
+    from derod.scene.spec import Scene
 
 BOUNDARY_KINDS = ("clamp", "pin", "free")
 SOLVER_METHODS = ("newton", "minimize", "dynamics")
@@ -28,6 +32,8 @@ SCALE_MIN, SCALE_MAX = 1e-100, 1e100
 STIFFNESS_MAX = 1e100
 ARRAY_SUFFIXES = (".npy", ".csv")
 MISSING = object()  # "no default": the key is required where its section is given
+#: the keys a stability study can follow (derod.scene.family.scene_family)
+SWEEPABLE = ("rod.length", "lancret.kappa0", "lancret.M3", "lancret.K0", "rod.twist")
 
 
 @dataclass(frozen=True)
@@ -179,3 +185,11 @@ def describe() -> str:
 def midpoints(length: float, edges: int) -> np.ndarray:
     """Arc lengths (edges,) of the edge midpoints, where the stiffness profiles are sampled."""
     return (np.arange(edges, dtype=np.float64) + 0.5) * (length / edges)
+
+
+def edges_for(scene: Scene, param: str, value: float) -> int:
+    """Edges at ``value``: the scene's, or (for rod.length) those keeping its edge length."""
+    if param != "rod.length":
+        return scene.rod.edges
+    h = scene.rod.length / scene.rod.edges
+    return max(4, int(round(value / h)))

@@ -398,7 +398,7 @@ class _Builder:
                      '{ param = "rod.length", range = [5.0, 130.0, 26] }')
             return opts
         self.unknown(cr, _CRITICAL_KEYS, "stability.critical.")
-        from derod.scene.family import SWEEPABLE
+        from derod.scene.schema import SWEEPABLE
 
         param = cr.get("param")
         if param not in SWEEPABLE:
@@ -442,7 +442,7 @@ class _Builder:
 
     def critical_ends(self, scene: Scene, st: StabilityOptions) -> None:
         """Validate the scene at both ends of the critical sweep (raises SceneError)."""
-        from derod.scene.family import edges_for
+        from derod.scene.schema import edges_for
 
         for v in (st.critical_values[0], st.critical_values[-1]):
             n = edges_for(scene, st.critical_param, v)
