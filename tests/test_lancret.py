@@ -420,3 +420,24 @@ def test_the_scalar_stiffness_path_of_the_ode_is_the_vectorized_value_exactly(va
     s = np.linspace(0.0, length, 97)
     vec = stiff(s)
     assert [stiff.scalar(float(x)) for x in s] == vec.tolist()
+
+
+@pytest.mark.parametrize("name", ["fig1a", "fig1b", "fig1c"])
+def test_the_table_of_the_dense_output_is_scipys_own_evaluation_exactly(name):
+    """A length family evaluates the closed form through a table of the DOP853 dense output
+    (derod.scene.family._Dop853Table); it gives the very bits of OdeSolution.__call__, inside
+    segments, on their ends and at the ends of the span, and so does tangent_and_d1."""
+    from derod.scene import load_scene
+    from derod.scene.family import _vectorized
+    from derod.scene.setup import closed_form
+
+    helix = closed_form(load_scene(name, {"rod.length": 40.0}))
+    table = _vectorized(helix)
+    assert table._sol is not helix._sol
+    knots = np.asarray(helix._sol.ts)
+    s = np.concatenate([np.linspace(0.0, helix.span, 1001), knots,
+                        0.5 * (knots[1:] + knots[:-1])])
+    assert np.array_equal(table._sol(s), helix._sol(s))
+    t, d1 = table.tangent_and_d1(s[:300])
+    assert np.array_equal(t, helix.frenet(s[:300])[0])
+    assert np.array_equal(d1, helix.material_frame(s[:300])[0])

@@ -144,8 +144,7 @@ def rod_on_helix(
     if EA is not None and callable(EA):
         EA = np.asarray(EA(sm), dtype=float)
     x = _centerline(helix, s)
-    t_mid, _, _ = helix.frenet(sm)
-    d1_mid, _, _ = helix.material_frame(sm)
+    t_mid, d1_mid = helix.tangent_and_d1(sm)
     rod = Rod.from_nodes(x, B, C, EA, d1=_chord_directors(t_mid, d1_mid, x), rest="straight",
                          radius=radius)
     if helix.K0 > 0:

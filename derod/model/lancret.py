@@ -427,6 +427,14 @@ class LancretHelix:
         t, n, b = y[0:3].T, y[3:6].T, y[6:9].T
         return c * n + sn * b, c * b - sn * n, t.copy()
 
+    def tangent_and_d1(self, s: ArrayLike) -> tuple[Array, Array]:
+        """The tangent t and the director d1 of :meth:`material_frame`, each (m, 3), from one
+        evaluation of the integrated state (what a rod placed on the helix needs at its edge
+        midpoints)."""
+        y = self._y(s)
+        c, sn = np.cos(y[12])[:, None], np.sin(y[12])[:, None]
+        return y[0:3].T.copy(), c * y[3:6].T + sn * y[6:9].T
+
     @property
     def axis(self) -> Array:
         """Unit helical axis a = cos(alpha) t + sin(alpha) b (Eq. v_a), (3,); equals e_z."""

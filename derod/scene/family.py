@@ -3,15 +3,15 @@
 from __future__ import annotations
 
 import copy
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from derod.analysis.critical import Family
 from derod.model.boundary import Boundary
 from derod.model.lancret import LancretHelix
 from derod.model.rod import Rod
 from derod.scene.load import scene_from_dict
-from derod.scene.schema import SCALE_MAX, SCALE_MIN
+from derod.scene.schema import SCALE_MAX, SCALE_MIN, SWEEPABLE, edges_for
 from derod.scene.setup import (
     closed_form,
     length_independent_closed_form,
@@ -21,15 +21,11 @@ from derod.scene.setup import (
 )
 from derod.scene.spec import Scene
 
-SWEEPABLE = ("rod.length", "lancret.kappa0", "lancret.M3", "lancret.K0", "rod.twist")
+if TYPE_CHECKING:
+    from derod.analysis.critical import Family
 
+__all__ = ["SWEEPABLE", "edges_for", "scene_family"]
 
-def edges_for(scene: Scene, param: str, value: float) -> int:
-    """Edges at ``value``: the scene's, or (for rod.length) those keeping its edge length."""
-    if param != "rod.length":
-        return scene.rod.edges
-    h = scene.rod.length / scene.rod.edges
-    return max(4, int(round(value / h)))
 
 
 def scene_family(scene: Scene, param: str, max_value: float | None = None,
@@ -104,7 +100,8 @@ class _Dop853Table:
         ip = sol.interpolants
         self.t_old = np.array([f.t_old for f in ip])
         self.h = np.array([f.h for f in ip])
-        self.F = np.stack([np.asarray(f.F) for f in ip])  # (segments, stages, states)
+        # (segments, states, stages): the gather below is one contiguous block per point
+        self.F = np.ascontiguousarray(np.stack([np.asarray(f.F) for f in ip]).transpose(0, 2, 1))
         self.y_old = np.stack([f.y_old for f in ip])
 
     def __call__(self, t):
@@ -116,17 +113,16 @@ class _Dop853Table:
         seg = np.clip(seg, 0, sol.n_segments - 1)
         if not sol.ascending:
             seg = sol.n_segments - 1 - seg
-        x = ((t - self.t_old[seg]) / self.h[seg])[:, None]
-        y = np.zeros((t.size, self.y_old.shape[1]))
-        F = self.F[seg]
-        for i in range(F.shape[1]):
-            y += F[:, F.shape[1] - 1 - i]
-            if i % 2 == 0:
-                y *= x
-            else:
-                y *= 1 - x
-        y += self.y_old[seg]
-        return y.T
+        x = (t - self.t_old[seg]) / self.h[seg]
+        one_minus_x = 1 - x
+        F = self.F[seg].transpose(2, 1, 0)  # (stages, states, points)
+        k = F.shape[0]
+        y = np.zeros((self.y_old.shape[1], t.size))
+        for i in range(k):  # OdeSolution's Horner scheme, term by term
+            y += F[k - 1 - i]
+            y *= x if i % 2 == 0 else one_minus_x
+        y += self.y_old[seg].T
+        return y
 
 
 def _vectorized(helix):
