@@ -252,16 +252,38 @@ def _count(A: np.ndarray, sigma: float) -> int:
     return inertia(A, sigma)[0]
 
 
+def _first(holds, start: float, grow) -> float:
+    """The first of ``start``, ``grow(start)``, ``grow(grow(start))``, … where the monotone
+    ``holds`` is true: galloping (every fourth term) then bisection on the term number, so
+    about log₂ of the number of terms in counts instead of one count per term."""
+    terms = [start]
+
+    def term(j: int) -> float:
+        while len(terms) <= j:
+            terms.append(grow(terms[-1]))
+        return terms[j]
+
+    if holds(start):
+        return start
+    lo_j, j = 0, 4  # holds is false at lo_j
+    while not holds(term(j)):
+        lo_j, j = j, j + 4
+    while j - lo_j > 1:  # false at lo_j, true at j
+        mid = (lo_j + j) // 2
+        lo_j, j = (lo_j, mid) if holds(term(mid)) else (mid, j)
+    return term(j)
+
+
 def _shift_below_spectrum(A: np.ndarray, k: int) -> float:
     """A shift σ < λ_1 at a distance about half the width of [λ_1, λ_k] (inertia bisection)."""
     scale = max(float(np.max(np.abs(A[-1]))), 1e-300)
     step = 1e-14 * scale
-    hi = 0.0
-    while _count(A, hi) < k:  # hi: at least k eigenvalues below
-        hi = step if hi <= 0 else 2.0 * hi
-    lo = min(-step, hi - step)
-    while _count(A, lo) > 0:  # lo: no eigenvalue below
-        lo = hi - 2.0 * (hi - lo)
+    # hi: the first of 0, step, 2 step, 4 step, … with at least k eigenvalues below
+    hi = 0.0 if _count(A, 0.0) >= k else _first(lambda t: _count(A, t) >= k, step,
+                                                lambda t: 2.0 * t)
+    # lo: the first of hi − step, hi − 2 step, … (at most −step) with no eigenvalue below
+    lo = _first(lambda t: _count(A, t) == 0, min(-step, hi - step),
+                lambda t: hi - 2.0 * (hi - t))
     # bisection for λ_1 ∈ (lo, hi] until the bracket of λ_1 is small against hi − lo
     a, b = lo, hi
     for _ in range(60):
