@@ -441,3 +441,24 @@ def test_the_table_of_the_dense_output_is_scipys_own_evaluation_exactly(name):
     t, d1 = table.tangent_and_d1(s[:300])
     assert np.array_equal(t, helix.frenet(s[:300])[0])
     assert np.array_equal(d1, helix.material_frame(s[:300])[0])
+
+
+def test_a_family_member_does_not_depend_on_the_members_made_before():
+    """The clamped edges' outer nodes lie on the closed form continued past its ends
+    (derod.model.discretize._continued_nodes), an integration kept on the helix. Its reach
+    once came from the first request, so the same member had other last digits after other
+    members (and fig1a's bifurcation moved by 1.4e-8 between two identical studies)."""
+    from derod.model.rod import _ARRAY_FIELDS
+    from derod.scene import load_scene
+    from derod.scene.family import scene_family
+
+    sc = load_scene("fig1b", {"start.perturbation": 0.0})
+    fresh = scene_family(sc, "rod.length", max_value=130.0)
+    used = scene_family(sc, "rod.length", max_value=130.0)
+    used(30.0, 231)
+    used(61.0, 40)  # a long clamp edge: a farther continuation
+    for value, n in ((30.1, 231), (34.5, 269), (130.0, 1000)):
+        a, b = fresh(value, n)[0], used(value, n)[0]
+        for name in _ARRAY_FIELDS:
+            x, y = getattr(a, name), getattr(b, name)
+            assert (x is None and y is None) or np.array_equal(x, y), (value, n, name)

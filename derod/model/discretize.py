@@ -44,18 +44,22 @@ def _continued_nodes(helix: LancretHelix, s: np.ndarray, rest: bool) -> np.ndarr
     """Closed-form (or rest) centerline at arclengths outside [0, L(1 + extend)], (m, 3):
     the Frenet–Serret equations of the closed form integrated from the nearest end (analytic
     continuation past the clamps, for the nodes of a centred clamp edge). The dense solution
-    is kept on ``helix`` and reused for any arclength it reaches (a length family asks for
-    a slightly different one at every member)."""
+    is kept on ``helix`` and reused (a length family asks for a slightly different arclength
+    at every member). The integration reaches span/64 · 2^k, the shortest that holds the
+    arclength: which one serves a point depends on the point alone, so a node's position does
+    not depend on what was asked before (a reach set by the first request made the last
+    digits, and a bifurcation's location to 1e-8, depend on the order of the calls)."""
     out = np.empty((s.size, 3))
     for k, sk in enumerate(s):
         side = "start" if sk < 0 else "end"
-        key = (side, bool(rest))
-        sol, reach = helix.continuations.get(key, (None, 0.0))
         dist = -float(sk) if side == "start" else float(sk) - helix.span
-        if sol is None or dist > reach:
-            reach = 2.0 * dist  # a little further than asked: the next member reuses it
-            sol = _integrate_continuation(helix, side, rest, reach)
-            helix.continuations[key] = (sol, reach)
+        reach = helix.span / 64.0
+        while reach < dist:
+            reach *= 2.0
+        key = (side, bool(rest), reach)
+        sol = helix.continuations.get(key)
+        if sol is None:
+            sol = helix.continuations[key] = _integrate_continuation(helix, side, rest, reach)
         out[k] = sol(float(sk))[9:12]
     return out
 
