@@ -462,3 +462,28 @@ def test_a_family_member_does_not_depend_on_the_members_made_before():
         for name in _ARRAY_FIELDS:
             x, y = getattr(a, name), getattr(b, name)
             assert (x is None and y is None) or np.array_equal(x, y), (value, n, name)
+
+
+@pytest.mark.parametrize("sets", [
+    {"rod.bending": "1 + 0.5*s/L", "rod.twisting": "0.9*(1 + 0.5*s/L)"},
+    {"rod.stretching": "2e4*L"}, {"rod.stretching": "4e4*(1 + 0.007*s)"}])
+def test_a_family_member_along_the_length_is_the_scene_set_up_at_that_length(sets):
+    """A member at L is the scene set up at L, also where a stiffness uses L (the closed form
+    of a longer rod restricted to L is then not the member's: a B(s) = 1 + 0.5 s/L was once
+    bound to the longest L), up to the restriction's round-off."""
+    from derod.model.rod import _ARRAY_FIELDS
+    from derod.scene import load_scene
+    from derod.scene.family import scene_family
+    from derod.scene.setup import setup
+
+    def scene(length, edges):
+        return load_scene("fig1b", {"start.perturbation": 0.0, "rod.length": length,
+                                    "rod.edges": edges, **sets})
+
+    fam = scene_family(scene(40.0, 300), "rod.length", max_value=40.0)
+    fam(25.0, 150)  # a first member at these edges: the next are placed on it
+    got, want = fam(20.0, 150)[0], setup(scene(20.0, 150)).rod
+    for name in _ARRAY_FIELDS:
+        x, y = getattr(got, name), getattr(want, name)
+        assert (x is None and y is None) or np.allclose(x, y, rtol=0, atol=1e-12), name
+    assert np.array_equal(got.EA, want.EA) and np.array_equal(got.B, want.B)

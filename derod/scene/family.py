@@ -7,9 +7,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from derod.errors import ExpressionError
 from derod.model.boundary import Boundary
 from derod.model.lancret import LancretHelix
 from derod.model.rod import Rod
+from derod.scene.expressions import parse_expression
 from derod.scene.load import scene_from_dict
 from derod.scene.schema import SCALE_MAX, SCALE_MIN, SWEEPABLE, edges_for
 from derod.scene.setup import (
@@ -43,6 +45,7 @@ def scene_family(scene: Scene, param: str, max_value: float | None = None,
         raise ValueError(f"cannot sweep {param!r}: choose one of {', '.join(SWEEPABLE)}")
     shared: dict = {}
     cached = param == "rod.length" and length_independent_closed_form(scene)
+    fast = cached and _stretching_free_of_length(scene)
     if cached and max_value is not None:
         shared["at"] = float(max_value)
         if (helix is not None and scene.rod.length == shared["at"]
@@ -69,7 +72,7 @@ def scene_family(scene: Scene, param: str, max_value: float | None = None,
                                           overrides={param: shared["at"]})
                 shared["helix"] = _vectorized(closed_form(longest))
             on = restricted(shared["helix"], value)
-            sc = validated.get(n)
+            sc = validated.get(n) if fast else None
             if sc is not None and SCALE_MIN <= value <= SCALE_MAX and value / n >= SCALE_MIN:
                 try:
                     rod, boundary, _ = placed_rod(sc, on, length=float(value))
@@ -81,12 +84,24 @@ def scene_family(scene: Scene, param: str, max_value: float | None = None,
         sc = scene_from_dict(scene.raw, scene.source,
                              overrides={param: float(value), "rod.edges": n,
                                         "start.perturbation": 0.0})
-        if cached:
+        if fast:
             validated.setdefault(n, sc)
         su = setup(sc, helix=on)
         return su.rod, su.boundary
 
     return family
+
+
+def _stretching_free_of_length(scene: Scene) -> bool:
+    """rod.stretching is the default, a number, per-edge values or an expression without L
+    (so a member at another length may take it from the scene validated at one length)."""
+    text = scene.raw.get("rod", {}).get("stretching")
+    if not isinstance(text, str):
+        return True
+    try:
+        return "L" not in parse_expression(text).names
+    except ExpressionError:  # the path of a file of per-edge values
+        return True
 
 
 class _Dop853Table:

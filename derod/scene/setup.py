@@ -130,7 +130,10 @@ def length_independent_closed_form(scene: Scene) -> bool:
     rod = scene.rod
 
     def free_of_length(fn, values):
-        return fn is not None or np.asarray(values).size == 1 or np.ptp(values) == 0.0
+        if fn is not None:  # a scene expression may use L; a Python callable takes s alone
+            expression = getattr(fn, "expression", None)
+            return expression is None or "L" not in expression.names
+        return np.asarray(values).size == 1 or np.ptp(values) == 0.0
 
     return scene.lancret is not None and free_of_length(rod.bending_fn, rod.bending) and \
         free_of_length(rod.twisting_fn, rod.twisting)
