@@ -69,19 +69,27 @@ if TYPE_CHECKING:
     from derod.solvers.relax import relax
 
 
+#: the layers, reachable as ``derod.analysis`` & c. after ``import derod`` (as when the
+#: names above were imported eagerly)
+_SUBPACKAGES = ("analysis", "cli", "energy", "kernels", "model", "output", "scene", "solvers",
+                "studies")
+
+
 def __getattr__(name: str):
+    from importlib import import_module
+
+    if name in _SUBPACKAGES:
+        return import_module(f"derod.{name}")
     module = _LAZY.get(name)
     if module is None:
         raise AttributeError(f"module 'derod' has no attribute {name!r}")
-    from importlib import import_module
-
     value = getattr(import_module(module), name)
     globals()[name] = value
     return value
 
 
 def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_LAZY))
+    return sorted(set(globals()) | set(_LAZY) | set(_SUBPACKAGES))
 
 
 __all__ = [

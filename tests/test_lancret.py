@@ -466,7 +466,8 @@ def test_a_family_member_does_not_depend_on_the_members_made_before():
 
 @pytest.mark.parametrize("sets", [
     {"rod.bending": "1 + 0.5*s/L", "rod.twisting": "0.9*(1 + 0.5*s/L)"},
-    {"rod.stretching": "2e4*L"}, {"rod.stretching": "4e4*(1 + 0.007*s)"}])
+    {"rod.stretching": "2e4*L"}, {"rod.stretching": "4e4*(1 + 0.007*s)"},
+    {"load.per_length": [0.0, 0.0, "-0.001*s/L"]}])
 def test_a_family_member_along_the_length_is_the_scene_set_up_at_that_length(sets):
     """A member at L is the scene set up at L, also where a stiffness uses L (the closed form
     of a longer rod restricted to L is then not the member's: a B(s) = 1 + 0.5 s/L was once
@@ -482,7 +483,13 @@ def test_a_family_member_along_the_length_is_the_scene_set_up_at_that_length(set
 
     fam = scene_family(scene(40.0, 300), "rod.length", max_value=40.0)
     fam(25.0, 150)  # a first member at these edges: the next are placed on it
-    got, want = fam(20.0, 150)[0], setup(scene(20.0, 150)).rod
+    (got, got_bc), su = fam(20.0, 150), setup(scene(20.0, 150))
+    want = su.rod
+    if su.boundary.load is not None:  # a load in s/L: the member's own L
+        s = np.linspace(0.0, 20.0, 7)
+        for q, p in zip(got_bc.load.per_length, su.boundary.load.per_length, strict=True):
+            assert np.array_equal(np.broadcast_to(q(s) if callable(q) else q, s.shape),
+                                  np.broadcast_to(p(s) if callable(p) else p, s.shape))
     for name in _ARRAY_FIELDS:
         x, y = getattr(got, name), getattr(want, name)
         assert (x is None and y is None) or np.allclose(x, y, rtol=0, atol=1e-12), name

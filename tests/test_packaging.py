@@ -87,13 +87,23 @@ def test_import_derod_and_its_cli_load_no_numba():
     assert out.stdout.strip() == "[]"
 
 
-def test_every_public_name_resolves():
-    import derod.solvers
-
-    for name in derod.__all__:
-        assert getattr(derod, name) is not None, name
-    assert set(derod.__all__) <= set(dir(derod))
-    for name in derod.solvers.__all__:
-        assert getattr(derod.solvers, name) is not None, name
-    with pytest.raises(AttributeError):
-        _ = derod.no_such_name
+def test_every_public_name_resolves_to_what_it_names():
+    """The lazily imported names are the objects of their modules (functions, not the
+    submodules of the same name), and the layers are reachable from ``import derod``."""
+    code = """
+import types, derod
+from derod.solvers import minimize, newton, dynamics, METHODS
+assert all(isinstance(f, types.FunctionType) for f in (minimize, newton, dynamics))
+assert METHODS["newton"] is newton
+for name in derod.__all__:
+    assert getattr(derod, name) is not None, name
+assert set(derod.__all__) <= set(dir(derod))
+assert derod.model.rod.Rod is derod.Rod and isinstance(derod.relax, types.FunctionType)
+assert isinstance(derod.analysis.spectrum.spectrum, types.FunctionType)
+try:
+    derod.no_such_name
+except AttributeError:
+    print("ok")
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr

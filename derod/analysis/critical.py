@@ -139,27 +139,29 @@ def locate_crossings(family: Family, points: list[StudyPoint], xtol: float = 1e-
         # fold on either side of the sample): b's branch back towards a; then each of the
         # two one sample spacing further (measured on fig1b-like helices: a's branch folds
         # just past b while b's folds just before a)
-        # (a's branch is followed once, to the further stop: a critical point found past b
-        # is kept for the third try, taken only if b's branch back to a has none)
+        # a's branch is followed once, to the further stop: a critical point it finds past b
+        # is the third try's answer, taken only if b's branch back to a has none
         tries = ((a, b.value), (b, a.value), (a, min(b.value + span, hi_all)),
                  (b, max(a.value - span, lo_all)))
         c = failure = None
-        past_b = None  # (a's branch followed to the further stop, why not) once it was
+        past_b = None  # (continuation, why not, finished) of a's branch to the further stop
         for i, (p_from, stop) in enumerate(tries):
             if stop == p_from.value:
                 continue
             if i == 0 and tries[2][1] > b.value:
                 past_b = _first_critical(family, p_from, tries[2][1], name, tol, 2 * max_steps,
                                          j, (a.morse_index, b.morse_index), steps=12)
-                got, why = past_b
-                if got is not None and got.critical[0]["param"] > b.value:
+                got, why, _ = past_b
+                if got is not None and min(got.critical[0]["bracket"]) >= b.value:
+                    # found in a step that began past b (the first try would have stopped
+                    # before it): b's branch back to a comes first
                     got, why = None, (f"the branch from {a.value:g} reached {b.value:g} "
                                       "without an index change")
-            elif i == 2 and past_b is not None:
-                got, why = past_b
+            elif i == 2 and past_b is not None and past_b[2]:
+                got, why, _ = past_b  # followed there already
             else:
-                got, why = _first_critical(family, p_from, stop, name, tol, max_steps, j,
-                                           (a.morse_index, b.morse_index))
+                got, why, _ = _first_critical(family, p_from, stop, name, tol, max_steps, j,
+                                              (a.morse_index, b.morse_index))
             if got is not None:
                 c, n = got, p_from.edges
                 break
@@ -209,23 +211,23 @@ def _first_critical(family: Family, p_from: StudyPoint, stop: float, name: str, 
     """The branch of ``p_from`` (at its edges) followed towards ``stop`` to its first critical
     point, if that point changes the Morse index between ``indices`` (as seen with the
     parameter increasing): (the continuation, with that critical point in the order of the
-    increasing parameter, None) or (None, why not). ``steps``: initial steps over the
-    distance."""
+    increasing parameter, None, True) or (None, why not, finished: whether the continuation
+    got to ``stop`` or to a critical point). ``steps``: initial steps over the distance."""
     from derod.analysis.continuation import continue_branch
 
     boundary, res = equilibrium_at(family, p_from.value, p_from.edges, tol=tol)
     if not res.accepted:
         return None, (f"no equilibrium at {p_from.value:g} with {p_from.edges} edges: "
-                      f"{res.message}")
+                      f"{res.message}"), False
     c = continue_branch(res.rod, boundary, name, p_from.value, stop, family=family, tol=tol,
                         first_only=True, switch=False, steps=steps, max_points=max_steps,
                         k=j + 2)
     if not c.critical:
         if c.status != "done":
-            return None, f"continuation from {p_from.value:g} stopped: {c.message}"
+            return None, f"continuation from {p_from.value:g} stopped: {c.message}", False
         return None, (f"the branch from {p_from.value:g} reached {stop:g} without an index "
                       "change, and so did the other sample's branch (the sweep's Newton found "
-                      "different branches): sample the parameter more densely")
+                      "different branches): sample the parameter more densely"), True
     cr = dict(c.critical[0])
     if stop < p_from.value:  # followed downwards: read before/after with λ increasing
         cr["morse_before"], cr["morse_after"] = cr["morse_after"], cr["morse_before"]
@@ -238,8 +240,8 @@ def _first_critical(family: Family, p_from: StudyPoint, stop: float, name: str, 
     if not on_the_way and cr["resolved"]:
         return None, (f"the branch from {p_from.value:g} has another critical point first "
                       f"(Morse index {cr['morse_before']} → {cr['morse_after']} at "
-                      f"{cr['param']:.8g})")
-    return replace(c, critical=[cr]), None
+                      f"{cr['param']:.8g})"), True
+    return replace(c, critical=[cr]), None, True
 
 
 def _on_one_branch(points: list[StudyPoint]) -> list[StudyPoint]:

@@ -16,7 +16,6 @@ import warnings
 
 from derod import __version__
 from derod.output.files import release_outputs
-from derod.solvers.interrupt import signals_raise
 
 EXIT_INTERNAL = 1  # also: a relaxation that did not converge
 EXIT_USAGE = 2
@@ -97,6 +96,8 @@ def main(argv: list[str] | None = None) -> int:
             print("derod: error: a command is required (see 'derod --help')", file=sys.stderr)
             return EXIT_USAGE
         args._argv = ["derod", *argv]
+        from derod.solvers.interrupt import signals_raise  # loads the solvers (Numba)
+
         try:
             # floating-point RuntimeWarnings (overflow in a diverging run, ...) are reported as
             # solver statuses, not as numpy's multi-line warnings in the middle of the output

@@ -11,9 +11,8 @@ from derod.errors import ExpressionError
 from derod.model.boundary import Boundary
 from derod.model.lancret import LancretHelix
 from derod.model.rod import Rod
-from derod.scene.expressions import parse_expression
 from derod.scene.load import scene_from_dict
-from derod.scene.schema import SCALE_MAX, SCALE_MIN, SWEEPABLE, edges_for
+from derod.scene.schema import SCALE_MAX, SCALE_MIN, STIFFNESS_MAX, SWEEPABLE, edges_for
 from derod.scene.setup import (
     closed_form,
     length_independent_closed_form,
@@ -35,32 +34,37 @@ def scene_family(scene: Scene, param: str, max_value: float | None = None,
     """``value, edges -> (rod, boundary)``: ``scene`` with ``param = value`` set up on its
     unperturbed closed form (``edges`` None: :func:`edges_for`).
 
-    Along ``rod.length`` with a stiffness given as a function of s, the closed form is
-    integrated once, at ``max_value`` (the largest length the caller will ask for; without it
-    at 1.5 × the largest length asked so far, again when exceeded), and restricted to each
-    length (the integration is what a set-up costs: seconds at L = 130, against milliseconds
-    for the rod itself). ``helix``: the scene's own closed form when the scene's length is
+    Along ``rod.length`` with a stiffness given as a function of s alone (not of L), the
+    closed form is integrated once, at ``max_value`` (the largest length the caller will ask
+    for; without it at 1.5 × the largest length asked so far, again when exceeded), and
+    restricted to each length (the integration is what a set-up costs: seconds at L = 130,
+    against milliseconds for the rod itself); the scene is validated once per number of
+    edges and the members at other lengths are placed on it (:func:`placed_rod`, the same
+    bits as a set-up). ``helix``: the scene's own closed form when the scene's length is
     ``max_value`` (its :func:`setup`'s), which is then that integration, not done again."""
     if param not in SWEEPABLE:
         raise ValueError(f"cannot sweep {param!r}: choose one of {', '.join(SWEEPABLE)}")
     shared: dict = {}
     cached = param == "rod.length" and length_independent_closed_form(scene)
-    fast = cached and _stretching_free_of_length(scene)
+    # a member at another length placed on the scene validated at one length: only where
+    # nothing else depends on L (EA the default 4B/r², which follows B; no line load, whose
+    # expressions may use L)
+    fast = cached and scene.raw.get("rod", {}).get("stretching") is None and scene.load is None
     if cached and max_value is not None:
         shared["at"] = float(max_value)
         if (helix is not None and scene.rod.length == shared["at"]
                 and helix.length == shared["at"]):
             shared["helix"] = _vectorized(helix)
 
-    # along rod.length, the scene validated once per number of edges; the members at other
-    # lengths are placed on it (placed_rod) unless their length or stiffness looks wrong,
-    # when the full validation reports it
+    # the scene validated once per number of edges; a member whose length or stiffness looks
+    # wrong goes through the full validation, which reports it
     validated: dict[int, Scene] = {}
 
     def family(value: float, edges: int | None = None) -> tuple[Rod, Boundary]:
         n = edges if edges is not None else edges_for(scene, param, value)
         on = None  # the closed form restricted to this length
-        if cached:
+        valid = SCALE_MIN <= value <= SCALE_MAX and value / n >= SCALE_MIN  # else: reported
+        if cached and valid:
             if value > shared.get("at", 0.0):
                 # without max_value (or beyond it): integrate to 1.5 × this length, so that a
                 # sweep or a continuation nearby integrates only a few times
@@ -73,13 +77,14 @@ def scene_family(scene: Scene, param: str, max_value: float | None = None,
                 shared["helix"] = _vectorized(closed_form(longest))
             on = restricted(shared["helix"], value)
             sc = validated.get(n) if fast else None
-            if sc is not None and SCALE_MIN <= value <= SCALE_MAX and value / n >= SCALE_MIN:
+            if sc is not None and _profiles_positive(sc, float(value), n):
                 try:
                     rod, boundary, _ = placed_rod(sc, on, length=float(value))
                 except ValueError:
                     rod = None
-                if rod is not None and all(np.all(np.isfinite(a)) and np.min(a) > 0.0
-                                           for a in (rod.B, rod.C, rod.EA)):
+                if rod is not None and all(
+                        np.all(np.isfinite(a)) and 0.0 < np.min(a) and np.max(a) <= STIFFNESS_MAX
+                        for a in (rod.B, rod.C, rod.EA)):
                     return rod, boundary
         sc = scene_from_dict(scene.raw, scene.source,
                              overrides={param: float(value), "rod.edges": n,
@@ -92,16 +97,20 @@ def scene_family(scene: Scene, param: str, max_value: float | None = None,
     return family
 
 
-def _stretching_free_of_length(scene: Scene) -> bool:
-    """rod.stretching is the default, a number, per-edge values or an expression without L
-    (so a member at another length may take it from the scene validated at one length)."""
-    text = scene.raw.get("rod", {}).get("stretching")
-    if not isinstance(text, str):
-        return True
-    try:
-        return "L" not in parse_expression(text).names
-    except ExpressionError:  # the path of a file of per-edge values
-        return True
+def _profiles_positive(scene: Scene, length: float, edges: int) -> bool:
+    """B(s) and C(s) finite and positive at the nodes of a rod of ``length`` (where the
+    validation samples them for the closed form); False sends the member to the validation,
+    which reports what is wrong."""
+    s = np.linspace(0.0, length, edges + 1)
+    for fn in (scene.rod.bending_fn, scene.rod.twisting_fn):
+        if fn is None:
+            continue
+        try:
+            if not np.all(np.asarray(fn(s)) > 0.0):
+                return False
+        except ExpressionError:
+            return False
+    return True
 
 
 class _Dop853Table:

@@ -16,10 +16,8 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
-if TYPE_CHECKING:  # the import would load the Numba kernels
-    from derod.model.rod import Rod
+from derod.model.rod import Rod
 
 
 @dataclass(frozen=True)

@@ -6,12 +6,7 @@ from dataclasses import replace
 
 from derod.model.boundary import Boundary
 from derod.model.rod import Rod
-from derod.solvers.dynamics import dynamics
-from derod.solvers.minimize import minimize
-from derod.solvers.newton import newton
-from derod.solvers.result import RelaxResult
-
-METHODS = {"newton": newton, "minimize": minimize, "dynamics": dynamics}
+from derod.solvers import METHODS, RelaxResult
 
 
 def relax(rod: Rod, boundary: Boundary, method: str = "newton", **options) -> RelaxResult:

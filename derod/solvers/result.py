@@ -11,12 +11,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import IntEnum
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-if TYPE_CHECKING:  # the import would load the Numba kernels
-    from derod.model.rod import Rod
+from derod.model.rod import Rod
 
 #: outcome word -> meaning (documented in the README's "Exit statuses and outcomes")
 OUTCOMES: dict[str, str] = {
