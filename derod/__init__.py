@@ -14,8 +14,6 @@ try:
 except PackageNotFoundError:  # running from a source tree that was never installed
     __version__ = "0+unknown"
 
-from typing import TYPE_CHECKING
-
 from derod.errors import DerodError, DerodWarning, ExpressionError, SceneError
 
 # the public names and their modules, imported on first use: ``import derod`` (and the CLI,
@@ -47,27 +45,6 @@ _LAZY = {
     "Iterate": "derod.solvers.callback",
     "relax": "derod.solvers.relax",
 }
-
-if TYPE_CHECKING:
-    from derod.analysis.bifurcation import buckled_ring_branch
-    from derod.analysis.compare import compare
-    from derod.analysis.continuation import continue_branch
-    from derod.analysis.critical import locate_crossings, sweep
-    from derod.analysis.spectrum import spectrum
-    from derod.analysis.writhe import total_twist, writhe
-    from derod.energy.resultants import internal_resultants
-    from derod.model.boundary import Boundary, End, LineLoad
-    from derod.model.discretize import perturb, rod_on_helix
-    from derod.model.lancret import LancretHelix, straight_rod_M3
-    from derod.model.rod import Rod
-    from derod.output.rod_plot import plot_rod
-    from derod.output.rod_vtk import write_vtk
-    from derod.scene import load_scene
-    from derod.scene.setup import setup
-    from derod.solvers import RelaxResult, Status
-    from derod.solvers.callback import Iterate
-    from derod.solvers.relax import relax
-
 
 #: the layers, reachable as ``derod.analysis`` & c. after ``import derod`` (as when the
 #: names above were imported eagerly)

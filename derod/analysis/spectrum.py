@@ -279,8 +279,7 @@ def _shift_below_spectrum(A: np.ndarray, k: int) -> float:
     scale = max(float(np.max(np.abs(A[-1]))), 1e-300)
     step = 1e-14 * scale
     # hi: the first of 0, step, 2 step, 4 step, … with at least k eigenvalues below
-    hi = 0.0 if _count(A, 0.0) >= k else _first(lambda t: _count(A, t) >= k, step,
-                                                lambda t: 2.0 * t)
+    hi = _first(lambda t: _count(A, t) >= k, 0.0, lambda t: step if t <= 0 else 2.0 * t)
     # lo: the first of hi − step, hi − 2 step, … (at most −step) with no eigenvalue below
     lo = _first(lambda t: _count(A, t) == 0, min(-step, hi - step),
                 lambda t: hi - 2.0 * (hi - t))

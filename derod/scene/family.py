@@ -78,11 +78,8 @@ def scene_family(scene: Scene, param: str, max_value: float | None = None,
             on = restricted(shared["helix"], value)
             sc = validated.get(n) if fast else None
             if sc is not None and _profiles_positive(sc, float(value), n):
-                try:
-                    rod, boundary, _ = placed_rod(sc, on, length=float(value))
-                except ValueError:
-                    rod = None
-                if rod is not None and all(
+                rod, boundary, _ = placed_rod(sc, on, length=float(value))
+                if all(
                         np.all(np.isfinite(a)) and 0.0 < np.min(a) and np.max(a) <= STIFFNESS_MAX
                         for a in (rod.B, rod.C, rod.EA)):
                     return rod, boundary
