@@ -413,6 +413,27 @@ def test_extrapolation_refines_at_exactly_twice_and_four_times_the_crossings_edg
     assert 1.8 < ex["order"] < 2.2, ex
 
 
+def test_a_fold_whose_corner_sharpens_with_h_is_located_at_h_over_4_at_second_order():
+    """fig1c's first crossing is a fold of an imperfect bifurcation: the followed branch turns
+    within ~0.03 in L, more sharply at each h, and from L = 20 at 768 edges the continuation
+    ran out of points in the corner (29.3229). The refinement starts from the samples next
+    to the crossing (25, 30), and the three values converge at the discretization's order."""
+    from derod.analysis.critical import locate_crossings, point
+    from derod.scene import load_scene
+    from derod.scene.family import scene_family
+    from derod.studies.extrapolation import extrapolate_crossing
+
+    sc = load_scene("fig1c")
+    fam = scene_family(sc, "rod.length", max_value=35.0)
+    pts = [point(fam, v, k=4) for v in (20.0, 25.0, 30.0, 35.0)]
+    (c,) = locate_crossings(fam, pts, name="rod.length", first_only=True)
+    assert c.kind == "fold" and c.edges == 192
+    ex = extrapolate_crossing(sc, "rod.length", pts, c)
+    assert ex["edges"] == [192, 384, 768], ex
+    assert 1.8 < ex["order"] < 2.2, ex
+    assert ex["error"] < 1e-3 * ex["value"], ex
+
+
 def test_two_separate_crossings_in_one_bracket_the_first_is_located_the_rest_reported():
     """fig1a sampled at 25 and 45 only: the Morse index goes 0 → 2 through two separate
     crossings (27.975 and 39.82). The first is located (it is what a first-critical-length
