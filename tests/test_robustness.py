@@ -119,6 +119,20 @@ def test_roundoff_criterion_cantilever_4000_edges():
     assert low.iterations <= 20  # stopped by the stagnation test, not by max_iter
 
 
+def test_a_rod_too_fine_for_double_precision_says_so_and_asks_for_fewer_edges():
+    """The round-off floor grows as B/h³: the unit cantilever at 10⁵ edges has a floor of about
+    0.2 against a force scale of 1.5, Newton steps there follow the round-off of the node
+    coordinates, and the failure says to use fewer edges (not more, as for a bad start)."""
+    _, su = scene_setup("cantilever", 100_000, perturbation=0.0)
+    res = relax(su.rod, su.boundary, "newton", homotopy=False, descent=False, max_iter=4)
+    assert not res.accepted
+    assert ROUNDOFF_FACTOR * res.residual_floor > 0.5  # B/h³ · ulp: 2.2e-16 · 1e15
+    assert "fewer edges" in res.message and "more edges" not in res.message, res.message
+    _, su = scene_setup("cantilever", 50, perturbation=0.0)
+    coarse = relax(su.rod, su.boundary, "newton", homotopy=False, descent=False, max_iter=1)
+    assert not coarse.accepted and "fewer edges" not in coarse.message, coarse.message
+
+
 def test_fine_tolerance_where_roundoff_allows():
     """On a coarse rod the relative default asks for more than the floor: no limited_by."""
     _, su = scene_setup("cantilever", 20, perturbation=0.0)

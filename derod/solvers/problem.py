@@ -17,6 +17,10 @@ from derod.solvers.result import MESSAGES, ROUNDOFF_FACTOR, RelaxResult, Status,
 DEFAULT_RTOL = 1e-9
 """Default relative tolerance: max |free force| ≤ rtol · force_scale (see :func:`resolve_tol`)."""
 PLATEAU_FACTOR = 1e3
+#: a failed run whose tolerance floor (ROUNDOFF_FACTOR × round-off floor) is at least this
+#: fraction of the force scale is said to be too finely divided: the floor grows as B/h³
+#: (N³ at fixed L), so there fewer edges, not more, are what helps
+UNRESOLVED_FRACTION = 1e-2
 """A residual within this multiple of the floor that stops decreasing is at round-off."""
 
 
@@ -246,6 +250,17 @@ class Problem:
                 f"; the residual {res:.2e} has reached the round-off floor (about "
                 f"{floor:.1e}) of this rod: a smaller tol cannot be met, raise it (or leave "
                 "tol unset: the default is relative and never below the floor)")
+        scale = force_scale(self.rod, self.boundary)
+        if status not in (Status.SUCCESS, Status.INTERRUPTED, Status.STOPPED) and \
+                ROUNDOFF_FACTOR * floor >= UNRESOLVED_FRACTION * scale:
+            message = MESSAGES[status] + (
+                f"; at {self.rod.n_edges} edges ten times the round-off floor of the node "
+                f"coordinates (floor about {floor:.1e}: one ulp of them times B/h³) is "
+                f"{100 * ROUNDOFF_FACTOR * floor / scale:.2g} % of the rod's force scale "
+                f"({scale:.2g}): double precision "
+                f"{'cannot resolve' if ROUNDOFF_FACTOR * floor >= scale else 'barely resolves'}"
+                " this equilibrium and the Newton steps follow the round-off. Use fewer edges "
+                "(the floor grows as N³ at a fixed length)")
         contact = self_contact(self.rod)
         if contact.self_intersecting:
             message += (f"; warning: the rod passes through itself (edges {contact.pair[0]} "
