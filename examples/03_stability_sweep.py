@@ -19,7 +19,7 @@ scene = derod.load_scene("fig1a", {"rod.edges": size(400, 100), "rod.length": 40
 family = scene_family(scene, "rod.length")
 lengths = np.linspace(20.0, 40.0, size(11, 5))
 points = derod.sweep(family, lengths, k=3)
-crossings = derod.locate_crossings(family, points, xtol=1e-4)
+crossings = derod.locate_crossings(family, points)
 for c in crossings:
     print(f"Morse index {c.morse_before} -> {c.morse_after} at L = {c.value:.5f}")
 

@@ -19,7 +19,7 @@ boundary = derod.Boundary.clamped()
 branch = derod.continue_branch(rod, boundary, "end_rotation", 0.0, 11.0, k=3)
 print(branch)
 for c in branch.critical:
-    print(f"critical end rotation ≈ {c['param']:.4f} (Morse {c['morse_before']} → "
+    print(f"critical end rotation ≈ {c['value']:.4f} (Morse {c['morse_before']} → "
           f"{c['morse_after']}); continuum 8.9868")
 
 # %%

@@ -179,7 +179,7 @@ def test_continuation_in_end_displacement_buckles_at_4pi2():
     lo, hi = first["bracket"]
     pts = {p.param: p for p in c.points}
     forces = [-end_reactions(pts[v].rod, bc)["end_force"][2] for v in (lo, hi)]
-    w = (first["param"] - lo) / (hi - lo)
+    w = (first["value"] - lo) / (hi - lo)
     P_c = forces[0] + w * (forces[1] - forces[0])  # the straight branch: P linear in λ
     assert abs(P_c / exact - 1) < 5e-3, (P_c, exact)
 

@@ -69,7 +69,7 @@ def test_cantilever_critical_load_by_continuation_is_the_eigenvalue_root_to_1e_8
     assert (first["morse_before"], first["morse_after"]) == (0, 2)
     assert first["multiplicity"] == 2  # the double Euler mode of an isotropic column
     root = _eigenvalue_root(rod, 0.9 * P_e, 1.1 * P_e)
-    assert abs(first["param"] / root - 1.0) < 1e-8
+    assert abs(first["value"] / root - 1.0) < 1e-8
     # and the discrete root is Euler's load up to O(h²) and the axial compliance P/EA
     EA = float(rod.EA[0])
     assert abs(root / P_e - 1.0) < 2.0 / n**2 + 2.0 * P_e / EA
@@ -101,7 +101,7 @@ def test_a_stiff_rod_at_large_n_follows_with_the_relative_tolerance():
     c = continue_branch(rod, b, "end_force", 0.0, 1.5 * P_EULER, ds=0.1)
     assert c.status == "done", c.message
     assert c.critical and c.critical[0]["resolved"]
-    assert abs(c.critical[0]["param"] / P_EULER - 1) < 1e-3
+    assert abs(c.critical[0]["value"] / P_EULER - 1) < 1e-3
 
 
 def test_a_too_small_absolute_tol_is_reported_with_what_to_do():
@@ -145,15 +145,15 @@ def test_snap_through_of_a_buckled_strip_is_a_fold_located_on_the_branch():
     stop = next((i for i, p in enumerate(c.points) if p.morse_index > f["morse_after"]),
                 len(c.points))
     first_pass = c.points[:stop]
-    before = [p.param for p in first_pass if p.param <= f["param"] + 1e-12]
+    before = [p.param for p in first_pass if p.param <= f["value"] + 1e-12]
     # the largest turn reached on the branch is the fold's, up to the located accuracy
-    near = [p for p in first_pass if abs(p.param - f["param"]) < 0.05]
-    assert near and max(p.param for p in near) <= f["param"] * (1 + 1e-8)
-    assert max(before) <= f["param"] * (1 + 1e-8)
+    near = [p for p in first_pass if abs(p.param - f["value"]) < 0.05]
+    assert near and max(p.param for p in near) <= f["value"] * (1 + 1e-8)
+    assert max(before) <= f["value"] * (1 + 1e-8)
     # the same fold turned the other way round by symmetry: −λ* on the way back
     others = [cr for cr in folds[1:] if cr["resolved"]]
     if others:
-        assert min(abs(o["param"] + f["param"]) for o in others) < 1e-8 * abs(f["param"])
+        assert min(abs(o["value"] + f["value"]) for o in others) < 1e-8 * abs(f["value"])
 
 
 def test_cli_continue_honours_tol_and_exits_0_when_the_range_is_covered(tmp_path):
@@ -169,7 +169,7 @@ def test_cli_continue_honours_tol_and_exits_0_when_the_range_is_covered(tmp_path
     assert rep["status"] == "done"
     (first, *_) = rep["critical"]
     assert first["kind"] == "bifurcation" and first["resolved"]
-    assert first["param"] == pytest.approx(P_EULER, rel=2e-3)
+    assert first["value"] == pytest.approx(P_EULER, rel=2e-3)
     assert max(rep["continuation"]["values"]) >= 4.0
     # an impossible tol: a failed status, exit 1, and a message naming tol
     out2 = tmp_path / "c2"
@@ -391,7 +391,7 @@ def test_a_step_between_the_two_branches_of_an_imperfect_bifurcation_is_no_criti
                            first_only=True, steps=100, max_points=400, k=2)
     (cr,) = fine.critical
     assert cr["kind"] == "fold"
-    assert abs(c.value - cr["param"]) < 1e-8 * c.value
+    assert abs(c.value - cr["value"]) < 1e-8 * c.value
 
 
 def test_extrapolation_refines_at_exactly_twice_and_four_times_the_crossings_edges():

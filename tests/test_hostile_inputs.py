@@ -105,12 +105,25 @@ def test_a_scene_file_that_is_a_fifo_does_not_block(tmp_path, capsys):
         signal.alarm(0)
 
 
-def test_negative_xtol_and_huge_stability_sweeps_are_refused(tmp_path, capsys):
-    one_line_error(capsys, ["stability", "fig1a", "--xtol", "-1", "--out", tmp_path / "a"],
-                   "--xtol")
+def test_negative_tol_and_huge_stability_sweeps_are_refused(tmp_path, capsys):
+    one_line_error(capsys, ["stability", "fig1a", "--tol", "-1", "--out", tmp_path / "a"],
+                   "--tol")
     one_line_error(capsys, ["stability", "fig1a", "--sweep", "rod.length=5:130:1000000000",
                             "--out", tmp_path / "b"], "at most")
     assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+
+
+@pytest.mark.parametrize("extra, fragment", [
+    (["--sweep", "rod.length=25:35:3", "--continue", "boundary.end_force=0:1"],
+     "--sweep and --continue"),
+    (["--extrapolate"], "--extrapolate needs --sweep"),
+    (["--dynamic", "--sweep", "rod.length=25:35:3"], "--dynamic is for a single"),
+    (["--direction", "1,0,0"], "--direction needs --continue"),
+])
+def test_stability_options_that_would_be_ignored_are_refused(tmp_path, capsys, extra,
+                                                             fragment):
+    one_line_error(capsys, ["stability", "fig1a", *extra, "--out", tmp_path / "o"], fragment)
+    assert not (tmp_path / "o").exists()
 
 
 @pytest.mark.parametrize("body, fragment", [

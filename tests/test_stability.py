@@ -239,7 +239,7 @@ def test_continuation_in_a_clamp_displacement_buckles_a_column(tmp_path):
     EA = 4.0 / 0.05**2  # the default section
     expected = -4 * np.pi**2 / EA
     (first, *_) = rep["critical"]
-    assert first["param"] == pytest.approx(expected, rel=0.03)
+    assert first["value"] == pytest.approx(expected, rel=0.03)
     assert (first["morse_before"], first["morse_after"]) == (0, 2)  # double: axisymmetric
 
 

@@ -155,6 +155,9 @@ BAD = [
     (TINY.replace('["relax"]', '["stability"]')
      + '[stability]\ncritical = { param = "rod.edges", range = [5.0, 130.0, 26] }\n',
      r"stability\.critical\.param: expected one of rod\.length"),
+    (TINY.replace('["relax"]', '["stability"]') + '[stability]\ncritical = { param = '
+     '"rod.length", range = [5.0, 130.0, 26], xtol = 1e-6 }\n',
+     r"stability\.critical\.xtol: not an option any more"),
     (TINY + '[template]\neps = [0.0, 0.01]\n', r"\[template\] 'eps': not used"),
     (TINY + '[template]\neps = [0.0]\n[vary]\n"rod.bending" = ["1 + {epz}*s"]\n',
      r"\[vary\] 'rod.bending': unknown template variable '\{epz\}' \(did you mean '\{eps\}'"),
@@ -288,7 +291,7 @@ run = ["stability"]
 "rod.length" = 30.0
 [stability]
 modes = 2
-critical = { param = "rod.length", values = [25.0, 31.0], xtol = 1e-4 }
+critical = { param = "rod.length", values = [25.0, 31.0] }
 """)
     rec = run_sweep(load_sweep(path), workers=0, progress=False).records[0]
     st = rec["stability"]

@@ -63,6 +63,8 @@ class BranchPoint:
 class Continuation:
     param: str
     points: list[BranchPoint]
+    # each: value (the critical λ), bracket, morse_before/after, index_change, multiplicity,
+    # branch, kind ("fold"/"bifurcation"), resolved, reason, eigenvalue, arclength_tol
     critical: list[dict]
     status: str
     message: str
@@ -384,6 +386,8 @@ def continue_branch(
     probe = None  # a step being redone shorter: {"step", "retries", "gave_up"}
     while True:
         if (lam - stop) * sign >= 0:
+            # the last step is aimed slightly past stop, so that it is reached
+            message = f"reached {param} = {lam:.8g}, past the end of the range {stop:g}"
             break
         if len(points) >= max_points:
             status, message = "stopped", (f"max_points={max_points} reached at {param} = "
@@ -582,7 +586,7 @@ def _critical(r0, lam0, tau0, s1, loaded, tol_at, pins, p0: BranchPoint, p1: Bra
     a, b = p0.morse_index, p1.morse_index
     j = min(a, b)
     kind = "fold" if p0.tangent_param * p1.tangent_param < 0 else "bifurcation"
-    out = {"param": float(p1.param), "bracket": sorted([float(p0.param), float(p1.param)]),
+    out = {"value": float(p1.param), "bracket": sorted([float(p0.param), float(p1.param)]),
            "morse_before": a, "morse_after": b, "index_change": b - a,
            "multiplicity": abs(b - a), "branch": branch, "kind": kind, "resolved": False,
            "reason": None, "eigenvalue": None}
@@ -655,7 +659,7 @@ def _critical(r0, lam0, tau0, s1, loaded, tol_at, pins, p0: BranchPoint, p1: Bra
             # zero window, so not counted in its index): seen at a fold of fig1b at h/2, a
             # branch point 1e-9 from it. A fold if the branch is (nearly) vertical there.
             fold = abs(p_.tangent_param) <= 1e-2 * abs(other.tangent_param)
-            out.update(param=float(p_.param), resolved=True, eigenvalue=float(f),
+            out.update(value=float(p_.param), resolved=True, eigenvalue=float(f),
                        kind="fold" if fold else "bifurcation", arclength_tol=0.0)
             return out
     if f0 is None or f1 is None or np.sign(f0) == np.sign(f1):
@@ -721,7 +725,7 @@ def _critical(r0, lam0, tau0, s1, loaded, tol_at, pins, p0: BranchPoint, p1: Bra
                              f"two branches ({dy:.3g} apart at the change, the step's ends "
                              f"{chord:.3g}), not a critical point: use a smaller step ds")
             return out
-    out.update(param=float(ll), resolved=True, eigenvalue=float(sp.eigenvalues[j]),
+    out.update(value=float(ll), resolved=True, eigenvalue=float(sp.eigenvalues[j]),
                arclength_tol=float(xtol),
                bracket=[min(out["bracket"][0], float(ll)), max(out["bracket"][1], float(ll))])
     if kind == "bifurcation":

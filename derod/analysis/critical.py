@@ -108,7 +108,7 @@ class Crossing:
         return d
 
 
-def locate_crossings(family: Family, points: list[StudyPoint], xtol: float = 1e-6,
+def locate_crossings(family: Family, points: list[StudyPoint],
                      max_steps: int = 60, tol: float | None = None, name: str = "parameter",
                      first_only: bool = False, **spectrum_options) -> list[Crossing]:
     """Every change of the Morse index between consecutive converged sweep points (points where
@@ -121,8 +121,8 @@ def locate_crossings(family: Family, points: list[StudyPoint], xtol: float = 1e-
     the rest of the bracket is reported unresolved, with a reason. ``first_only``: only the
     first change of the index (the others are not searched).
 
-    ``xtol`` is kept for the callers: the location is always to a relative 1e-8 on the
-    followed branch. ``max_steps``: continuation steps allowed inside one bracket.
+    Each is located to a relative 1e-8 on the followed branch. ``max_steps``: continuation
+    steps allowed inside one bracket.
     """
     out: list[Crossing] = []
     good = _on_one_branch([p for p in points if p.converged])  # skip where Newton failed
@@ -174,7 +174,7 @@ def locate_crossings(family: Family, points: list[StudyPoint], xtol: float = 1e-
             continue
         cr = c.critical[0]
         from_ = float(c.points[0].param)
-        out.append(Crossing(value=float(cr["param"]), edges=n, followed_from=from_,
+        out.append(Crossing(value=float(cr["value"]), edges=n, followed_from=from_,
                             index=min(cr["morse_before"], cr["morse_after"]),
                             bracket=tuple(cr["bracket"]), resolved=bool(cr["resolved"]),
                             direction="loss" if cr["morse_after"] > cr["morse_before"]
@@ -240,7 +240,7 @@ def _first_critical(family: Family, p_from: StudyPoint, stop: float, name: str, 
     if not on_the_way and cr["resolved"]:
         return None, (f"the branch from {p_from.value:g} has another critical point first "
                       f"(Morse index {cr['morse_before']} → {cr['morse_after']} at "
-                      f"{cr['param']:.8g})"), True
+                      f"{cr['value']:.8g})"), True
     return replace(c, critical=[cr]), None, True
 
 

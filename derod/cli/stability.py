@@ -65,8 +65,6 @@ def add_args(p: argparse.ArgumentParser) -> None:
                    help="with --sweep: locate every critical value again at h/2 and h/4 (twice "
                         "and four times the edges) and report the observed order and the "
                         "Richardson value with an error estimate")
-    p.add_argument("--xtol", type=positive_float, default=1e-6,
-                   help="relative tolerance of the located critical values (default 1e-6)")
     p.add_argument("--edges", type=int, help="number of edges (overrides rod.edges)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scene key (repeatable)")
@@ -172,7 +170,7 @@ def _continue(scene, args, out: Path, param: str, lo: float, hi: float,
               f"({c.message}), {len(c.points)} points")
         for cr in c.critical:
             how = "located" if cr["resolved"] else f"NOT located: {cr['reason']}"
-            print(f"  critical {param} = {cr['param']:.10g} on branch {cr['branch']}: "
+            print(f"  critical {param} = {cr['value']:.10g} on branch {cr['branch']}: "
                   f"{cr['kind']}, multiplicity {cr['multiplicity']} (Morse index "
                   f"{cr['morse_before']} → {cr['morse_after']}; {how})")
         switched = [p for p in c.points if p.branch == 1]
@@ -184,7 +182,24 @@ def _continue(scene, args, out: Path, param: str, lo: float, hi: float,
     return 0 if c.status == "done" else 1
 
 
+def _check_combination(args) -> None:
+    """Options that would be ignored in the mode chosen are refused (before any work)."""
+    if args.sweep and args.cont:
+        raise DerodError("--sweep and --continue: choose one (a sweep samples the parameter "
+                         "and locates its critical values, a continuation follows one branch)")
+    if args.extrapolate and not args.sweep:
+        raise DerodError("--extrapolate needs --sweep (it locates the sweep's critical values "
+                         "again at h/2 and h/4)")
+    if args.dynamic and (args.cont or args.sweep):
+        raise DerodError("--dynamic is for a single equilibrium (not with --sweep or "
+                         "--continue)")
+    if args.force_direction is not None and not args.cont:
+        raise DerodError("--direction needs --continue (the direction of its end force, "
+                         "displacement or turn)")
+
+
 def run(args) -> int:
+    _check_combination(args)
     overrides = {"start.perturbation": 0.0}
     if args.edges is not None:
         overrides["rod.edges"] = args.edges
@@ -328,7 +343,7 @@ def _sweep(scene, args, out: Path, mw: bool, param: str, values: np.ndarray,
                 tol=scene.solver.tol,
                 **opts)
     bar.close()
-    crossings = locate_crossings(family, pts, xtol=args.xtol, tol=scene.solver.tol, name=param,
+    crossings = locate_crossings(family, pts, tol=scene.solver.tol, name=param,
                                  **opts)
     if args.extrapolate:
         for c, d in zip(crossings, crit := [c.as_dict() for c in crossings], strict=True):

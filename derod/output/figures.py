@@ -74,7 +74,7 @@ def plot_continuation(path: Path, param: str, points, displacement, critical=(),
         ax2.plot(x[m], disp[m], "o-", ms=3, label=label)
     for c in critical:
         for ax in (ax1, ax2):
-            ax.axvline(c["param"], color="C3", ls="--", lw=0.8)
+            ax.axvline(c["value"], color="C3", ls="--", lw=0.8)
     ax1.axhline(0, color="k", lw=0.8)
     ax1.set_yscale("symlog", linthresh=max(1e-9, 1e-4 * float(np.max(np.abs(lam)))))
     ax1.set_ylabel("lowest eigenvalue")

@@ -166,8 +166,7 @@ def _critical(scene: Scene, opts: Mapping[str, Any], k: int, mw: bool, helix=Non
         return out
     a, b = pairs[0]
     out["critical_sweep_bracket"] = [a.value, b.value]
-    xtol = float(opts.get("xtol", 1e-6))
-    crossings = locate_crossings(family, pts, xtol=xtol, name=param,
+    crossings = locate_crossings(family, pts, name=param,
                                  first_only=not opts.get("all"), **sopts)
     extrap = {}
     if opts.get("extrapolate"):

@@ -421,10 +421,9 @@ class _Builder:
                 self.add("stability.critical.values: must be increasing")
             else:
                 values = [float(x) for x in v]
-        xtol = cr.get("xtol", 1e-6)
-        if not _is_real(xtol) or not xtol > 0:
-            self.add(f"stability.critical.xtol: expected a number > 0, got {_show(xtol)}")
-            xtol = 1e-6
+        if "xtol" in cr:
+            self.add("stability.critical.xtol: not an option any more (every critical value "
+                     "is located to a relative 1e-8 on the followed branch): remove it")
         all_c = cr.get("all", False)
         if not isinstance(all_c, bool):
             self.add(f"stability.critical.all: expected true or false, got {_show(all_c)}")
@@ -438,7 +437,7 @@ class _Builder:
             return opts
         return StabilityOptions(modes=opts.modes, mass_weighted=mw, critical_param=param,
                                 critical_values=tuple(float(v) for v in values),
-                                xtol=float(xtol), all_crossings=all_c, extrapolate=extrap)
+                                all_crossings=all_c, extrapolate=extrap)
 
     def critical_ends(self, scene: Scene, st: StabilityOptions) -> None:
         """Validate the scene at both ends of the critical sweep (raises SceneError)."""

@@ -31,7 +31,7 @@ A sweep file (TOML) names a base scene, the scene keys to vary and what to run p
                               #   derod.analysis.critical.locate_crossings (param: rod.length,
                               #   lancret.kappa0, lancret.M3, lancret.K0; along rod.length the
                               #   edge length of the case is kept); optional keys: values = [...]
-                              #   instead of range, xtol = 1e-6, all = false (all crossings),
+                              #   instead of range, all = false (all crossings),
                               #   extrapolate = false (each located again at h/2, h/4:
                               #   observed order, Richardson value and error estimate)
 
@@ -122,7 +122,6 @@ class StabilityOptions:
     mass_weighted: bool = True
     critical_param: str | None = None
     critical_values: tuple[float, ...] = ()
-    xtol: float = 1e-6
     all_crossings: bool = False
     extrapolate: bool = False
 
@@ -130,7 +129,7 @@ class StabilityOptions:
         out: dict[str, Any] = {"modes": self.modes, "mass_weighted": self.mass_weighted}
         if self.critical_param is not None:
             out["critical"] = {"param": self.critical_param,
-                               "values": list(self.critical_values), "xtol": self.xtol,
+                               "values": list(self.critical_values),
                                "all": self.all_crossings, "extrapolate": self.extrapolate}
         return out
 
