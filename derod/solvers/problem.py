@@ -17,11 +17,11 @@ from derod.solvers.result import MESSAGES, ROUNDOFF_FACTOR, RelaxResult, Status,
 DEFAULT_RTOL = 1e-9
 """Default relative tolerance: max |free force| ≤ rtol · force_scale (see :func:`resolve_tol`)."""
 PLATEAU_FACTOR = 1e3
+"""A residual within this multiple of the floor that stops decreasing is at round-off."""
 #: a failed run whose tolerance floor (ROUNDOFF_FACTOR × round-off floor) is at least this
 #: fraction of the force scale is said to be too finely divided: the floor grows as B/h³
 #: (N³ at fixed L), so there fewer edges, not more, are what helps
 UNRESOLVED_FRACTION = 1e-2
-"""A residual within this multiple of the floor that stops decreasing is at round-off."""
 
 
 def apply_end_rotations(rod: Rod, boundary: Boundary) -> Rod:
