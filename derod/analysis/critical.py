@@ -110,7 +110,8 @@ class Crossing:
 
 def locate_crossings(family: Family, points: list[StudyPoint],
                      max_steps: int = 60, tol: float | None = None, name: str = "parameter",
-                     first_only: bool = False, **spectrum_options) -> list[Crossing]:
+                     first_only: bool = False, callback: Callable[[object], None] | None = None,
+                     **spectrum_options) -> list[Crossing]:
     """Every change of the Morse index between consecutive converged sweep points (points where
     the relaxation failed are skipped, so a bracket may span them), located on the branch
     followed from the first point of the bracket (N frozen there) towards the second; when
@@ -119,7 +120,8 @@ def locate_crossings(family: Family, points: list[StudyPoint],
     sample spacing further. ``followed_from`` tells which. Where the index changes by more
     than one at separate points inside a bracket, the first change from below is located and
     the rest of the bracket is reported unresolved, with a reason. ``first_only``: only the
-    first change of the index (the others are not searched).
+    first change of the index (the others are not searched). ``callback``: called with every
+    point of the continuations (e.g. to stop on a signal).
 
     Each is located to a relative 1e-8 on the followed branch. ``max_steps``: continuation
     steps allowed inside one bracket.
@@ -150,7 +152,8 @@ def locate_crossings(family: Family, points: list[StudyPoint],
                 continue
             if i == 0 and tries[2][1] > b.value:
                 past_b = _first_critical(family, p_from, tries[2][1], name, tol, 2 * max_steps,
-                                         j, (a.morse_index, b.morse_index), steps=12)
+                                         j, (a.morse_index, b.morse_index), steps=12,
+                                         callback=callback)
                 got, why, _ = past_b
                 if got is not None and min(got.critical[0]["bracket"]) >= b.value:
                     # found in a step that began past b (the first try would have stopped
@@ -161,7 +164,7 @@ def locate_crossings(family: Family, points: list[StudyPoint],
                 got, why, _ = past_b  # followed there already
             else:
                 got, why, _ = _first_critical(family, p_from, stop, name, tol, max_steps, j,
-                                              (a.morse_index, b.morse_index))
+                                              (a.morse_index, b.morse_index), callback=callback)
             if got is not None:
                 c, n = got, p_from.edges
                 break
@@ -207,7 +210,8 @@ def locate_crossings(family: Family, points: list[StudyPoint],
 
 
 def _first_critical(family: Family, p_from: StudyPoint, stop: float, name: str, tol,
-                    max_steps: int, j: int, indices: tuple[int, int], steps: int = 6):
+                    max_steps: int, j: int, indices: tuple[int, int], steps: int = 6,
+                    callback: Callable[[object], None] | None = None):
     """The branch of ``p_from`` (at its edges) followed towards ``stop`` to its first critical
     point, if that point changes the Morse index between ``indices`` (as seen with the
     parameter increasing): (the continuation, with that critical point in the order of the
@@ -221,7 +225,7 @@ def _first_critical(family: Family, p_from: StudyPoint, stop: float, name: str, 
                       f"{res.message}"), False
     c = continue_branch(res.rod, boundary, name, p_from.value, stop, family=family, tol=tol,
                         first_only=True, switch=False, steps=steps, max_points=max_steps,
-                        k=j + 2)
+                        k=j + 2, callback=callback)
     if not c.critical:
         if c.status != "done":
             return None, f"continuation from {p_from.value:g} stopped: {c.message}", False

@@ -225,7 +225,8 @@ def run(args) -> int:
                 return _continue(scene, args, out, *cont, on_point=point_done)
             if sweep_spec is None:
                 return _single(scene, args, out, mw, stop)
-            return _sweep(scene, args, out, mw, *sweep_spec, on_point=point_done)
+            return _sweep(scene, args, out, mw, *sweep_spec, on_point=point_done,
+                          check=lambda _p: stop.check())
         except Interrupted as exc:
             with deferred_signals():
                 _interrupted_report(out, scene, cont, sweep_spec, done, exc.signum)
@@ -333,7 +334,7 @@ def _single(scene, args, out: Path, mw: bool, stop: SolverInterrupt | None = Non
 
 
 def _sweep(scene, args, out: Path, mw: bool, param: str, values: np.ndarray,
-           on_point=None) -> int:
+           on_point=None, check=None) -> int:
     k = min(args.modes, 4)
     opts = {"mass_weighted": mw, "density": scene.solver.density}
     bar = tqdm(total=len(values), desc=f"sweep {param}", disable=True if args.quiet else None,
@@ -343,11 +344,13 @@ def _sweep(scene, args, out: Path, mw: bool, param: str, values: np.ndarray,
                 tol=scene.solver.tol,
                 **opts)
     bar.close()
+    # check: a signal stops the crossings' continuations too (minutes along M3 or κ0)
     crossings = locate_crossings(family, pts, tol=scene.solver.tol, name=param,
-                                 **opts)
+                                 callback=check, **opts)
     if args.extrapolate:
         for c, d in zip(crossings, crit := [c.as_dict() for c in crossings], strict=True):
-            d["extrapolated"] = extrapolate_crossing(scene, param, pts, c, opts)
+            d["extrapolated"] = extrapolate_crossing(scene, param, pts, c, opts,
+                                                     callback=check)
     else:
         crit = [c.as_dict() for c in crossings]
     report = {

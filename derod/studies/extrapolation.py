@@ -3,7 +3,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -16,7 +16,8 @@ from derod.scene.spec import Scene
 
 def extrapolate_crossing(scene: Scene, param: str, points: Sequence[StudyPoint],
                          crossing: Crossing,
-                         spectrum_options: Mapping[str, Any] | None = None) -> dict:
+                         spectrum_options: Mapping[str, Any] | None = None,
+                         callback: Callable[[object], None] | None = None) -> dict:
     """``crossing`` (found on the sweep ``points`` of ``scene`` along ``param``) located again
     with exactly 2× and 4× its own edges (h/2, h/4 at the crossing: along ``rod.length`` the
     edges are frozen at the sample a branch is followed from, so the scene's h would give
@@ -24,7 +25,9 @@ def extrapolate_crossing(scene: Scene, param: str, points: Sequence[StudyPoint],
     moves with h and may leave its bracket) between those one sample spacing beyond it on
     each side, and
     :func:`derod.analysis.critical.richardson` of the three values, plus their ``edges``.
-    Without a value at every h: ``order``/``value``/``error`` None and a ``reason``."""
+    Without a value at every h: ``order``/``value``/``error`` None and a ``reason``.
+    ``callback``: called with every point (of the continuations, and None after each
+    equilibrium), e.g. to stop on a signal."""
     opts = dict(spectrum_options or {})
     if not crossing.resolved:
         return {"values": [crossing.value, None, None], "edges": [crossing.edges],
@@ -38,10 +41,14 @@ def extrapolate_crossing(scene: Scene, param: str, points: Sequence[StudyPoint],
             n = factor * crossing.edges
             found = None
             for a, b in brackets:
-                ends = [point(fam, v, k=4, edges=n, tol=scene.solver.tol, **opts)
-                        for v in (a.value, b.value)]
+                ends = []
+                for v in (a.value, b.value):
+                    ends.append(point(fam, v, k=4, edges=n, tol=scene.solver.tol, **opts))
+                    if callback is not None:
+                        callback(None)
                 found = next((c for c in locate_crossings(fam, ends, tol=scene.solver.tol,
-                                                          name=param, **opts)
+                                                          name=param, callback=callback,
+                                                          **opts)
                               if c.resolved and (c.morse_before, c.morse_after) ==
                               (crossing.morse_before, crossing.morse_after)), None)
                 if found is not None:
