@@ -53,8 +53,8 @@ def add_args(p: argparse.ArgumentParser) -> None:
                         "stability")
     p.add_argument("--direction", "--force-direction", dest="force_direction",
                    default=None, metavar="X,Y,Z",
-                   help="direction of the end force or displacement, or the turn axis "
-                        "(default: along the end tangent t at s = L, compressive for a "
+                   help="with --continue: direction of the end force or displacement, or the "
+                        "turn axis (default: along the end tangent t at s = L, compressive for a "
                         "positive value: force and displacement along −t, the turn about t)")
     p.add_argument("--tol", type=positive_float,
                    help="absolute residual tolerance of every equilibrium (solver.tol; "
@@ -71,7 +71,7 @@ def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-mass-weighting", action="store_true",
                    help="eigenvalues of the plain Hessian instead of H v = λ M v")
     p.add_argument("--dynamic", action="store_true",
-                   help="also perturb the equilibrium along its lowest mode and run damped "
+                   help="(single equilibrium) also perturb it along its lowest mode and run damped "
                         "dynamics: does the rod return or depart? (writes dynamic.pvd)")
     p.add_argument("--out", type=Path,
                    help="output directory (default: the scene's output.dir + '_stability')")
