@@ -381,7 +381,7 @@ def continue_branch(
     ds = abs(ds) if ds else abs(stop - start) / (steps * max(abs(tau[-1]), 1e-6))
     ds_max = 4.0 * ds
     sp = record(r, lam, res.residual, tau[-1])
-    status, message = "done", f"reached {param} = {stop}"
+    status, message = "done", ""  # every way out of the loop below says why
     switched = False
     probe = None  # a step being redone shorter: {"step", "retries", "gave_up"}
     while True:

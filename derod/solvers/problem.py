@@ -65,7 +65,8 @@ class Problem:
         self.floor = roundoff_floor(self.rod)
         self.explicit_tol = tol is not None
         self.tol, self.tol_is_floor = resolve_tol(self.rod, boundary, tol, rtol, self.floor)
-        self.tol_rel = rtol * force_scale(self.rod, boundary)
+        self.force_scale = force_scale(self.rod, boundary)
+        self.tol_rel = rtol * self.force_scale
         self.limited_by: str | None = None
         # the largest distributed load lumped on one node (None: no distributed load)
         self.node_load = None
@@ -244,23 +245,22 @@ class Problem:
                 message += (f"; warning: the distributed load on one node (at most "
                             f"{self.node_load:.1e}) is below this tolerance, so the residual "
                             "does not resolve it: compare with a run on fewer edges")
-        if status in (Status.MAX_ITER, Status.LINE_SEARCH, Status.STAGNATED) and \
+        limit, scale = ROUNDOFF_FACTOR * floor, self.force_scale
+        if status not in (Status.SUCCESS, Status.INTERRUPTED, Status.STOPPED) and \
+                limit >= UNRESOLVED_FRACTION * scale:
+            message = MESSAGES[status] + (
+                f"; at {self.rod.n_edges} edges ten times the round-off floor of the node "
+                f"coordinates (floor about {floor:.1e}: one ulp of them times B/h³) is "
+                f"{100 * limit / scale:.2g} % of the rod's force scale ({scale:.2g}): double "
+                f"precision {'cannot resolve' if limit >= scale else 'barely resolves'} this "
+                "equilibrium and the Newton steps follow the round-off. Use fewer edges (the "
+                "floor grows as N³ at a fixed length)")
+        elif status in (Status.MAX_ITER, Status.LINE_SEARCH, Status.STAGNATED) and \
                 res <= PLATEAU_FACTOR * floor:
             message = MESSAGES[status] + (
                 f"; the residual {res:.2e} has reached the round-off floor (about "
                 f"{floor:.1e}) of this rod: a smaller tol cannot be met, raise it (or leave "
                 "tol unset: the default is relative and never below the floor)")
-        scale = force_scale(self.rod, self.boundary)
-        if status not in (Status.SUCCESS, Status.INTERRUPTED, Status.STOPPED) and \
-                ROUNDOFF_FACTOR * floor >= UNRESOLVED_FRACTION * scale:
-            message = MESSAGES[status] + (
-                f"; at {self.rod.n_edges} edges ten times the round-off floor of the node "
-                f"coordinates (floor about {floor:.1e}: one ulp of them times B/h³) is "
-                f"{100 * ROUNDOFF_FACTOR * floor / scale:.2g} % of the rod's force scale "
-                f"({scale:.2g}): double precision "
-                f"{'cannot resolve' if ROUNDOFF_FACTOR * floor >= scale else 'barely resolves'}"
-                " this equilibrium and the Newton steps follow the round-off. Use fewer edges "
-                "(the floor grows as N³ at a fixed length)")
         contact = self_contact(self.rod)
         if contact.self_intersecting:
             message += (f"; warning: the rod passes through itself (edges {contact.pair[0]} "

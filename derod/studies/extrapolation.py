@@ -40,12 +40,14 @@ def extrapolate_crossing(scene: Scene, param: str, points: Sequence[StudyPoint],
         for factor in (2, 4):
             n = factor * crossing.edges
             found = None
+            at: dict[float, StudyPoint] = {}  # the brackets may share an end
             for a, b in brackets:
-                ends = []
                 for v in (a.value, b.value):
-                    ends.append(point(fam, v, k=4, edges=n, tol=scene.solver.tol, **opts))
-                    if callback is not None:
-                        callback(None)
+                    if v not in at:
+                        at[v] = point(fam, v, k=4, edges=n, tol=scene.solver.tol, **opts)
+                        if callback is not None:
+                            callback(None)
+                ends = [at[a.value], at[b.value]]
                 found = next((c for c in locate_crossings(fam, ends, tol=scene.solver.tol,
                                                           name=param, callback=callback,
                                                           **opts)
