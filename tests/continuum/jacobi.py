@@ -181,6 +181,12 @@ def _nullity(sig: np.ndarray, tol: float) -> int:
     return int(np.sum(sig / sig[-1] < tol))
 
 
+def _point(shoot: Shooting, r: float, null_tol: float, change: bool) -> ConjugatePoint:
+    sig = shoot.sigma(r)
+    return ConjugatePoint(float(r), max(1, _nullity(sig, null_tol)),
+                          tuple(float(x) for x in sig[:3] / sig[-1]), change)
+
+
 def find_conjugate_points(shoot: Shooting, n: int | None = None, L_min: float | None = None,
                           step: float | None = None, null_tol: float = 1e-6
                           ) -> list[ConjugatePoint]:
@@ -216,16 +222,27 @@ def find_conjugate_points(shoot: Shooting, n: int | None = None, L_min: float | 
         elif np.sign(dets[i]) != np.sign(dets[i + 1]):
             r = brentq(shoot.det, a, b, xtol=1e-14, rtol=4 * np.finfo(float).eps, maxiter=200)
             change = True
-        elif 0 < i and smin[i] < smin[i - 1] and smin[i] <= smin[i + 1]:
+        elif (0 < i and smin[i] < smin[i - 1] and smin[i] <= smin[i + 1]
+              and np.sign(dets[i - 1]) == np.sign(dets[i])):
             r = _golden_min(rel_smin, grid[i - 1], b, xtol=1e-13 * ell)
             if rel_smin(r) > null_tol:
+                continue
+            sig = shoot.sigma(r)
+            if _nullity(sig, null_tol) == 1:
+                # a simple root always changes the sign of det: two simple roots within one
+                # grid cell; find them on a finer grid
+                fine = np.linspace(grid[i - 1], b, 401)
+                fd = [shoot.det(x) for x in fine]
+                for j in range(fine.size - 1):
+                    if np.sign(fd[j]) != np.sign(fd[j + 1]):
+                        rj = brentq(shoot.det, fine[j], fine[j + 1], xtol=1e-14,
+                                    rtol=4 * np.finfo(float).eps, maxiter=200)
+                        roots.append(_point(shoot, rj, null_tol, True))
                 continue
             change = False
         else:
             continue
-        sig = shoot.sigma(r)
-        roots.append(ConjugatePoint(float(r), max(1, _nullity(sig, null_tol)),
-                                    tuple(float(x) for x in sig[:3] / sig[-1]), change))
+        roots.append(_point(shoot, r, null_tol, change))
     # a touching minimum found next to a sign change of the same root: keep one
     out: list[ConjugatePoint] = []
     for p in sorted(roots, key=lambda p: p.L):
