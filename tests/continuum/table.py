@@ -59,15 +59,15 @@ def main() -> None:
         print(f"| {eps:g} | {fmt(pi)} | {fmt(pe)} |")
     print("\n## intrinsic curvature K0 = f kF(0) B(0): first conjugate point (L <= 130) and")
     print("## the number of conjugate points below 130 (Morse index of the 130-long helix)")
-    print("| case | f | first, inextensible | first, EA = 1600 B | index at 130 |")
-    print("|---|---|---|---|---|")
+    print("| case | f | first, inextensible | first, EA = 1600 B | index at 130 | all below 130 |")
+    print("|---|---|---|---|---|---|")
     for name, (B, k0) in CASES.items():
         for f in FRACTIONS:
             pi, pe = points(B, k0, K0=f * k0 * B(0.0), n=None)
             first_i = f"{pi[0][0]:.6f}" if pi else "> 130"
             first_e = f"{pe[0][0]:.6f}" if pe else "> 130"
             index = sum(m for _, m in pi)
-            print(f"| {name.split()[0]} | {f:g} | {first_i} | {first_e} | {index} |")
+            print(f"| {name.split()[0]} | {f:g} | {first_i} | {first_e} | {index} | {fmt(pi)} |")
     print(f"\n# wall {time.perf_counter() - t0:.0f} s")
 
 
