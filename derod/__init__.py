@@ -1,6 +1,8 @@
 """derod: Numba-accelerated discrete elastic rods with exact Hessians, and the Lancret helix.
 
-The names users call are re-exported here. The package is layered, each layer importing only
+The names users call are re-exported here (``derod.stability_sweep`` is
+:func:`derod.analysis.critical.sweep`; ``derod.sweep`` is the parameter-study subpackage,
+:mod:`derod.sweep`). The package is layered, each layer importing only
 the ones below it: ``cli`` → ``studies``, ``sweep`` → ``scene``, ``output`` → ``analysis`` →
 ``solvers`` → ``energy`` → ``model`` → ``kernels`` (Numba). See the README's "Architecture".
 """
@@ -23,7 +25,7 @@ _LAZY = {
     "compare": "derod.analysis.compare",
     "continue_branch": "derod.analysis.continuation",
     "locate_crossings": "derod.analysis.critical",
-    "sweep": "derod.analysis.critical",
+    "stability_sweep": "derod.analysis.critical",
     "spectrum": "derod.analysis.spectrum",
     "total_twist": "derod.analysis.writhe",
     "writhe": "derod.analysis.writhe",
@@ -37,6 +39,8 @@ _LAZY = {
     "straight_rod_M3": "derod.model.lancret",
     "Rod": "derod.model.rod",
     "plot_rod": "derod.output.rod_plot",
+    "load_state": "derod.output.state",
+    "save_state": "derod.output.state",
     "write_vtk": "derod.output.rod_vtk",
     "load_scene": "derod.scene",
     "setup": "derod.scene.setup",
@@ -49,7 +53,7 @@ _LAZY = {
 #: the layers, reachable as ``derod.analysis`` & c. after ``import derod`` (as when the
 #: names above were imported eagerly)
 _SUBPACKAGES = ("analysis", "cli", "energy", "kernels", "model", "output", "scene", "solvers",
-                "studies")
+                "studies", "sweep")
 
 
 def __getattr__(name: str):
@@ -60,7 +64,9 @@ def __getattr__(name: str):
     module = _LAZY.get(name)
     if module is None:
         raise AttributeError(f"module 'derod' has no attribute {name!r}")
-    value = getattr(import_module(module), name)
+    # derod.stability_sweep is derod.analysis.critical.sweep: the short name belongs to the
+    # derod.sweep subpackage (parameter studies), which importing it binds on derod anyway
+    value = getattr(import_module(module), "sweep" if name == "stability_sweep" else name)
     globals()[name] = value
     return value
 
@@ -73,7 +79,7 @@ __all__ = [
     "Boundary", "DerodError", "DerodWarning", "End", "ExpressionError", "Iterate", "LancretHelix",
     "LineLoad",
     "RelaxResult", "Rod", "SceneError", "Status", "__version__", "buckled_ring_branch", "compare",
-    "continue_branch", "internal_resultants", "load_scene", "locate_crossings", "perturb",
-    "plot_rod", "relax", "rod_on_helix", "setup", "spectrum", "straight_rod_M3", "sweep",
-    "total_twist", "write_vtk", "writhe",
+    "continue_branch", "internal_resultants", "load_scene", "load_state", "locate_crossings",
+    "perturb", "plot_rod", "relax", "rod_on_helix", "save_state", "setup", "spectrum",
+    "stability_sweep", "straight_rod_M3", "total_twist", "write_vtk", "writhe",
 ]

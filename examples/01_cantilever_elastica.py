@@ -7,12 +7,11 @@
 
 # %%
 import numpy as np
-from _common import out_dir, size
+from _common import out_dir, save_and_show, size
 from matplotlib.figure import Figure
 from scipy.integrate import solve_bvp
 
 import derod
-from derod.output.figures import save_figure
 
 L, B, P = 1.0, 1.0, 2.0
 
@@ -52,4 +51,4 @@ ax.loglog(ns, errors[0] * (ns[0] / np.array(ns)) ** 2, ":", color="0.5", label="
 ax.set_xlabel("edges N")
 ax.set_ylabel("|tip deflection error|")
 ax.legend()
-print("wrote", save_figure(fig, out_dir("cantilever") / "tip_error.png"))
+save_and_show(fig, out_dir("cantilever") / "tip_error.png")

@@ -6,7 +6,7 @@
 # energy descent) finds it.
 
 # %%
-from _common import out_dir, size
+from _common import out_dir, save_and_show, size
 
 import derod
 
@@ -23,4 +23,9 @@ sp = derod.spectrum(result.rod, su.boundary, k=4)
 print("lowest eigenvalues", sp.eigenvalues, "Morse index", sp.morse_index)
 
 # %%
-print("wrote", derod.write_vtk(result.rod, out_dir("lancret"), su.helix, su.boundary))
+out = out_dir("lancret")
+print("wrote", derod.write_vtk(result.rod, out, su.helix, su.boundary))
+
+# %%
+fig = derod.plot_rod(result.rod, "curvature_error", su.helix, su.boundary, title=scene.title)
+save_and_show(fig, out / "curvature_error.png")

@@ -8,17 +8,16 @@
 
 # %%
 import numpy as np
-from _common import out_dir, size
+from _common import out_dir, save_and_show, size
 from matplotlib.figure import Figure
 
 import derod
-from derod.output.figures import save_figure
 from derod.scene.family import scene_family
 
 scene = derod.load_scene("fig1a", {"rod.edges": size(400, 100), "rod.length": 40.0})
 family = scene_family(scene, "rod.length")
 lengths = np.linspace(20.0, 40.0, size(11, 5))
-points = derod.sweep(family, lengths, k=3)
+points = derod.stability_sweep(family, lengths, k=3)
 crossings = derod.locate_crossings(family, points)
 for c in crossings:
     print(f"Morse index {c.morse_before} -> {c.morse_after} at L = {c.value:.5f}")
@@ -32,4 +31,4 @@ for c in crossings:
 ax.axhline(0.0, color="k", lw=0.5)
 ax.set_xlabel("rod length L")
 ax.set_ylabel("lowest eigenvalue")
-print("wrote", save_figure(fig, out_dir("stability") / "lowest_eigenvalue.png"))
+save_and_show(fig, out_dir("stability") / "lowest_eigenvalue.png")

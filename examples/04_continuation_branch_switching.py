@@ -8,11 +8,10 @@
 
 # %%
 import numpy as np
-from _common import out_dir, size
+from _common import out_dir, save_and_show, size
 from matplotlib.figure import Figure
 
 import derod
-from derod.output.figures import save_figure
 
 rod = derod.Rod.straight(1.0, size(100, 40), B=1.0, C=1.0)
 boundary = derod.Boundary.clamped()
@@ -34,4 +33,4 @@ for b in sorted({p.branch for p in branch.points}):
 ax.set_xlabel("end rotation Φ (rad)")
 ax.set_ylabel("max displacement")
 ax.legend()
-print("wrote", save_figure(fig, out_dir("continuation") / "branches.png"))
+save_and_show(fig, out_dir("continuation") / "branches.png")

@@ -2,15 +2,15 @@
 # # Export to ParaView
 #
 # `derod.write_vtk` writes `rod.vtu` (the centerline with curvature, twist, the internal
-# force per edge and moment per vertex), `tube.vtu` (a tube with active normals: smooth in
+# force per edge and moment per vertex), `rod.vtp` (the same centerline as one polyline:
+# ParaView's Tube filter takes it directly), `tube.vtu` (a tube with active normals: smooth in
 # ParaView with no filter) and `closed_form.vtu`. Open them in ParaView and colour by any
-# field. `derod.plot_rod` draws the same tube with matplotlib (the picture in docs/).
+# field (docs/outputs.md lists them). `derod.plot_rod` draws the same tube with matplotlib.
 
 # %%
-from _common import out_dir, size
+from _common import out_dir, save_and_show, size
 
 import derod
-from derod.output.figures import save_figure
 
 scene = derod.load_scene("fig1c", {"rod.edges": size(1000, 150)})
 su = derod.setup(scene)
@@ -22,4 +22,4 @@ for path in derod.write_vtk(result.rod, out, su.helix, su.boundary, tube_radius=
 # %%
 fig = derod.plot_rod(result.rod, "moment", su.helix, su.boundary, title=scene.title,
                      view=(25.0, -50.0), size=(7.0, 5.0))
-print("wrote", save_figure(fig, out / "fig1c_moment.png", bbox_inches="tight"))
+save_and_show(fig, out / "fig1c_moment.png")

@@ -12,11 +12,10 @@
 
 # %%
 import numpy as np
-from _common import out_dir, size
+from _common import out_dir, save_and_show, size
 from matplotlib.figure import Figure
 
 import derod
-from derod.output.figures import save_figure
 
 L, B1, B2, q = 1.0, 10.0, 1.0, 1e-3
 n = size(100, 40)
@@ -54,7 +53,7 @@ ax.plot(np.degrees(betas), tips[:, 1] / (q * L**4 / (8 * B2)), "s-", label="side
 ax.set_xlabel("section angle β (degrees)")
 ax.set_ylabel("tip / (qL⁴/8B2)")
 ax.legend()
-print("wrote", save_figure(fig, out_dir("self_weight_ribbon") / "tip_vs_angle.png"))
+save_and_show(fig, out_dir("self_weight_ribbon") / "tip_vs_angle.png")
 
 # %% [markdown]
 # The last ribbon as VTK: `rod.vtu` carries the fields `B1` and `B2`, and `tube.vtu` a

@@ -1,20 +1,26 @@
-"""Stability of the clamped Lancret helices of the paper (the study in the README).
+# %% [markdown]
+# # Stability of the clamped Lancret helices of the paper (the study in the README)
+#
+# For each of the paper's B(s) (M3 = 0.05, C = 0.9 B, the paper's kF(0)): the lowest
+# eigenvalues of the clamped helix against its length L ≤ 130 at fixed edge length
+# h = 130/1000, every critical length below 130 (with the number of turns at the first), the
+# Morse index at L = 130; the convergence in N of the first critical length (h, h/2, h/4); and,
+# with helical intrinsic curvature (same deformed helix, K0 = f·kF(0)B(0)), how the first
+# critical length moves with f.
+#
+# Run: `python examples/helix_stability.py CASE [--out DIR]` with CASE in a, b, c (one process
+# per case, minutes each on one core; DIR defaults to `results/helix_stability` under the
+# current directory). Writes `DIR/stability_<case>.json`; then
+# `python examples/helix_stability.py plot --out DIR` draws `DIR/stability_length.png` and
+# `DIR/stability_intrinsic.png` from them (`--docs docs` regenerates the figures of docs/).
+# Opened as a notebook, the last cell shows the figures of the results already in DIR.
 
-For each of the paper's B(s) (M3 = 0.05, C = 0.9 B, the paper's kF(0)): the lowest eigenvalues
-of the clamped helix against its length L ≤ 130 at fixed edge length h = 130/1000, every
-critical length below 130 (with the number of turns at the first), the Morse index at L = 130;
-the convergence in N of the first critical length (h, h/2, h/4); and, with helical intrinsic
-curvature (same deformed helix, K0 = f·kF(0)B(0)), how the first critical length moves with f.
-
-Run: ``python examples/helix_stability.py CASE [--out DIR]`` with CASE in a, b, c (one process
-per case, minutes each on one core). Writes ``DIR/stability_<case>.json``; then
-``python examples/helix_stability.py plot --out DIR`` draws ``docs/stability_*.png`` from them.
-"""
-
+# %%
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from pathlib import Path
 
@@ -87,10 +93,13 @@ def run_case(case: str, out: Path) -> dict:
     return result
 
 
-def plot(out: Path, docs: Path) -> None:
-    from matplotlib.figure import Figure
+DEFAULT_OUT = Path("results/helix_stability")
 
-    from derod.output.figures import save_figure
+
+# %%
+def figures(out: Path) -> dict:
+    """The two figures (name -> matplotlib Figure) of the results in ``out``."""
+    from matplotlib.figure import Figure
 
     data = {c: json.loads((out / f"stability_{c}.json").read_text()) for c in SCENES
             if (out / f"stability_{c}.json").exists()}
@@ -115,7 +124,7 @@ def plot(out: Path, docs: Path) -> None:
             ax.legend(fontsize=7)
         ax.grid(alpha=0.3)
     fig.tight_layout()
-    save_figure(fig, docs / "stability_length.png")
+    figs = {"stability_length.png": fig}
     fig = Figure(figsize=(6, 4))
     ax = fig.add_subplot(1, 1, 1)
     for i, (c, d) in enumerate(sorted(data.items())):
@@ -134,23 +143,48 @@ def plot(out: Path, docs: Path) -> None:
     ax.legend(fontsize=8)
     ax.set_title("clamped Lancret helix: intrinsic curvature and stability", fontsize=9)
     fig.tight_layout()
-    save_figure(fig, docs / "stability_intrinsic.png")
+    figs["stability_intrinsic.png"] = fig
+    return figs
+
+
+def plot(out: Path, docs: Path) -> None:
+    """Write the figures of the results in ``out`` into ``docs``."""
+    from derod.output.figures import save_figure
+
+    for name, fig in figures(out).items():
+        print("wrote", save_figure(fig, docs / name))
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__)
+    p = argparse.ArgumentParser(description="Stability of the clamped Lancret helices of the "
+                                "paper: python examples/helix_stability.py a|b|c|plot "
+                                "[--out DIR] (see the first cell of this file)")
     p.add_argument("case", choices=[*SCENES, "plot"])
-    p.add_argument("--out", type=Path, default=Path("studies/results"))
-    p.add_argument("--docs", type=Path, default=Path("docs"))
+    p.add_argument("--out", type=Path, default=DEFAULT_OUT,
+                   help=f"the results folder (default: {DEFAULT_OUT} under the current "
+                        "directory)")
+    p.add_argument("--docs", type=Path, default=None,
+                   help="plot: where the PNGs go (default: --out; `--docs docs` replaces the "
+                        "figures of the documentation)")
     args = p.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     if args.case == "plot":
-        plot(args.out, args.docs)
+        plot(args.out, args.out if args.docs is None else args.docs)
         return
     r = run_case(args.case, args.out)
     print(json.dumps({k: r[k] for k in ("case", "critical", "morse_index_at_130",
                                         "wall_s")}, default=str)[:2000])
 
 
-if __name__ == "__main__":
+# %%
+if __name__ == "__main__" and "ipykernel" not in sys.modules:
     main()
+elif __name__ == "__main__":  # in a notebook: the figures of the results computed already
+    import io
+
+    from IPython.display import Image, display
+
+    for fig in figures(DEFAULT_OUT).values():
+        png = io.BytesIO()
+        fig.savefig(png, format="png", dpi=110, bbox_inches="tight")
+        display(Image(data=png.getvalue(), format="png"))

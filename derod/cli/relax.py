@@ -151,7 +151,7 @@ def _solve_and_write(args, scene, su, start, out: Path) -> tuple[dict, RelaxResu
                                morse_index=run_.morse_index, nullity=run_.nullity,
                                symmetries=run_.symmetries)
             if result.frames and not args.no_meshes:
-                write_frames(out, result, su.boundary)
+                write_frames(out, result, su.boundary, scene.output.tube_radius)
     return report, result, stop.exit_status()
 
 

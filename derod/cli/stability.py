@@ -159,10 +159,15 @@ def _continue(scene, args, out: Path, param: str, lo: float, hi: float,
     atomic_write_json(out / "stability.json", report)
     plot_continuation(out / "continuation.png", param, c.points, transverse, c.critical,
                       title=scene.title)
+    from derod.analysis.continuation import _Loaded  # the boundary at a parameter value
+
+    loaded = _Loaded(su.rod, su.boundary, CONTINUABLE[param], direction)
     for b in sorted({p.branch for p in c.points}):
         last = [p for p in c.points if p.branch == b][-1]
-        write_mesh(out / f"branch_{b}_end.vtu",
-                   centerline_of(last.rod, None, {"s": mesh_arclengths(last.rod)}))
+        # the fields of rod.vtu, with the loads at the branch end's parameter value
+        pd, cd = rod_fields(last.rod, None, loaded.boundary(last.param))
+        write_mesh(out / f"branch_{b}_end.vtu", centerline_of(last.rod, None, pd, cd),
+                   {param: float(last.param)})
         # every point of a branch is a corrector-converged equilibrium
         save_state(out / f"branch_{b}_end.npz", last.rod, su.boundary, scene.raw, "converged")
     if not args.quiet:

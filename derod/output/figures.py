@@ -25,9 +25,13 @@ FIG_DPI = 110
 
 def save_figure(fig: Figure, path: str | os.PathLike[str], dpi: int = FIG_DPI,
                 **savefig) -> Path:
-    """Write ``fig`` as a PNG atomically (:func:`derod.output.files.atomic_write`)."""
+    """Write ``fig`` as a PNG atomically (:func:`derod.output.files.atomic_write`), cropped to
+    everything drawn (``bbox_inches="tight"`` unless given): no label or colour bar is
+    clipped, whatever the figure's layout."""
     if fig.canvas is None or not isinstance(fig.canvas, FigureCanvasAgg):
         FigureCanvasAgg(fig)
+    savefig.setdefault("bbox_inches", "tight")
+    savefig.setdefault("pad_inches", 0.05)
     return atomic_write(path, lambda tmp: fig.savefig(tmp, format="png", dpi=dpi, **savefig))
 
 
@@ -204,7 +208,7 @@ def render_tube_png(path: str | os.PathLike[str], x: ArrayLike, d1: ArrayLike,
                     field: ArrayLike, field_name: str, dpi: int = 120, **options) -> Path:
     """:func:`tube_figure` written as a PNG atomically; the path."""
     fig = tube_figure(x, d1, field, field_name, dpi=dpi, **options)
-    return save_figure(fig, path, dpi=dpi, bbox_inches="tight")
+    return save_figure(fig, path, dpi=dpi)
 
 
 def _set_equal_box(ax: Axes3D, pts: np.ndarray) -> None:

@@ -44,10 +44,22 @@ from derod.output.vtk import (
     edge_to_node,
     tube_mesh,
     write_mesh,
+    write_polyline,
     write_series,
 )
 from derod.output.vtk import tube_radius as scaled_radius
 from derod.solvers.result import RelaxResult
+
+
+def _interior_edges_to_node(t: np.ndarray) -> np.ndarray:
+    """Values (N-2,) on the interior edges 1 … N-2 (the torsion: it needs a vertex at each end
+    of its edge) as node values (N+1,): the mean of the defined adjacent edges, so only the two
+    end nodes (whose single edge has none) are NaN."""
+    edges = np.concatenate([[np.nan], t, [np.nan]])
+    out = edge_to_node(edges)
+    if t.size:
+        out[1], out[-2] = t[0], t[-1]
+    return out
 
 
 def _vertex_to_node(v: np.ndarray) -> np.ndarray:
@@ -87,12 +99,11 @@ def rod_fields(rod: Rod, helix: LancretHelix | None = None,
     n = rod.n_edges
     s = rod.arclength_nodes()
     d1, d2 = rod.material_frame()
-    tors_edges = np.concatenate([[np.nan], rod.torsion(), [np.nan]])
     force, moment = internal_resultants(rod, boundary)
     pd = {
         "s": s,
         "curvature": _vertex_to_node(rod.curvature()),
-        "torsion": edge_to_node(tors_edges),
+        "torsion": _interior_edges_to_node(rod.torsion()),
         "twist": _vertex_to_node(rod.twist_density()),
         "d1": edge_to_node(d1),
         "d2": edge_to_node(d2),
@@ -150,8 +161,10 @@ def node_fields(rod: Rod, helix: LancretHelix | None = None,
 def write_vtk(rod: Rod, out_dir: str | Path, helix: LancretHelix | None = None,
               boundary: Boundary | None = None, *, tube_radius: float | None = None,
               field_data: Mapping[str, float] | None = None) -> list[Path]:
-    """Write ``rod.vtu`` (centerline), ``tube.vtu`` and, with a closed form,
-    ``closed_form.vtu`` into ``out_dir`` (which must exist); the paths written.
+    """Write ``rod.vtu`` (centerline, one line cell per edge with the exact per-edge fields),
+    ``rod.vtp`` (the same centerline as one polyline for ParaView's Tube filter, every field as
+    node values), ``tube.vtu`` and, with a closed form, ``closed_form.vtu`` into ``out_dir``
+    (created if missing); the paths written.
 
     ``boundary`` (default: free ends) only changes the force on clamped end edges (see
     :func:`derod.energy.resultants.internal_resultants`); ``field_data`` (e.g. energy,
@@ -160,18 +173,22 @@ def write_vtk(rod: Rod, out_dir: str | Path, helix: LancretHelix | None = None,
     out = Path(out_dir)
     fd = dict(field_data or {})
     note = f"written by derod {derod.__version__}"
+    out.mkdir(parents=True, exist_ok=True)
     pd, cd = rod_fields(rod, helix, boundary)
+    polyline = write_polyline(out / "rod.vtp", rod.nodes, node_fields(rod, helix, boundary),
+                              fd, note, closed=rod.closed)
     if rod.closed:
         nodal = node_fields(rod)
         radius = scaled_radius(nodal["B"], DEFAULT_RADIUS if tube_radius is None
                                else float(tube_radius))
         tube_pd = {k: v for k, v in nodal.items() if v.ndim == 1 or k in ("d1", "d2")}
         return [write_mesh(out / "rod.vtu", closed_centerline_mesh(rod.nodes, pd, cd), fd,
-                           note),
+                           note), polyline,
                 write_mesh(out / "tube.vtu", closed_tube_mesh(
                     rod.nodes, rod.material_frame()[0], radius, rod.closure,
                     point_data=tube_pd), fd, note)]
-    written = [write_mesh(out / "rod.vtu", centerline_mesh(rod.nodes, pd, cd), fd, note)]
+    written = [write_mesh(out / "rod.vtu", centerline_mesh(rod.nodes, pd, cd), fd, note),
+               polyline]
     d1, _ = rod.material_frame()
     nodal = node_fields(rod, helix, boundary)
     r0 = DEFAULT_RADIUS if tube_radius is None else float(tube_radius)
@@ -207,14 +224,33 @@ def mesh_arclengths(rod: Rod) -> np.ndarray:
     return s[:-1] if rod.closed else s
 
 
-def write_frames(out: Path, result: RelaxResult, boundary: Boundary | None = None) -> Path:
-    """The recorded dynamics frames as a ParaView collection ``dynamics.pvd`` (frames in
-    ``dynamics_frames/``): centerlines with the point and cell fields of ``rod.vtu`` (internal
-    ``force`` and ``moment`` included; ``boundary`` as in :func:`write_vtk`) and field data
-    ``TimeValue`` (the frame's time)."""
-    meshes, times = [], []
+def write_frames(out: Path, result: RelaxResult, boundary: Boundary | None = None,
+                 tube_radius: float | None = None) -> Path:
+    """The recorded dynamics frames as ParaView collections: ``dynamics.pvd`` (centerlines with
+    the point and cell fields of ``rod.vtu``, internal ``force`` and ``moment`` included;
+    ``boundary`` as in :func:`write_vtk`) and ``dynamics_tube.pvd`` (the tubes of ``tube.vtu``,
+    radius ``tube_radius``), frames in ``dynamics_frames/`` and ``dynamics_tube_frames/``.
+
+    The damped dynamics takes adaptive steps that grow geometrically, so the collections'
+    time is the frame index k = 0, 1, 2, … (ParaView's animation steps through the frames
+    evenly); every frame carries field data ``time`` (its physical time, scaled units),
+    ``frame`` (k) and ``TimeValue`` (= k)."""
+    lines, tubes, physical = [], [], []
+    r0 = DEFAULT_RADIUS if tube_radius is None else float(tube_radius)
     for t, rod in result.frames:
         pd, cd = rod_fields(rod, None, boundary)
-        meshes.append(centerline_mesh(rod.nodes, pd, cd))
-        times.append(float(t))
-    return write_series(out / "dynamics.pvd", meshes, times)
+        lines.append(centerline_of(rod, None, pd, cd))
+        nodal = node_fields(rod, None, boundary)
+        B = nodal["B"] if "B" in nodal else np.sqrt(nodal["B1"] * nodal["B2"])
+        tube_pd = {k: v for k, v in nodal.items() if v.ndim == 1 or k in ("d1", "d2")}
+        d1 = rod.material_frame()[0]
+        if rod.closed:
+            tubes.append(closed_tube_mesh(rod.nodes, d1, scaled_radius(B, r0), rod.closure,
+                                          point_data=tube_pd))
+        else:
+            tubes.append(tube_mesh(rod.nodes, d1, scaled_radius(B, r0), point_data=tube_pd))
+        physical.append(float(t))
+    index = [float(k) for k in range(len(lines))]
+    extra = [{"time": t, "frame": float(k)} for k, t in enumerate(physical)]
+    write_series(out / "dynamics_tube.pvd", tubes, index, frame_data=extra)
+    return write_series(out / "dynamics.pvd", lines, index, frame_data=extra)

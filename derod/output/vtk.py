@@ -16,6 +16,7 @@ legacy binary format (meshio writes version 5.1, which needs VTK >= 9.1 to read)
 
 from __future__ import annotations
 
+import base64
 import math
 import os
 import xml.etree.ElementTree as ET
@@ -43,6 +44,7 @@ __all__ = [
     "tube_normals",
     "tube_radius",
     "write_mesh",
+    "write_polyline",
     "write_series",
     "read_series",
     "mode_meshes",
@@ -499,6 +501,56 @@ def write_mesh(path: str | os.PathLike[str], mesh: meshio.Mesh,
     return atomic_write(target, write)
 
 
+def _vtp_array(name: str, values: np.ndarray) -> str:
+    """One binary (base64, UInt32 byte-count header) ``DataArray`` of a VTK XML file."""
+    arr = np.ascontiguousarray(values)
+    kind = {"f": "Float64", "i": "Int64", "u": "UInt8"}[arr.dtype.kind]
+    arr = arr.astype({"Float64": "<f8", "Int64": "<i8", "UInt8": "u1"}[kind], copy=False)
+    comps = 1 if arr.ndim == 1 else arr.shape[1]
+    raw = arr.tobytes()
+    blob = base64.b64encode(np.uint32(len(raw)).tobytes() + raw).decode("ascii")
+    named = f' Name="{name}"' if name else ""
+    return (f'<DataArray type="{kind}"{named} NumberOfComponents="{comps}" format="binary">'
+            f"{blob}</DataArray>")
+
+
+def write_polyline(path: str | os.PathLike[str], x: ArrayLike,
+                   point_data: Mapping[str, ArrayLike] | None = None,
+                   field_data: Mapping[str, float] | None = None, comment: str | None = None,
+                   closed: bool = False) -> Path:
+    """The centerline as ONE polyline cell in a VTK XML PolyData file (``.vtp``), atomically.
+
+    ParaView's Tube filter (``vtkTubeFilter``) takes it directly, without Extract Surface, and
+    makes one smooth tube. ``x`` ``(n, 3)`` points; ``closed``: the polyline returns to point 0
+    (a ring). ``point_data`` arrays ``(n,)``/``(n, k)``; a single polyline has no per-edge cells,
+    so edge fields must be given as node values. ``field_data`` and ``comment`` as in
+    :func:`write_mesh`. meshio cannot write polylines, so the XML is written here."""
+    target = Path(path)
+    if target.suffix.lower() != ".vtp":
+        raise ValueError(f"cannot write '{target}': a polyline file must end with .vtp")
+    pts = _nodes(x)
+    n = pts.shape[0]
+    fields = {k: _field(k, v, n, "point") for k, v in (point_data or {}).items()}
+    conn = np.arange(n + 1 if closed else n, dtype=np.int64) % n
+    parts = ['<?xml version="1.0"?>\n']
+    if comment:
+        parts.append(f"<!--{comment.replace('--', '- -')}-->\n")
+    parts.append('<VTKFile type="PolyData" version="1.0" byte_order="LittleEndian" '
+                 'header_type="UInt32">\n<PolyData>\n')
+    if field_data:
+        body = "".join(_field_array(k, v) for k, v in field_data.items())
+        parts.append(f"<FieldData>{body}</FieldData>\n")
+    parts.append(f'<Piece NumberOfPoints="{n}" NumberOfVerts="0" NumberOfLines="1" '
+                 'NumberOfStrips="0" NumberOfPolys="0">\n<PointData>')
+    parts.extend(_vtp_array(k, v) for k, v in fields.items())
+    parts.append("</PointData>\n<Points>" + _vtp_array("", pts) + "</Points>\n<Lines>")
+    parts.append(_vtp_array("connectivity", conn).replace(' NumberOfComponents="1"', ""))
+    parts.append(_vtp_array("offsets", np.array([conn.size], dtype=np.int64))
+                 .replace(' NumberOfComponents="1"', ""))
+    parts.append("</Lines>\n</Piece>\n</PolyData>\n</VTKFile>\n")
+    return atomic_write_text(target, "".join(parts))
+
+
 def _field_array(name: str, value: float) -> str:
     v = float(value)
     text = repr(v) if math.isfinite(v) else ("nan" if math.isnan(v) else
@@ -531,6 +583,7 @@ def write_series(
     meshes: Sequence[meshio.Mesh],
     times: Sequence[float],
     field_data: Mapping[str, float] | None = None,
+    frame_data: Sequence[Mapping[str, float]] | None = None,
 ) -> Path:
     """Write a time series as ``.vtu`` frames plus a ParaView ``.pvd`` collection.
 
@@ -539,7 +592,8 @@ def write_series(
     one ``<DataSet timestep=... file=...>`` per frame, relative POSIX paths, times written with
     ``repr`` so they read back exactly) is written atomically last, so it never names a missing
     frame. Frames left over in that directory from an earlier, longer series are not removed.
-    ``field_data`` (e.g. an eigenvalue) goes into every frame beside ``TimeValue``.
+    ``field_data`` (e.g. an eigenvalue) goes into every frame beside ``TimeValue``, and
+    ``frame_data[k]`` into frame ``k`` alone.
     """
     pvd = Path(path_pvd)
     if pvd.suffix.lower() != ".pvd":
@@ -548,6 +602,8 @@ def write_series(
         raise ValueError(f"{len(meshes)} meshes but {len(times)} times")
     if len(meshes) == 0:
         raise ValueError("a time series needs at least one frame")
+    if frame_data is not None and len(frame_data) != len(meshes):
+        raise ValueError(f"{len(meshes)} meshes but {len(frame_data)} frame_data entries")
     ts = [float(t) for t in times]
     if not all(math.isfinite(t) for t in ts):
         raise ValueError("times must be finite")
@@ -558,7 +614,8 @@ def write_series(
     collection = ET.SubElement(root, "Collection")
     for k, (mesh, t) in enumerate(zip(meshes, ts, strict=True)):
         frame = frames_dir / f"frame_{k:05d}.vtu"
-        write_mesh(frame, mesh, {**(field_data or {}), "TimeValue": t})
+        own = frame_data[k] if frame_data is not None else {}
+        write_mesh(frame, mesh, {**(field_data or {}), **own, "TimeValue": t})
         rel = f"{frames_dir.name}/{frame.name}"
         ET.SubElement(collection, "DataSet", timestep=repr(t), group="", part="0", file=rel)
     ET.indent(root)

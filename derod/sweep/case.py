@@ -123,7 +123,9 @@ def _compute(task: Mapping[str, Any]) -> dict:
         st["wall_s"] = time.perf_counter() - t1
         out["stability"] = st
     if task.get("mesh_dir") and eq_rod is not None:
-        d = Path(task["mesh_dir"]) / task["case_id"][:16]
+        from derod.sweep.store import mesh_folder
+
+        d = Path(task["mesh_dir"]) / mesh_folder(task.get("params") or {}, task["case_id"])
         d.mkdir(parents=True, exist_ok=True)
         save_state(d / "state.npz", eq_rod, su.boundary, scene.raw, status)
         if np.isfinite(eq_rod.nodes).all():

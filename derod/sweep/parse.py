@@ -35,6 +35,7 @@ from derod.sweep.spec import (
     _SCENE_KEYS,
     _STABILITY_KEYS,
     _TOP_KEYS,
+    DEFAULT_RESULTS_DIR,
     MAX_CASES,
     MAX_TEMPLATE_WIDTH,
     RECORD_FIELDS,
@@ -267,12 +268,14 @@ class _Builder:
         out_t = self.table(data, "output")
         self.unknown(out_t, _OUTPUT_KEYS, "output.")
         stem = self.path.stem if self.path is not None else "sweep"
-        results_v = out_t.get("results", f"{stem}.jsonl")
-        if not isinstance(results_v, str) or not results_v.strip():
+        results_v = out_t.get("results")
+        if results_v is not None and (not isinstance(results_v, str) or not results_v.strip()):
             self.add(f"output.results: expected a file name, got {_show(results_v)}")
-            results_v = f"{stem}.jsonl"
+            results_v = None
         if results_override is not None:
             results = Path(results_override).expanduser().resolve()
+        elif results_v is None:  # the default: never into the sweep file's (source) folder
+            results = (Path.cwd() / DEFAULT_RESULTS_DIR / f"{stem}.jsonl").resolve()
         else:
             results = (self.where / Path(results_v).expanduser()).resolve()
         meshes = out_t.get("meshes", False)

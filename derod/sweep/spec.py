@@ -36,11 +36,14 @@ A sweep file (TOML) names a base scene, the scene keys to vary and what to run p
                               #   observed order, Richardson value and error estimate)
 
     [output]
-    results = "sweep.jsonl"   # JSON Lines results, relative to this file (default: the sweep
-                              #   file's name with .jsonl); the command line's --out wins
-    meshes = false            # also write rod.vtu/tube.vtu/closed_form.vtu and state.npz per
-    mesh_dir = "meshes"       #   case into mesh_dir/<case_id[:16]>/ (default
-                              #   <results stem>_meshes, relative to this file)
+    results = "sweep.jsonl"   # JSON Lines results, relative to this file (default:
+                              #   results/<sweep file's name>.jsonl under the CURRENT
+                              #   directory, never next to the sweep file); --out wins
+    meshes = false            # also write rod.vtu/rod.vtp/tube.vtu/closed_form.vtu and
+    mesh_dir = "meshes"       #   state.npz per case into mesh_dir/<parameters>/, e.g.
+                              #   rod.length=10.0_lancret.M3=0.05 (derod.sweep.store.mesh_folder;
+                              #   default <results stem>_meshes next to the results;
+                              #   a given mesh_dir is relative to this file)
 
 Dotted keys are scene keys (``rod.length``, ``lancret.M3``, ``solver.max_iter``, …). Relative
 file paths in values (``rod.shape``, array files, ``start.state``) are taken relative to the
@@ -89,6 +92,8 @@ BLAS_ENV = {
 _TOP_KEYS = ("base", "title", "run", "set", "vary", "case", "template", "stability", "output")
 _STABILITY_KEYS = ("modes", "mass_weighted", "critical")
 _CRITICAL_KEYS = ("param", "range", "values", "xtol", "all", "extrapolate")
+#: where a sweep's results go by default, under the current directory (as a scene's output.dir)
+DEFAULT_RESULTS_DIR = "results"
 _OUTPUT_KEYS = ("results", "meshes", "mesh_dir")
 _SCENE_KEYS = [f"{sec}.{key}" for sec, keys in SCHEMA.items() for key in keys]
 _PATH_KEYS = ("rod.shape", "rod.bending", "rod.twisting", "rod.stretching", "start.state")

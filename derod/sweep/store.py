@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 
@@ -115,3 +116,30 @@ def latest_records(records: Iterable[dict]) -> dict[str, dict]:
     return out
 
 
+
+
+# --------------------------------------------------------------------------------------------
+# per-case mesh folders
+
+_SAFE = re.compile(r"[^A-Za-z0-9.+=-]")
+MAX_FOLDER = 100
+
+
+def mesh_folder(params: Mapping, case_id: str) -> str:
+    """The folder name of a case's meshes, from its parameters: ``rod.length=10.0_lancret.M3=0.05``
+    (floats exactly, by ``repr``). Only ``A-Z a-z 0-9 . + = -`` are kept (no path separators,
+    no leading dot); where a character had to be replaced, the name was cut at
+    :data:`MAX_FOLDER` characters, or there are no parameters, ``_`` and the first 12 characters
+    of the case_id are appended, so two cases never share a folder."""
+    parts = []
+    for key, value in params.items():
+        if isinstance(value, bool) or not isinstance(value, (int, float, str)):
+            text = json.dumps(to_jsonable(value), separators=(",", ":"))
+        else:
+            text = repr(value) if isinstance(value, float) else str(value)
+        parts.append(f"{key}={text}")
+    label = "_".join(parts)
+    safe = _SAFE.sub("-", label).lstrip(".")
+    lossy = safe != label or len(safe) > MAX_FOLDER or not safe
+    safe = safe[:MAX_FOLDER]
+    return f"{safe}_{case_id[:12]}" if lossy and safe else (safe or f"case_{case_id[:12]}")
