@@ -98,7 +98,7 @@ def run_newton(su: Setup) -> dict:
 def run_dynamics(su: Setup) -> dict:
     opts = {"dt": DYN_DT, "damping": DYN_DAMPING, "tol": 1e-7, "max_iter": 20000}
     scout = relax(su.start, su.boundary, "dynamics", frame_every=1, **opts)  # also warms up
-    errs = [centerline_error(f[1], su) for f in scout.frames]
+    errs = [centerline_error(rod.nodes, su) for _, rod in scout.frames]  # (time, Rod)
     k = next((i for i, e in enumerate(errs) if e <= TARGET), None)
     if k is not None:
         opts["max_iter"] = k

@@ -9,6 +9,7 @@ the ones below it: ``cli`` → ``studies``, ``sweep`` → ``scene``, ``output`` 
 
 from __future__ import annotations
 
+import logging
 from importlib.metadata import PackageNotFoundError, version
 
 try:
@@ -17,6 +18,10 @@ except PackageNotFoundError:  # running from a source tree that was never instal
     __version__ = "0+unknown"
 
 from derod.errors import DerodError, DerodWarning, ExpressionError, SceneError
+
+# derod logs through the standard logging module ("derod.*" loggers; `derod -v` shows them):
+# silent unless the application configures logging
+logging.getLogger("derod").addHandler(logging.NullHandler())
 
 # the public names and their modules, imported on first use: ``import derod`` (and the CLI,
 # and every sweep worker it starts) does not pay for Numba, SciPy and Matplotlib up front

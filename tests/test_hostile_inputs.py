@@ -133,19 +133,22 @@ def test_stability_options_that_would_be_ignored_are_refused(tmp_path, capsys, e
     ('[template]\neps = [0.1]\n[set]\n"rod.bending" = "1 + {eps:4000000000}*s"\n',
      "format width"),
 ])
-def test_sweeps_are_bounded_before_anything_runs(tmp_path, capsys, body, fragment):
+def test_sweeps_are_bounded_before_anything_runs(tmp_path, capsys, monkeypatch, body,
+                                                fragment):
+    monkeypatch.chdir(tmp_path)  # default results: ./results/big.jsonl
     path = tmp_path / "big.toml"
     path.write_text('base = "fig1b"\n' + body)
     one_line_error(capsys, ["sweep", path, "--workers", "0"], fragment)
-    assert not (tmp_path / "big.jsonl").exists()
+    assert not (tmp_path / "results" / "big.jsonl").exists()
 
 
-def test_an_unreachable_scheduler_leaves_no_results_file(tmp_path, capsys):
+def test_an_unreachable_scheduler_leaves_no_results_file(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
     path = tmp_path / "s.toml"
     path.write_text('base = "fig1b"\n[set]\n"rod.edges" = 40\n[vary]\n"rod.length" = [10.0]\n')
     one_line_error(capsys, ["sweep", path, "--scheduler", "tcp://127.0.0.1:9"],
                    "cannot connect")
-    assert not (tmp_path / "s.jsonl").exists()
+    assert not (tmp_path / "results" / "s.jsonl").exists()
 
 
 def test_sweep_csv_of_records_whose_params_is_not_a_table(tmp_path, capsys):
@@ -177,9 +180,10 @@ def test_a_sweep_whose_cases_carry_a_damaged_state_records_them_as_errors(tmp_pa
     """))
     proc = subprocess.run([sys.executable, "-m", "derod.cli.main", "sweep",
                            str(tmp_path / "s.toml"), "--workers", "0", "--quiet"],
-                          capture_output=True, text=True, timeout=300)
+                          capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert proc.returncode == 1, proc.stderr  # recorded, not converged
-    recs = [json.loads(x) for x in (tmp_path / "s.jsonl").read_text().splitlines()]
+    recs = [json.loads(x) for x in (tmp_path / "results" / "s.jsonl").read_text()
+            .splitlines()]
     assert len(recs) == 2
     for r in recs:
         assert r["status"] == "error" and "ref_twist" in r["message"], r["message"]

@@ -30,6 +30,12 @@ run = ["relax"]
 """
 
 
+@pytest.fixture(autouse=True)
+def _in_tmp(tmp_path, monkeypatch):
+    """Default results go to ./results/: run each test in its own folder."""
+    monkeypatch.chdir(tmp_path)
+
+
 def write(tmp_path: Path, text: str, name: str = "sweep.toml") -> Path:
     path = tmp_path / name
     path.write_text(text, encoding="utf-8")
@@ -58,7 +64,7 @@ def test_grid_is_every_combination_last_key_fastest(tmp_path):
     assert spec.cases[4].scene_raw["lancret"]["M3"] == 0.05
     assert spec.cases[4].scene_raw["rod"]["edges"] == 40  # from [set]
     assert len({c.case_id for c in spec.cases}) == 6
-    assert spec.results == (tmp_path / "sweep.jsonl").resolve()
+    assert spec.results == (tmp_path / "results" / "sweep.jsonl").resolve()
     assert spec.param_names == ("rod.length", "lancret.M3")
 
 
@@ -181,7 +187,7 @@ def test_bad_sweep_file_on_the_command_line_is_one_line_exit_2(tmp_path, capsys)
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1
     assert "sweep.toml" in err and "rod.lenght" in err
-    assert not (tmp_path / "sweep.jsonl").exists()  # nothing ran, nothing written
+    assert not (tmp_path / "results" / "sweep.jsonl").exists()  # nothing ran, nothing written
 
 
 # --------------------------------------------------------------------------------------------
@@ -192,7 +198,7 @@ def test_serial_sweep_writes_one_record_per_case_and_skips_them_on_rerun(tmp_pat
     path = write(tmp_path, TINY + '[vary]\n"rod.length" = [10.0, 12.0]\n')
     assert main(["sweep", str(path), "--workers", "0", "--quiet",
                  "--csv", str(tmp_path / "r.csv")]) == 0
-    recs = lines(tmp_path / "sweep.jsonl")
+    recs = lines(tmp_path / "results" / "sweep.jsonl")
     assert [r["params"] for r in recs] == [{"rod.length": 10.0}, {"rod.length": 12.0}]
     assert [r["status"] for r in recs] == ["converged", "converged"]
     spec = load_sweep(path)
@@ -206,19 +212,19 @@ def test_serial_sweep_writes_one_record_per_case_and_skips_them_on_rerun(tmp_pat
     header = (tmp_path / "r.csv").read_text(encoding="utf-8").splitlines()[0].split(",")
     assert {"case_id", "status", "rod.length", "errors.curvature", "energy.total"} <= set(header)
     # re-run: nothing recomputed, the file is unchanged
-    before = (tmp_path / "sweep.jsonl").read_bytes()
+    before = (tmp_path / "results" / "sweep.jsonl").read_bytes()
     summary = run_sweep(load_sweep(path), workers=0, progress=False)
     assert (summary.total, summary.skipped) == (2, 2)
-    assert (tmp_path / "sweep.jsonl").read_bytes() == before
+    assert (tmp_path / "results" / "sweep.jsonl").read_bytes() == before
     # plot and csv subcommands
     png = tmp_path / "p.png"
-    assert main(["sweep", "plot", str(tmp_path / "sweep.jsonl"), "--x", "rod.length",
+    assert main(["sweep", "plot", str(tmp_path / "results" / "sweep.jsonl"), "--x", "rod.length",
                  "--y", "errors.curvature", "--out", str(png), "--quiet"]) == 0
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert main(["sweep", "csv", str(tmp_path / "sweep.jsonl"), "--out",
+    assert main(["sweep", "csv", str(tmp_path / "results" / "sweep.jsonl"), "--out",
                  str(tmp_path / "c.csv"), "--quiet"]) == 0
     assert len((tmp_path / "c.csv").read_text(encoding="utf-8").splitlines()) == 3
-    assert main(["sweep", "plot", str(tmp_path / "sweep.jsonl"), "--x", "rod.length",
+    assert main(["sweep", "plot", str(tmp_path / "results" / "sweep.jsonl"), "--x", "rod.length",
                  "--y", "errors.curvatur", "--out", str(png)]) == 2
     assert "did you mean 'errors.curvature'" in capsys.readouterr().err
 
@@ -244,7 +250,7 @@ def test_failing_and_raising_cases_are_recorded_and_the_sweep_goes_on(tmp_path, 
 "rod.length" = 12.0
 """)
     assert main(["sweep", str(path), "--workers", "0", "--quiet"]) == 1
-    recs = {r["params"]["rod.length"]: r for r in lines(tmp_path / "sweep.jsonl")}
+    recs = {r["params"]["rod.length"]: r for r in lines(tmp_path / "results" / "sweep.jsonl")}
     assert recs[10.0]["status"] == "failed" and recs[10.0]["converged"] is False
     assert recs[10.0]["iterations"] == 1 and recs[10.0]["message"]
     assert recs[11.0]["status"] == "error" and recs[11.0]["message"] == "RuntimeError: boom"
@@ -254,14 +260,14 @@ def test_failing_and_raising_cases_are_recorded_and_the_sweep_goes_on(tmp_path, 
     summary = run_sweep(load_sweep(path), workers=0, progress=False, retry_errors=True)
     assert summary.skipped == 2
     assert [r["status"] for r in summary.records] == ["failed", "converged", "converged"]
-    assert len(lines(tmp_path / "sweep.jsonl")) == 4
+    assert len(lines(tmp_path / "results" / "sweep.jsonl")) == 4
 
 
 def test_truncated_last_line_is_dropped_and_the_file_rewritten(tmp_path):
     path = write(tmp_path, TINY + '[vary]\n"rod.length" = [10.0, 12.0]\n')
     spec = load_sweep(path)
     first = run_sweep(spec, workers=0, progress=False).records
-    results = tmp_path / "sweep.jsonl"
+    results = tmp_path / "results" / "sweep.jsonl"
     good = json.dumps(first[0]) + "\n"
     results.write_text(good + json.dumps(first[1])[:57], encoding="utf-8")  # killed writer
     assert read_results(results) == ([first[0]], True)
@@ -335,8 +341,9 @@ def test_meshes_are_written_per_case(tmp_path):
     path = write(tmp_path, TINY + '"rod.length" = 10.0\n[output]\nmeshes = true\n')
     rec = run_sweep(load_sweep(path), workers=0, progress=False).records[0]
     d = Path(rec["files"])
-    assert d == tmp_path / "sweep_meshes" / rec["case_id"][:16]
-    assert {p.name for p in d.iterdir()} == {"state.npz", "rod.vtu", "tube.vtu",
+    # named by the case's parameters (not a hash), next to the default results file
+    assert d == tmp_path / "results" / "sweep_meshes" / "rod.length=10.0"
+    assert {p.name for p in d.iterdir()} == {"state.npz", "rod.vtu", "rod.vtp", "tube.vtu",
                                              "closed_form.vtu"}
 
 

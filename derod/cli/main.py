@@ -9,7 +9,9 @@ saying how to report it. Ctrl-C exits with status 130.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import logging
 import sys
 import traceback
 import warnings
@@ -24,7 +26,8 @@ EXIT_INTERRUPTED = 130  # 128 + SIGINT
 # name -> (module, one-line help)
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "relax": ("derod.cli.relax", "relax a rod (default: the fig1b scene) and compare it"),
-    "scenes": ("derod.cli.scenes", "list the scenes shipped with derod"),
+    "scenes": ("derod.cli.scenes", "list the scenes shipped with derod, or print one (a "
+                                   "template)"),
     "validate": ("derod.cli.validate", "check a scene file without running it"),
     "paper": ("derod.cli.paper", "reproduce the Lancret-helix figures of da Fonseca & Malta"),
     "export": ("derod.cli.export", "convert a saved state.npz to VTK files"),
@@ -49,6 +52,8 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     parser = _Parser(prog="derod", description="Discrete elastic rods and Lancret helices.")
     parser.add_argument("--version", action="version", version=f"derod {__version__}")
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    parser.add_argument("-v", "--verbose", action="count", default=0,
+                        help="log what derod does to stderr (-v: steps and files, -vv: detail)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, (modname, help_text) in SUBCOMMANDS.items():
         if only is not None and name != only:
@@ -65,6 +70,8 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
         # would clobber a `derod --debug COMMAND` given before it
         p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                        help="show tracebacks on errors")
+        p.add_argument("-v", "--verbose", action="count", default=argparse.SUPPRESS,
+                       help="log what derod does to stderr (-v: steps and files, -vv: detail)")
         module.add_args(p)
         p.set_defaults(_run=module.run)
     return parser
@@ -74,6 +81,27 @@ def _one_line(exc: BaseException) -> str:
     """The message on one line, with control characters (terminal escapes) made visible."""
     text = " ".join(str(exc).replace("\n", "; ").split()) or type(exc).__name__
     return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+
+
+@contextlib.contextmanager
+def verbose_logging(level: int):
+    """Log records of the ``derod`` loggers to stderr while the command runs: none for 0, INFO
+    for 1 (``-v``), DEBUG for 2 or more (``-vv``); the handler is removed afterwards (the
+    logger is the only state)."""
+    if level <= 0:
+        yield
+        return
+    logger = logging.getLogger("derod")
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("derod: %(levelname)s: %(name)s: %(message)s"))
+    old = logger.level
+    logger.setLevel(logging.INFO if level == 1 else logging.DEBUG)
+    logger.addHandler(handler)
+    try:
+        yield
+    finally:
+        logger.removeHandler(handler)
+        logger.setLevel(old)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -101,7 +129,8 @@ def main(argv: list[str] | None = None) -> int:
         try:
             # floating-point RuntimeWarnings (overflow in a diverging run, ...) are reported as
             # solver statuses, not as numpy's multi-line warnings in the middle of the output
-            with signals_raise(), warnings.catch_warnings():
+            with signals_raise(), warnings.catch_warnings(), \
+                    verbose_logging(int(getattr(args, "verbose", 0) or 0)):
                 warnings.simplefilter("ignore", RuntimeWarning)
                 return int(args._run(args) or 0)
         finally:

@@ -33,8 +33,10 @@ def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("results", nargs="?", metavar="RESULTS.jsonl",
                    help="with plot/csv: the JSON Lines results file")
     p.add_argument("--workers", type=int, metavar="N",
-                   help="worker processes of a local dask cluster (default: one per core); "
-                        "0 runs the cases serially in this process")
+                   help="worker processes of a local dask cluster; 0 runs the cases serially "
+                        "in this process; default: the first case runs here, and the rest "
+                        "serially when a cluster with one worker per core would save less "
+                        "than its start-up (about 8 s: small sweeps), else on that cluster")
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="run on an existing dask cluster, e.g. tcp://10.0.0.1:8786")
     p.add_argument("--out", type=Path, metavar="FILE",
@@ -138,6 +140,8 @@ def _sweep(args) -> int:
         print(f"{spec.title}: {summary.total} cases, {summary.skipped} already done, {ran} run "
               f"{where if ran else ''}".rstrip())
         print(f"  {counts or 'no records'}; results in {summary.results}")
+        if summary.why_serial:
+            print(f"  (serially: {summary.why_serial}; --workers N forces a cluster)")
         if summary.repaired:
             print("  (a truncated last line of the results file was dropped)")
         for r in summary.records:

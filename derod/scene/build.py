@@ -8,6 +8,7 @@ Each ``_section`` builder reads its table through the :class:`~derod.scene.check
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -21,6 +22,7 @@ from derod.scene.schema import (
     ARRAY_SUFFIXES,
     BOUNDARY_KINDS,
     MAX_EDGES,
+    PHYSICAL_KEYS,
     REQUIRED,
     SCALE_MAX,
     SCALE_MIN,
@@ -161,13 +163,16 @@ def _rod(data: Mapping[str, Any], checker: Checker, has_lancret: bool) -> dict[s
     out.update(length=length, edges=edges, radius=radius, closed=bool(closed),
                twist=0.0 if twist is None else twist)
     out["raw"].update(length=length, edges=edges)
-    _bending(rod, checker, length, edges, has_lancret, out)
-    for key in ("twisting", "stretching"):
-        arr, fn, raw = checker.stiffness(rod, key, length, edges, key != "stretching")
-        out[key] = arr
-        out["raw"][key] = raw
-        if key != "stretching":
-            out[f"{key}_fn"] = fn
+    material = _physical(rod, checker, radius)
+    if material is not None:  # None: a bad material, reported (no "missing rod.bending" too)
+        rod = material
+        _bending(rod, checker, length, edges, has_lancret, out)
+        for key in ("twisting", "stretching"):
+            arr, fn, raw = checker.stiffness(rod, key, length, edges, key != "stretching")
+            out[key] = arr
+            out["raw"][key] = raw
+            if key != "stretching":
+                out[f"{key}_fn"] = fn
     if has_lancret:
         for key in ("shape", "rest"):
             if key in rod:
@@ -207,6 +212,58 @@ def _rod(data: Mapping[str, Any], checker: Checker, has_lancret: bool) -> dict[s
             name = "bending1" if key == "bending" and anisotropic else key
             checker.add(f"rod.{name}: at most {STIFFNESS_MAX:g}, got {num(np.max(arr))}")
             out[key] = None
+    return out
+
+
+def _physical(rod: Mapping, checker: Checker, radius: float | None) -> Mapping | None:
+    """``rod.E`` with ``rod.G`` or ``rod.poisson`` (and ``rod.radius``): the stiffnesses of a
+    solid circular section of one isotropic material, B = E I, C = G J, EA = E A with
+    I = π r⁴/4, J = π r⁴/2, A = π r² and G = E / (2 (1 + ν)) (docs/physics.md §3). They are
+    given to the rest of the checks as the numbers rod.bending, rod.twisting and rod.stretching
+    (what a resolved scene keeps). Without rod.E the table is returned as it is; None when
+    the material is invalid (reported)."""
+    given = [k for k in PHYSICAL_KEYS if k in rod]
+    if not given:
+        return rod
+    stiff = [k for k in ("bending", "bending1", "bending2", "twisting", "stretching") if k in rod]
+    if stiff:
+        checker.add(f"rod.{given[0]} conflicts with rod.{stiff[0]}: give the stiffnesses "
+                    "(rod.bending, rod.twisting, rod.stretching) or the material (rod.E with "
+                    "rod.G or rod.poisson, and rod.radius), not both")
+        return None
+    if "E" not in rod:
+        checker.add(f"rod.{given[0]} needs rod.E (Young's modulus): a material is rod.E with "
+                    "rod.G or rod.poisson")
+        return None
+    if ("G" in rod) == ("poisson" in rod):
+        checker.add("rod.E needs exactly one of rod.G (the shear modulus) and rod.poisson (the "
+                    "Poisson ratio ν, G = E / (2 (1 + ν)))" + (", not both" if "G" in rod
+                                                                 else ""))
+        return None
+    if "radius" not in rod:
+        checker.add("rod.E needs rod.radius (the radius of the solid circular section: "
+                    "B = E π r⁴/4)")
+        return None
+    E = _scaled(checker, "rod.E", checker.real(rod, "rod", "E", positive=True))
+    if "G" in rod:
+        G = _scaled(checker, "rod.G", checker.real(rod, "rod", "G", positive=True))
+    else:
+        nu = checker.real(rod, "rod", "poisson")
+        if nu is not None and not -1.0 < nu <= 0.5:
+            checker.add(f"rod.poisson: the Poisson ratio of an isotropic material lies in "
+                        f"(-1, 0.5], got {show(nu)}")
+            nu = None
+        G = None if E is None or nu is None else E / (2.0 * (1.0 + nu))
+    if E is None or G is None or radius is None:
+        return None
+    area, inertia = math.pi * radius**2, math.pi * radius**4 / 4.0
+    out = {k: v for k, v in rod.items() if k not in PHYSICAL_KEYS}
+    out.update(bending=E * inertia, twisting=G * 2.0 * inertia, stretching=E * area)
+    for key in ("bending", "twisting", "stretching"):
+        if not (0.0 < out[key] <= STIFFNESS_MAX):
+            checker.add(f"rod.E, rod.radius: the {key} stiffness {num(out[key])} is not in "
+                        f"(0, {STIFFNESS_MAX:g}] (rescale the units)")
+            return None
     return out
 
 

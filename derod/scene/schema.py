@@ -8,6 +8,9 @@ names every key. Stiffness profiles (``rod.bending`` or ``rod.bending1`` with ``
 ``rod.twisting``, ``rod.stretching``) are
 an expression in ``s`` and ``L``, a number, a list of one value per edge, or the path of a
 ``.npy``/``.csv`` file; they are sampled at the edge midpoints ``s_j = (j + 1/2) L / edges``.
+Instead of the stiffnesses, a material can be given: ``rod.E`` with ``rod.G`` or
+``rod.poisson`` and ``rod.radius`` (a solid circular section: B = E π r⁴/4, C = G π r⁴/2,
+EA = E π r²); the resolved scene then holds the stiffnesses.
 Relative file paths are taken relative to the scene file (to the current directory for
 overrides); ``output.dir`` is relative to the current directory.
 """
@@ -68,7 +71,17 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "twisting": Key("C(s), the twisting stiffness", MISSING, "profile, > 0 everywhere"),
         "stretching": Key("EA(s), the stretching stiffness", None,
                           "profile; default 4 B / radius²"),
-        "radius": Key("the section radius for the default EA", DEFAULT_RADIUS, "> 0"),
+        "radius": Key("the section radius for the default EA (and with rod.E)", DEFAULT_RADIUS,
+                      "> 0; required with rod.E"),
+        "E": Key("Young's modulus E of the material", None,
+                 "> 0, a number; instead of rod.bending, rod.twisting and rod.stretching (not "
+                 "with any of them), with rod.G or rod.poisson and rod.radius r: a solid "
+                 "circular section, B = E π r⁴/4, C = G π r⁴/2, EA = E π r²"),
+        "G": Key("the shear modulus G of the material", None,
+                 "> 0, a number; with rod.E, instead of rod.poisson"),
+        "poisson": Key("the Poisson ratio ν of the material", None,
+                       "-1 < ν <= 0.5, a number; with rod.E, instead of rod.G: "
+                       "G = E / (2 (1 + ν))"),
         "shape": Key("the initial centerline", "straight",
                      '"straight" (along +z) or a .npy/.csv file of (edges + 1, 3) nodes '
                      "((edges, 3) for a closed rod); not with [lancret]"),
@@ -158,7 +171,13 @@ OVERRIDE_REPLACES: dict[str, tuple[str, ...]] = {
     "rod.bending": ("rod.bending1", "rod.bending2"),
     "rod.bending1": ("rod.bending",),
     "rod.bending2": ("rod.bending",),
+    # the material replaces the stiffnesses, ν and G each other
+    "rod.E": ("rod.bending", "rod.bending1", "rod.bending2", "rod.twisting", "rod.stretching"),
+    "rod.G": ("rod.poisson",),
+    "rod.poisson": ("rod.G",),
 }
+#: the material keys of [rod] (rod.E with rod.G or rod.poisson), instead of the stiffnesses
+PHYSICAL_KEYS = ("E", "G", "poisson")
 REQUIRED: dict[str, tuple[str, ...]] = {
     sec: tuple(k for k, key in keys.items() if key.required) for sec, keys in SCHEMA.items()
 }

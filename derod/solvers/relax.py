@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import logging
 from dataclasses import replace
 
 from derod.model.boundary import Boundary
 from derod.model.rod import Rod
 from derod.solvers import METHODS, RelaxResult
+
+log = logging.getLogger(__name__)
 
 
 def relax(rod: Rod, boundary: Boundary, method: str = "newton", **options) -> RelaxResult:
@@ -36,7 +39,10 @@ def relax(rod: Rod, boundary: Boundary, method: str = "newton", **options) -> Re
         fn = METHODS[method]
     except KeyError:
         raise ValueError(f"method must be one of {sorted(METHODS)}, got {method!r}") from None
+    log.info("relax: %s, %d edges%s", method, rod.n_edges, " (closed)" if rod.closed else "")
     result = fn(rod, boundary, **options)
+    log.info("relax: %s after %d iterations, residual %.3g, %.3g s: %s", result.outcome,
+             result.iterations, result.residual, result.wall_s, result.message)
     if result.rod.is_finite():
         return result
     return replace(result, rod=rod.copy(),

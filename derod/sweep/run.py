@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import contextlib
+import logging
 import os
+import time
 import uuid
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -14,6 +16,14 @@ from derod.scene.resources import check_memory
 from derod.sweep.case import _error_record, run_case, warmup
 from derod.sweep.spec import BLAS_ENV, SweepSpec
 from derod.sweep.store import ResultsWriter, latest_records
+
+log = logging.getLogger(__name__)
+
+#: the wall time (s) a new LocalCluster takes to start and warm its workers up, beyond the cases'
+#: own time: measured by benchmarks/bench_sweep_small.py on this project's 2-core machine
+#: (see docs/outputs.md). A default sweep (no workers given) runs its first case here and
+#: stays serial while the rest, at that case's time, would not save more than this.
+CLUSTER_OVERHEAD_S = 8.0
 
 # --------------------------------------------------------------------------------------------
 # running a sweep
@@ -29,6 +39,7 @@ class SweepSummary:
     repaired: bool = False
     run_id: str = ""
     workers: int = 0
+    why_serial: str = ""  # a default sweep run serially: why
 
     @property
     def ok(self) -> bool:
@@ -47,10 +58,13 @@ def run_sweep(spec: SweepSpec, workers: int | None = None, scheduler: str | None
               on_record: Callable[[dict], None] | None = None) -> SweepSummary:
     """Run every case of ``spec`` that has no record yet in ``spec.results``.
 
-    ``workers=0`` runs serially in this process; otherwise on a new ``LocalCluster`` with
-    ``workers`` single-threaded worker processes (default: one per core), or on the existing
-    cluster at ``scheduler``. ``retry_errors`` also re-runs cases whose last record has status
-    ``error``. Records are appended as each case finishes.
+    ``workers=0`` runs serially in this process; ``workers=N`` on a new ``LocalCluster`` with
+    N single-threaded worker processes, ``scheduler`` on that existing cluster. By default
+    (``workers=None``) the first case runs in this process and the rest run serially too when
+    a cluster (one worker per core) would not save more than :data:`CLUSTER_OVERHEAD_S` at that
+    case's wall time (:func:`cluster_pays`), else on the cluster. ``retry_errors`` also
+    re-runs cases whose last record has status ``error``. Records are appended as each case
+    finishes.
     """
     if workers is not None and workers < 0:
         raise DerodError(f"--workers must be >= 0, got {workers}")
@@ -99,6 +113,8 @@ def run_sweep(spec: SweepSpec, workers: int | None = None, scheduler: str | None
                 summary.workers = 0
                 for t in tasks:
                     record(run_case(t))
+            elif workers is None and scheduler is None:
+                summary.workers, summary.why_serial = _run_auto(tasks, record, run_id)
             else:
                 summary.workers = _run_distributed(tasks, workers, scheduler, record, run_id)
         finally:
@@ -112,6 +128,40 @@ def run_sweep(spec: SweepSpec, workers: int | None = None, scheduler: str | None
         path = Path(spec.results)
         if not existed and path.exists() and path.stat().st_size == 0:
             path.unlink()  # nothing ran (e.g. no scheduler): leave no empty results file
+
+
+def cluster_pays(remaining: int, case_s: float, workers: int) -> bool:
+    """Whether ``remaining`` cases of ``case_s`` seconds each finish sooner on a new cluster of
+    ``workers`` processes: the time saved, remaining·case_s·(1 − 1/workers), must exceed the
+    cluster's start-up :data:`CLUSTER_OVERHEAD_S`."""
+    if remaining < 2 or workers < 2:
+        return False
+    w = min(workers, remaining)
+    return remaining * case_s * (1.0 - 1.0 / w) > CLUSTER_OVERHEAD_S
+
+
+def _run_auto(tasks: list[dict], record: Callable[[dict], None], run_id: str
+              ) -> tuple[int, str]:
+    """The default: the first case here (timed, after loading the kernels), then the rest
+    serially or on a LocalCluster (:func:`cluster_pays`); (workers used, why serial)."""
+    warmup()
+    t0 = time.perf_counter()
+    record(run_case(tasks[0]))
+    case_s = time.perf_counter() - t0
+    rest = tasks[1:]
+    n = default_workers()
+    if not cluster_pays(len(rest), case_s, n):
+        why = (f"{len(tasks)} case{'s' if len(tasks) != 1 else ''} of about {case_s:.2g} s: a "
+               f"local cluster (start-up about {CLUSTER_OVERHEAD_S:g} s) would not be faster")
+        if n < 2:
+            why = "one core: a local cluster would not be faster"
+        log.info("sweep: serially (%s)", why)
+        for t in rest:
+            record(run_case(t))
+        return 0, why
+    log.info("sweep: first case took %.3g s; the other %d on a local cluster of %d workers",
+             case_s, len(rest), n)
+    return _run_distributed(rest, None, None, record, run_id), ""
 
 
 def _run_distributed(tasks: list[dict], workers: int | None, scheduler: str | None,

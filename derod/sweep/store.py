@@ -121,13 +121,13 @@ def latest_records(records: Iterable[dict]) -> dict[str, dict]:
 # --------------------------------------------------------------------------------------------
 # per-case mesh folders
 
-_SAFE = re.compile(r"[^A-Za-z0-9.+=-]")
+_SAFE = re.compile(r"[^A-Za-z0-9._+=-]")
 MAX_FOLDER = 100
 
 
 def mesh_folder(params: Mapping, case_id: str) -> str:
     """The folder name of a case's meshes, from its parameters: ``rod.length=10.0_lancret.M3=0.05``
-    (floats exactly, by ``repr``). Only ``A-Z a-z 0-9 . + = -`` are kept (no path separators,
+    (floats exactly, by ``repr``). Only ``A-Z a-z 0-9 . _ + = -`` are kept (no path separators,
     no leading dot); where a character had to be replaced, the name was cut at
     :data:`MAX_FOLDER` characters, or there are no parameters, ``_`` and the first 12 characters
     of the case_id are appended, so two cases never share a folder."""
