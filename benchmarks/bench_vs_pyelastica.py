@@ -74,8 +74,13 @@ def make_setup(length: float) -> Setup:
 
 
 def centerline_error(nodes: np.ndarray, su: Setup) -> float:
-    s = np.linspace(0.0, su.helix.length, N + 1)
-    return float(np.max(np.linalg.norm(nodes - su.helix.centerline(s), axis=1)) / su.helix.r0)
+    """max |x_i − X(s_i)| / r0 over the nodes at the rod's own arclengths s_i inside [0, L]
+    (centred clamps put the outer nodes half an edge beyond the ends: comparing node i with
+    X(i L/N) instead had a floor of h/(2 r0) = 0.025 at L = 20, above TARGET)."""
+    s = su.start.arclength_nodes()
+    inside = (s >= 0.0) & (s <= su.helix.length)
+    gap = nodes[inside] - su.helix.centerline(s[inside])
+    return float(np.max(np.linalg.norm(gap, axis=1)) / su.helix.r0)
 
 
 def median_time(fn, repeat: int = REPEAT):

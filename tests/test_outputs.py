@@ -78,7 +78,7 @@ def test_vtk_tube_has_active_outward_normals_and_field_data(tmp_path):
     su, rod = relaxed("fig1a", **{"rod.edges": 60, "rod.length": 20.0})
     paths = derod.write_vtk(rod, tmp_path, su.helix, su.boundary, tube_radius=0.1,
                             field_data={"energy": 1.5})
-    assert {p.name for p in paths} == {"rod.vtu", "tube.vtu", "closed_form.vtu"}
+    assert {p.name for p in paths} == {"rod.vtu", "rod.vtp", "tube.vtu", "closed_form.vtu"}
     reader = vtk.vtkXMLUnstructuredGridReader()
     reader.SetFileName(str(tmp_path / "tube.vtu"))
     reader.Update()

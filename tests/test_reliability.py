@@ -45,7 +45,7 @@ from derod.solvers.interrupt import READY_ENV
 DATA = Path(__file__).parent / "data" / "bad"
 RUNTIME = DATA / "runtime"
 REPO = Path(__file__).resolve().parents[1]
-RESULT_FILES = ("state.npz", "report.json", "rod.vtu", "tube.vtu", "closed_form.vtu")
+RESULT_FILES = ("state.npz", "report.json", "rod.vtu", "rod.vtp", "tube.vtu", "closed_form.vtu")
 # what atomic_write leaves behind when the process is killed: hidden, never a final name
 TEMP_NAME = re.compile(r"^\.(?P<name>[^/]+)\.tmp-[0-9a-f]{8}(\.\w+)?$")
 SMALL = ["fig1b", "--edges", "40", "--quiet"]
@@ -262,7 +262,7 @@ def test_iteration_limit(tmp_path, monkeypatch, capsys):
     start = setup(load_scene("fig1b", {"rod.edges": 40})).start
     rod, _, _ = load_state(tmp_path / "o" / "state.npz")
     assert not np.allclose(rod.nodes, start.nodes)  # the state after the iteration
-    assert set(report["files"]) == {"rod.vtu", "tube.vtu", "closed_form.vtu"}
+    assert set(report["files"]) == {"rod.vtu", "rod.vtp", "tube.vtu", "closed_form.vtu"}
 
 
 def test_a_start_that_overflows(tmp_path, monkeypatch, capsys):

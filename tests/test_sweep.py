@@ -338,7 +338,7 @@ critical = { param = "rod.length", values = [25.0, 31.0], extrapolate = true }
 
 
 def test_meshes_are_written_per_case(tmp_path):
-    path = write(tmp_path, TINY + '"rod.length" = 10.0\n[output]\nmeshes = true\n')
+    path = write(tmp_path, TINY + '[vary]\n"rod.length" = [10.0]\n[output]\nmeshes = true\n')
     rec = run_sweep(load_sweep(path), workers=0, progress=False).records[0]
     d = Path(rec["files"])
     # named by the case's parameters (not a hash), next to the default results file

@@ -69,6 +69,7 @@ def _fake_stability(out: Path) -> None:
                       {"fraction": 1.0, "first_critical": None}]}))
 
 
+@pytest.mark.slow  # subprocesses / a continuation: tens of seconds on a loaded machine
 def test_helix_stability_plot_writes_into_its_results_folder_not_docs(tmp_path):
     """`plot --out DIR` draws into DIR (the docs/ figures are replaced only with --docs)."""
     _fake_stability(tmp_path / "mine")
@@ -149,6 +150,7 @@ def test_helix_stability_is_a_percent_format_notebook():
     assert text.startswith("# %% [markdown]") and text.count("\n# %%") >= 2
 
 
+@pytest.mark.slow  # subprocesses / a continuation: tens of seconds on a loaded machine
 def test_the_sweep_subpackage_and_the_stability_sweep_do_not_clash():
     """Example 06 (derod.sweep, the subpackage) then 03 (the stability sweep) in one kernel."""
     code = (
@@ -254,6 +256,7 @@ def test_dynamics_frames_step_by_index_carry_their_time_and_have_tubes(tmp_path,
     assert times[0] == 0.0 and np.all(np.diff(times) > 0)
 
 
+@pytest.mark.slow  # subprocesses / a continuation: tens of seconds on a loaded machine
 def test_continuation_branch_ends_carry_the_fields_of_rod_vtu(tmp_path):
     """Below the Euler load (π²/4) the cantilever stays straight: the internal force on every
     edge is the end load, −λ e_z (n' = 0, n(L) = F), at the branch end's λ."""
