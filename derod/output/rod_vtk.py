@@ -26,6 +26,7 @@ x_{N−1} to x_0, the tube closes on itself (no caps), every vertex field is def
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -49,6 +50,8 @@ from derod.output.vtk import (
 )
 from derod.output.vtk import tube_radius as scaled_radius
 from derod.solvers.result import RelaxResult
+
+log = logging.getLogger(__name__)
 
 
 def _interior_edges_to_node(t: np.ndarray) -> np.ndarray:
@@ -177,6 +180,7 @@ def write_vtk(rod: Rod, out_dir: str | Path, helix: LancretHelix | None = None,
     pd, cd = rod_fields(rod, helix, boundary)
     polyline = write_polyline(out / "rod.vtp", rod.nodes, node_fields(rod, helix, boundary),
                               fd, note, closed=rod.closed)
+    log.info("write_vtk: %s (%d edges%s)", out, rod.n_edges, ", closed" if rod.closed else "")
     if rod.closed:
         nodal = node_fields(rod)
         radius = scaled_radius(nodal["B"], DEFAULT_RADIUS if tube_radius is None
