@@ -392,7 +392,7 @@ def test_a_rod_given_by_its_material_is_the_rod_of_its_stiffnesses(tmp_path):
      "rod.E conflicts with rod.twisting"),
     ({"rod.E": E, "rod.radius": R}, "exactly one of rod.G"),
     ({"rod.E": E, "rod.G": 1.0, "rod.poisson": NU, "rod.radius": R}, "not both"),
-    ({"rod.E": E, "rod.poisson": 0.7, "rod.radius": R}, "rod.poisson"),
+    ({"rod.E": E, "rod.poisson": 0.7, "rod.radius": R}, "Poisson ratio of an isotropic"),
     ({"rod.E": E, "rod.poisson": -1.0, "rod.radius": R}, "(-1, 0.5]"),
     ({"rod.E": -1.0, "rod.poisson": NU, "rod.radius": R}, "rod.E: must be > 0"),
     ({"rod.E": E, "rod.poisson": NU}, "rod.E needs rod.radius"),

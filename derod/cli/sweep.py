@@ -36,7 +36,8 @@ def add_args(p: argparse.ArgumentParser) -> None:
                    help="worker processes of a local dask cluster; 0 runs the cases serially "
                         "in this process; default: the first case runs here, and the rest "
                         "serially when a cluster with one worker per core would save less "
-                        "than its start-up (about 8 s: small sweeps), else on that cluster")
+                        "than its start-up cost (30 s, measured: docs/outputs.md), else on that "
+                        "cluster")
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="run on an existing dask cluster, e.g. tcp://10.0.0.1:8786")
     p.add_argument("--out", type=Path, metavar="FILE",

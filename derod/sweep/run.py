@@ -19,11 +19,13 @@ from derod.sweep.store import ResultsWriter, latest_records
 
 log = logging.getLogger(__name__)
 
-#: the wall time (s) a new LocalCluster takes to start and warm its workers up, beyond the cases'
-#: own time: measured by benchmarks/bench_sweep_small.py on this project's 2-core machine
-#: (see docs/outputs.md). A default sweep (no workers given) runs its first case here and
-#: stays serial while the rest, at that case's time, would not save more than this.
-CLUSTER_OVERHEAD_S = 8.0
+#: the wall time (s) a new LocalCluster costs beyond the cases' own time (start, spawn, warm-up):
+#: 73 s measured by benchmarks/bench_sweep_small.py on the shared 2-core machine under load
+#: (4 and 8 cases of 6 s: 2.98× and 2.29× slower than serial), 7 s implied by
+#: benchmarks/bench_sweep.py on it when quiet (112 cases: 40.7 s on 2 workers, 67.5 s serial);
+#: 30 s chooses right in all three (docs/outputs.md). A default sweep (no workers given) runs
+#: its first case here and stays serial while the rest would not save more than this.
+CLUSTER_OVERHEAD_S = 30.0
 
 # --------------------------------------------------------------------------------------------
 # running a sweep
