@@ -121,8 +121,10 @@ class _Simulator(ea.BaseSystemCollection, ea.Constraints, ea.Damping):
 
 def pyelastica_sim(su: Setup, damping: float):
     """A finalized PyElastica simulation on derod's perturbed start, and its rod."""
-    length = su.helix.length
-    s = np.linspace(0.0, length, N + 1)
+    # derod's clamps are centred: the end nodes sit half an edge beyond s = 0 and s = L, so the
+    # PyElastica rod spans the same nodes (length L + h, its arclengths s from −h/2), not L
+    s = su.start.arclength_nodes()
+    length = float(s[-1] - s[0])
     sm = 0.5 * (s[:-1] + s[1:])
     density = 1.0 / (np.pi * PE_RADIUS**2)  # unit mass per length, as derod's dynamics
     rod = ea.CosseratRod.straight_rod(
