@@ -301,7 +301,9 @@ def place_clamp(rod, side: str, position=None, frame=None, ramp: bool = True,
     the clamped edge is the family's, not the old one stretched); the angle is chosen nearest
     its current value (so steps below π keep the winding). ``ramp``: the free nodes follow the
     end point's displacement linearly in the node index (a better start for a translated
-    clamp)."""
+    clamp). The ramp is 0 on both nodes of the other end edge and 1 on both nodes of this
+    one, so the edge of a clamp at the other end is left exactly where it is (nodes and
+    angle): a held edge is never moved by the start guess of another clamp's motion."""
     n = rod.n_edges
     i, k, j = clamp_edge(n, side)
     c, R = clamp_frame(rod, side)
@@ -311,7 +313,7 @@ def place_clamp(rod, side: str, position=None, frame=None, ramp: bool = True,
                        else length)
     shift = pos - c
     if ramp and np.any(shift != 0.0):
-        w = np.arange(n + 1) / n
+        w = np.clip((np.arange(n + 1) - 1.0) / (n - 2), 0.0, 1.0)  # nodes 0, 1 → 0; N−1, N → 1
         w = 1.0 - w if side == "start" else w
         rod.nodes += w[:, None] * shift[None, :]
     rod.nodes[i] = pos - half * Rn[:, 2]

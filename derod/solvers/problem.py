@@ -59,6 +59,15 @@ class Problem:
         self.boundary = boundary
         self.energy = RodEnergy(self.rod, boundary)
         self.lo, self.hi = boundary.free_range(self.rod.n_edges, self.rod.closed)
+        if _translates_a_clamp(rod, boundary):
+            # the ramp of a moved clamp stretches or compresses every free edge (a clamped–
+            # clamped rod shortened by 20 % starts 20 % compressed, the straight saddle's
+            # neighbourhood): start from the same shape put back on its rest lengths, which
+            # bends it along the perturbation, when that lowers the energy. Held nodes stay.
+            rested = self.start_at_rest_lengths(self.rod, iterations=30)
+            if rested is not None:
+                self.rod = rested
+                self.energy.rod = self.rod
         self.n_evaluations = 0
         self.t0 = time.perf_counter()
         self.last_finite = self.rod.copy()  # returned instead of a state that became NaN/inf
@@ -281,6 +290,19 @@ class Problem:
             min_distance=contact.min_distance, contact_radius=contact.contact_radius,
             self_intersecting=contact.self_intersecting, **extra,
         )
+
+
+def _translates_a_clamp(rod: Rod, boundary: Boundary) -> bool:
+    """A clamp of ``boundary`` has a ``position`` away from where that end of ``rod`` is."""
+    if rod.closed:
+        return False
+    for side, end in (("start", boundary.start), ("end", boundary.end)):
+        if end.kind == "clamp" and end.position is not None:
+            i, k, _ = clamp_edge(rod.n_edges, side)
+            point = 0.5 * (rod.nodes[i] + rod.nodes[k])
+            if np.any(np.asarray(end.position) != point):
+                return True
+    return False
 
 
 def roundoff_floor(rod: Rod) -> float:
