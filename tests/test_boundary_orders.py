@@ -343,3 +343,57 @@ def test_scene_displacement_on_a_free_end_names_the_key():
                                                   start_turn=(0.0, 0.0, 0.3)))
     moved = _moved(CANTILEVER, rod, ok)
     np.testing.assert_allclose(moved.start.position, (0.1, 0.0, 0.0), atol=1e-15)
+
+
+# ------------------------------------------------------------------ moved clamps (issue 25)
+@pytest.mark.parametrize("moves", [{"end": (0.0, 0.0, -0.2)}, {"start": (0.0, 0.0, 0.2)},
+                                   {"start": (0.05, 0.0, 0.1), "end": (0.0, -0.1, -0.1)}])
+@pytest.mark.parametrize("seed, amplitude", [(0, 0.01), (3, 0.05), (7, 0.0)])
+def test_the_start_guess_puts_every_held_dof_where_its_clamp_says(moves, seed, amplitude):
+    """Both clamps' nodes and edge angles exactly as the clamps say, whatever the start:
+    the unmoved clamp where the scene put it, the moved one displaced by its displacement.
+    (Before: the ramp moved node 1 of the fixed start clamp by Δ/N, strain −0.196 at N = 50.)"""
+    from derod.scene.load import scene_from_dict
+    from derod.scene.setup import setup
+    from derod.solvers.problem import Problem
+
+    n = 50
+    data = {"rod": {"length": 1.0, "edges": n, "bending": 1.0, "twisting": 1.0,
+                    "stretching": 1e6, "shape": "straight", "rest": "straight"},
+            "boundary": {"start": "clamp", "end": "clamp",
+                         **{f"{k}_displacement": list(v) for k, v in moves.items()}},
+            "start": {"perturbation": amplitude, "seed": seed}}
+    su = setup(scene_from_dict(data))
+    p = Problem(su.start, su.boundary)
+    d1_rod, _ = su.rod.material_frame()
+    d1, _ = p.rod.material_frame()
+    for side, nodes, edge in (("start", [0, 1], 0), ("end", [n - 1, n], n - 1)):
+        shift = np.asarray(moves.get(side, (0.0, 0.0, 0.0)))
+        assert np.max(np.abs(p.rod.nodes[nodes] - (su.rod.nodes[nodes] + shift))) < 1e-14
+        assert np.max(np.abs(d1[edge] - d1_rod[edge])) < 1e-14
+    # the held edges are unstrained, and so (to the perturbation) is the start
+    assert abs(p.rod.strain()[0]) < 1e-13 and abs(p.rod.strain()[-1]) < 1e-13
+
+
+@pytest.mark.parametrize("side", ["end", "start"])
+def test_moved_clamp_post_buckled_elastica_is_second_order(side):
+    """`derod relax` on a clamped–clamped scene shortened by 0.2 L through
+    boundary.<side>_displacement: the compressive force and the clamp moment against the
+    shooting of the planar elastica in tests/classical_checks.py (independent of derod), order
+    ≥ 1.8 at N = 50, 100, 200; the clamp edges unstrained, energy.stretch below the axial P²L/2EA.
+    (Before: stretch 392, 198, 99.5 and mid-span errors of order 1.)"""
+    import classical_checks as cc
+
+    P, M = cc.clamped_clamped_elastica()
+    eP, eM = [], []
+    for n in (50, 100, 200):
+        rep = cc.moved_clamp_run(n, side)
+        eP.append(cc.moved_clamp_force(n, side) - P)
+        eM.append(cc.moved_clamp_moment(n, side) - M)
+        # the stretch energy is that of the elastica's own axial strain −P cos θ/EA, at most
+        # P²L/2EA = 9.6e-4 (before: 392 at N = 50, the start clamp edge at strain −0.196)
+        assert 0 < rep["energy"]["stretch"] < 0.5 * P**2 * L / cc.EA_STIFF, rep["energy"]
+        assert rep["errors"]["max_strain"] < 2 * P / cc.EA_STIFF
+    assert abs(eP[-1]) < 1e-2 * P and abs(eM[-1]) < 1e-3 * M, (eP, eM)
+    assert cc.order(eP[:2]) >= 1.8 and cc.order(eP) >= 1.8, eP
+    assert cc.order(eM[:2]) >= 1.8 and cc.order(eM) >= 1.8, eM
