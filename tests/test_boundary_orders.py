@@ -196,11 +196,15 @@ def test_end_couple_bends_a_cantilever_into_a_circle(mlb):
         rod = Rod.straight(L, n, B, B, boundary=CANTILEVER)
         rod = _load_steps(rod, lambda f: Boundary(End("clamp"),
                                                   End("free", couple=(0, f * M, 0))), 6)
-        errs.append(np.hypot(rod.nodes[-1, 0] - xe, rod.nodes[-1, 2] - ze))
+        # the loaded end is centred on s = L (Boundary.centred): the end point is the
+        # midpoint of the last edge, whose frame is the end frame
+        assert abs(rod.arclength_nodes()[-1] - (L + 0.5 * rod.rest_lengths[-1])) < 1e-12
+        tip = 0.5 * (rod.nodes[-1] + rod.nodes[-2])
+        errs.append(np.hypot(tip[0] - xe, tip[2] - ze))
         assert np.max(np.abs(rod.strain())) < 1e-9
         t = rod.tangents()[-1]
-        phi_end = np.arctan2(t[0], t[2])  # at s = L − h/2: M (L − h/2)/B
-        assert abs(phi_end - M * (L - 0.5 * rod.rest_lengths[-1]) / B) < 1e-3 * mlb
+        phi_end = np.arctan2(t[0], t[2])  # at s = L: M L/B, to O(h²) (before: M (L − h/2)/B)
+        assert abs(phi_end - M * L / B) < M * L / B * (M * rod.rest_lengths[-1] / B) ** 2
         kappa = rod.curvature()
         assert np.ptp(kappa) < 1e-8 * M
     assert errs[-1] < 1e-4
@@ -254,8 +258,10 @@ def test_rotating_a_clamp_by_2pi_about_its_tangent_and_back_returns_to_the_start
     n = 40
     bc0 = Boundary(End("clamp"), End("clamp", position=(0.25, 0.0, 0.9)))
     rod = Rod.straight(L, n, B, B, boundary=Boundary.clamped())
-    start = relax(rod, bc0, "newton", tol=1e-10)
-    assert start.success, start.message
+    # a stable start (Newton from the straight rod finds a planar saddle of Morse index 2;
+    # until the start clamp edge was held exactly, it found a state with that edge tilted)
+    start = relax(rod, bc0, "minimize", tol=1e-10, max_iter=2000)
+    assert start.success and start.positive_definite, start.message
     point, frame = clamp_frame(start.rod, "end")
     axis = tuple(frame[:, 2])
     there = continue_branch(start.rod, bc0, "end_turn", 0.0, 2 * np.pi, ds=0.3,
@@ -397,3 +403,49 @@ def test_moved_clamp_post_buckled_elastica_is_second_order(side):
     assert abs(eP[-1]) < 1e-2 * P and abs(eM[-1]) < 1e-3 * M, (eP, eM)
     assert cc.order(eP[:2]) >= 1.8 and cc.order(eP) >= 1.8, eP
     assert cc.order(eM[:2]) >= 1.8 and cc.order(eM) >= 1.8, eM
+
+
+# ------------------------------------------------------------------ one model (issue 27)
+def test_api_cantilever_without_boundary_is_second_order_and_equals_the_scene_path():
+    """`Rod.straight(1, N, 1, 1)` relaxed under a separate Boundary(clamp, free + tip force):
+    the rod records that its nodes sit at i L/N and the solve re-places it for the clamp,
+    so the tip converges at second order against the extensible elastica (solve_bvp in
+    tests/classical_checks.py) and equals the scene file's answer. (Before: errors 1.5e-2,
+    7.5e-3 at N = 100, 200, order 1.)"""
+    import classical_checks as cc
+
+    errs = [cc.api_cantilever_error(n) for n in (100, 200, 400)]
+    assert errs[-1] < 1e-5, errs
+    assert all(q >= 3.5 for q in _ratios(errs)), errs
+    rep = cc.relax_scene(
+        "[rod]\nlength = 1.0\nedges = 100\nbending = 1.0\ntwisting = 1.0\n"
+        "shape = \"straight\"\nrest = \"straight\"\n[boundary]\nstart = \"clamp\"\n"
+        f"end = \"free\"\nend_force = [{cc.API_TIP_LOAD}, 0.0, 0.0]\n", 100)
+    assert np.max(np.abs(np.asarray(rep["tip"]) - cc.api_cantilever_tip(100))) < 1e-10
+
+
+def test_a_rod_built_for_other_supports_is_re_placed_or_refused():
+    from derod.model.placement import fit_to, placement_of
+
+    bc = Boundary.clamped()
+    rod = Rod.straight(L, 20, B, B)
+    assert placement_of(rod) == (False, False)
+    fitted = fit_to(rod, bc)
+    built = Rod.straight(L, 20, B, B, boundary=bc)
+    assert placement_of(fitted) == placement_of(built) == (True, True)
+    assert np.max(np.abs(fitted.nodes - built.nodes)) < 1e-14
+    assert np.max(np.abs(fitted.rest_lengths - built.rest_lengths)) < 1e-15
+    assert fitted.s_start == built.s_start
+    assert fit_to(built, bc) is built  # placed already: unchanged
+    # and back: the free rod again, with a stiffness profile resampled at its midpoints
+    graded = Rod.straight(L, 20, lambda s: 1 + s, B, boundary=bc)
+    back = fit_to(graded, CANTILEVER.__class__(End("free"), End("free")))
+    assert np.max(np.abs(back.B - (1 + back.arclength_edges()))) < 1e-12
+    # a rod it cannot re-place (curved rest shape) is refused with the way out
+    curved = Rod.straight(L, 20, B, B)
+    curved.rest_kappa[:, 1] = 0.1
+    with pytest.raises(DerodError, match="boundary="):
+        fit_to(curved, bc)
+    # a rod without the record (its author placed the nodes) is taken as it is
+    own = Rod.from_nodes(rod.nodes, B, B)
+    assert fit_to(own, bc) is own

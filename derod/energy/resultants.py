@@ -54,9 +54,9 @@ def internal_resultants(rod: Rod, boundary: Boundary | None = None
     tw = np.cumsum((gth[:, None] * t)[::-1], axis=0)[::-1]  # Σ_{j' ≥ j} (∂E/∂θ^j') t^j'
     force = S[1:].copy()  # edge j: Σ_{k > j}
     if boundary is not None and n >= 3:
-        if boundary.start.kind == "clamp":
+        if boundary.centred[0]:
             force[0] = force[1]
-        if boundary.end.kind == "clamp":
+        if boundary.centred[1]:
             force[n - 1] = force[n - 2]
     moment = np.zeros((n + 1, 3))
     i = np.arange(1, n)

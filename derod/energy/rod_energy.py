@@ -229,8 +229,13 @@ def load_vector(rod: Rod, boundary: Boundary) -> np.ndarray:
     f = np.zeros(rod.n_dofs)
     if rod.closed:  # no ends, no distributed load (Boundary.check)
         return f
-    for end, node in ((boundary.start, 0), (boundary.end, n)):
-        f[4 * node : 4 * node + 3] += np.asarray(end.force)
+    # the end force acts at the end point: the end node, or the midpoint of a centred end
+    # edge (half on each of its nodes: the potential −F·(x_a + x_b)/2)
+    for end, nodes, centred in ((boundary.start, (0, 1), boundary.centred[0]),
+                                (boundary.end, (n, n - 1), boundary.centred[1])):
+        on = nodes if centred else nodes[:1]
+        for node in on:
+            f[4 * node : 4 * node + 3] += np.asarray(end.force) / len(on)
     if boundary.load is not None:
         fx, _ = unpack_q(f)
         fx += lumped_load(rod, boundary)

@@ -6,14 +6,18 @@ point (the edge midpoint) and the whole end frame (d1, d2, t). Optional: an abso
 ``position`` of the clamp point, an absolute ``orientation`` of its frame, and a prescribed
 ``rotation`` of the end about its tangent (relative, applied once). ``pin``: the end node
 sits at the end point and is held. ``free``: nothing is held. Loads on a non-clamped end: a
-dead ``force`` on the end node and a conservative ``couple`` (see
-:mod:`derod.energy.rod_energy`). Along the rod: a dead load per unit length (:class:`LineLoad`,
-``Boundary(load=...)``), lumped on the nodes with the weights of
-:meth:`Boundary.load_weights`. Fixed unknowns are always a prefix and a suffix of ``q``, so
-the free unknowns are one contiguous range and the reduced Hessian stays banded.
+dead ``force`` at the end point and a conservative ``couple`` (see
+:mod:`derod.energy.rod_energy`). A free end with a couple is centred like a clamp (its edge's
+frame is the end frame the couple turns), and its force then acts at the end point, the
+edge midpoint (half on each node); otherwise the end point is the end node. Along the rod:
+a dead load per unit length (:class:`LineLoad`, ``Boundary(load=...)``), lumped on the nodes
+with the weights of :meth:`Boundary.load_weights`. Fixed unknowns are always a prefix and a
+suffix of ``q``, so the free unknowns are one contiguous range and the reduced Hessian stays
+banded.
 
-Placement: with ``c`` clamped ends, N edges of length h = L/(N − c/2) cover [0, L] plus half
-an edge beyond each clamp (:meth:`Boundary.node_arclengths`).
+Placement: with ``c`` centred ends (:attr:`Boundary.centred`: clamps, free ends with a
+couple), N edges of length h = L/(N − c/2) cover [0, L] plus half an edge beyond each
+(:meth:`Boundary.node_arclengths`).
 """
 
 from __future__ import annotations
@@ -202,9 +206,10 @@ class Boundary:
         w = np.zeros(le.shape[0] + 1)
         w[:-1] += 0.5 * le
         w[1:] += 0.5 * le
-        if self.start.kind == "clamp":
+        start, end = self.centred
+        if start:
             w[0] = 0.0
-        if self.end.kind == "clamp":
+        if end:
             w[-1] = 0.0
         return w
 
@@ -227,7 +232,7 @@ class Boundary:
             if n_edges < 3:
                 raise DerodError(f"a closed rod needs at least 3 edges, got {n_edges}")
             return
-        need = 4 if (self.start.kind == "clamp" and self.end.kind == "clamp") else 3
+        need = 4 if all(self.centred) else 3
         if n_edges < need:
             raise DerodError(
                 f"boundary {self.start.kind}/{self.end.kind} needs at least {need} edges, "
@@ -244,17 +249,27 @@ class Boundary:
         hi = {"clamp": n - 7, "pin": n - 3, "free": n}[self.end.kind]
         return lo, hi
 
+    @property
+    def centred(self) -> tuple[bool, bool]:
+        """(start, end): whether that end edge is centred on its end point rather than
+        ending on a node — the placement of the nodes these supports need
+        (:mod:`derod.model.placement`). An end whose frame is held (a clamp) or loaded (a free
+        end with a couple) is centred: the end edge's frame is then the frame at s = 0 or L
+        (docs/physics.md §4). A pin holds its node, so a pinned end ends on it."""
+        return tuple(e.kind == "clamp" or (e.kind == "free" and any(e.couple))
+                     for e in (self.start, self.end))
+
     def edge_length(self, length: float, n_edges: int) -> float:
-        """Edge length h = L/(N − c/2) for c clamped ends (each clamp edge is centred on its
+        """Edge length h = L/(N − c/2) for c centred ends (each such edge is centred on its
         end point, so half of it lies beyond [0, L])."""
-        c = (self.start.kind == "clamp") + (self.end.kind == "clamp")
+        c = sum(self.centred)
         return float(length) / (n_edges - 0.5 * c)
 
     def node_arclengths(self, length: float, n_edges: int) -> np.ndarray:
         """Arclengths of the N+1 nodes (N+1,): s_i = s_0 + i h, s_0 = −h/2 after a clamp,
         else 0; the last node is at L (+h/2 after a clamp)."""
         h = self.edge_length(length, n_edges)
-        s0 = -0.5 * h if self.start.kind == "clamp" else 0.0
+        s0 = -0.5 * h if self.centred[0] else 0.0
         # the same sum as Rod.arclength_nodes, so both agree to the last bit
         return s0 + np.concatenate([[0.0], np.cumsum(np.full(n_edges, h))])
 

@@ -14,6 +14,7 @@ from derod.kernels.frames import transport_rows
 from derod.model.boundary import Boundary
 from derod.model.lancret import LancretHelix
 from derod.model.lengths import integrate_lengths, project_to_lengths
+from derod.model.placement import record
 from derod.model.rod import DEFAULT_RADIUS, Rod
 
 
@@ -160,6 +161,7 @@ def rod_on_helix(
         rod.set_rest_from(rest)
     rod.rest_lengths = np.full(n_edges, h)
     rod.s_start = float(s[0])
+    record(rod, boundary)
     rod.meta["lancret"] = {"M3": helix.M3, "kappa0": helix.kappa0, "K0": helix.K0,
                            "length": L}
     return rod

@@ -177,7 +177,9 @@ class Rod:
         ``boundary`` (a :class:`~derod.model.boundary.Boundary`) places the nodes for its end
         conditions (:meth:`~derod.model.boundary.Boundary.node_arclengths`: a clamped end edge
         is centred on its end point, docs/physics.md §4). Without it the nodes sit at
-        s_i = i L/N (right for pinned and free ends only). ``B``, ``C``, ``EA`` (and ``B2`` of an
+        s_i = i L/N; the rod records which placement it has (:mod:`derod.model.placement`),
+        so a solve under other supports re-places it first: building with or without
+        ``boundary`` gives the same model. ``B``, ``C``, ``EA`` (and ``B2`` of an
         anisotropic rod, as in :meth:`from_nodes`) may be callables of s, sampled at the edge
         midpoints. ``director``: the material d1 of every edge (projected normal to +z; default
         +x, so d2 = +y).
@@ -198,6 +200,9 @@ class Rod:
         rod = cls.from_nodes(x, B, C, EA, d1_first=director, rest="straight", radius=radius,
                              B2=B2)
         rod.s_start = float(z[0])
+        from derod.model.placement import record  # (placement imports this module)
+
+        record(rod, boundary)
         return rod
 
     @classmethod

@@ -10,6 +10,7 @@ from derod.energy.banded import cholesky_solve, lu_solve, reduce_band, shift_ban
 from derod.energy.rod_energy import Evaluation, RodEnergy, lumped_load
 from derod.model.boundary import Boundary, clamp_edge, place_clamp
 from derod.model.lengths import length_multipliers, project_to_lengths, tangent_moves
+from derod.model.placement import fit_to
 from derod.model.rod import Rod
 from derod.solvers.contact import self_contact
 from derod.solvers.result import MESSAGES, ROUNDOFF_FACTOR, RelaxResult, Status, message_for
@@ -55,19 +56,10 @@ class Problem:
 
     def __init__(self, rod: Rod, boundary: Boundary, tol: float | None = None,
                  rtol: float = DEFAULT_RTOL):
-        self.rod = apply_end_rotations(rod, boundary)
+        self.rod = apply_end_rotations(fit_to(rod, boundary), boundary)
         self.boundary = boundary
         self.energy = RodEnergy(self.rod, boundary)
         self.lo, self.hi = boundary.free_range(self.rod.n_edges, self.rod.closed)
-        if _translates_a_clamp(rod, boundary):
-            # the ramp of a moved clamp stretches or compresses every free edge (a clamped–
-            # clamped rod shortened by 20 % starts 20 % compressed, the straight saddle's
-            # neighbourhood): start from the same shape put back on its rest lengths, which
-            # bends it along the perturbation, when that lowers the energy. Held nodes stay.
-            rested = self.start_at_rest_lengths(self.rod, iterations=30)
-            if rested is not None:
-                self.rod = rested
-                self.energy.rod = self.rod
         self.n_evaluations = 0
         self.t0 = time.perf_counter()
         self.last_finite = self.rod.copy()  # returned instead of a state that became NaN/inf
@@ -290,19 +282,6 @@ class Problem:
             min_distance=contact.min_distance, contact_radius=contact.contact_radius,
             self_intersecting=contact.self_intersecting, **extra,
         )
-
-
-def _translates_a_clamp(rod: Rod, boundary: Boundary) -> bool:
-    """A clamp of ``boundary`` has a ``position`` away from where that end of ``rod`` is."""
-    if rod.closed:
-        return False
-    for side, end in (("start", boundary.start), ("end", boundary.end)):
-        if end.kind == "clamp" and end.position is not None:
-            i, k, _ = clamp_edge(rod.n_edges, side)
-            point = 0.5 * (rod.nodes[i] + rod.nodes[k])
-            if np.any(np.asarray(end.position) != point):
-                return True
-    return False
 
 
 def roundoff_floor(rod: Rod) -> float:
