@@ -38,9 +38,17 @@ class Check:
     reference: Callable[[], float]
     measure: Callable[[int], float]
     test_edges: tuple[int, int, int] = (50, 100, 200)
+    #: (edges, values) at N, 2N, 4N from one run, for a measurement made that way (a
+    #: critical value located by `derod stability --extrapolate`); None: ``measure`` each N
+    series: Callable[[int], tuple[list[int], list[float]]] | None = None
 
-    def error(self, n: int) -> float:
-        return self.measure(n) - self.reference()
+    def errors(self, ns) -> tuple[list[int], list[float]]:
+        """(edges, errors) at N, 2N, 4N starting from ns[0] (``series``) or at ``ns``."""
+        if self.series is not None:
+            edges, values = self.series(ns[0])
+        else:
+            edges, values = list(ns), [self.measure(n) for n in ns]
+        return edges, [v - self.reference() for v in values]
 
 
 def order(errors) -> float:
@@ -164,6 +172,63 @@ def elastica_tip(alpha: float, EA: float) -> tuple[float, float]:
     return x, z
 
 
+def load_steps(rod, make_boundary, steps: int):
+    """Newton through ``steps`` equal load steps, make_boundary(fraction) each; the rod."""
+    from derod.solvers.relax import relax
+
+    for k in range(1, steps + 1):
+        res = relax(rod, make_boundary(k / steps), "newton", tol=1e-10, max_iter=100)
+        assert res.success or res.residual <= 10 * res.residual_floor, res.message
+        rod = res.rod
+    return rod
+
+
+CANTILEVER_RADIUS = 0.005  # EA = 1.6e5 B: the unstrained outer half clamp edge is negligible
+
+
+@cache
+def cantilever_rod(n: int, alpha: float):
+    """A cantilever (clamp at s = 0, rod along +z) under the dead tip force α B/L² x̂, in 8
+    load steps; the relaxed rod."""
+    from derod.model.boundary import Boundary, End
+    from derod.model.rod import Rod
+
+    bc = Boundary(End("clamp"), End("free"))
+    rod = Rod.straight(L, n, B, B, radius=CANTILEVER_RADIUS, boundary=bc)
+    return load_steps(rod, lambda f: Boundary(End("clamp"),
+                                              End("free", force=(f * alpha, 0, 0))), 8)
+
+
+def cantilever_tip_error(n: int, alpha: float) -> float:
+    """|tip − elastica tip| of :func:`cantilever_rod`."""
+    xe, ze = elastica_tip(alpha, 4 * B / CANTILEVER_RADIUS**2)
+    tip = cantilever_rod(n, alpha).nodes[-1]
+    return float(np.hypot(tip[0] - xe, tip[2] - ze))
+
+
+# ------------------------------------------------------------------ circle under an end couple
+@cache
+def circle_rod(n: int, mlb: float):
+    """A cantilever under the end couple M = mlb B/L about +y, in 6 load steps: an arc of
+    curvature M/B (the loaded end edge centred on s = L)."""
+    from derod.model.boundary import Boundary, End
+    from derod.model.rod import Rod
+
+    M = mlb * B / L
+    rod = Rod.straight(L, n, B, B, boundary=Boundary(End("clamp"), End("free")))
+    return load_steps(rod, lambda f: Boundary(End("clamp"), End("free", couple=(0, f * M, 0))),
+                      6)
+
+
+def circle_tip_error(n: int, mlb: float) -> float:
+    """|end point − (B/M)(1 − cos(ML/B), 0, sin(ML/B))|, the end point the midpoint of the
+    centred last edge."""
+    rod = circle_rod(n, mlb)
+    xe, ze = (1 - np.cos(mlb)) / mlb * L, np.sin(mlb) / mlb * L
+    tip = 0.5 * (rod.nodes[-1] + rod.nodes[-2])
+    return float(np.hypot(tip[0] - xe, tip[2] - ze))
+
+
 API_TIP_LOAD = 1.0  # P L²/B of the API cantilever (issue 27)
 
 
@@ -190,12 +255,73 @@ def api_cantilever_error(n: int) -> float:
     return float(np.hypot(tip[0] - xe, tip[2] - ze))
 
 
+# ------------------------------------------------------------------ the axial end couple
+_AXIAL_COUPLE_SCENE = """title = "cantilever under an axial end couple"
+[rod]
+length = 3.0
+edges = 52
+bending = 1.0
+twisting = 1.0
+stretching = 1e5
+shape = "straight"
+rest = "straight"
+[boundary]
+start = "clamp"
+end = "free"
+end_couple = [0.0, 0.0, 1.0]
+"""
+
+
+@cache
+def axial_couple_critical(n: int = 52) -> dict:
+    """The critical length of a cantilever (B = 1, EA = 1e5) under the axial end couple
+    M = 1, i.e. the critical M L/B, located by ``derod stability --sweep rod.length=2.9:3.4:3
+    --extrapolate`` with ``n`` edges at L = 3: its ``extrapolated`` record (values at h, h/2,
+    h/4, observed order, Richardson value)."""
+    from derod.cli.main import main
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "scene.toml"
+        path.write_text(_AXIAL_COUPLE_SCENE)
+        out = Path(tmp) / "out"
+        status = main(["stability", str(path), "--edges", str(n), "--sweep",
+                       "rod.length=2.9:3.4:3", "--extrapolate", "--out", str(out), "--force",
+                       "--quiet"])
+        data = json.loads((out / "stability.json").read_text())
+    assert status == 0, data
+    (crit,) = data["critical"]
+    return crit["extrapolated"]
+
+
+def semi_tangential_critical() -> float:
+    """Critical M L/B of a cantilever under a semi-tangential end couple (moment
+    M(t₀ + t(L))/2 to first order). With u = t⊥ (complex) and no force, the internal moment
+    B i u' + M u is constant and equals the end's transverse moment M u(L)/2; with u(0) = 0,
+    u = (c/M)(1 − e^{iMs/B}), and a nontrivial c needs 1 − e^{ik} = 2, k = ML/B: the first
+    root of Im e^{ik} = 0 with Re e^{ik} = −1 (π). A follower couple (transverse moment
+    M u(L)) would need e^{ik} = 0 and an axial one (0) c = 0: neither has a static critical
+    load."""
+    k = brentq(np.sin, 3.0, 3.3, xtol=1e-15)
+    assert abs(1 - np.exp(1j * k) - 2) < 1e-12
+    return float(k)
+
+
 # ------------------------------------------------------------------ the table
 def checks() -> list[Check]:
     """Every classical check of this module, in table order."""
     P = lambda: clamped_clamped_elastica()[0]  # noqa: E731
     M = lambda: clamped_clamped_elastica()[1]  # noqa: E731
     out = []
+    for alpha in (1.0, 10.0):
+        out.append(Check(
+            f"cantilever, dead tip force P L²/B = {alpha:g} (EA = 1.6e5), |tip − exact|",
+            "solve_bvp of the extensible elastica", lambda: 0.0,
+            lambda n, a=alpha: cantilever_tip_error(n, a), (100, 200, 400)))
+    for mlb in (1.0, 3.0):
+        out.append(Check(
+            f"cantilever under an end couple M L/B = {mlb:g}, |end point − exact|",
+            "circle of curvature M/B", lambda: 0.0,
+            lambda n, m=mlb: circle_tip_error(n, m), (100, 200, 400)))
     for side in ("end", "start"):
         out.append(Check(
             f"clamped–clamped elastica, `derod relax` with {side}_displacement Δ = 0.2 L, "
@@ -205,6 +331,12 @@ def checks() -> list[Check]:
         out.append(Check(
             f"the same, clamp moment M L/B ({side}_displacement)",
             "the same shooting", M, lambda n, side=side: moved_clamp_moment(n, side)))
+    out.append(Check(
+        "cantilever under an axial end couple M (EA = 1e5), critical M L/B by `derod stability "
+        "--sweep rod.length --extrapolate`",
+        "semi-tangential couple: 1 − e^{iML/B} = 2, π", semi_tangential_critical,
+        lambda n: axial_couple_critical(n)["values"][0], (52, 104, 208),
+        series=lambda n: (axial_couple_critical(n)["edges"], axial_couple_critical(n)["values"])))
     out.append(Check(
         "cantilever by the API, `Rod.straight(1, N, 1, 1)` + a separate Boundary, tip load "
         "P L²/B = 1, |tip − exact|",

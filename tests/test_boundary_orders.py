@@ -1,7 +1,9 @@
 """Clamps at s = 0 and s = L, end loads, moving clamps: against classical solutions
-(docs/physics.md §4, §7). Every reference value is computed here, independently of derod:
-solve_bvp for the (extensible) elastica, closed forms for the Euler loads, the cos·cosh
-frequencies, the circle under an end couple and the torsional mode.
+(docs/physics.md §4, §7). Every reference value is computed here or in
+tests/classical_checks.py (shared with the table of docs/validation.md), independently of
+derod: solve_bvp and shooting for the (extensible) elastica, closed forms for the Euler loads,
+the cos·cosh frequencies, the circle under an end couple, the semi-tangential couple's
+threshold and the torsional mode.
 
 Axial stretching: derod's rod is extensible (EA = 4B/r²). Where a prestress enters, the
 classical solution used is the extensible, shear-rigid one (x' = (1 + ε) t, ε = n·t/EA, bending
@@ -12,9 +14,9 @@ from __future__ import annotations
 
 from types import SimpleNamespace
 
+import classical_checks as cc
 import numpy as np
 import pytest
-from scipy.integrate import quad, solve_bvp
 from scipy.optimize import brentq
 
 from derod.analysis.continuation import continue_branch
@@ -35,52 +37,16 @@ def _ratios(errs):
     return [abs(a) / abs(b) for a, b in zip(errs[:-1], errs[1:], strict=True)]
 
 
-def _load_steps(rod, make_boundary, steps):
-    for k in range(1, steps + 1):
-        res = relax(rod, make_boundary(k / steps), "newton", tol=1e-10, max_iter=100)
-        assert res.success or res.residual <= 10 * res.residual_floor, res.message
-        rod = res.rod
-    return rod
-
-
 # ------------------------------------------------------------------ elastica cantilever
-def elastica_tip(alpha: float, EA: float) -> tuple[float, float]:
-    """Tip (x, z) of a cantilever along +z clamped at 0 with a dead tip force P x̂,
-    α = P L²/B: B ψ'' + (1 + ε) P cos ψ = 0, ε = P sin ψ / EA, ψ(0) = 0, ψ'(L) = 0."""
-    P = alpha * B / L**2
-
-    def f(s, y):
-        eps = P * np.sin(y[0]) / EA
-        return np.vstack([y[1], -(1 + eps) * P / B * np.cos(y[0])])
-
-    s = np.linspace(0, L, 201)
-    sol = solve_bvp(f, lambda a, b: np.array([a[0], b[1]]), s, np.zeros((2, s.size)),
-                    tol=1e-11, max_nodes=200000)
-    assert sol.success
-
-    def stretch(t):
-        return 1 + P * np.sin(sol.sol(t)[0]) / EA
-
-    x = quad(lambda t: stretch(t) * np.sin(sol.sol(t)[0]), 0, L, epsabs=1e-14, limit=200)[0]
-    z = quad(lambda t: stretch(t) * np.cos(sol.sol(t)[0]), 0, L, epsabs=1e-14, limit=200)[0]
-    return x, z
-
-
 @pytest.mark.parametrize("alpha", [1.0, 10.0])
 def test_elastica_cantilever_tip_is_second_order(alpha):
-    r = 0.005  # EA = 1.6e5 B: the unstrained outer half of the clamp edge is negligible
-    xe, ze = elastica_tip(alpha, 4 * B / r**2)
-    errs = []
-    for n in NS:
-        rod = Rod.straight(L, n, B, B, radius=r, boundary=CANTILEVER)
-        rod = _load_steps(rod, lambda f: Boundary(End("clamp"),
-                                                  End("free", force=(f * alpha, 0, 0))), 8)
-        errs.append(np.hypot(rod.nodes[-1, 0] - xe, rod.nodes[-1, 2] - ze))
+    """Tip under a dead tip force against solve_bvp of the extensible elastica (both in
+    tests/classical_checks.py, shared with docs/validation.md)."""
+    errs = [cc.cantilever_tip_error(n, alpha) for n in NS]
     assert errs[-1] < 1e-4  # (required: < 1e-3 at N = 400)
     assert all(q >= 3.5 for q in _ratios(errs)), errs
 
 
-# ------------------------------------------------------------------ frequencies
 def test_clamped_free_frequencies_cos_cosh():
     """λ = ω² = (βL)⁴ B/(ρ L⁴), cos βL cosh βL = −1 (each eigenvalue double: two planes)."""
     beta = [brentq(lambda b: np.cos(b) * np.cosh(b) + 1, lo, hi, xtol=1e-14)
@@ -190,17 +156,13 @@ def test_end_couple_bends_a_cantilever_into_a_circle(mlb):
     """Curvature M/B: tip at (B/M)(1 − cos(ML/B), 0, sin(ML/B)), end rotation ML/B; and the
     couple stretches nothing (no axial force anywhere)."""
     M = mlb * B / L
-    xe, ze = (1 - np.cos(mlb)) / mlb * L, np.sin(mlb) / mlb * L
     errs = []
     for n in NS:
-        rod = Rod.straight(L, n, B, B, boundary=CANTILEVER)
-        rod = _load_steps(rod, lambda f: Boundary(End("clamp"),
-                                                  End("free", couple=(0, f * M, 0))), 6)
+        rod = cc.circle_rod(n, mlb)
         # the loaded end is centred on s = L (Boundary.centred): the end point is the
         # midpoint of the last edge, whose frame is the end frame
         assert abs(rod.arclength_nodes()[-1] - (L + 0.5 * rod.rest_lengths[-1])) < 1e-12
-        tip = 0.5 * (rod.nodes[-1] + rod.nodes[-2])
-        errs.append(np.hypot(tip[0] - xe, tip[2] - ze))
+        errs.append(cc.circle_tip_error(n, mlb))
         assert np.max(np.abs(rod.strain())) < 1e-9
         t = rod.tangents()[-1]
         phi_end = np.arctan2(t[0], t[2])  # at s = L: M L/B, to O(h²) (before: M (L − h/2)/B)
@@ -449,3 +411,68 @@ def test_a_rod_built_for_other_supports_is_re_placed_or_refused():
     # a rod without the record (its author placed the nodes) is taken as it is
     own = Rod.from_nodes(rod.nodes, B, B)
     assert fit_to(own, bc) is own
+
+
+# ------------------------------------------------------------------ dead couples (issue 25)
+COUPLE_KINDS = {
+    "axial": {"end_couple": [0.0, 0.0, 1.0]},
+    "bending": {"end_couple": [0.0, 1.5, 0.0]},
+    "oblique": pytest.param(
+        {"end_couple": [0.6, -0.4, 1.2]},
+        marks=pytest.mark.xfail(strict=True, reason=(
+            "the axial part −(M·t₀)θ is not a potential once the end tangent leaves t₀ (θ "
+            "is measured from a reference frame transported in time): descent fails, and "
+            "Newton reaches one rod from three starts with energies −1.278, −1.258, −1.261 "
+            "and fails from two (docs/physics.md §4, End loads)"))),
+    "oblique at the start": {"start": "free", "end": "clamp", "start_couple": [0.5, 0.3, -1.0]},
+    "wrench": {"end_couple": [0.3, 0.0, 1.0], "end_force": [0.0, 0.8, -0.5]},
+}
+
+
+@pytest.mark.parametrize("couple", list(COUPLE_KINDS.values()), ids=list(COUPLE_KINDS))
+def test_the_same_equilibrium_from_five_perturbed_starts_under_every_end_couple(couple):
+    """The couple's axis t₀ is recorded on the scene's unperturbed rod, so the load, and the
+    equilibrium, are the scene's alone: five seeds of a 2 % perturbation at N = 25 give the
+    same rod (before: t₀ from the perturbed start, the equilibrium moved by ~1e-3)."""
+    from derod.scene.load import scene_from_dict
+    from derod.scene.setup import setup
+
+    bnd = {"start": "clamp", "end": "free", **couple}
+    finals = []
+    for seed in range(1, 6):
+        data = {"rod": {"length": 1.0, "edges": 25, "bending": 1.0, "twisting": 1.0,
+                        "shape": "straight", "rest": "straight"},
+                "boundary": bnd, "start": {"perturbation": 0.02, "seed": seed}}
+        su = setup(scene_from_dict(data))
+        assert np.max(np.abs(su.start.nodes - su.rod.nodes)) > 1e-3  # really perturbed
+        # energy descent: the stable equilibrium (Newton may find another one, a saddle:
+        # seed 2 under the bending couple reaches an out-of-plane one of energy −1.12161)
+        res = relax(su.start, su.boundary, "minimize", tol=1e-11, max_iter=1000)
+        assert res.success and res.positive_definite, res.message
+        finals.append(res.rod.nodes)
+        d1, _ = res.rod.material_frame()
+        finals.append(d1)
+    nodes, frames = finals[0::2], finals[1::2]
+    spread = max(np.max(np.abs(x - nodes[0])) for x in nodes[1:])
+    spread_d1 = max(np.max(np.abs(d - frames[0])) for d in frames[1:])
+    assert spread < 1e-9 and spread_d1 < 1e-9, (spread, spread_d1)
+
+
+@pytest.mark.slow
+def test_axial_couple_critical_length_is_second_order():
+    """A cantilever under the axial end couple M = 1 (B = 1, EA = 1e5): `derod stability
+    --sweep rod.length=2.9:3.4:3 --extrapolate` locates the critical M L/B at h, h/2, h/4
+    with observed order ≥ 1.9 and the Richardson value at π, the semi-tangential couple's
+    (derived in tests/classical_checks.py). The loaded end edge is centred on s = L, so its
+    frame is the end frame. (Before: 3.173396, 3.157088, 3.149241, order 1.06: the couple
+    acted at the midpoint of the last edge, π(1 + h/2L).)"""
+    import classical_checks as cc
+
+    ext = cc.axial_couple_critical(52)
+    exact = cc.semi_tangential_critical()
+    assert abs(exact - np.pi) < 1e-12
+    assert ext["order"] >= 1.9, ext
+    assert abs(ext["values"][-1] - exact) < 1e-4, ext
+    assert abs(ext["value"] - exact) < 1e-5, ext
+    errs = [v - exact for v in ext["values"]]
+    assert cc.order(errs[:2]) >= 1.8 and cc.order(errs) >= 1.8, errs

@@ -91,7 +91,8 @@ def test_newton_converges_quadratically(seed):
 def test_twisted_straight_rod_uniform_twisting_moment(method, variable_C):
     """End rotation Φ on a clamped straight rod (interior perturbed by 1e-4): it returns to
     straight, and C̄_i m_i / l̄_i = Φ / Σ l̄_i/C̄_i at every vertex. Constant C: that is
-    C Φ / (L - h) exactly (twisting length between the clamped edge midpoints)."""
+    C Φ / L exactly (the rod, built with nodes at i L/N, is re-placed for its clamps, whose
+    edge midpoints are then s = 0 and L: docs/physics.md §4)."""
     n = 40
     C = 1.0 + 0.5 * np.sin(edge_midpoints(n)) if variable_C else 1.0
     rng = np.random.default_rng(5)
@@ -105,36 +106,34 @@ def test_twisted_straight_rod_uniform_twisting_moment(method, variable_C):
     assert np.abs(moment - lam).max() <= 1e-9 * lam
     assert np.abs(out.strain()).max() < 1e-12
     if not variable_C:
-        assert abs(lam - 1.0 * PHI / (1.0 - 1.0 / n)) <= 1e-12 * lam
+        assert abs(lam - 1.0 * PHI / 1.0) <= 1e-12 * lam
 
 
 def test_twisted_rod_moment_converges_to_continuum():
-    """C(s) = 1 + 0.5 sin s. Second order against the continuum rod clamped at the end-edge
-    midpoints, M3 = Φ / ∫_{h/2}^{L-h/2} ds/C (moment and twist density m_i/l̄_i vs M3/C(s_i),
-    error ratio ≈ 4 on doubling N); first order against M3 = Φ / ∫_0^L ds/C (ratio ≈ 2)."""
+    """C(s) = 1 + 0.5 sin s, the rod built with nodes at i L/N and relaxed under clamps: the
+    solve re-places it for them (clamp edges centred on s = 0 and L, C resampled at the new
+    midpoints; docs/physics.md §4), so the moment and the twist density m_i/l̄_i converge at
+    second order (error ratio ≈ 4 on doubling N) to the continuum rod clamped at 0 and L,
+    M3 = Φ / ∫_0^L ds/C. (Before the re-placement: second order only against the rod clamped
+    at the old edge midpoints, ∫_{h/2}^{L−h/2}, and first order against this one.)"""
 
     def inv_c(s):
         return 1.0 / (1.0 + 0.5 * np.sin(s))
 
-    errs_mid, errs_dens, errs_full = [], [], []
+    errs_dens, errs_full = [], []
+    m3_full = PHI / quad(inv_c, 0.0, 1.0, epsabs=1e-14, epsrel=1e-14)[0]
     for n in (20, 40, 80):
-        h = 1.0 / n
         rod = Rod.straight(1.0, n, 1.0, 1.0 + 0.5 * np.sin(edge_midpoints(n)))
         res = relax(rod, Boundary.clamped(0.0, PHI), "newton")
         assert res.success
+        assert abs(res.rod.arclength_edges()[0]) < 1e-15  # re-placed: clamp edge at s = 0
         moment, lam = twist_moments(res.rod)
-        m3_mid = PHI / quad(inv_c, h / 2, 1.0 - h / 2, epsabs=1e-14, epsrel=1e-14)[0]
-        m3_full = PHI / quad(inv_c, 0.0, 1.0, epsabs=1e-14, epsrel=1e-14)[0]
-        s_i = np.arange(1, n) * h
-        k3 = m3_mid * inv_c(s_i)
-        errs_mid.append(np.abs(moment - m3_mid).max() / m3_mid)
+        k3 = m3_full * inv_c(res.rod.arclength_vertices())
         errs_dens.append(np.abs(res.rod.twist_density() - k3).max() / np.abs(k3).max())
         errs_full.append(np.abs(moment - m3_full).max() / m3_full)
-    for errs in (errs_mid, errs_dens):
+    for errs in (errs_full, errs_dens):
         ratios = np.array(errs[:-1]) / np.array(errs[1:])
         assert ((ratios > 3.5) & (ratios < 4.5)).all(), (errs, ratios)
-    ratios = np.array(errs_full[:-1]) / np.array(errs_full[1:])
-    assert ((ratios > 1.8) & (ratios < 2.2)).all(), (errs_full, ratios)
 
 
 # ----------------------------------------------------------------------------- 7. reactions
@@ -302,29 +301,29 @@ def test_cantilever_large_deflection_all_methods_agree():
 
 
 def test_cantilever_small_force_linear_beam():
-    """F = 1e-4. Discrete linear solution (derived): the moment at vertex i is F (L - s_i),
-    the turning angle φ_i = F (L - s_i) h / B, the clamped edge 0 stays along z, so
-    w_N = h Σ_{j=1}^{N-1} Σ_{i≤j} φ_i = F h³ N (N-1) (2N-1) / (6B). Continuum: the clamp at
-    s = h/2 gives F (L - h/2)³ / (3B), second order; F L³ / (3B) only to first order,
-    relative error 3/(2N) - 1/(2N²) (3 % at N = 50)."""
+    """F = 1e-4 on `Rod.straight(1, N, 1, 1)` relaxed under a clamp: the solve re-places the
+    rod for the clamp (edge 0 centred on s = 0, h = L/(N − 1/2), vertex i at s_i = (i − 1/2) h,
+    the tip node at s = L; docs/physics.md §4). Discrete linear solution (derived): the moment
+    at vertex i is F (L − s_i), the turning angle φ_i = F (L − s_i) h / B, the clamped edge 0
+    stays along z, so w_N = h Σ_{j=1}^{N−1} Σ_{i≤j} φ_i; against the continuum F L³/(3B) that
+    is second order. (Before the re-placement: the clamp at s = h/2, first order, 3 % at
+    N = 50.)"""
     F = 1e-4
-    err_full, err_mid = [], []
-    for n in (50, 100):
-        h = 1.0 / n
+    err_full = []
+    for n in (50, 100, 200):
+        h = 1.0 / (n - 0.5)
         rod, bc = cantilever(n, F)
         res = relax(rod, bc, "newton")
         assert res.success
         w = res.rod.nodes[-1, 0]
         assert abs(res.rod.nodes[-1, 1]) < 1e-14
-        w_discrete = F * h**3 * n * (n - 1) * (2 * n - 1) / 6.0
+        s_i = (np.arange(1, n) - 0.5) * h
+        w_discrete = h * np.sum(np.cumsum(F * (1.0 - s_i) * h))
         assert abs(w - w_discrete) <= 1e-6 * w_discrete  # nonlinearity ~ (F L²/B)² = 1e-8
         w_beam = F / 3.0
-        err_full.append((w_beam - w) / w_beam)
-        err_mid.append(abs(w - F * (1.0 - h / 2) ** 3 / 3.0) / w_beam)
-        assert 0 < err_full[-1] <= 2.0 / n
-    assert 1.8 < err_full[0] / err_full[1] < 2.2
-    assert 3.5 < err_mid[0] / err_mid[1] < 4.5
-    assert err_mid[0] < 1e-4
+        err_full.append(abs(w_beam - w) / w_beam)
+    assert err_full[0] < 1e-3
+    assert all(3.5 < a / b < 4.5 for a, b in zip(err_full[:-1], err_full[1:], strict=True))
 
 
 # ----------------------------------------------------------------------------- 5. failures

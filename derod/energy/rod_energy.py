@@ -75,9 +75,13 @@ class EndCouple:
     −Mφ (a cantilever under an end couple is then an arc of curvature M/B for |φ| < π). In
     3-D the bending part is the moment of a torque about the fixed axis ê transmitted through
     the tangent's azimuth: it is M⊥ while t ⊥ ê and always normal to t (no twisting work).
-    The axial part −(M·t₀)θ acts on the end edge's twist angle: a torque about the current
-    tangent, conservative while the end tangent does not wander (the reference frame is
-    transported in time, so a tangent that loops would make it path dependent).
+    The axial part −(M·t₀)θ acts on the end edge's twist angle: its first variation is a torque
+    (M·t₀) about the current end tangent; its Hessian, in the chart of the current reference
+    frame, is that of −(M·t₀) ω·t₀ (ω the rotation vector of the end frame, θ = ω·t₀ + O(3)):
+    the semi-tangential couple, critical M L/B = π for a cantilever. It is a potential only
+    while the end tangent stays along t₀ (θ is measured from a reference frame transported in
+    time, which has holonomy). t₀ comes from the model, not the start
+    (:func:`couple_tangents`).
     """
 
     def __init__(self, couple: np.ndarray, t0: np.ndarray, outward: float):
@@ -128,7 +132,7 @@ class RodEnergy:
         self._couples = self._end_couples()
 
     def _load_vector(self) -> np.ndarray:
-        """Generalized dead forces f: the end forces on the end nodes and the distributed
+        """Generalized dead forces f: the end forces at the end points and the distributed
         load lumped on every node, f_i = w_i q(s_i) (weights :meth:`Boundary.load_weights`,
         s_i the rest arclengths). Their potential is −f·q: linear, so its gradient is −f and
         its Hessian zero (docs/physics.md §4)."""
@@ -143,7 +147,7 @@ class RodEnergy:
         rod, n = self.rod, self.rod.n_edges
         if rod.closed:
             return []
-        saved = dict(rod.meta.get("couple_tangents", {}))
+        saved = couple_tangents(rod, self.boundary)
         out = []
         for side, end, outer, inner, theta in (
             ("start", self.boundary.start, 0, 1, 3),
@@ -151,15 +155,9 @@ class RodEnergy:
         ):
             if not any(end.couple):
                 continue
-            if side not in saved:
-                e = rod.nodes[outer] - rod.nodes[inner]
-                sign = 1.0 if side == "end" else -1.0
-                saved[side] = tuple(sign * e / np.linalg.norm(e))
             t0 = np.asarray(saved[side])
             outward = 1.0 if side == "end" else -1.0
             out.append((EndCouple(np.asarray(end.couple), t0, outward), outer, inner, theta))
-        if saved:
-            rod.meta["couple_tangents"] = saved
         return out
 
     def _couple_terms(self, q: np.ndarray, want: int) -> float:
@@ -220,6 +218,28 @@ class RodEnergy:
 
     def hess_matvec(self, hband: np.ndarray, x: np.ndarray) -> np.ndarray:
         return band_matvec(hband, x, np.empty_like(x))
+
+
+def couple_tangents(rod: Rod, boundary: Boundary) -> dict[str, tuple]:
+    """The reference tangents t₀ of the end couples of ``boundary``, {side: (3,)}: those
+    recorded in ``rod.meta["couple_tangents"]``, and for a loaded end not yet recorded its
+    end tangent (start → end direction) in ``rod`` now, which is then recorded there. The
+    tangent defines the couple (its split into axial and bending parts), so it must come from
+    the model, not from a perturbed start: the scene path records it on the unperturbed rod
+    (:func:`derod.scene.setup.setup`); the API records it on the rod first solved."""
+    saved = dict(rod.meta.get("couple_tangents", {}))
+    if rod.closed:
+        return saved
+    n = rod.n_edges
+    for side, end, outer, inner in (("start", boundary.start, 0, 1),
+                                    ("end", boundary.end, n, n - 1)):
+        if any(end.couple) and side not in saved:
+            e = rod.nodes[outer] - rod.nodes[inner]
+            sign = 1.0 if side == "end" else -1.0
+            saved[side] = tuple(float(c) for c in sign * e / np.linalg.norm(e))
+    if saved:
+        rod.meta["couple_tangents"] = saved
+    return saved
 
 
 def load_vector(rod: Rod, boundary: Boundary) -> np.ndarray:

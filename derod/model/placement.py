@@ -59,16 +59,17 @@ def fit_to(rod: Rod, boundary: Boundary) -> Rod:
     """``rod`` placed for ``boundary``: the rod itself when its recorded placement is that of
     ``boundary`` (or not recorded), else a re-placed copy with the same number of edges.
 
-    Re-placing resamples the current shape along the rest arclength s ∈ [0, L]: nodes and
-    material directors by linear interpolation (extended beyond a centred end; exact for a
-    straight rod), per-edge stiffness at the new edge midpoints, rest lengths the new uniform h.
+    Re-placing resamples the current shape along the rest arclength s ∈ [0, L]: nodes by
+    linear interpolation (extended along the end edge beyond a centred end; exact for a
+    straight rod), material directors likewise (beyond the end edges' midpoints, the end edge's
+    own frame), per-edge stiffness at the new edge midpoints, rest lengths the new uniform h.
     Only a rod with a straight, untwisted rest shape and uniform rest lengths can be
     re-placed; any other raises a DerodError that says how to build it.
     """
     want = boundary.centred
     have = placement_of(rod)
-    if have is None or have == want:
-        return rod
+    if have is None or have == want or not rod.is_finite():
+        return rod  # (a rod that is not finite is the solver's to report)
     n = rod.n_edges
     le = rod.rest_lengths
     if np.any(rod.rest_kappa) or np.any(rod.rest_twist) or np.ptp(le) > 1e-12 * le[0]:
@@ -84,10 +85,13 @@ def fit_to(rod: Rod, boundary: Boundary) -> Rod:
     m_old, m_new = 0.5 * (s_old[:-1] + s_old[1:]), 0.5 * (s_new[:-1] + s_new[1:])
     x = _along(s_old, rod.nodes, s_new)
     d1, _ = rod.material_frame()
+    # beyond the old end edges' midpoints the frame is the end edge's own, not extrapolated:
+    # a clamp held "where the rod is" keeps the frame of the rod's end edge
+    m_in = np.clip(m_new, m_old[0], m_old[-1])
     B1, B2 = rod.B, rod.B2
     out = Rod.from_nodes(
         x, _per_edge(B1, m_old, m_new), _per_edge(rod.C, m_old, m_new),
-        _per_edge(rod.EA, m_old, m_new), d1=_along(m_old, d1, m_new), rest="straight",
+        _per_edge(rod.EA, m_old, m_new), d1=_along(m_old, d1, m_in), rest="straight",
         radius=rod.radius, B2=None if B2 is None else _per_edge(B2, m_old, m_new))
     out.rest_lengths = np.full(n, float(s_new[1] - s_new[0]))
     out.s_start = float(s_new[0])

@@ -7,6 +7,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from derod.energy.rod_energy import couple_tangents
 from derod.errors import DerodError
 from derod.model.boundary import Boundary, End, EndError, LineLoad, axis_angle, clamp_frame
 from derod.model.discretize import perturb, rod_on_helix
@@ -162,6 +163,7 @@ def setup(scene: Scene, helix: LancretHelix | None = None) -> Setup:
         return _setup_closed(scene)
     helix = closed_form(scene) if helix is None else helix
     rod, boundary, scale = placed_rod(scene, helix)
+    couple_tangents(rod, boundary)  # the couples' axes from the scene's rod, not the start
     fixed = (2 if boundary.start.kind == "clamp" else 1 if boundary.start.kind == "pin" else 0,
              2 if boundary.end.kind == "clamp" else 1 if boundary.end.kind == "pin" else 0)
     start = perturb(rod, scene.start.perturbation, scene.start.seed, scale,
