@@ -229,6 +229,94 @@ def circle_tip_error(n: int, mlb: float) -> float:
     return float(np.hypot(tip[0] - xe, tip[2] - ze))
 
 
+# ------------------------------------------------------------------ frequencies and loads
+def cos_cosh_roots() -> tuple[float, float]:
+    """β₁L, β₂L of a clamped–free beam: cos βL cosh βL = −1."""
+    return tuple(float(brentq(lambda b: np.cos(b) * np.cosh(b) + 1, lo, hi, xtol=1e-14))
+                 for lo, hi in ((1.5, 2.5), (4.0, 5.0)))
+
+
+@cache
+def cantilever_eigenvalues(n: int) -> np.ndarray:
+    """The four lowest ω² (density 1) of a straight cantilever (B = C = 1), pairs for the
+    two planes."""
+    from derod.analysis.spectrum import spectrum
+    from derod.model.boundary import Boundary, End
+    from derod.model.rod import Rod
+
+    bc = Boundary(End("clamp"), End("free"))
+    rod = Rod.straight(L, n, B, B, boundary=bc)
+    return spectrum(rod, bc, k=4, vectors=False, density=1.0).eigenvalues
+
+
+def extensible_euler(c: float, EA: float) -> float:
+    """P with P (1 − P/EA) = c (the column stays straight and shortens by P/EA)."""
+    return 0.5 * EA * (1 - np.sqrt(1 - 4 * c / EA))
+
+
+EULER_RADIUS = 0.05
+
+
+@cache
+def clamped_free_buckling_load(n: int) -> float:
+    """The compressive tip force at which a cantilever (EA = 4B/r², r = 0.05) loses
+    stability: the zero of the lowest Hessian eigenvalue of the compressed equilibrium."""
+    from derod.analysis.spectrum import spectrum
+    from derod.model.boundary import Boundary, End
+    from derod.model.rod import Rod
+    from derod.solvers.relax import relax
+
+    bc = Boundary(End("clamp"), End("free"))
+    rod = Rod.straight(L, n, B, B, radius=EULER_RADIUS, boundary=bc)
+
+    def lowest(P):
+        b = Boundary(End("clamp"), End("free", force=(0, 0, -P)))
+        res = relax(rod, b, "newton", tol=1e-11, max_iter=50)
+        return spectrum(res.rod, b, k=1, vectors=False, warn=False).eigenvalues[0]
+
+    return float(brentq(lowest, 2.0, 3.0, xtol=1e-13))
+
+
+def greenhill_load(EA: float) -> float:
+    """q L³/B at which a column clamped at its foot (s = 0) buckles under its own weight q
+    (Greenhill 1881; 7.8373 for EA = ∞). The compression beyond s is N = q (L − s) and the
+    axial strain −N/EA; the linearized moment balance of the slope θ is
+    B θ'' + (1 − N/EA) N θ = 0, θ(0) = 0, θ'(L) = 0: shooting on q."""
+
+    def end_moment(q):
+        def f(s, y):
+            N = q * (L - s)
+            return [y[1], -(1 - N / EA) * N * y[0] / B]
+
+        return solve_ivp(f, (0, L), [0.0, 1.0], rtol=1e-12, atol=1e-14).y[1, -1]
+
+    return float(brentq(end_moment, 6.0, 9.0, xtol=1e-13))
+
+
+GREENHILL_RADIUS = 0.005
+
+
+@cache
+def greenhill_critical(n: int) -> float:
+    """The self-weight q L³/B at which derod's column (clamped foot, free top, EA = 4B/r²,
+    r = 0.005) loses stability: the zero of the lowest Hessian eigenvalue."""
+    from derod.analysis.spectrum import spectrum
+    from derod.model.boundary import Boundary, End
+    from derod.model.rod import Rod
+    from derod.solvers.relax import relax
+
+    rod = Rod.straight(L, n, B, B, radius=GREENHILL_RADIUS,
+                       boundary=Boundary(End("clamp"), End("free")))
+
+    def lowest(q):
+        bnd = Boundary(End("clamp"), End("free"), load=(0.0, 0.0, -q))
+        res = relax(rod, bnd, "newton", tol=1e-11, max_iter=50)
+        assert res.accepted, res.message
+        return spectrum(res.rod, bnd, k=1, vectors=False, warn=False).eigenvalues[0]
+
+    return float(brentq(lowest, 7.0, 8.5, xtol=1e-12))
+
+
 API_TIP_LOAD = 1.0  # P L²/B of the API cantilever (issue 27)
 
 
@@ -322,6 +410,19 @@ def checks() -> list[Check]:
             f"cantilever under an end couple M L/B = {mlb:g}, |end point − exact|",
             "circle of curvature M/B", lambda: 0.0,
             lambda n, m=mlb: circle_tip_error(n, m), (100, 200, 400)))
+    beta = cos_cosh_roots()
+    for k, b in enumerate(beta):
+        out.append(Check(
+            f"cantilever frequency ω{k + 1}² (density 1)", "cos βL cosh βL = −1, (βL)⁴ B/L⁴",
+            lambda b=b: b**4 * B / L**4, lambda n, k=k: cantilever_eigenvalues(n)[2 * k]))
+    out.append(Check(
+        "cantilever Euler load (EA = 1600)", "π²B/4L², extensible: P(1 − P/EA) = π²B/4L²",
+        lambda: extensible_euler(np.pi**2 * B / (4 * L**2), 4 * B / EULER_RADIUS**2),
+        clamped_free_buckling_load))
+    out.append(Check(
+        "Greenhill's heavy column, critical q L³/B (EA = 1.6e5)",
+        "shooting of B θ'' + (1 − N/EA) N θ = 0, N = q(L − s)",
+        lambda: greenhill_load(4 * B / GREENHILL_RADIUS**2), greenhill_critical, (25, 50, 100)))
     for side in ("end", "start"):
         out.append(Check(
             f"clamped–clamped elastica, `derod relax` with {side}_displacement Δ = 0.2 L, "

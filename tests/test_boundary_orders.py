@@ -49,14 +49,12 @@ def test_elastica_cantilever_tip_is_second_order(alpha):
 
 def test_clamped_free_frequencies_cos_cosh():
     """λ = ω² = (βL)⁴ B/(ρ L⁴), cos βL cosh βL = −1 (each eigenvalue double: two planes)."""
-    beta = [brentq(lambda b: np.cos(b) * np.cosh(b) + 1, lo, hi, xtol=1e-14)
-            for lo, hi in ((1.5, 2.5), (4.0, 5.0))]
+    beta = cc.cos_cosh_roots()
     assert abs(beta[0] - 1.8751040687) < 1e-9 and abs(beta[1] - 4.6940911330) < 1e-9
     exact = [b**4 * B / L**4 for b in beta]  # density ρ = 1
     errs = {1: [], 2: []}
     for n in (50, 100, 200):
-        rod = Rod.straight(L, n, B, B, boundary=CANTILEVER)
-        ev = spectrum(rod, CANTILEVER, k=4, vectors=False, density=1.0).eigenvalues
+        ev = cc.cantilever_eigenvalues(n)
         assert abs(ev[0] - ev[1]) < 1e-8 * ev[0] and abs(ev[2] - ev[3]) < 1e-8 * ev[2]
         errs[1].append(ev[0] / exact[0] - 1)
         errs[2].append(ev[2] / exact[1] - 1)
@@ -80,24 +78,12 @@ def test_twist_inertia_is_that_of_the_rods_own_radius():
 
 # ------------------------------------------------------------------ Euler loads
 def _extensible_euler(c: float, EA: float) -> float:
-    """P with P (1 − P/EA) = c (the column stays straight and shortens by P/EA)."""
-    return 0.5 * EA * (1 - np.sqrt(1 - 4 * c / EA))
+    return cc.extensible_euler(c, EA)
 
 
 def test_clamped_free_buckling_load_pi2_over_4():
-    r = 0.05
-    EA = 4 * B / r**2
-    exact = _extensible_euler(np.pi**2 * B / (4 * L**2), EA)
-    errs = []
-    for n in (50, 100, 200):
-        rod = Rod.straight(L, n, B, B, radius=r, boundary=CANTILEVER)
-
-        def lowest(P, rod=rod):
-            b = Boundary(End("clamp"), End("free", force=(0, 0, -P)))
-            res = relax(rod, b, "newton", tol=1e-11, max_iter=50)
-            return spectrum(res.rod, b, k=1, vectors=False, warn=False).eigenvalues[0]
-
-        errs.append(brentq(lowest, 2.0, 3.0, xtol=1e-13) / exact - 1)
+    exact = cc.extensible_euler(np.pi**2 * B / (4 * L**2), 4 * B / cc.EULER_RADIUS**2)
+    errs = [cc.clamped_free_buckling_load(n) / exact - 1 for n in (50, 100, 200)]
     assert abs(errs[-1]) < 5e-3
     assert all(q >= 3.5 for q in _ratios(errs)), errs
 

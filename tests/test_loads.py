@@ -303,21 +303,10 @@ def test_state_versions_2_and_3(tmp_path):
 
 # ------------------------------------------------------------------ stability under loads
 def greenhill_load(EA: float) -> float:
-    """q L³/B at which a column clamped at its foot (s = 0) buckles under its own weight q
-    (Greenhill 1881; 7.8373 for EA = ∞). The compression beyond s is N = q (L − s) and the
-    axial strain −N/EA; the linearized moment balance of the slope θ is
-    B θ'' + (1 − N/EA) N θ = 0, θ(0) = 0, θ'(L) = 0: shooting on q."""
-    from scipy.integrate import solve_ivp
-    from scipy.optimize import brentq
+    """Greenhill's q L³/B (tests/classical_checks.py, shared with docs/validation.md)."""
+    import classical_checks as cc
 
-    def end_moment(q):
-        def f(s, y):
-            N = q * (L - s)
-            return [y[1], -(1 - N / EA) * N * y[0] / B]
-
-        return solve_ivp(f, (0, L), [0.0, 1.0], rtol=1e-12, atol=1e-14).y[1, -1]
-
-    return brentq(end_moment, 6.0, 9.0, xtol=1e-13)
+    return cc.greenhill_load(EA)
 
 
 def _lowest_eigenvalue(rod, bnd):
@@ -332,18 +321,12 @@ def test_greenhill_self_weight_buckling_is_second_order():
     """A vertical column clamped at its foot, free at the top, under its own weight q along
     −z: the lowest eigenvalue of the Hessian (the load enters through the prestressed
     equilibrium; its own Hessian is zero) crosses zero at Greenhill's qL³/B = 7.837."""
-    from scipy.optimize import brentq
 
-    r = 0.005
-    exact = greenhill_load(4 * B / r**2)
+    import classical_checks as cc
+
+    exact = greenhill_load(4 * B / cc.GREENHILL_RADIUS**2)
     assert abs(greenhill_load(np.inf) - 7.8373) < 1e-4  # the classical value
-    errs = []
-    for n in (25, 50, 100):
-        rod = Rod.straight(L, n, B, B, radius=r, boundary=Boundary(End("clamp"), End("free")))
-        crit = brentq(lambda q, rod=rod: _lowest_eigenvalue(
-            rod, Boundary(End("clamp"), End("free"), load=(0.0, 0.0, -q))), 7.0, 8.5,
-            xtol=1e-12)
-        errs.append(crit / exact - 1)
+    errs = [cc.greenhill_critical(n) / exact - 1 for n in (25, 50, 100)]
     assert abs(errs[-1]) < 1e-3, errs
     assert all(3.5 <= r <= 4.5 for r in _ratios(errs)), errs
 
