@@ -10,6 +10,7 @@ from derod.energy.banded import cholesky_solve, lu_solve, reduce_band, shift_ban
 from derod.energy.rod_energy import Evaluation, RodEnergy, lumped_load
 from derod.model.boundary import Boundary, clamp_edge, place_clamp
 from derod.model.lengths import length_multipliers, project_to_lengths, tangent_moves
+from derod.model.placement import fit_to
 from derod.model.rod import Rod
 from derod.solvers.contact import self_contact
 from derod.solvers.result import MESSAGES, ROUNDOFF_FACTOR, RelaxResult, Status, message_for
@@ -55,7 +56,7 @@ class Problem:
 
     def __init__(self, rod: Rod, boundary: Boundary, tol: float | None = None,
                  rtol: float = DEFAULT_RTOL):
-        self.rod = apply_end_rotations(rod, boundary)
+        self.rod = apply_end_rotations(fit_to(rod, boundary), boundary)
         self.boundary = boundary
         self.energy = RodEnergy(self.rod, boundary)
         self.lo, self.hi = boundary.free_range(self.rod.n_edges, self.rod.closed)
