@@ -27,75 +27,11 @@ def _chord_directors(t_mid: np.ndarray, d1_mid: np.ndarray, x: np.ndarray) -> np
     return out
 
 
-def _stiffness_outside(helix: LancretHelix, which: str, s: float) -> float:
-    """B or C at an arclength outside the integrated range (the profile's own continuation
-    where it is finite and positive, else its value at the nearest end)."""
-    prof = helix._B if which == "B" else helix._C
-    try:
-        v = float(prof(np.array([s]))[0])
-    except (ValueError, ArithmeticError):
-        v = float("nan")
-    if np.isfinite(v) and v > 0:
-        return v
-    return float(prof(np.array([min(max(s, 0.0), helix.span)]))[0])
-
-
 def _continued_nodes(helix: LancretHelix, s: np.ndarray, rest: bool) -> np.ndarray:
-    """Closed-form (or rest) centerline at arclengths outside [0, L(1 + extend)], (m, 3):
-    the Frenet–Serret equations of the closed form integrated from the nearest end (analytic
-    continuation past the clamps, for the nodes of a centred clamp edge). The dense solution
-    is kept on ``helix`` and reused (a length family asks for a slightly different arclength
-    at every member). The integration reaches span/64 · 2^k, the shortest that holds the
-    arclength: which one serves a point depends on the point alone, so a node's position does
-    not depend on what was asked before (a reach set by the first request made the last
-    digits, and a bifurcation's location to 1e-8, depend on the order of the calls)."""
-    out = np.empty((s.size, 3))
-    for k, sk in enumerate(s):
-        side = "start" if sk < 0 else "end"
-        dist = -float(sk) if side == "start" else float(sk) - helix.span
-        reach = helix.span / 64.0
-        while reach < dist:
-            reach *= 2.0
-        key = (side, bool(rest), reach)
-        sol = helix.continuations.get(key)
-        if sol is None:
-            sol = helix.continuations[key] = _integrate_continuation(helix, side, rest, reach)
-        out[k] = sol(float(sk))[9:12]
-    return out
-
-
-def _integrate_continuation(helix: LancretHelix, side: str, rest: bool, reach: float):
-    """Dense DOP853 solution of the Frenet–Serret equations from the end ``side`` outwards
-    over ``reach`` (rtol 1e-12): state (t, n, b, x), 12 values."""
-    from scipy.integrate import solve_ivp
-
-    kb0 = helix.kappa0 * helix.B0
-    s_end = 0.0 if side == "start" else helix.span
-    if rest:
-        d1, d2, t = helix.rest_material_frame(np.array([s_end]))
-        xi = helix.xi(np.array([s_end]))[0]
-        c, sn = np.cos(xi), np.sin(xi)
-        n_ = c * d1[0] - sn * d2[0]
-        b_ = sn * d1[0] + c * d2[0]
-        y0 = np.concatenate([t[0], n_, b_, helix.rest_centerline(np.array([s_end]))[0]])
-    else:
-        t, n_, b_ = helix.frenet(np.array([s_end]))
-        y0 = np.concatenate([t[0], n_[0], b_[0], helix.centerline(np.array([s_end]))[0]])
-
-    def rhs(si, y):
-        bs = _stiffness_outside(helix, "B", si)
-        if rest:
-            kf = helix.K0 / bs
-            tf = helix.M3 / bs - helix.m3 / _stiffness_outside(helix, "C", si)
-        else:
-            kf, tf = kb0 / bs, helix.M3 / bs
-        t_, n__, b__ = y[0:3], y[3:6], y[6:9]
-        return np.concatenate((kf * n__, tf * b__ - kf * t_, -tf * n__, t_))
-
-    s_far = s_end - reach if side == "start" else s_end + reach
-    sol = solve_ivp(rhs, (s_end, s_far), y0, method="DOP853", rtol=1e-12, atol=1e-13,
-                    dense_output=True)
-    return sol.sol
+    """Closed-form (or rest) centerline at arclengths outside [0, L(1 + extend)], (m, 3): its
+    analytic continuation past the clamps (:meth:`LancretHelix.continued_centerline`), for the
+    nodes of a centred clamp edge; a node's position depends on its arclength alone."""
+    return helix.continued_centerline(s, rest=rest)
 
 
 def _centerline(helix: LancretHelix, s: np.ndarray, rest: bool = False) -> np.ndarray:

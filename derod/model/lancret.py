@@ -51,7 +51,7 @@ from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.integrate import quad, solve_ivp
+from scipy.integrate import quad
 
 from derod.errors import DerodError
 
@@ -62,15 +62,13 @@ Stiffness = Callable[[Array], ArrayLike] | ArrayLike | float
 
 _TWO_PI = 2.0 * np.pi
 
-#: most DOP853 steps one closed-form integration may take (about 1.3 kB of dense output and
-#: 0.3 ms each: 10^6 steps are about 1.3 GB and 5 minutes)
+#: most cells one closed-form quadrature may use (12 stiffness evaluations and 12 complex
+#: exponentials each; 10^6 cells are about 0.3 GB of coefficients and a few seconds)
 MAX_STEPS = 1_000_000
-_STEPS_PER_RADIAN = 6.0  # DOP853 at rtol = 1e-12 takes about 5.3 steps per radian the frame turns
-_EVALS_PER_STEP = 16  # 12 stages per step, 3 more for the dense output, and rejected steps
 
 
 class _StepLimit(Exception):
-    """Raised from the right-hand side when an integration exceeds its step budget."""
+    """Raised when a quadrature exceeds its cell budget (:data:`MAX_STEPS`)."""
 
 
 def _real(name: str, value: float) -> float:
@@ -164,6 +162,143 @@ class _Stiffness:
                 f"got {v[i]!r} at s={grid[i]:g}"
             )
         return grid
+
+
+# -- the closed form as quadratures ----------------------------------------------------------
+#: Gauss–Legendre nodes per cell of the piecewise-polynomial antiderivatives
+_NODES = 12
+_GX, _GW = np.polynomial.legendre.leggauss(_NODES)
+#: largest angle (radians) the frame may turn over one cell: the 12-point Gauss rule then
+#: integrates exp(i phi) to about 1/24! relative
+_CELL_ANGLE = 1.0
+
+
+def _legendre(x: Array, degree: int) -> list[Array]:
+    """P_0(x) … P_degree(x) (Bonnet's recursion), each of the shape of x."""
+    p = [np.ones_like(x), x.copy()]
+    for k in range(1, degree):
+        p.append(((2 * k + 1) * x * p[k] - k * p[k - 1]) / (k + 1))
+    return p[: degree + 1]
+
+
+def _legendre_integrals(x: Array) -> Array:
+    """J_k(x) = int_{-1}^x P_k, k = 0 … _NODES - 1, stacked on a last axis: J_0 = x + 1,
+    J_k = (P_{k+1} - P_{k-1}) / (2k + 1)."""
+    p = _legendre(x, _NODES)
+    out = [x + 1.0] + [(p[k + 1] - p[k - 1]) / (2 * k + 1) for k in range(1, _NODES)]
+    return np.stack(out, axis=-1)
+
+
+# discrete Legendre transform on the Gauss nodes (exact for the degree-11 interpolant):
+# c_k = (2k + 1)/2 sum_j w_j f_j P_k(x_j)
+_TRANSFORM = (np.stack(_legendre(_GX, _NODES - 1)) * _GW[None, :]
+              * (np.arange(_NODES) + 0.5)[:, None])
+
+
+class _Primitive:
+    """F(s) = F0 + int_anchor^s f(u) du on [lo, hi] for a positive profile f (here 1/B or
+    1/C), as a piecewise polynomial: on each cell the degree-11 interpolant of f at the 12
+    Gauss–Legendre nodes, integrated exactly (a Legendre series).
+
+    Cells start from ``edges`` (stiffness kinks among them) and are halved until the series'
+    last two coefficients are below ``rtol`` times its mean (+ ``atol``) and ``f`` integrates
+    to at most ``max_dF`` over a cell. ``anchor``: "lo" or "hi", the end where F = F0. Raises
+    :class:`_StepLimit` past ``limit`` cells. Shapes: evaluation takes and returns 1-D arrays.
+    """
+
+    def __init__(self, f: Callable[[Array], Array], edges: Array, anchor: str, F0: float,
+                 rtol: float, atol: float, max_dF: float, limit: int, name: str) -> None:
+        lo, hi = float(edges[0]), float(edges[-1])
+        min_width = 1e-13 * max(hi - lo, 1.0)
+        left, right = edges[:-1], edges[1:]
+        done_a, done_b, done_c = [], [], []
+        count = left.size
+        while left.size:
+            if count > limit:
+                raise _StepLimit
+            mid, half = 0.5 * (left + right), 0.5 * (right - left)
+            u = mid[:, None] + half[:, None] * _GX[None, :]
+            fv = np.asarray(f(u.ravel()), dtype=float).reshape(u.shape)
+            bad = ~(np.isfinite(fv) & (fv > 0.0))
+            if bad.any():
+                i = np.unravel_index(int(np.argmax(bad)), bad.shape)
+                raise DerodError(f"{name} must be finite and positive, got 1/{name} = "
+                                 f"{fv[i]!r} at s={u[i]:g}")
+            c = fv @ _TRANSFORM.T
+            tail = np.abs(c[:, -1]) + np.abs(c[:, -2])
+            ok = (tail <= rtol * c[:, 0] + atol) & (2.0 * half * c[:, 0] <= max_dF)
+            ok |= half <= min_width
+            done_a.append(left[ok])
+            done_b.append(right[ok])
+            done_c.append(c[ok])
+            split = ~ok
+            mids = mid[split]
+            left = np.concatenate((left[split], mids))
+            right = np.concatenate((mids, right[split]))
+            count += int(split.sum())
+        a, b = np.concatenate(done_a), np.concatenate(done_b)
+        coef = np.concatenate(done_c)
+        order = np.argsort(a, kind="stable")
+        self.a, self.b, self.coef = a[order], b[order], coef[order]
+        self.mid, self.half = 0.5 * (self.a + self.b), 0.5 * (self.b - self.a)
+        delta = 2.0 * self.half * self.coef[:, 0]  # int over each cell
+        if anchor == "lo":
+            self.F_left = F0 + np.concatenate(([0.0], np.cumsum(delta)[:-1]))
+        else:
+            self.F_left = F0 - np.cumsum(delta[::-1])[::-1]
+        self.anchor = anchor
+        # F at every cell's own Gauss nodes (the trigonometric integrals' abscissae)
+        self.F_nodes = self.F_left[:, None] + self.half[:, None] * (
+            self.coef @ _legendre_integrals(_GX).T)
+
+    @property
+    def cells(self) -> int:
+        return self.a.size
+
+    def locate(self, s: Array) -> tuple[Array, Array]:
+        """Cell index and local coordinate xi in [-1, 1] of every s."""
+        c = np.clip(np.searchsorted(self.a, s, side="right") - 1, 0, self.a.size - 1)
+        return c, (s - self.mid[c]) / self.half[c]
+
+    def at(self, c: Array, xi: Array) -> Array:
+        """F at local coordinates ``xi`` (shape (m,) or (m, j) for m cells ``c``)."""
+        J = _legendre_integrals(xi)
+        if xi.ndim == 1:
+            return self.F_left[c] + self.half[c] * np.einsum("mk,mk->m", J, self.coef[c])
+        return (self.F_left[c][:, None] + self.half[c][:, None]
+                * np.einsum("mjk,mk->mj", J, self.coef[c]))
+
+    def __call__(self, s: Array) -> Array:
+        c, xi = self.locate(s)
+        return self.at(c, xi)
+
+
+class _Turn:
+    """(C(s), S(s)) = (C0, S0) + int_anchor^s (cos, sin)(omega F(u)) du for a
+    :class:`_Primitive` F: the centerline of a frame turning by omega F(s) about a fixed axis
+    (12-point Gauss per cell, which turns by at most :data:`_CELL_ANGLE`)."""
+
+    def __init__(self, prim: _Primitive, omega: float, E0: tuple[float, float] = (0.0, 0.0)
+                 ) -> None:
+        self.prim, self.omega = prim, float(omega)
+        phi = self.omega * prim.F_nodes
+        self.left = []
+        for part, e0 in zip((np.cos(phi) @ _GW, np.sin(phi) @ _GW), E0, strict=True):
+            delta = prim.half * part
+            if prim.anchor == "lo":
+                self.left.append(e0 + np.concatenate(([0.0], np.cumsum(delta)[:-1])))
+            else:
+                self.left.append(e0 - np.cumsum(delta[::-1])[::-1])
+
+    def __call__(self, s: Array) -> tuple[Array, Array]:
+        p = self.prim
+        c, xi = p.locate(s)
+        frac = 0.5 * (xi + 1.0)  # [a_c, s] as a fraction of the cell
+        sub = -1.0 + frac[:, None] * (_GX[None, :] + 1.0)
+        phi = self.omega * p.at(c, sub)
+        scale = p.half[c] * frac
+        return (self.left[0][c] + scale * (np.cos(phi) @ _GW),
+                self.left[1][c] + scale * (np.sin(phi) @ _GW))
 
 
 def straight_rod_M3(twisting: Stiffness, length: float, end_rotation: float) -> float:
@@ -280,48 +415,65 @@ class LancretHelix:
         self._b0 = np.array([0.0, -ca, sa])
         self._x0 = np.array([self.r0, 0.0, 0.0])
         self.rtol, self.atol = rtol, atol
-        # L/500 keeps the dense output near rtol for smooth input; a per-edge interpolant's
-        # kinks are resolved by at most one kink per half step.
+        # the polar grid's scale (turn_end), and the quadratures' initial cell width (they
+        # refine themselves; a per-edge interpolant's knots are cell boundaries)
         self._max_step = length / 500.0
         for stiff in (self._B, self._C):
             if stiff.spacing is not None:
                 self._max_step = min(self._max_step, stiff.spacing / 2.0)
+        self._cell = length / 100.0
 
-        self._check_steps(grid, kb0, M3)
-
-        B, C = self._B, self._C
-        m3 = self.m3
-
-        def rhs(s: float, y: Array) -> Array:
-            bs = B.scalar(s)
-            kf, tf = kb0 / bs, M3 / bs
-            xp = m3 / C.scalar(s) - M3 / bs  # xi' = k3 - tauF = -tau°F
-            t, n, b = y[0:3], y[3:6], y[6:9]
-            return np.concatenate((kf * n, tf * b - kf * t, -tf * n, t, [xp]))
-
-        y0 = np.concatenate((self._t0, self._n0, self._b0, self._x0, [0.0]))
-        self._sol = self._integrate(rhs, y0)
-        # the rest curve's integration and the polar-angle grid, made on first use; like
+        # The Darboux vector is omega = tauF t + kF b = (M3 t + kF(0)B(0) b) / B(s): a fixed
+        # direction (the helical axis) times 1/B, so the Frenet frame turns rigidly about the
+        # fixed axis a = w/|w|, w = M3 t(0) + kF(0)B(0) b(0), by the angle |w| Theta(s),
+        # Theta = int_0^s du/B. Then x = x(0) + (a.t0) a s + t0perp Re E + (a x t0) Im E with
+        # E = int_0^s exp(i |w| Theta) du, and xi = m3 Gamma - M3 Theta, Gamma = int_0^s du/C
+        # (docs/physics.md §2). Only E depends on M3 and kappa0 through |w|.
+        w = M3 * self._t0 + kb0 * self._b0
+        self._omega = float(np.linalg.norm(w))
+        self._a = w / self._omega if self._omega > 0.0 else self._t0.copy()
+        # the rest helix (K0 > 0, B/C = rho constant): omega° = (T0 t° + K0 b°)/B, the same
+        # structure with w° = T0 t(0) + K0 b(0), T0 = M3 - m3 rho; straight for K0 = 0
+        if K0 > 0.0:
+            rho = self.B0 / float(self._C(np.array([0.0]))[0])
+            w_r = (M3 - self.m3 * rho) * self._t0 + K0 * self._b0
+            self._omega_r = float(np.linalg.norm(w_r))
+            self._a_r = w_r / self._omega_r if self._omega_r > 0.0 else self._t0.copy()
+        else:
+            self._omega_r, self._a_r = 0.0, self._t0.copy()
+        self._check_steps(grid)
+        self._theta = self._primitive(self._B, "B", 0.0, self.span, "lo", 0.0)
+        self._gamma = self._primitive(self._C, "C", 0.0, self.span, "lo", 0.0)
+        self._turn = _Turn(self._theta, self._omega)
+        self._sol = self._state
+        # the rest curve's turn and the polar-angle grid, made on first use; like
         # ``continuations`` shared by the copies (a length family restricts one closed form
-        # to every member: each would integrate the rest curve again)
+        # to every member)
         self._lazy: dict = {}
 
-    # -- integration helpers -------------------------------------------------------------
+    # -- quadrature helpers --------------------------------------------------------------
     def __repr__(self) -> str:
         return (f"LancretHelix(M3={self.M3:.6g}, kappa0={self.kappa0:.6g}, "
                 f"length={self.length:.6g}, K0={self.K0:.6g}, r0={self.r0:.6g})")
 
-    def _check_steps(self, grid: Array, kb0: float, M3: float) -> None:
-        """Refuse up front an integration that would take more than :data:`MAX_STEPS` steps.
+    def _cell_angle_bound(self) -> float:
+        """Largest int du/B over one cell: |w| and |w°| times it at most :data:`_CELL_ANGLE`."""
+        omega = max(self._omega, self._omega_r)
+        return _CELL_ANGLE / omega if omega > 0.0 else np.inf
 
-        Estimate: the larger of span / max_step and ~6 steps per radian that the Frenet frame
-        and the twist angle turn, int (sqrt(kF^2 + tauF^2) + |xi'|) ds (on the stiffness grid).
+    def _check_steps(self, grid: Array) -> None:
+        """Refuse up front a quadrature that would take more than :data:`MAX_STEPS` cells.
+
+        Estimate: the larger of the initial cells (span / (L/100) plus the per-edge knots)
+        and the angle the frames turn, max(|w|, |w°|) int ds/B (on the stiffness grid), over
+        :data:`_CELL_ANGLE` per cell.
         """
-        b, c = self._B(grid), self._C(grid)
-        rate = np.hypot(kb0 / b, M3 / b) + np.abs(self.m3 / c - M3 / b)
-        with np.errstate(over="ignore"):
-            turned = float(np.sum(0.5 * (rate[1:] + rate[:-1]) * np.diff(grid)))
-            need = max(self.span / self._max_step, _STEPS_PER_RADIAN * turned)
+        b = self._B(grid)
+        with np.errstate(over="ignore", invalid="ignore"):
+            turned = float(np.sum(0.5 * (1.0 / b[1:] + 1.0 / b[:-1]) * np.diff(grid)))
+            turned *= max(self._omega, self._omega_r)
+            knots = sum(s.knots[0].size for s in (self._B, self._C) if s.knots is not None)
+            need = max(self.span / self._cell + knots, turned / _CELL_ANGLE)
         if not need <= MAX_STEPS:
             raise DerodError(
                 f"closed form: integrating over [0, {self.span:g}] would take about "
@@ -329,36 +481,58 @@ class LancretHelix:
                 f"limit of {MAX_STEPS}; use a shorter rod.length, a smaller kappa0 or M3, or "
                 "fewer per-edge stiffness values")
 
-    def _integrate(self, rhs: Callable[[float, Array], Array], y0: Array):
-        calls, limit = 0, _EVALS_PER_STEP * MAX_STEPS
-
-        def counted(s: float, y: Array) -> Array:  # a hard bound, whatever the estimate said
-            nonlocal calls
-            calls += 1
-            if calls > limit:
-                raise _StepLimit
-            return rhs(s, y)
-
-        try:  # the stiffness was checked finite and positive on the span (``check``)
+    def _primitive(self, stiff: Callable[[Array], Array], name: str, lo: float, hi: float,
+                   anchor: str, F0: float) -> _Primitive:
+        """int du/stiff on [lo, hi] from ``anchor`` (:class:`_Primitive`), cells of at most
+        L/100 from the anchor outwards, split at the per-edge knots."""
+        n = max(1, int(np.ceil((hi - lo) / self._cell * (1.0 - 1e-12))))
+        edges = np.linspace(lo, hi, n + 1)
+        knots = [p.knots[0] for p in (self._B, self._C) if p.knots is not None]
+        if knots:
+            k = np.concatenate(knots)
+            k = np.unique(k[(k > lo) & (k < hi)])
+            if k.size:  # a knot replaces a grid point closer than 1e-9 of a cell
+                j = np.searchsorted(k, edges)
+                near = np.minimum(np.abs(edges - k[np.maximum(j - 1, 0)]),
+                                  np.abs(edges - k[np.minimum(j, k.size - 1)]))
+                keep = near > 1e-9 * self._cell
+                keep[0] = keep[-1] = True
+                edges = np.union1d(edges[keep], k)
+        try:
             with np.errstate(all="ignore"):
-                res = solve_ivp(
-                    counted,
-                    (0.0, self.span),
-                    y0,
-                    method="DOP853",
-                    rtol=self.rtol,
-                    atol=self.atol,
-                    dense_output=True,
-                    max_step=self._max_step,
-                )
+                return _Primitive(lambda u: 1.0 / stiff(u), edges, anchor, F0, self.rtol,
+                                  self.atol, self._cell_angle_bound(), MAX_STEPS, name)
         except _StepLimit:
             raise DerodError(
-                f"closed form: the integration over [0, {self.span:g}] did not finish within "
+                f"closed form: the integration over [{lo:g}, {hi:g}] did not finish within "
                 f"{MAX_STEPS} steps; use a shorter rod.length or a smaller kappa0 or M3"
             ) from None
-        if not res.success:  # pragma: no cover - DOP853 on a smooth linear system
-            raise RuntimeError(f"Frenet-Serret integration failed: {res.message}")
-        return res.sol
+
+    def _frames(self, a: Array, phi: Array) -> tuple[Array, Array, Array]:
+        """(t, n, b), each (3, m): the initial Frenet frame turned by phi about the axis a."""
+        c, sn = np.cos(phi), np.sin(phi)
+        out = []
+        for v in (self._t0, self._n0, self._b0):
+            av = float(a @ v)
+            perp, cross = v - av * a, np.cross(a, v)
+            out.append(av * a[:, None] + perp[:, None] * c + cross[:, None] * sn)
+        return out[0], out[1], out[2]
+
+    def _centerline_of(self, a: Array, s: Array, E: tuple[Array, Array]) -> Array:
+        """x(0) + int_0^s of t(0) turned about a: (3, m), from E = int_0^s (cos, sin) phi."""
+        at = float(a @ self._t0)
+        perp, cross = self._t0 - at * a, np.cross(a, self._t0)
+        return (self._x0[:, None] + at * a[:, None] * s + perp[:, None] * E[0]
+                + cross[:, None] * E[1])
+
+    def _state(self, s: Array) -> Array:
+        """State (13, m) at 1-D arclengths in [0, span]: t, n, b, x, xi."""
+        s = np.asarray(s, dtype=float).ravel()
+        theta = self._theta(s)
+        t, n, b = self._frames(self._a, self._omega * theta)
+        x = self._centerline_of(self._a, s, self._turn(s))
+        xi = self.m3 * self._gamma(s) - self.M3 * theta
+        return np.concatenate((t, n, b, x, xi[None, :]))
 
     def _s(self, s: ArrayLike) -> Array:
         s = np.asarray(s, dtype=float)
@@ -375,7 +549,7 @@ class LancretHelix:
         return np.clip(s, 0.0, self.span)
 
     def _y(self, s: ArrayLike) -> Array:
-        """Integrated state (13, m) at 1-D arclengths."""
+        """State (13, m) at 1-D arclengths."""
         s = np.atleast_1d(self._s(s))
         return self._sol(s).reshape(13, s.size)
 
@@ -553,23 +727,84 @@ class LancretHelix:
         straight line and this is a property of its (rotating) Frenet frame only."""
         return self.T0(s) / self.bending(s)
 
-    def _rest(self, s: ArrayLike) -> Array:
-        """Rest-curve state (12, m): t°, n°, b°, x°. Integrated on first use with k°F, tau°F
-        from the same initial frame and x(0) as the deformed rod (a rigid-motion choice: the
-        rest helix's own axis is then not e_z unless K0 = kappa0 B(0))."""
+    def _rest_turn(self) -> _Turn:
+        """E°(s) = int_0^s exp(i |w°| Theta) du of the rest helix (K0 > 0), made on first use."""
         if "rest" not in self._lazy:
-            B, K0, M3, m3, C = self._B, self.K0, self.M3, self.m3, self._C
+            self._lazy["rest"] = _Turn(self._theta, self._omega_r)
+        return self._lazy["rest"]
 
-            def rhs(s_: float, y: Array) -> Array:
-                bs = B.scalar(s_)
-                kf, tf = K0 / bs, M3 / bs - m3 / C.scalar(s_)
-                t, n, b = y[0:3], y[3:6], y[6:9]
-                return np.concatenate((kf * n, tf * b - kf * t, -tf * n, t))
-
-            y0 = np.concatenate((self._t0, self._n0, self._b0, self._x0))
-            self._lazy["rest"] = self._integrate(rhs, y0)
+    def _rest(self, s: ArrayLike) -> Array:
+        """Rest-curve state (12, m): t°, n°, b°, x°, with k°F = K0/B, tau°F = T0/B from the
+        same initial frame and x(0) as the deformed rod (a rigid-motion choice: the rest
+        helix's own axis is then not e_z unless K0 = kappa0 B(0)). For K0 = 0 the straight
+        line x(0) + s t(0), its frame turned about t(0) by int tau°F = -xi."""
         s = np.atleast_1d(self._s(s))
-        return self._lazy["rest"](s).reshape(12, s.size)
+        if self.K0 > 0.0:
+            t, n, b = self._frames(self._a_r, self._omega_r * self._theta(s))
+            x = self._centerline_of(self._a_r, s, self._rest_turn()(s))
+        else:
+            t, n, b = self._frames(self._t0, -self._y(s)[12])
+            x = self._x0[:, None] + self._t0[:, None] * s
+        return np.concatenate((t, n, b, x))
+
+    # -- the closed form past its ends (the outer nodes of centred clamp edges) ---------------
+    def _stiffness_outside(self, stiff: _Stiffness, s: Array) -> Array:
+        """B or C at arclengths outside [0, span]: the profile's own continuation where it is
+        finite and positive, else its value at the nearest end."""
+        with np.errstate(all="ignore"):
+            try:
+                v = np.asarray(stiff(s), dtype=float)
+            except (ValueError, ArithmeticError):
+                v = np.full(s.shape, np.nan)
+        ok = np.isfinite(v) & (v > 0.0)
+        if not ok.all():
+            v = np.where(ok, v, stiff(np.clip(s, 0.0, self.span)))
+        return v
+
+    def continued_centerline(self, s: ArrayLike, rest: bool = False) -> Array:
+        """The closed-form (``rest``: rest) centerline at arclengths outside [0, span], (m, 3):
+        the same quadratures continued from the nearest end with the stiffness of
+        :meth:`_stiffness_outside` (analytic continuation past the clamps). The quadrature from
+        an end reaches span/64 · 2^k, the shortest that holds the arclength, and is kept in
+        ``continuations``: a point's position depends on the point alone, not on the order of
+        the requests."""
+        s = np.atleast_1d(np.asarray(s, dtype=float))
+        out = np.empty((s.size, 3))
+        if s.size and not np.all(np.isfinite(s)):
+            raise DerodError(f"s must be finite, got {s[~np.isfinite(s)][0]!r}")
+        if rest and self.K0 == 0.0:  # the straight rest line
+            return (self._x0[None, :] + s[:, None] * self._t0[None, :]).copy()
+        for k, sk in enumerate(s):
+            if 0.0 <= sk <= self.span:
+                out[k] = (self._rest(np.array([sk]))[9:12, 0] if rest
+                          else self._y(np.array([sk]))[9:12, 0])
+                continue
+            side = "start" if sk < 0 else "end"
+            dist = -float(sk) if side == "start" else float(sk) - self.span
+            reach = self.span / 64.0
+            while reach < dist:
+                reach *= 2.0
+            key = (side, bool(rest), reach)
+            turn = self.continuations.get(key)
+            if turn is None:
+                turn = self.continuations[key] = self._continuation(side, rest, reach)
+            a = self._a_r if rest else self._a
+            out[k] = self._centerline_of(a, np.array([sk]), turn(np.array([float(sk)])))[:, 0]
+        return out
+
+    def _continuation(self, side: str, rest: bool, reach: float) -> _Turn:
+        """E(s) continued over ``reach`` past the end ``side`` (Theta continued with the
+        outside stiffness, anchored at the end's Theta and E)."""
+        end = 0.0 if side == "start" else self.span
+        lo, hi = (end - reach, end) if side == "start" else (end, end + reach)
+        anchor = "hi" if side == "start" else "lo"
+        theta_end = float(self._theta(np.array([end]))[0])
+        turn = self._rest_turn() if rest else self._turn
+        E_end = tuple(float(e[0]) for e in turn(np.array([end])))
+        B = self._B
+        prim = self._primitive(lambda u: self._stiffness_outside(B, u), "B", lo, hi, anchor,
+                               theta_end)
+        return _Turn(prim, self._omega_r if rest else self._omega, E_end)  # type: ignore[arg-type]
 
     def rest_centerline(self, s: ArrayLike) -> Array:
         """Rest (unstressed) centerline, (m, 3); starts at x(0) with tangent t(0)."""

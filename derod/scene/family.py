@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import copy
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -54,7 +53,7 @@ def scene_family(scene: Scene, param: str, max_value: float | None = None,
         shared["at"] = float(max_value)
         if (helix is not None and scene.rod.length == shared["at"]
                 and helix.length == shared["at"]):
-            shared["helix"] = _vectorized(helix)
+            shared["helix"] = helix
 
     # the scene validated once per number of edges; a member whose length or stiffness looks
     # wrong goes through the full validation, which reports it
@@ -74,7 +73,7 @@ def scene_family(scene: Scene, param: str, max_value: float | None = None,
             if "helix" not in shared:
                 longest = scene_from_dict(scene.raw, scene.source,
                                           overrides={param: shared["at"]})
-                shared["helix"] = _vectorized(closed_form(longest))
+                shared["helix"] = closed_form(longest)
             on = restricted(shared["helix"], value)
             sc = validated.get(n) if fast else None
             if sc is not None and _profiles_positive(sc, float(value), n):
@@ -108,54 +107,3 @@ def _profiles_positive(scene: Scene, length: float, edges: int) -> bool:
         except ExpressionError:
             return False
     return True
-
-
-class _Dop853Table:
-    """The dense output of a DOP853 :class:`scipy.integrate.OdeSolution` evaluated for all
-    points at once: the same segment choice and the same arithmetic, in the same order, as
-    ``OdeSolution.__call__`` (so the same bits), without its Python loop over segments (which
-    is what a family member along rod.length costs)."""
-
-    def __init__(self, sol):
-        self.sol = sol
-        ip = sol.interpolants
-        self.t_old = np.array([f.t_old for f in ip])
-        self.h = np.array([f.h for f in ip])
-        # (segments, states, stages): the gather below is one contiguous block per point
-        self.F = np.ascontiguousarray(np.stack([np.asarray(f.F) for f in ip]).transpose(0, 2, 1))
-        self.y_old = np.stack([f.y_old for f in ip])
-
-    def __call__(self, t):
-        t = np.asarray(t, dtype=float)
-        if t.ndim == 0:
-            return self.sol(t)
-        sol = self.sol
-        seg = np.searchsorted(sol.ts_sorted, t, side=sol.side) - 1
-        seg = np.clip(seg, 0, sol.n_segments - 1)
-        if not sol.ascending:
-            seg = sol.n_segments - 1 - seg
-        x = (t - self.t_old[seg]) / self.h[seg]
-        one_minus_x = 1 - x
-        F = self.F[seg].transpose(2, 1, 0)  # (stages, states, points)
-        k = F.shape[0]
-        y = np.zeros((self.y_old.shape[1], t.size))
-        for i in range(k):  # OdeSolution's Horner scheme, term by term
-            y += F[k - 1 - i]
-            y *= x if i % 2 == 0 else one_minus_x
-        y += self.y_old[seg].T
-        return y
-
-
-def _vectorized(helix):
-    """A copy of ``helix`` whose closed-form solution is evaluated by :class:`_Dop853Table`
-    (unchanged if it is not a plain DOP853 solution)."""
-    from scipy.integrate import OdeSolution
-    from scipy.integrate._ivp.rk import Dop853DenseOutput
-
-    sol = getattr(helix, "_sol", None)
-    if not isinstance(sol, OdeSolution) or not all(
-            isinstance(f, Dop853DenseOutput) for f in sol.interpolants):
-        return helix
-    out = copy.copy(helix)
-    out._sol = _Dop853Table(sol)
-    return out
