@@ -756,7 +756,7 @@ def test_closed_form_refuses_an_overflowing_or_endless_integration(monkeypatch):
     with pytest.raises(DerodError, match="overflows"):
         lancret.LancretHelix(1.0, 0.9, 0.05, 0.24, 1e308)
     with pytest.raises(DerodError, match=r"would take about .* steps .* more than the limit"):
-        lancret.LancretHelix(1.0, 0.9, 0.05, 0.24, 1e6)
+        lancret.LancretHelix(1.0, 0.9, 0.05, 0.24, 1e7)
     lancret.LancretHelix(1.0, 0.9, 0.05, 0.24, 130.0)  # fig1a: well within the bound
     # the hard bound inside the integration, whatever the estimate says
     monkeypatch.setattr(lancret.LancretHelix, "_check_steps", lambda self, *a: None)

@@ -422,25 +422,152 @@ def test_the_scalar_stiffness_path_of_the_ode_is_the_vectorized_value_exactly(va
     assert [stiff.scalar(float(x)) for x in s] == vec.tolist()
 
 
-@pytest.mark.parametrize("name", ["fig1a", "fig1b", "fig1c"])
-def test_the_table_of_the_dense_output_is_scipys_own_evaluation_exactly(name):
-    """A length family evaluates the closed form through a table of the DOP853 dense output
-    (derod.scene.family._Dop853Table); it gives the very bits of OdeSolution.__call__, inside
-    segments, on their ends and at the ends of the span, and so does tangent_and_d1."""
-    from derod.scene import load_scene
-    from derod.scene.family import _vectorized
-    from derod.scene.setup import closed_form
+# -- the quadratures against an independent integration of the Frenet–Serret equations -------
+def _reference(B, C, M3_, k0, K0, span, s, rest=False, breaks=()):
+    """The state (t, n, b, x, xi) (13, m), or the rest curve's (t°, n°, b°, x°) (12, m), by
+    DOP853 at rtol 1e-13 of the Frenet–Serret equations written here from the paper (Sec. IV,
+    VII), from its initial frame: kF = kF(0)B(0)/B, tauF = M3/B, xi' = m3/C - M3/B, and the
+    rest curve k°F = K0/B, tau°F = M3/B - m3/C. ``s`` may lie below 0 (integrated backwards).
+    ``breaks``: kinks of B, C in (0, span) where the integration restarts (s >= 0 only)."""
+    from scipy.integrate import solve_ivp
 
-    helix = closed_form(load_scene(name, {"rod.length": 40.0}))
-    table = _vectorized(helix)
-    assert table._sol is not helix._sol
-    knots = np.asarray(helix._sol.ts)
-    s = np.concatenate([np.linspace(0.0, helix.span, 1001), knots,
-                        0.5 * (knots[1:] + knots[:-1])])
-    assert np.array_equal(table._sol(s), helix._sol(s))
-    t, d1 = table.tangent_and_d1(s[:300])
-    assert np.array_equal(t, helix.frenet(s[:300])[0])
-    assert np.array_equal(d1, helix.material_frame(s[:300])[0])
+    B0 = float(B(np.array([0.0]))[0])
+    kb0 = k0 * B0
+    m3 = M3_ * (kb0 - K0) / kb0
+    al = np.arctan(kb0 / M3_)
+    ca, sa = np.cos(al), np.sin(al)
+    r0 = kb0 * B0 / (M3_**2 + kb0**2)
+
+    def rhs(u, y):
+        bs = float(B(np.array([u]))[0])
+        cs = float(C(np.array([u]))[0])
+        kf, tf = (K0 / bs, M3_ / bs - m3 / cs) if rest else (kb0 / bs, M3_ / bs)
+        t, n, b = y[0:3], y[3:6], y[6:9]
+        return np.concatenate((kf * n, tf * b - kf * t, -tf * n, t, [m3 / cs - M3_ / bs]))
+
+    y0 = np.array([0, sa, ca, -1, 0, 0, 0, -ca, sa, r0, 0, 0, 0.0])
+    out = np.empty((13, s.size))
+    if (s < 0).any():
+        sol = solve_ivp(rhs, (0.0, s.min()), y0, method="DOP853", rtol=1e-13, atol=1e-14,
+                        dense_output=True).sol
+        out[:, s < 0] = sol(s[s < 0])
+    ends = np.concatenate([[0.0], np.sort(breaks), [max(span, s.max())]])
+    y = y0
+    for a, b in zip(ends[:-1], ends[1:], strict=True):
+        res = solve_ivp(rhs, (a, b), y, method="DOP853", rtol=1e-13, atol=1e-14,
+                        dense_output=True)
+        inside = (s >= a) & (s <= b)
+        out[:, inside] = res.sol(s[inside])
+        y = res.y[:, -1]
+    return out[:12] if rest else out
+
+
+#: the closed form's agreement with the reference (the reference's own error is ~3e-12 in x)
+CLOSED_FORM_TOL = 1e-10
+
+VARIANTS = [  # (case, M3, kappa0, K0 as a fraction of kappa0 B(0), length)
+    ("a", M3, 0.24, 0.0, L), ("b", M3, 0.24, 0.0, L), ("c", M3, 0.22, 0.0, L),
+    ("a", M3, 0.24, 0.5, L), ("b", M3, 0.24, 0.5, L), ("c", M3, 0.22, 0.25, L),
+    ("b", 0.02, 0.24, 0.0, 40.0), ("b", 0.2, 0.24, 0.0, 40.0), ("c", -0.05, 0.22, 0.0, 40.0),
+    ("b", M3, 0.05, 0.0, 40.0), ("c", M3, 0.6, 0.0, 40.0), ("b", M3, 0.24, 0.9, 40.0),
+    ("c", 0.12, 0.4, 0.75, 40.0),
+]
+
+
+@pytest.mark.parametrize(("case", "m3_", "k0", "frac", "length"), VARIANTS)
+def test_the_closed_form_is_the_integrated_frenet_serret_solution(case, m3_, k0, frac, length):
+    """The quadrature closed form (derod.model.lancret: the frame turns rigidly about the fixed
+    axis) equals an independent integration of the Frenet–Serret and twist equations on all
+    of [0, 2L], for every lancret parameter (M3, kappa0, K0) and (a), (b), (c): frames, x, xi
+    and the rest curve, to 1e-10 (x relative to r0), and past both ends (the clamp nodes'
+    continuation)."""
+    B, _, _ = CASES[case]
+    C = lambda s: GAMMA * B(s)  # noqa: E731
+    B0 = float(B(np.array([0.0]))[0])
+    K0 = frac * k0 * B0
+    h = LancretHelix(B, C, m3_, k0, length, K0=K0)
+    s = np.concatenate([np.linspace(0.0, 2 * length, 1201), [1e-9, 2 * length - 1e-9]])
+    ref = _reference(B, C, m3_, k0, K0, 2 * length, s)
+    got = h._y(s)
+    scale = max(h.r0, 1.0)
+    assert np.abs(got[0:9] - ref[0:9]).max() < CLOSED_FORM_TOL
+    assert np.abs(got[9:12] - ref[9:12]).max() < CLOSED_FORM_TOL * scale
+    assert np.abs(got[12] - ref[12]).max() < CLOSED_FORM_TOL * max(1.0, np.abs(ref[12]).max())
+    out = np.array([-0.3, -2.0, 2 * length + 0.4, 2 * length + 3.0])
+    ref_out = _reference(B, C, m3_, k0, K0, 2 * length, out)
+    np.testing.assert_allclose(h.continued_centerline(out), ref_out[9:12].T, rtol=0,
+                               atol=CLOSED_FORM_TOL * scale)
+    if K0 > 0:
+        rref = _reference(B, C, m3_, k0, K0, 2 * length, s, rest=True)
+        rgot = h._rest(s)
+        assert np.abs(rgot[0:9] - rref[0:9]).max() < CLOSED_FORM_TOL
+        assert np.abs(rgot[9:12] - rref[9:12]).max() < CLOSED_FORM_TOL * scale
+        rout = _reference(B, C, m3_, k0, K0, 2 * length, out, rest=True)
+        np.testing.assert_allclose(h.continued_centerline(out, rest=True), rout[9:12].T,
+                                   rtol=0, atol=CLOSED_FORM_TOL * scale)
+
+
+@pytest.mark.parametrize(("m3_", "k0"), [(M3, 0.24), (-M3, 0.24), (0.3, 0.1), (0.01, 0.5)])
+def test_uniform_closed_form_is_the_analytic_circular_helix_to_round_off(m3_, k0):
+    """Uniform B: x = (R cos ws, ±R sin ws, c w s) with w = sqrt(kF² + tauF²), R = kF/w²,
+    c = tauF/w², and xi = M3 (1/C - 1/B) s, on [0, 2L] and past both ends, to 1e-12."""
+    Bv, Cv = 1.3, 0.9 * 1.3
+    h = LancretHelix(Bv, Cv, m3_, k0, L)
+    kap, tau = k0, m3_ / Bv
+    w = np.hypot(kap, tau)
+    R, c = kap / w**2, tau / w**2
+    s = np.linspace(0.0, 2 * L, 2001)
+    sg = np.sign(m3_)
+    exact = np.stack([R * np.cos(w * s), sg * R * np.sin(w * s), c * w * s * sg], axis=1)
+    np.testing.assert_allclose(h.centerline(s), exact, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(h.xi(s), m3_ * (1 / Cv - 1 / Bv) * s, rtol=0, atol=1e-12)
+    out = np.array([-0.07, -5.0, 2 * L + 0.07, 2 * L + 5.0])
+    ex_out = np.stack([R * np.cos(w * out), sg * R * np.sin(w * out), c * w * out * sg], 1)
+    np.testing.assert_allclose(h.continued_centerline(out), ex_out, rtol=0, atol=1e-12)
+
+
+def test_a_per_edge_closed_form_is_the_reference_integration():
+    """Per-edge stiffness (piecewise linear through the midpoints, kinks at the knots): the
+    quadrature's cells end at the knots, so it is as accurate there as for a smooth B. (A
+    DOP853 run straight through the kinks, the closed form before, is 3.4e-9 off here; the
+    reference restarts at every knot.)"""
+    from derod.model.lancret import _Stiffness
+
+    N, length = 300, 40.0
+    mid = (np.arange(N) + 0.5) * length / N
+    v = B_c(mid) + 0.02 * np.sin(7.0 * mid)
+    Bp, Cp = _Stiffness(v, "bending", length), _Stiffness(GAMMA * v, "twisting", length)
+    h = LancretHelix(v, GAMMA * v, M3, 0.22, length)
+    s = np.linspace(0.0, 2 * length, 801)
+    ref = _reference(Bp, Cp, M3, 0.22, 0.0, 2 * length, s, breaks=Bp.knots[0][1:-1])
+    got = h._y(s)
+    assert np.abs(got[9:12] - ref[9:12]).max() < CLOSED_FORM_TOL * h.r0
+    assert np.abs(got[0:9] - ref[0:9]).max() < CLOSED_FORM_TOL
+
+
+@pytest.mark.parametrize(("param", "value"), [("lancret.M3", 0.061), ("lancret.kappa0", 0.2),
+                                              ("lancret.K0", 0.1)])
+@pytest.mark.parametrize("name", ["fig1a", "fig1b", "fig1c"])
+def test_a_family_member_along_a_lancret_parameter_is_the_scene_set_with_it(name, param,
+                                                                             value):
+    """A member of a family along lancret.M3 / kappa0 / K0 is, bit for bit, the scene set up
+    with that value (what ``--set`` and a sweep case do), after other members."""
+    from derod.model.rod import _ARRAY_FIELDS
+    from derod.scene import load_scene
+    from derod.scene.family import scene_family
+    from derod.scene.setup import setup
+
+    base = {"start.perturbation": 0.0, "rod.length": 30.0, "rod.edges": 120}
+    fam = scene_family(load_scene(name, base), param)
+    fam(value * 0.9, None)
+    got, got_b = fam(value, None)
+    su = setup(load_scene(name, {**base, param: value}))
+    for field in _ARRAY_FIELDS:
+        x, y = getattr(got, field), getattr(su.rod, field)
+        assert (x is None and y is None) or np.array_equal(x, y), field
+    for side in ("start", "end"):
+        a, b = getattr(got_b, side), getattr(su.boundary, side)
+        assert repr(a) == repr(b)
 
 
 def test_a_family_member_does_not_depend_on_the_members_made_before():

@@ -54,6 +54,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.integrate import quad
 
 from derod.errors import DerodError
+from derod.kernels.closed_form import node_values, primitive_values, turn_partials
 
 __all__ = ["LancretHelix", "straight_rod_M3"]
 
@@ -181,14 +182,6 @@ def _legendre(x: Array, degree: int) -> list[Array]:
     return p[: degree + 1]
 
 
-def _legendre_integrals(x: Array) -> Array:
-    """J_k(x) = int_{-1}^x P_k, k = 0 … _NODES - 1, stacked on a last axis: J_0 = x + 1,
-    J_k = (P_{k+1} - P_{k-1}) / (2k + 1)."""
-    p = _legendre(x, _NODES)
-    out = [x + 1.0] + [(p[k + 1] - p[k - 1]) / (2 * k + 1) for k in range(1, _NODES)]
-    return np.stack(out, axis=-1)
-
-
 # discrete Legendre transform on the Gauss nodes (exact for the degree-11 interpolant):
 # c_k = (2k + 1)/2 sum_j w_j f_j P_k(x_j)
 _TRANSFORM = (np.stack(_legendre(_GX, _NODES - 1)) * _GW[None, :]
@@ -248,29 +241,18 @@ class _Primitive:
             self.F_left = F0 - np.cumsum(delta[::-1])[::-1]
         self.anchor = anchor
         # F at every cell's own Gauss nodes (the trigonometric integrals' abscissae)
-        self.F_nodes = self.F_left[:, None] + self.half[:, None] * (
-            self.coef @ _legendre_integrals(_GX).T)
+        self.F_nodes = np.empty((self.a.size, _NODES))
+        node_values(self.half, self.F_left, self.coef, _GX, self.F_nodes)
 
     @property
     def cells(self) -> int:
         return self.a.size
 
-    def locate(self, s: Array) -> tuple[Array, Array]:
-        """Cell index and local coordinate xi in [-1, 1] of every s."""
-        c = np.clip(np.searchsorted(self.a, s, side="right") - 1, 0, self.a.size - 1)
-        return c, (s - self.mid[c]) / self.half[c]
-
-    def at(self, c: Array, xi: Array) -> Array:
-        """F at local coordinates ``xi`` (shape (m,) or (m, j) for m cells ``c``)."""
-        J = _legendre_integrals(xi)
-        if xi.ndim == 1:
-            return self.F_left[c] + self.half[c] * np.einsum("mk,mk->m", J, self.coef[c])
-        return (self.F_left[c][:, None] + self.half[c][:, None]
-                * np.einsum("mjk,mk->mj", J, self.coef[c]))
-
     def __call__(self, s: Array) -> Array:
-        c, xi = self.locate(s)
-        return self.at(c, xi)
+        s = np.ascontiguousarray(s, dtype=float)
+        out = np.empty(s.size)
+        primitive_values(self.a, self.mid, self.half, self.F_left, self.coef, s, out)
+        return out
 
 
 class _Turn:
@@ -281,6 +263,7 @@ class _Turn:
     def __init__(self, prim: _Primitive, omega: float, E0: tuple[float, float] = (0.0, 0.0)
                  ) -> None:
         self.prim, self.omega = prim, float(omega)
+        self.x_left: Array | None = None  # the centerline at the cells' left ends (the helix's)
         phi = self.omega * prim.F_nodes
         self.left = []
         for part, e0 in zip((np.cos(phi) @ _GW, np.sin(phi) @ _GW), E0, strict=True):
@@ -290,15 +273,19 @@ class _Turn:
             else:
                 self.left.append(e0 - np.cumsum(delta[::-1])[::-1])
 
-    def __call__(self, s: Array) -> tuple[Array, Array]:
+    def partial(self, s: Array) -> tuple[Array, Array, Array]:
+        """Cell index of every s and the integrals from its cell's left end to s."""
         p = self.prim
-        c, xi = p.locate(s)
-        frac = 0.5 * (xi + 1.0)  # [a_c, s] as a fraction of the cell
-        sub = -1.0 + frac[:, None] * (_GX[None, :] + 1.0)
-        phi = self.omega * p.at(c, sub)
-        scale = p.half[c] * frac
-        return (self.left[0][c] + scale * (np.cos(phi) @ _GW),
-                self.left[1][c] + scale * (np.sin(phi) @ _GW))
+        s = np.ascontiguousarray(s, dtype=float)
+        cells = np.empty(s.size, dtype=np.int64)
+        dc, ds = np.empty(s.size), np.empty(s.size)
+        turn_partials(p.a, p.mid, p.half, p.F_left, p.coef, self.omega, _GX, _GW, s, cells,
+                      dc, ds)
+        return cells, dc, ds
+
+    def __call__(self, s: Array) -> tuple[Array, Array]:
+        c, dc, ds = self.partial(s)
+        return self.left[0][c] + dc, self.left[1][c] + ds
 
 
 def straight_rod_M3(twisting: Stiffness, length: float, end_rotation: float) -> float:
@@ -446,6 +433,7 @@ class LancretHelix:
         self._gamma = self._primitive(self._C, "C", 0.0, self.span, "lo", 0.0)
         self._turn = _Turn(self._theta, self._omega)
         self._sol = self._state
+        self._parts: dict = {}  # the rotation's parts for an axis (_frames)
         # the rest curve's turn and the polar-angle grid, made on first use; like
         # ``continuations`` shared by the copies (a length family restricts one closed form
         # to every member)
@@ -508,29 +496,45 @@ class LancretHelix:
                 f"{MAX_STEPS} steps; use a shorter rod.length or a smaller kappa0 or M3"
             ) from None
 
+    @staticmethod
+    def _turned(a: Array, vectors: Array) -> tuple[Array, Array, Array]:
+        """R(a, phi) v = (a.v) a + cos(phi) (v - (a.v) a) + sin(phi) (a x v) for the rows v of
+        ``vectors`` (k, 3): the three parts, each flattened to (3k,)."""
+        av = vectors @ a
+        along = av[:, None] * a[None, :]
+        return along.ravel(), (vectors - along).ravel(), np.cross(a, vectors).ravel()
+
     def _frames(self, a: Array, phi: Array) -> tuple[Array, Array, Array]:
         """(t, n, b), each (3, m): the initial Frenet frame turned by phi about the axis a."""
-        c, sn = np.cos(phi), np.sin(phi)
-        out = []
-        for v in (self._t0, self._n0, self._b0):
-            av = float(a @ v)
-            perp, cross = v - av * a, np.cross(a, v)
-            out.append(av * a[:, None] + perp[:, None] * c + cross[:, None] * sn)
-        return out[0], out[1], out[2]
+        key = ("frame", a.tobytes())
+        parts = self._parts.get(key)
+        if parts is None:
+            parts = self._parts[key] = self._turned(a, np.stack((self._t0, self._n0, self._b0)))
+        along, perp, cross = parts
+        f = along[:, None] + perp[:, None] * np.cos(phi) + cross[:, None] * np.sin(phi)
+        return f[0:3], f[3:6], f[6:9]
 
-    def _centerline_of(self, a: Array, s: Array, E: tuple[Array, Array]) -> Array:
-        """x(0) + int_0^s of t(0) turned about a: (3, m), from E = int_0^s (cos, sin) phi."""
-        at = float(a @ self._t0)
-        perp, cross = self._t0 - at * a, np.cross(a, self._t0)
-        return (self._x0[:, None] + at * a[:, None] * s + perp[:, None] * E[0]
-                + cross[:, None] * E[1])
+    def _centerline_of(self, turn: _Turn, a: Array, s: Array) -> Array:
+        """x(0) + int_0^s of t(0) turned about a by ``turn``'s angle: (3, m). That is
+        x(0) + (a.t0) a s + (t0 - (a.t0) a) C(s) + (a x t0) S(s); evaluated as its value at
+        the cell's left end (kept on ``turn``) plus the part from there, so that nearby points
+        share the large part's rounding (like a dense output's step)."""
+        along, perp, cross = self._turned(a, self._t0[None, :])
+        if turn.x_left is None:
+            cl, sl = turn.left
+            turn.x_left = (self._x0[None, :] + along[None, :] * turn.prim.a[:, None]
+                           + perp[None, :] * cl[:, None] + cross[None, :] * sl[:, None])
+        c, dc, ds = turn.partial(s)
+        x = (turn.x_left[c] + along[None, :] * (s - turn.prim.a[c])[:, None]
+             + perp[None, :] * dc[:, None] + cross[None, :] * ds[:, None])
+        return x.T
 
     def _state(self, s: Array) -> Array:
         """State (13, m) at 1-D arclengths in [0, span]: t, n, b, x, xi."""
         s = np.asarray(s, dtype=float).ravel()
         theta = self._theta(s)
         t, n, b = self._frames(self._a, self._omega * theta)
-        x = self._centerline_of(self._a, s, self._turn(s))
+        x = self._centerline_of(self._turn, self._a, s)
         xi = self.m3 * self._gamma(s) - self.M3 * theta
         return np.concatenate((t, n, b, x, xi[None, :]))
 
@@ -741,7 +745,7 @@ class LancretHelix:
         s = np.atleast_1d(self._s(s))
         if self.K0 > 0.0:
             t, n, b = self._frames(self._a_r, self._omega_r * self._theta(s))
-            x = self._centerline_of(self._a_r, s, self._rest_turn()(s))
+            x = self._centerline_of(self._rest_turn(), self._a_r, s)
         else:
             t, n, b = self._frames(self._t0, -self._y(s)[12])
             x = self._x0[:, None] + self._t0[:, None] * s
@@ -789,7 +793,7 @@ class LancretHelix:
             if turn is None:
                 turn = self.continuations[key] = self._continuation(side, rest, reach)
             a = self._a_r if rest else self._a
-            out[k] = self._centerline_of(a, np.array([sk]), turn(np.array([float(sk)])))[:, 0]
+            out[k] = self._centerline_of(turn, a, np.array([float(sk)]))[:, 0]
         return out
 
     def _continuation(self, side: str, rest: bool, reach: float) -> _Turn:
