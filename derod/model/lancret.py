@@ -9,10 +9,14 @@ The intrinsically straight rod (paper Sec. IV) has, for any B(s) and C(s),
     tauF = M3 / B,   kF = beta M3 / B,   beta = tan(alpha) = kF(0) B(0) / M3,
     k3 = M3 / C,     xi' = M3 (B - C) / (B C),   F = 0,   M = (M3 / cos(alpha)) a,
 
-with the constant helical axis a = cos(alpha) t + sin(alpha) b = e_z. The centerline is found by
-integrating the Frenet-Serret equations with the paper's initial conditions (Sec. IV):
+with the constant helical axis a = cos(alpha) t + sin(alpha) b = e_z. The centerline solves the
+Frenet-Serret equations with the paper's initial conditions (Sec. IV):
 t(0) = (0, sin a, cos a), n(0) = (-1, 0, 0), b(0) = (0, -cos a, sin a), x(0) = (r0, 0, 0),
-xi(0) = 0, where r0 = kF(0) B(0)^2 / (M3^2 + kF(0)^2 B(0)^2) (Eq. X0).
+xi(0) = 0, where r0 = kF(0) B(0)^2 / (M3^2 + kF(0)^2 B(0)^2) (Eq. X0). Their Darboux vector is
+(M3 t + kF(0) B(0) b) / B(s), a fixed direction over B, so the frame turns rigidly about the
+axis by |w| int_0^s du/B and the solution is a set of quadratures (docs/physics.md §2):
+piecewise-polynomial int 1/B, int 1/C and Gauss sums of int (cos, sin) of the angle, evaluated
+by derod.kernels.closed_form.
 
 Intrinsic curvature (paper Sec. VII). ``M3`` and ``kappa0`` always give the *deformed* shape
 (kF = beta M3/B, tauF = M3/B, i.e. T + T0 = M3 with B kF = K + K0, B tauF = T + T0) and ``K0``
@@ -321,8 +325,10 @@ class LancretHelix:
     [0, L]); ``M3`` -- sets the torsion tauF = M3/B (the torsional moment when K0 = 0);
     ``kappa0`` -- curvature kF(0) >= 0 (0: straight rod); ``length`` -- L > 0; ``K0`` --
     intrinsic curvature constant B k°F, 0 <= K0 <= kappa0 B(0) (needs B/C constant if > 0);
-    ``rtol``, ``atol`` -- ``solve_ivp`` (DOP853) tolerances; ``extend`` -- the ODE is integrated
-    on [0, L (1 + extend)] (analytic continuation past L, used by :meth:`pitch`).
+    ``rtol``, ``atol`` -- tolerances of the quadratures' cells (the tail of each cell's
+    Legendre series of 1/B, 1/C against rtol times its mean plus atol); ``extend`` -- the
+    closed form is evaluated on [0, L (1 + extend)] (analytic continuation past L, used by
+    :meth:`pitch`).
 
     All methods take arclengths ``s`` (scalar or 1-D, within [0, L (1 + extend)]); scalar
     quantities come back with the shape of ``s``, vectors as (m, 3) arrays.
