@@ -4,7 +4,8 @@
 Same function as :func:`derod.kernels.assemble.assemble` (docs/physics.md §3): stretching
 ``EA/2 (|e|/|ē| − 1)² |ē|`` per edge; at each interior vertex the bending energy
 ``Σ_j B_j |ω^(j) − ω̄^(j)|² / (4 l̄)`` with ``κb = 2 e0 × e1 / (|e0||e1| + e0·e1)``,
-``ω^(j) = (κb·m2^j, −κb·m1^j)``, and the twisting energy ``C̄ (ψ − m̄)² / (2 l̄)``,
+``ω^(j) = (κb·m2^j, −κb·m1^j)`` in edge j's frame turned half the twist towards the vertex
+(angles ``φ0 = θ0 + ψ/2``, ``φ1 = θ1 − ψ/2``), and the twisting energy ``C̄ (ψ − m̄)² / (2 l̄)``,
 ``ψ = θ1 − θ0 + m_ref``. The material frame ``m1 = cos θ A + sin θ (t × A)``,
 ``m2 = −sin θ A + cos θ (t × A)`` uses the reference director transported in time from the stored
 tangent ``u`` to the current one, ``A = P_{u→t}(a)``, ``P(v) = c v + b × v + (b·v) b/(1 + c)``;
@@ -18,9 +19,10 @@ stencil gets the full derivatives of ``κb`` in ``(e0, e1)``, (N-1, 3, 6) and (N
 bending components ``f = ±κb·v`` then follow from the product rule, all stencils at once. The
 reference-twist gradient is ``(κb/(2|e0|) + λ0, κb/(2|e1|) − λ1)``, ``λ = (u × t)/(|e|(1 + u·t))``
 (Bergou et al. 2008 §7.2 plus the rotation of the time-transported reference director), and its
-Hessian the derivative of that expression. Derivatives in ``z = (e0, e1, θ0, θ1)`` map to the 11
-stencil unknowns with a constant 8 × 11 matrix; everything is scattered into the band with one
-vectorized update per (row, column) pair of the stencil (no Python loop over stencils).
+Hessian the derivative of that expression; the bending derivatives in ``(e0, e1, φ0, φ1)`` are
+mapped to ``(e0, e1, θ0, θ1)`` by the chain rule. Derivatives in ``z = (e0, e1, θ0, θ1)`` map to
+the 11 stencil unknowns with a constant 8 × 11 matrix; everything is scattered into the band with
+one vectorized update per (row, column) pair of the stencil (no Python loop over stencils).
 """
 
 from __future__ import annotations
@@ -218,6 +220,28 @@ def stencil_z_derivatives(x, theta, u, a, ref_old, B, lbar, Cbar, kbar, mbar, he
     n0, n1 = n[:-1], n[1:]
     t0, t1 = t[:-1], t[1:]
     kb, Jk6, Hk6 = curvature_binormal(e0, e1, n0, n1, t0, t1, hessian)
+    # the twist, its gradient and Hessian in z
+    A = ed["A"]
+    mref = unwrap_to(signed_angle(transport(t0, t1, A[:-1]), A[1:], t1), ref_old)
+    psi = theta[1:] - theta[:-1] + mref
+    lam0, lam1 = ed["lam"][:-1], ed["lam"][1:]
+    gpsi = np.zeros((S, 8))
+    gpsi[:, 0:3] = kb / (2.0 * n0[:, None]) + lam0
+    gpsi[:, 3:6] = kb / (2.0 * n1[:, None]) - lam1
+    gpsi[:, 6] = -1.0
+    gpsi[:, 7] = 1.0
+    if hessian:
+        Jl = ed["Jlam"]
+        Hpsi = np.zeros((S, 8, 8))
+        i0 = (2.0 * n0)[:, None, None]
+        i1 = (2.0 * n1)[:, None, None]
+        Hpsi[:, 0:3, 0:3] = Jk6[:, :, :3] / i0 - outer(kb, t0) / (i0 * n0[:, None, None]) + Jl[:-1]
+        Hpsi[:, 0:3, 3:6] = Jk6[:, :, 3:] / i0
+        Hpsi[:, 3:6, 0:3] = Jk6[:, :, :3] / i1
+        Hpsi[:, 3:6, 3:6] = Jk6[:, :, 3:] / i1 - outer(kb, t1) / (i1 * n1[:, None, None]) - Jl[1:]
+    # bending frames at the vertex angles: edge i-1 at θ0 + ψ/2, edge i at θ1 − ψ/2
+    eds = (edge_derivatives(e0, u[:-1], a[:-1], theta[:-1] + 0.5 * psi, hessian),
+           edge_derivatives(e1, u[1:], a[1:], theta[1:] - 0.5 * psi, hessian))
     Jk = np.zeros((S, 3, 8))
     Jk[:, :, :6] = Jk6
     if hessian:
@@ -230,9 +254,9 @@ def stencil_z_derivatives(x, theta, u, a, ref_old, B, lbar, Cbar, kbar, mbar, he
         cols = EDGE_Z[j]
         coef = B[sl] / (4.0 * lbar)
         for comp, (name, sig) in enumerate((("m2", 1.0), ("m1", -1.0))):
-            v = ed[name][sl]
+            v = eds[j][name]
             Jv = np.zeros((S, 3, 8))
-            Jv[:, :, cols] = ed["J" + name][sl]
+            Jv[:, :, cols] = eds[j]["J" + name]
             f = sig * dot(kb, v)
             df = f - kbar[:, 2 * j + comp]
             e_bend += coef * df * df
@@ -240,7 +264,7 @@ def stencil_z_derivatives(x, theta, u, a, ref_old, B, lbar, Cbar, kbar, mbar, he
             g8 += (2.0 * coef * df)[:, None] * grad_f
             if hessian:
                 Hv = np.zeros((S, 3, 8, 8))
-                Hv[:, :, cols[:, None], cols[None, :]] = ed["H" + name][sl]
+                Hv[:, :, cols[:, None], cols[None, :]] = eds[j]["H" + name]
                 cross_term = Jk.transpose(0, 2, 1) @ Jv
                 hess_f = sig * (
                     np.einsum("sk,skab->sab", v, Hk) + cross_term
@@ -249,29 +273,22 @@ def stencil_z_derivatives(x, theta, u, a, ref_old, B, lbar, Cbar, kbar, mbar, he
                 H8 += (2.0 * coef)[:, None, None] * (
                     outer(grad_f, grad_f) + df[:, None, None] * hess_f
                 )
+    # chain rule (e0, e1, φ0, φ1) → z: ∇φ_j = e_θj ± ∇ψ/2, ∇²φ_j = ±∇²ψ/2
+    Jz = np.broadcast_to(np.eye(8), (S, 8, 8)).copy()
+    Jz[:, 6] = 0.5 * gpsi
+    Jz[:, 7] = -0.5 * gpsi
+    Jz[:, 6, 6] += 1.0
+    Jz[:, 7, 7] += 1.0
+    w = 0.5 * (g8[:, 6] - g8[:, 7])
+    g8 = np.einsum("sab,sa->sb", Jz, g8)
+    if hessian:
+        H8 = Jz.transpose(0, 2, 1) @ H8 @ Jz + w[:, None, None] * Hpsi
     # twisting
-    A = ed["A"]
-    mref = unwrap_to(signed_angle(transport(t0, t1, A[:-1]), A[1:], t1), ref_old)
-    psi = theta[1:] - theta[:-1] + mref
     ct = Cbar / (2.0 * lbar)
     dpsi = psi - mbar
     e_twist = ct * dpsi * dpsi
-    lam0, lam1 = ed["lam"][:-1], ed["lam"][1:]
-    gpsi = np.zeros((S, 8))
-    gpsi[:, 0:3] = kb / (2.0 * n0[:, None]) + lam0
-    gpsi[:, 3:6] = kb / (2.0 * n1[:, None]) - lam1
-    gpsi[:, 6] = -1.0
-    gpsi[:, 7] = 1.0
     g8 += (2.0 * ct * dpsi)[:, None] * gpsi
     if hessian:
-        Jl = ed["Jlam"]
-        Hpsi = np.zeros((S, 8, 8))
-        i0 = (2.0 * n0)[:, None, None]
-        i1 = (2.0 * n1)[:, None, None]
-        Hpsi[:, 0:3, 0:3] = Jk6[:, :, :3] / i0 - outer(kb, t0) / (i0 * n0[:, None, None]) + Jl[:-1]
-        Hpsi[:, 0:3, 3:6] = Jk6[:, :, 3:] / i0
-        Hpsi[:, 3:6, 0:3] = Jk6[:, :, :3] / i1
-        Hpsi[:, 3:6, 3:6] = Jk6[:, :, 3:] / i1 - outer(kb, t1) / (i1 * n1[:, None, None]) - Jl[1:]
         H8 += (2.0 * ct)[:, None, None] * (outer(gpsi, gpsi) + dpsi[:, None, None] * Hpsi)
     return g8, H8, mref, float(e_bend.sum()), float(e_twist.sum())
 
@@ -314,13 +331,14 @@ def assemble_numpy(q, u, a, ref_old, rest_len, B, C, EA, kbar, mbar, want=2):
         e = np.diff(x, axis=0)
         n, t, A, m1, m2 = edge_frames(e, u, a, theta)
         kb = 2.0 * cross(e[:-1], e[1:]) / (n[:-1] * n[1:] + dot(e[:-1], e[1:]))[:, None]
-        eb = 0.0
-        for j, sl in ((0, slice(0, N - 1)), (1, slice(1, N))):
-            d1 = dot(kb, m2[sl]) - kbar[:, 2 * j]
-            d2 = -dot(kb, m1[sl]) - kbar[:, 2 * j + 1]
-            eb += float(np.sum(B[sl] * (d1 * d1 + d2 * d2) / (4.0 * lbar)))
         mref = unwrap_to(signed_angle(transport(t[:-1], t[1:], A[:-1]), A[1:], t[1:]), ref_old)
         psi = theta[1:] - theta[:-1] + mref
+        eb = 0.0
+        for j, sl, half in ((0, slice(0, N - 1), 0.5), (1, slice(1, N), -0.5)):
+            _, _, _, m1, m2 = edge_frames(e[sl], u[sl], a[sl], theta[sl] + half * psi)
+            d1 = dot(kb, m2) - kbar[:, 2 * j]
+            d2 = -dot(kb, m1) - kbar[:, 2 * j + 1]
+            eb += float(np.sum(B[sl] * (d1 * d1 + d2 * d2) / (4.0 * lbar)))
         et = float(np.sum(Cbar * (psi - mbar) ** 2 / (2.0 * lbar)))
         parts = np.array([eb, et, es])
         return eb + et + es, None, None, mref, parts

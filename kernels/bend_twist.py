@@ -120,10 +120,15 @@ N_M = SM_JK0 + 4
 
 Z8_G = 0  # gradient in z
 Z8_GF = 1  # gradient of one component f in z
-N_Z8 = 2
+Z8_GPSI = 2  # ∇ψ, the gradient of the twist in z
+Z8_GB = 3  # bending gradient in z' = (e0, e1, φ0, φ1) (copy, for the chain rule)
+N_Z8 = 4
 Z88_H = 0  # Hessian in z
 Z88_HF = 1  # Σ w v·∇²κb over (e0, e1) (6 × 6 corner)
-N_Z88 = 2
+Z88_HM = 2  # ∇²m_ref over (e0, e1) (6 × 6 corner)
+Z88_J = 3  # ∂z'/∂z of the vertex angles φ0, φ1 (chain rule)
+Z88_T = 4  # scratch of the chain rule
+N_Z88 = 5
 
 
 @jit(inline="always")
@@ -177,7 +182,6 @@ def bend_twist_energy_local(q11, u, a, par, V, out_parts):
     kb = V[SV_KB]
     curvature_binormal(e0, e1, n0, n1, kb)
     lbar = par[P_LBAR]
-    eb = 0.0
     for j in range(2):
         VE = V[0:N_EV] if j == 0 else V[N_EV : 2 * N_EV]
         tj = VE[EV_T]
@@ -185,20 +189,22 @@ def bend_twist_energy_local(q11, u, a, par, V, out_parts):
         ej = e0 if j == 0 else e1
         for k in range(3):
             tj[k] = ej[k] / nj
-        A = VE[EV_A]
-        transport(u[j], tj, a[j], A)
-        A2 = VE[EV_A2]
-        cross3(tj, A, A2)
-        th = q11[theta_dof(j)]
-        m1 = VE[EV_M1]
-        m2 = VE[EV_M2]
-        material_frame(np.cos(th), np.sin(th), A, A2, m1, m2)
-        d1 = dot3(kb, m2) - par[P_KBAR + 2 * j]
-        d2 = -dot3(kb, m1) - par[P_KBAR + 2 * j + 1]
-        eb += (par[P_BEND + 2 * j] * d1 * d1 + par[P_BEND + 2 * j + 1] * d2 * d2) / (4.0 * lbar)
+        transport(u[j], tj, a[j], VE[EV_A])
+        cross3(tj, VE[EV_A], VE[EV_A2])
     mref = reference_twist(V[EV_T], V[N_EV + EV_T], V[EV_A], V[N_EV + EV_A], par[P_REF_OLD],
                            V[SV_TMP])
     psi = q11[theta_dof(1)] - q11[theta_dof(0)] + mref
+    eb = 0.0
+    for j in range(2):
+        VE = V[0:N_EV] if j == 0 else V[N_EV : 2 * N_EV]
+        # the vertex frame: edge j's frame turned half the twist towards the other edge
+        th = q11[theta_dof(j)] + (0.5 * psi if j == 0 else -0.5 * psi)
+        m1 = VE[EV_M1]
+        m2 = VE[EV_M2]
+        material_frame(np.cos(th), np.sin(th), VE[EV_A], VE[EV_A2], m1, m2)
+        d1 = dot3(kb, m2) - par[P_KBAR + 2 * j]
+        d2 = -dot3(kb, m1) - par[P_KBAR + 2 * j + 1]
+        eb += (par[P_BEND + 2 * j] * d1 * d1 + par[P_BEND + 2 * j + 1] * d2 * d2) / (4.0 * lbar)
     et = par[P_CBAR] * (psi - par[P_MBAR]) ** 2 / (2.0 * lbar)
     out_parts[PART_BEND] += eb
     out_parts[PART_TWIST] += et
@@ -227,8 +233,18 @@ def bend_twist_grad_hess_local(q11, u, a, par, want_hess, g11, H11, V, M, Z8, Z8
     VE1 = V[N_EV : 2 * N_EV]
     ME0 = M[0:N_EM]
     ME1 = M[N_EM : 2 * N_EM]
-    _edge_terms(e0, u[0], a[0], kb, np.cos(th0), np.sin(th0), VE0, ME0, want_hess)
-    _edge_terms(e1, u[1], a[1], kb, np.cos(th1), np.sin(th1), VE1, ME1, want_hess)
+    # the twist first: the bending frames are turned by ψ/2 (vertex angles φ0, φ1)
+    for k in range(3):
+        VE0[EV_T, k] = e0[k] / n0
+        VE1[EV_T, k] = e1[k] / n1
+    transport(u[0], VE0[EV_T], a[0], VE0[EV_A])
+    transport(u[1], VE1[EV_T], a[1], VE1[EV_A])
+    mref = reference_twist(VE0[EV_T], VE1[EV_T], VE0[EV_A], VE1[EV_A], par[P_REF_OLD], V[SV_TMP])
+    psi = th1 - th0 + mref
+    ph0 = th0 + 0.5 * psi
+    ph1 = th1 - 0.5 * psi
+    _edge_terms(e0, u[0], a[0], kb, np.cos(ph0), np.sin(ph0), VE0, ME0, want_hess)
+    _edge_terms(e1, u[1], a[1], kb, np.cos(ph1), np.sin(ph1), VE1, ME1, want_hess)
     t0 = VE0[EV_T]
     t1 = VE1[EV_T]
     # ∂κb/∂e0 = (−2[e1]× − κb (|e1| t0 + e1)ᵀ)/D, ∂κb/∂e1 = (2[e0]× − κb (|e0| t1 + e0)ᵀ)/D
@@ -350,41 +366,88 @@ def bend_twist_grad_hess_local(q11, u, a, par, want_hess, g11, H11, V, M, Z8, Z8
         for p in range(6):
             for r in range(6):
                 H8[p, r] += Hf[p, r]
-    # twisting
-    mref = reference_twist(t0, t1, VE0[EV_A], VE1[EV_A], par[P_REF_OLD], V[SV_TMP])
-    psi = th1 - th0 + mref
-    ct = par[P_CBAR] / (2.0 * lbar)
-    dpsi = psi - par[P_MBAR]
-    et = ct * dpsi * dpsi
+    # ∇ψ and ∇²ψ (= ∇²m_ref, (e0, e1) only): m_ref's gradient as in the module docstring
+    gpsi = Z8[Z8_GPSI]
     lam0 = VE0[EV_LAM]
     lam1 = VE1[EV_LAM]
     for m in range(3):
-        gf[Z_E0 + m] = kb[m] / (2.0 * n0) + lam0[m]
-        gf[Z_E1 + m] = kb[m] / (2.0 * n1) - lam1[m]
-    gf[Z_TH0] = -1.0
-    gf[Z_TH1] = 1.0
-    for k in range(N_Z):
-        g8[k] += 2.0 * ct * dpsi * gf[k]
+        gpsi[Z_E0 + m] = kb[m] / (2.0 * n0) + lam0[m]
+        gpsi[Z_E1 + m] = kb[m] / (2.0 * n1) - lam1[m]
+    gpsi[Z_TH0] = -1.0
+    gpsi[Z_TH1] = 1.0
+    Hm = Z88[Z88_HM]
     if want_hess:
         Jl0 = ME0[EM_JLAM]
         Jl1 = ME1[EM_JLAM]
         for p in range(3):
             for r in range(3):
-                h00 = Jk0[p, r] / (2.0 * n0) - kb[p] * t0[r] / (2.0 * n0 * n0) + Jl0[p, r]
-                h01 = Jk1[p, r] / (2.0 * n0)
-                h10 = Jk0[p, r] / (2.0 * n1)
-                h11 = Jk1[p, r] / (2.0 * n1) - kb[p] * t1[r] / (2.0 * n1 * n1) - Jl1[p, r]
-                H8[Z_E0 + p, Z_E0 + r] += 2.0 * ct * dpsi * h00
-                H8[Z_E0 + p, Z_E1 + r] += 2.0 * ct * dpsi * h01
-                H8[Z_E1 + p, Z_E0 + r] += 2.0 * ct * dpsi * h10
-                H8[Z_E1 + p, Z_E1 + r] += 2.0 * ct * dpsi * h11
+                Hm[Z_E0 + p, Z_E0 + r] = (Jk0[p, r] / (2.0 * n0) - kb[p] * t0[r] / (2.0 * n0 * n0)
+                                          + Jl0[p, r])
+                Hm[Z_E0 + p, Z_E1 + r] = Jk1[p, r] / (2.0 * n0)
+                Hm[Z_E1 + p, Z_E0 + r] = Jk0[p, r] / (2.0 * n1)
+                Hm[Z_E1 + p, Z_E1 + r] = (Jk1[p, r] / (2.0 * n1) - kb[p] * t1[r] / (2.0 * n1 * n1)
+                                          - Jl1[p, r])
+    _vertex_angle_chain(g8, H8, gpsi, Hm, Z8[Z8_GB], Z88[Z88_J], Z88[Z88_T], want_hess)
+    # twisting
+    ct = par[P_CBAR] / (2.0 * lbar)
+    dpsi = psi - par[P_MBAR]
+    et = ct * dpsi * dpsi
+    for k in range(N_Z):
+        g8[k] += 2.0 * ct * dpsi * gpsi[k]
+    if want_hess:
+        for p in range(6):
+            for r in range(6):
+                H8[p, r] += 2.0 * ct * dpsi * Hm[p, r]
         for k in range(N_Z):
             for m in range(N_Z):
-                H8[k, m] += 2.0 * ct * gf[k] * gf[m]
+                H8[k, m] += 2.0 * ct * gpsi[k] * gpsi[m]
     out_parts[PART_BEND] += eb
     out_parts[PART_TWIST] += et
     _z_to_local(g8, H8, g11, H11, want_hess)
     return mref
+
+
+@jit
+def _vertex_angle_chain(g8, H8, gpsi, Hm, gb, J, T, want_hess):
+    """Chain rule from the bending variables z' = (e0, e1, φ0, φ1) to z = (e0, e1, θ0, θ1).
+
+    The bending frames sit at the vertex angles φ0 = θ0 + ψ/2, φ1 = θ1 − ψ/2 (ψ the twist), so
+    ∇φ_j = e_{θj} ± ∇ψ/2 and ∇²φ_j = ±∇²ψ/2. On entry g8, H8 hold the bending gradient and
+    Hessian in z'; on exit in z: g ← Jᵀ g', H ← Jᵀ H' J + (g'_φ0 − g'_φ1) ∇²ψ/2. gpsi (8,) ∇ψ,
+    Hm (8, 8) ∇²ψ in its (e0, e1) corner; gb (8,), J, T (8, 8) scratch.
+    """
+    for k in range(N_Z):
+        gb[k] = g8[k]
+        for m in range(N_Z):
+            J[k, m] = 1.0 if k == m else 0.0
+    for m in range(N_Z):
+        J[Z_TH0, m] = 0.5 * gpsi[m]
+        J[Z_TH1, m] = -0.5 * gpsi[m]
+    J[Z_TH0, Z_TH0] += 1.0
+    J[Z_TH1, Z_TH1] += 1.0
+    for k in range(N_Z):
+        acc = 0.0
+        for m in range(N_Z):
+            acc += J[m, k] * gb[m]
+        g8[k] = acc
+    if not want_hess:
+        return
+    for k in range(N_Z):
+        for m in range(N_Z):
+            acc = 0.0
+            for r in range(N_Z):
+                acc += H8[k, r] * J[r, m]
+            T[k, m] = acc
+    w = 0.5 * (gb[Z_TH0] - gb[Z_TH1])
+    for k in range(N_Z):
+        for m in range(N_Z):
+            acc = 0.0
+            for r in range(N_Z):
+                acc += J[r, k] * T[r, m]
+            H8[k, m] = acc
+    for p in range(6):
+        for r in range(6):
+            H8[p, r] += w * Hm[p, r]
 
 
 @jit

@@ -22,32 +22,37 @@ def vertex_strains(x, theta, u, a, ref_old, out_kappa, out_twist, out_kb):
     """Material curvatures and twists at the interior vertices.
 
     x (N+1, 3), theta (N,), u, a (N, 3) stored frames, ref_old (N-1,) stored reference twists.
-    out_kappa (N-1, 4): (κb·m2^{i-1}, −κb·m1^{i-1}, κb·m2^i, −κb·m1^i); out_twist (N-1,):
-    θ^i − θ^{i-1} + m_ref; out_kb (N-1, 3): curvature binormals κb_i.
+    out_kappa (N-1, 4): (κb·m2^{i-1}, −κb·m1^{i-1}, κb·m2^i, −κb·m1^i) with the frames of
+    edges i-1 and i at their vertex angles θ^{i-1} + ψ/2 and θ^i − ψ/2 (kernels/bend_twist.py;
+    the two pairs agree up to round-off); out_twist (N-1,): ψ = θ^i − θ^{i-1} + m_ref; out_kb
+    (N-1, 3): curvature binormals κb_i.
     """
     n_edges = x.shape[0] - 1
     t = np.empty((n_edges, 3))
     A = np.empty((n_edges, 3))
-    A2 = np.empty(3)
-    m1 = np.empty((n_edges, 3))
-    m2 = np.empty((n_edges, 3))
+    A2 = np.empty((n_edges, 3))
+    m1 = np.empty(3)
+    m2 = np.empty(3)
     for j in range(n_edges):
         edge_tangent(x, j, t[j])
         transport(u[j], t[j], a[j], A[j])
-        cross3(t[j], A[j], A2)
-        material_frame(np.cos(theta[j]), np.sin(theta[j]), A[j], A2, m1[j], m2[j])
+        cross3(t[j], A[j], A2[j])
     pa = np.empty(3)
     for i in range(1, n_edges):
         e0 = x[i] - x[i - 1]
         e1 = x[i + 1] - x[i]
         kb = out_kb[i - 1]
         curvature_binormal(e0, e1, norm3(e0), norm3(e1), kb)
-        out_kappa[i - 1, 0] = dot3(kb, m2[i - 1])
-        out_kappa[i - 1, 1] = -dot3(kb, m1[i - 1])
-        out_kappa[i - 1, 2] = dot3(kb, m2[i])
-        out_kappa[i - 1, 3] = -dot3(kb, m1[i])
         m_ref = reference_twist(t[i - 1], t[i], A[i - 1], A[i], ref_old[i - 1], pa)
-        out_twist[i - 1] = theta[i] - theta[i - 1] + m_ref
+        psi = theta[i] - theta[i - 1] + m_ref
+        out_twist[i - 1] = psi
+        # each edge's frame turned half the twist towards the other (kernels/bend_twist.py)
+        for col in range(2):
+            j = i - 1 + col
+            th = theta[j] + (0.5 * psi if col == 0 else -0.5 * psi)
+            material_frame(np.cos(th), np.sin(th), A[j], A2[j], m1, m2)
+            out_kappa[i - 1, 2 * col] = dot3(kb, m2)
+            out_kappa[i - 1, 2 * col + 1] = -dot3(kb, m1)
 
 
 @jit

@@ -70,8 +70,6 @@ def reference_energy(rod: Rod, q: np.ndarray) -> float:
     t = e / le[:, None]
     A = np.array([_transport(rod.ref_tangents[j], t[j], rod.ref_directors[j]) for j in range(n)])
     A2 = np.cross(t, A)
-    m1 = np.cos(theta)[:, None] * A + np.sin(theta)[:, None] * A2
-    m2 = -np.sin(theta)[:, None] * A + np.cos(theta)[:, None] * A2
     rl = rod.rest_lengths
     energy = float(np.sum(0.5 * rod.EA * (le / rl - 1.0) ** 2 * rl))
     for i in range(1, n):
@@ -79,15 +77,19 @@ def reference_energy(rod: Rod, q: np.ndarray) -> float:
         kb = 2.0 * np.cross(e0, e1) / (le[i - 1] * le[i] + e0 @ e1)
         lbar = 0.5 * (rl[i - 1] + rl[i])
         B1, B2 = rod.bending_pair()
-        for col, j in ((0, i - 1), (2, i)):
-            # ω = (κb·m2, −κb·m1) ≈ l̄ (k2, −k1): B2 weights the first, B1 the second
-            d = np.array([kb @ m2[j], -(kb @ m1[j])]) - rod.rest_kappa[i - 1, col : col + 2]
-            energy += (B2[j] * d[0] ** 2 + B1[j] * d[1] ** 2) / (4.0 * lbar)
         pa = _transport(t[i - 1], t[i], A[i - 1])
         ang = np.arctan2(np.cross(pa, A[i]) @ t[i], pa @ A[i])
         old = rod.ref_twist[i - 1]
         ang += 2.0 * np.pi * np.round((old - ang) / (2.0 * np.pi))
         m = theta[i] - theta[i - 1] + ang
+        for col, j, half in ((0, i - 1, 0.5 * m), (2, i, -0.5 * m)):
+            # ω = (κb·m2, −κb·m1) ≈ l̄ (k2, −k1) in edge j's frame turned by ±ψ/2 to the
+            # vertex: B2 weights the first, B1 the second
+            c, s = np.cos(theta[j] + half), np.sin(theta[j] + half)
+            vm1 = c * A[j] + s * A2[j]
+            vm2 = -s * A[j] + c * A2[j]
+            d = np.array([kb @ vm2, -(kb @ vm1)]) - rod.rest_kappa[i - 1, col : col + 2]
+            energy += (B2[j] * d[0] ** 2 + B1[j] * d[1] ** 2) / (4.0 * lbar)
         cbar = 0.5 * (rod.C[i - 1] + rod.C[i])
         energy += cbar * (m - rod.rest_twist[i - 1]) ** 2 / (2.0 * lbar)
     return energy
