@@ -10,14 +10,22 @@ default). A run counts as
   reference: max |x − x_ref| / ℓ ≤ band, with ℓ the scene's length scale (r0, or L) and
   band = max((h/ℓ)², centerline error of the reference against the closed form).
 
+Loaded saddles (``--scenes`` names ``column_past_euler``, ``twisted_past_threshold``): a
+clamped–free column under 1.5 × its Euler load π²B/(4L²) and the straight rod of
+``twisted_straight`` with uniform C = B twisted to M3 L/B = 10 > 8.9868, both straight saddles
+of Morse index 2 (the two bending planes). Their perturbations are 0.1 %, 1 % and 5 %; a run
+counts as ``saddle`` if it is ``to_start_equilibrium`` and its Morse index is the reference's
+(the straight state's), not another equilibrium's.
+
 Usage::
 
     python benchmarks/bench_robustness.py            # the full matrix (~10 min)
     python benchmarks/bench_robustness.py --quick    # N = 50, 100; seeds 1, 2
     python benchmarks/bench_robustness.py --scenes fig1a,cantilever --edges 400,1000
 
-Last line: ``robustness runs=… converged=… to_start_equilibrium=… median_iterations=…``
-(``median_iterations`` over the converged runs at 5 %).
+Last line: ``robustness runs=… converged=… to_start_equilibrium=… median_iterations=…
+loaded_saddles=P/Q loaded_median_iterations=…`` (``median_iterations`` over the converged runs
+at 5 %; P of the Q loaded-saddle runs at 5 % reached the saddle).
 """
 
 from __future__ import annotations
@@ -38,6 +46,39 @@ SCENES = ("fig1a", "fig1b", "fig1c", "cantilever", "intrinsic", "twisted_straigh
 HELICES = ("fig1a", "fig1b", "fig1c")
 EDGES = (50, 100, 200, 400, 1000, 2000, 4000)
 SEEDS = (1, 2, 3, 4, 5)
+LOADED = ("column_past_euler", "twisted_past_threshold")
+LOADED_PERTURBATIONS = (0.001, 0.01, 0.05)
+
+
+def loaded_scene(name: str, n: int, seed: int, p: float):
+    """The scene of one loaded saddle (module docstring) at N edges, start seed and amplitude."""
+    from derod.scene.load import scene_from_dict
+
+    if name == "column_past_euler":
+        return scene_from_dict({
+            "rod": {"length": 1.0, "edges": n, "bending": 1.0, "twisting": 1.0,
+                    "radius": 0.01},
+            "boundary": {"start": "clamp", "end": "free",
+                         "end_force": [0.0, 0.0, -1.5 * np.pi**2 / 4]},
+            "start": {"perturbation": p, "seed": seed}})
+    if name == "twisted_past_threshold":
+        return load_scene("twisted_straight", overrides={
+            "rod.edges": n, "start.seed": seed, "start.perturbation": p, "lancret.M3": 1.0,
+            "rod.twisting": 1.0})
+    raise ValueError(f"unknown loaded saddle {name!r}")
+
+
+def _scene(name: str, n: int, seed: int, p: float):
+    if name in LOADED:
+        return loaded_scene(name, n, seed, p)
+    return load_scene(name, overrides={"rod.edges": n, "start.seed": seed,
+                                       "start.perturbation": p})
+
+
+def _morse(rod, boundary) -> int:
+    from derod.analysis.spectrum import spectrum
+
+    return int(spectrum(rod, boundary, k=4, vectors=False, warn=False).morse_index)
 
 
 def _ints(text: str) -> tuple[int, ...]:
@@ -51,6 +92,8 @@ def _floats(text: str) -> tuple[float, ...]:
 def perturbations(scene: str, chosen: tuple[float, ...] | None) -> tuple[float, ...]:
     if chosen is not None:
         return chosen
+    if scene in LOADED:
+        return LOADED_PERTURBATIONS
     return (0.05, 0.10, 0.20) if scene in HELICES else (0.05,)
 
 
@@ -59,9 +102,10 @@ def run_case(name: str, n: int, seeds, amps, method: str, max_iter: int | None) 
     from derod.analysis.compare import compare
 
     opts = {} if max_iter is None else {"max_iter": max_iter}
-    base = load_scene(name, overrides={"rod.edges": n, "start.perturbation": 0.0})
-    su = setup(base)
+    su = setup(_scene(name, n, 0, 0.0))
     ref = relax(su.rod, su.boundary, method, **opts)
+    loaded = name in LOADED
+    ref_morse = _morse(ref.rod, su.boundary) if loaded else None
     ell = su.length_scale
     h = float(np.mean(su.rod.rest_lengths))
     cf = 0.0
@@ -71,11 +115,10 @@ def run_case(name: str, n: int, seeds, amps, method: str, max_iter: int | None) 
     rows = []
     for p in amps:
         for k in seeds:
-            sc = load_scene(name, overrides={"rod.edges": n, "start.seed": k,
-                                             "start.perturbation": p})
-            s = setup(sc)
+            s = setup(_scene(name, n, k, p))
             res = relax(s.start, s.boundary, method, **opts)
             err = float(np.max(np.linalg.norm(res.rod.nodes - ref.rod.nodes, axis=1)) / ell)
+            morse = _morse(res.rod, s.boundary) if loaded and res.success else None
             rows.append({
                 "scene": name, "edges": n, "seed": k, "perturbation": p,
                 "status": res.status.name.lower(), "converged": bool(res.success),
@@ -85,6 +128,8 @@ def run_case(name: str, n: int, seeds, amps, method: str, max_iter: int | None) 
                 "to_start": bool(res.success and err <= band),
                 "self_intersecting": getattr(res, "self_intersecting", None),
                 "strategy": getattr(res, "strategy", None),
+                "loaded": loaded, "morse": morse, "ref_morse": ref_morse,
+                "saddle": bool(loaded and res.success and err <= band and morse == ref_morse),
                 "ref_status": ref.status.name.lower(), "ref_residual": float(ref.residual),
                 "wall_s": float(res.wall_s),
             })
@@ -94,7 +139,7 @@ def run_case(name: str, n: int, seeds, amps, method: str, max_iter: int | None) 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="N = 50, 100 and seeds 1, 2 only")
-    ap.add_argument("--scenes", type=lambda t: tuple(t.split(",")), default=SCENES)
+    ap.add_argument("--scenes", type=lambda t: tuple(t.split(",")), default=SCENES + LOADED)
     ap.add_argument("--edges", type=_ints, default=None, help="comma-separated N")
     ap.add_argument("--seeds", type=_ints, default=None, help="comma-separated seeds")
     ap.add_argument("--perturbations", type=_floats, default=None,
@@ -126,35 +171,42 @@ def main(argv: list[str] | None = None) -> int:
         if out is not None:
             out.close()
     _table(rows)
-    five = [r for r in rows if r["perturbation"] == 0.05 and r["converged"]]
+    five = [r for r in rows if r["perturbation"] == 0.05 and r["converged"] and not r["loaded"]]
     med = float(np.median([r["iterations"] for r in five])) if five else float("nan")
+    lfive = [r for r in rows if r["perturbation"] == 0.05 and r["loaded"]]
+    lits = [r["iterations"] for r in lfive if r["saddle"]]
+    lmed = float(np.median(lits)) if lits else float("nan")
     print(f"robustness runs={len(rows)} converged={sum(r['converged'] for r in rows)} "
-          f"to_start_equilibrium={sum(r['to_start'] for r in rows)} median_iterations={med:g}")
+          f"to_start_equilibrium={sum(r['to_start'] for r in rows)} median_iterations={med:g} "
+          f"loaded_saddles={sum(r['saddle'] for r in lfive)}/{len(lfive)} "
+          f"loaded_median_iterations={lmed:g}")
     return 0
 
 
 def _table(rows: list[dict]) -> None:
-    print(f"{'scene':16s} {'pert':>5s} {'runs':>5s} {'conv':>5s} {'to_start':>8s} "
+    print(f"{'scene':22s} {'pert':>5s} {'runs':>5s} {'conv':>5s} {'to_start':>8s} "
           f"{'med_it':>6s} {'max_it':>6s} {'round-off':>9s} {'self-int':>8s}")
     keys = sorted({(r["scene"], r["perturbation"]) for r in rows},
-                  key=lambda k: (SCENES.index(k[0]) if k[0] in SCENES else 99, k[1]))
+                  key=lambda k: ((SCENES + LOADED).index(k[0]) if k[0] in SCENES + LOADED
+                                 else 99, k[1]))
     for scene, p in keys:
         sel = [r for r in rows if r["scene"] == scene and r["perturbation"] == p]
         its = [r["iterations"] for r in sel if r["converged"]]
-        print(f"{scene:16s} {p:5.2f} {len(sel):5d} {sum(r['converged'] for r in sel):5d} "
+        print(f"{scene:22s} {p:5.3f} {len(sel):5d} {sum(r['converged'] for r in sel):5d} "
               f"{sum(r['to_start'] for r in sel):8d} "
               f"{(np.median(its) if its else float('nan')):6.1f} {max(its, default=0):6d} "
               f"{sum(r['limited_by'] == 'round-off' for r in sel):9d} "
               f"{sum(bool(r['self_intersecting']) for r in sel):8d}")
     for p in sorted({r["perturbation"] for r in rows}):
         sel = [r for r in rows if r["perturbation"] == p]
-        print(f"{'all':16s} {p:5.2f} {len(sel):5d} {sum(r['converged'] for r in sel):5d} "
+        print(f"{'all':22s} {p:5.3f} {len(sel):5d} {sum(r['converged'] for r in sel):5d} "
               f"{sum(r['to_start'] for r in sel):8d}")
     bad = [r for r in rows if not r["to_start"]]
     if bad:
         print("failures (not at the start's equilibrium):")
         for r in bad:
-            print(f"  {r['scene']} N={r['edges']} seed={r['seed']} p={r['perturbation']}: "
+            mi = f", Morse index {r['morse']} (saddle {r['ref_morse']})" if r["loaded"] else ""
+            print(f"  {r['scene']} N={r['edges']} seed={r['seed']} p={r['perturbation']}{mi}: "
                   f"{r['status']} after {r['iterations']} it, residual {r['residual']:.2e} "
                   f"(floor {r['floor']:.1e}), error {r['error']:.2e} (band {r['band']:.1e})")
 

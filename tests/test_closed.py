@@ -65,16 +65,17 @@ def periodic_energy(rod: Rod, q: np.ndarray) -> float:
         e0, e1 = e[j0], e[j1]
         kb = 2.0 * np.cross(e0, e1) / (le[j0] * le[j1] + e0 @ e1)
         lbar = 0.5 * (rl[j0] + rl[j1])
-        for k, (j, th) in enumerate(((j0, th0), (j1, th1))):
+        mref = _signed(_transport(t[j0], t[j1], A[j0]), A[j1], t[j1])
+        mref += 2 * np.pi * np.round((rod.ref_twist[i] - mref) / (2 * np.pi))
+        m = th1 - th0 + mref
+        # each edge's frame turned half the twist m towards the vertex
+        for k, (j, th) in enumerate(((j0, th0 + 0.5 * m), (j1, th1 - 0.5 * m))):
             m1 = np.cos(th) * A[j] + np.sin(th) * A2[j]
             m2 = -np.sin(th) * A[j] + np.cos(th) * A2[j]
             w = np.array([kb @ m2, -kb @ m1]) - rod.rest_kappa[i, 2 * k : 2 * k + 2]
             # ω_1 = κb·m2 ≈ l̄ k2 is resisted by B2, ω_2 = −κb·m1 ≈ −l̄ k1 by B1 (= B)
             b1, b2 = rod.B[j], (rod.B if rod.B2 is None else rod.B2)[j]
             energy += (b2 * w[0] ** 2 + b1 * w[1] ** 2) / (4.0 * lbar)
-        mref = _signed(_transport(t[j0], t[j1], A[j0]), A[j1], t[j1])
-        mref += 2 * np.pi * np.round((rod.ref_twist[i] - mref) / (2 * np.pi))
-        m = th1 - th0 + mref
         energy += 0.5 * (rod.C[j0] + rod.C[j1]) * (m - rod.rest_twist[i]) ** 2 / (2.0 * lbar)
     return energy
 

@@ -283,3 +283,30 @@ def test_energy_descent_never_replaces_a_saddle_by_a_minimum():
         assert np.abs(res.rod.nodes - rod.nodes).max() < 1e-6
     else:
         assert "no energy descent" in res.message, res.message
+
+
+@pytest.mark.parametrize("edges", [50, 400])
+def test_a_compressed_column_past_euler_is_found_as_the_saddle(edges):
+    """The column of bench_robustness (clamped–free, end force 1.5 π²B/(4L²) along −t, where
+    the only buckled equilibria are far: a large-deflection elastica): from 5 % starts, seeds
+    1 and 2, Newton converges to the straight rod (the exact equilibrium, written here), Morse
+    index 2 (the two bending planes, each with the Euler load π²B/(4L²) < P), in ≤ 12
+    iterations."""
+    import importlib.util
+    from pathlib import Path
+
+    from derod.analysis.spectrum import spectrum
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_robustness.py"
+    spec = importlib.util.spec_from_file_location("bench_robustness", path)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    for seed in (1, 2):
+        su = setup(bench.loaded_scene("column_past_euler", edges, seed, 0.05))
+        res = relax(su.start, su.boundary)
+        assert res.success and res.strategy == "newton", res.message
+        assert res.iterations <= 12
+        x = res.rod.nodes
+        assert np.abs(x[:, :2]).max() < 1e-8  # straight, on the axis
+        assert np.all(np.diff(x[:, 2]) > 0)
+        assert spectrum(res.rod, su.boundary, k=4, vectors=False, warn=False).morse_index == 2
