@@ -8,7 +8,12 @@ the 11 unknowns at the end.
 Energy (docs/physics.md §3, Bergou et al. 2008 Eqs. (1), (7)):
 
 * curvature binormal ``κb = 2 e0 × e1 / (|e0||e1| + e0·e1)``;
-* material curvatures in frame j ∈ {0, 1}: ``ω^(j) = (κb·m2^j, −κb·m1^j)``;
+* material curvatures in frame j ∈ {0, 1}: ``ω^(j) = (κb·m2^j, −κb·m1^j)``, with edge j's frame
+  turned half the twist towards the vertex, at the angle ``φ0 = θ0 + ψ/2`` or ``φ1 = θ1 − ψ/2``
+  (both give the curvature in the vertex frame; the edge frames themselves would average an
+  anisotropic section over ±ψ/2, docs/physics.md §3 "The vertex frame"). The bending
+  derivatives are taken in ``(e0, e1, φ0, φ1)`` and mapped to z by the chain rule
+  (:func:`_vertex_angle_chain`);
 * ``E_bend = Σ_j [B2_j (ω^(j)_1 − ω̄^(j)_1)² + B1_j (ω^(j)_2 − ω̄^(j)_2)²] / (4 l̄)``: ω_1 ≈ l̄ k2
   is bending about d2, ω_2 ≈ −l̄ k1 about d1 (B1 = B2 = B for an isotropic rod);
 * twist ``ψ = θ1 − θ0 + m_ref``; ``E_twist = C̄ (ψ − m̄)² / (2 l̄)``.
