@@ -747,6 +747,28 @@ def test_bend_twist_local_kernel_anisotropic(seed):
 
 
 @pytest.mark.parametrize("seed", range(4))
+def test_both_edge_frames_turned_to_the_vertex_read_the_same_curvature(make_random_rod,
+                                                                        make_perturbed, seed):
+    """At every vertex, edge i−1's frame turned by +ψ/2 and edge i's by −ψ/2 give the same
+    material curvature (the vertex frame; docs/physics.md §3), at a perturbed state with
+    unrefreshed frames and twists of order 1; the edge frames themselves differ by the twist
+    ψ (they would not agree)."""
+    from derod.kernels.strains import vertex_strains
+
+    rng = np.random.default_rng(seed)
+    rod = make_perturbed(make_random_rod(rng, 12), rng, 0.2)
+    n = rod.n_edges
+    kappa, twist, kb = np.empty((n - 1, 4)), np.empty(n - 1), np.empty((n - 1, 3))
+    vertex_strains(rod.nodes, rod.theta, rod.ref_tangents, rod.ref_directors, rod.ref_twist,
+                   kappa, twist, kb)
+    assert np.abs(twist).max() > 0.1  # the frames do differ
+    np.testing.assert_allclose(kappa[:, :2], kappa[:, 2:], atol=1e-12 * np.abs(kappa).max())
+    # and the magnitude is that of κb (the turned frames are still orthonormal about t)
+    np.testing.assert_allclose(np.hypot(kappa[:, 0], kappa[:, 1]), np.linalg.norm(kb, axis=1),
+                               rtol=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(4))
 def test_anisotropic_energy_invariant_under_rigid_rotation_with_its_frame(
         make_random_rod, make_perturbed, seed):
     """Rotating the nodes and the stored frames of an anisotropic rod by R (and translating)
