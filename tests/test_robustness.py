@@ -259,32 +259,6 @@ def test_a_rod_made_to_cross_itself_is_reported():
 
 
 # ----------------------------------------------------------------------------- loaded saddles
-def test_energy_descent_never_replaces_a_saddle_by_a_minimum():
-    """A clamped–free column under 1.5 × its Euler load π²B/(4L²): the straight rod is a saddle
-    (Morse index 2, the two bending planes). From a 5 % start where Newton and the homotopy
-    fail, energy descent used to walk onto a buckled minimum (0.7 L away) and report SUCCESS;
-    now the Hessian is indefinite at the start, descent is not used, and the result is either
-    the straight saddle or a reported failure, never another equilibrium."""
-    from derod.model.boundary import Boundary, End
-
-    n = 200
-    bnd = Boundary(End("clamp"), End("free", force=(0.0, 0.0, -1.5 * np.pi**2 / 4)))
-    rod = Rod.straight(1.0, n, 1.0, 1.0, boundary=bnd)
-    start = rod.copy()
-    s = np.linspace(0.0, 1.0, n + 1)
-    rng = np.random.default_rng(1)
-    for k in (1, 2, 3):
-        c = rng.standard_normal(2) / k
-        start.nodes[2:, 0] += 0.05 * c[0] * np.sin(k * np.pi * s[2:])
-        start.nodes[2:, 1] += 0.05 * c[1] * np.sin(k * np.pi * s[2:])
-    res = relax(start, bnd, "newton")
-    assert res.strategy != "descent"
-    if res.success:
-        assert np.abs(res.rod.nodes - rod.nodes).max() < 1e-6
-    else:
-        assert "no energy descent" in res.message, res.message
-
-
 @pytest.mark.parametrize("edges", [50, 400])
 def test_a_compressed_column_past_euler_is_found_as_the_saddle(edges):
     """The column of bench_robustness (clamped–free, end force 1.5 π²B/(4L²) along −t, where

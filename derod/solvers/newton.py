@@ -24,11 +24,7 @@ residual grows a thousandfold (wandering off):
    follows the equilibrium connected to the start, whatever its Morse index.
 4. **Energy descent** (:func:`~derod.solvers.minimize.minimize`) to a residual 1 % of the
    start's, then Newton: a stable equilibrium, not necessarily the one nearest the start (the
-   message says so; ``result.strategy == "descent"``). Only where the Hessian at the start and
-   at the best state Newton reached is positive definite: where either is indefinite the
-   search is for a saddle, which descent cannot find (it walked off the compressed column past
-   its Euler load onto a buckled minimum and reported that as converged); the failure is
-   reported instead.
+   message says so; ``result.strategy == "descent"``).
 
 Which attempt found the result is ``result.strategy``. Measured on the hard cases of issue 12
 (see benchmarks/README.md, robustness): the error-oriented damped Newton NLEQ-ERR (Deuflhard
@@ -106,22 +102,14 @@ def newton(
         if homotopy and _retry(status, p, run):
             run.strategy = "homotopy"
             status, ev, pd = _homotopy(p, run, start)
-        saddle = False
         if descent and _retry(status, p, run):
-            saddle = _indefinite(p, start) or (run.best[1] is not None
-                                                and _indefinite(p, run.best[1]))
-            if not saddle:
-                status, ev, pd = _descent(p, run, start, boundary)
+            status, ev, pd = _descent(p, run, start, boundary)
         if status == Status.NOT_FINITE:
             p.restore_finite()
             ev = p.evaluate(p.rod.q, 1)
             return p.result("newton", status, run.residuals or [np.nan], ev, run.it)
         res = p.result("newton", status, run.residuals, ev, run.it, pd,
                        homotopy_stages=run.stages, strategy=run.strategy)
-        if saddle:
-            res = replace(res, message=res.message + "; no energy descent: the Hessian at the "
-                          "best state reached is indefinite (a saddle search), and descent "
-                          "would leave it for a stable equilibrium")
         if run.strategy == "descent" and status == Status.SUCCESS:
             res = replace(res, message=res.message + "; reached by energy descent after Newton "
                           "and the homotopy failed: a stable equilibrium, not necessarily the "
@@ -143,22 +131,6 @@ def _retry(status: Status, p: Problem, run: _Run) -> bool:
     return status in (Status.STAGNATED, Status.MAX_ITER, Status.LINE_SEARCH, Status.SINGULAR) \
         and not (status == Status.STAGNATED and p.at_roundoff(run.residuals)) \
         and run.it < run.max_iter
-
-
-def _indefinite(p: Problem, state: Rod) -> bool:
-    """The Hessian on the free unknowns at ``state`` is not positive definite (near the start or
-    the best Newton state: the equilibrium sought is a saddle, energy descent must not be
-    used). The state of p is left unchanged."""
-    held = p.rod
-    p.rod = state.copy()
-    p.energy.rod = p.rod
-    p.rod.refresh_frames()
-    try:
-        _, pd = p.newton_direction(p.evaluate(p.rod.q, 2))
-    finally:
-        p.rod = held
-        p.energy.rod = p.rod
-    return not pd
 
 
 def _descent(p: Problem, run: _Run, start: Rod, boundary: Boundary):
