@@ -69,7 +69,9 @@ def test_intrinsic_curvature_helix_is_free_standing(fraction):
     h = LancretHelix(bend, lambda s: 0.9 + 0 * s, 0.05, 0.24, 20.0, K0=fraction * 0.24)
     e = [relaxed_errors(h, n, bend=bend) for n in (100, 200)]
     # the vanishing clamp force checks m3 (K + K0) = K (T + T0) (PHYSICS.md §2)
-    assert e[0]["clamp_force"] / e[1]["clamp_force"] > 3.5
+    # (K0 = kF: the rod is sampled at its own rest shape, rest lengths its chords, so the
+    # force is round-off at every h)
+    assert e[1]["clamp_force"] < 1e-9 or e[0]["clamp_force"] / e[1]["clamp_force"] > 3.5
     assert e[1]["clamp_force"] < 1e-3 and e[1]["curvature"] < 1e-3
 
 

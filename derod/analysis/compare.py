@@ -1,7 +1,9 @@
 """Comparison of a discrete rod with the closed form (PHYSICS.md §5), and convergence orders.
 
-The closed form is sampled at the rod's own arclengths (:meth:`Rod.arclength_nodes`: with
-centred clamps the interior vertices sit at s = h/2, 3h/2, …, L − h/2).
+The closed form is sampled at the placement's arclengths (:meth:`Boundary.node_arclengths`:
+with centred clamps the interior vertices sit at s = h/2, 3h/2, …, L − h/2), the material
+points the nodes of a rod built on the closed form sample; not at the sums of the rest lengths,
+which are the chords there (shorter by O(h²), :func:`derod.model.discretize.rod_on_helix`).
 
 All errors are maxima over the interior vertices (or interior edges for torsion), relative to
 the maximum of the closed-form quantity (for the twist of an unstressed intrinsic helix, where
@@ -38,7 +40,9 @@ def compare(rod: Rod, helix: LancretHelix, boundary: Boundary | None = None) -> 
     """Errors of ``rod`` (clamped at ``helix``, N edges) against the closed form."""
     boundary = boundary or Boundary.clamped()
     L = helix.length
-    s = rod.arclength_nodes()  # the rod's own placement (centred clamps: s_0 = −h/2)
+    # the placement (centred clamps: s_0 = −h/2); the rest lengths are chords, so their sums
+    # fall short of these by O(h²)
+    s = boundary.node_arclengths(L, rod.n_edges)
     si = s[1:-1]
     straight = helix.kappa0 == 0
     kf = helix.kF(si)
@@ -50,7 +54,7 @@ def compare(rod: Rod, helix: LancretHelix, boundary: Boundary | None = None) -> 
         errs["torsion"] = None
     else:
         errs["curvature"] = float(np.max(np.abs(kappa - kf)) / np.max(np.abs(kf)))
-        sm = rod.arclength_edges()[1:-1]
+        sm = (0.5 * (s[:-1] + s[1:]))[1:-1]
         tau = helix.tauF(sm)
         errs["torsion"] = float(np.max(np.abs(rod.torsion() - tau)) / np.max(np.abs(tau)))
     k3_scale = float(np.max(np.abs(k3)))

@@ -28,7 +28,7 @@ import scipy.linalg as sla
 
 from derod.analysis.spectrum import spectrum
 from derod.energy.banded import lu_solve, reduce_band
-from derod.energy.rod_energy import RodEnergy
+from derod.energy.rod_energy import COMPENSATING_LOAD, RodEnergy
 from derod.errors import DerodError
 from derod.kernels.assemble import band_matvec
 from derod.model.boundary import (
@@ -206,6 +206,8 @@ class _FamilyLoaded:
         for name in ("B", "C", "EA", "rest_lengths", "rest_kappa", "rest_twist"):
             setattr(rod, name, np.array(getattr(src, name)))
         rod.s_start = src.s_start
+        if COMPENSATING_LOAD in src.meta:  # the member's own dead load (helix_critical)
+            rod.meta[COMPENSATING_LOAD] = src.meta[COMPENSATING_LOAD]
         rod.closure = src.closure  # a closed rod: rod.twist enters through the frame's closure
         n = rod.n_edges
         for side, end in (("start", b.start), ("end", b.end)):

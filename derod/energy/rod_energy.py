@@ -242,11 +242,25 @@ def couple_tangents(rod: Rod, boundary: Boundary) -> dict[str, tuple]:
     return saved
 
 
+#: ``rod.meta`` key of a dead generalized load (n_dofs,) on positions and angles that makes a
+#: sampled closed form an exact discrete equilibrium (docs/physics.md §6, *The helix's own
+#: critical points*; :func:`derod.analysis.helix_critical.compensate`)
+COMPENSATING_LOAD = "compensating_load"
+
+
 def load_vector(rod: Rod, boundary: Boundary) -> np.ndarray:
     """The generalized dead forces f (n_dofs,) of ``boundary`` on ``rod`` (see
-    :meth:`RodEnergy._load_vector`); zero on the angles."""
+    :meth:`RodEnergy._load_vector`), zero on the angles, plus the compensating load
+    ``rod.meta[COMPENSATING_LOAD]`` if the rod carries one."""
     n = rod.n_edges
     f = np.zeros(rod.n_dofs)
+    extra = rod.meta.get(COMPENSATING_LOAD)
+    if extra is not None:
+        extra = np.asarray(extra, dtype=float)
+        if extra.shape != f.shape:
+            raise DerodError(f"rod.meta[{COMPENSATING_LOAD!r}] has shape {extra.shape}, the rod "
+                             f"has {rod.n_dofs} unknowns")
+        f += extra
     if rod.closed:  # no ends, no distributed load (Boundary.check)
         return f
     # the end force acts at the end point: the end node, or the midpoint of a centred end

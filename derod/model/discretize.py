@@ -3,7 +3,10 @@
 Nodes ``x_i = X(s_i)`` at the arclengths of the boundary's placement (a clamped end edge is
 centred on its end point, docs/physics.md §4); the material director of edge j is the
 closed-form ``d1`` at the edge midpoint transported (minimal rotation) from the closed-form
-tangent onto the chord. Rest lengths are h (the continuum rod is inextensible).
+tangent onto the chord. Rest lengths are the sampled chords |x_{i+1} − x_i| (h(1 − (κh)²/24
++ …) on a helix): the sampled closed form is then stretch-free, so the discretization does not
+compress the rod it samples (with rest lengths h it would carry an axial force
+EA (κh)²/24, docs/physics.md §4).
 """
 
 from __future__ import annotations
@@ -71,8 +74,8 @@ def rod_on_helix(
     (docs/physics.md §4). ``B``, ``C``, ``EA``: per-edge arrays, or callables of s sampled at
     the edge midpoints; ``B``/``C`` None take the closed form's own B(s), C(s) there.
     Rest state: straight and untwisted for K0 = 0; for K0 > 0 the closed-form rest helix with
-    its twist-free material frame, sampled the same way. Rest lengths are h (the continuum
-    rod is inextensible).
+    its twist-free material frame, sampled the same way. Rest lengths are the chords of the
+    sampled closed form (stretch-free there; the continuum rod is inextensible).
     """
     boundary = boundary or Boundary.clamped()
     boundary.check(n_edges)
@@ -95,7 +98,9 @@ def rod_on_helix(
         rest = Rod.from_nodes(xr, B, C, EA, d1=_chord_directors(tr, d1r, xr), rest="straight",
                               radius=radius)
         rod.set_rest_from(rest)
-    rod.rest_lengths = np.full(n_edges, h)
+    # the chords of the deformed closed form: its sampled shape is stretch-free (rest lengths
+    # h would compress it by EA (κh)²/24, the largest part of its discrete residual)
+    rod.rest_lengths = np.linalg.norm(np.diff(x, axis=0), axis=1)
     rod.s_start = float(s[0])
     record(rod, boundary)
     rod.meta["lancret"] = {"M3": helix.M3, "kappa0": helix.kappa0, "K0": helix.K0,
