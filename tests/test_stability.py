@@ -249,3 +249,172 @@ def test_a_displacement_on_a_free_end_is_refused(capsys):
     assert main(["validate", "cantilever", "--set", "boundary.end_displacement=[0, 0, 0.1]"]) == 2
     assert "boundary.end_displacement: a prescribed displacement needs a clamped end" in \
         capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------------------------------
+# The helix's own critical points (issue 24, docs/physics.md §6 "The helix's own critical
+# points"): against the continuum conjugate points of the clamped Lancret helix.
+
+#: continuum conjugate points quoted in issue 24 (Jacobi fields along the exact helix, found
+#: independently of derod); used until tests/continuum (the independent shooting reference)
+#: is importable, then that is asked instead (with derod's finite EA = 4B/r²)
+ISSUE_24_CONTINUUM = {("b", 1): 30.8921, ("c", 1): 29.3363, ("a", 1): 27.9730,
+                      ("a", 2): 39.907, ("a", 4): 68.037}
+PAPER_B = {"a": (lambda s: 1.0 + 0.0 * s, 0.24), "b": (lambda s: 1.0 + 0.007 * s, 0.24),
+           "c": (lambda s: 1.0 + 0.1 * np.sin(0.04 * s + 2.0), 0.22)}
+
+
+def continuum_critical(case: str, k: int) -> tuple[float, float]:
+    """(k-th continuum critical length of the paper's case, its accuracy): from
+    tests/continuum when present, else the value issue 24 quotes (to its digits)."""
+    try:
+        from continuum.jacobi import conjugate_points
+    except ImportError:
+        v = ISSUE_24_CONTINUUM[(case, k)]
+        return v, 0.5 * 10.0 ** -(len(repr(v).split(".")[1]))
+    B, k0 = PAPER_B[case]
+    pts = conjugate_points(B, lambda s: 0.9 * B(s), 0.05, k0, n=k, L_max=130.0,
+                           EA=lambda s: 4.0 * B(s) / 0.05**2)
+    return pts[k - 1][0], 1e-7
+
+
+def _paper_family(case: str, length: float):
+    """The paper's helix (fig1a/b/c) along rod.length at its h = 0.13."""
+    from derod.scene import load_scene
+    from derod.scene.family import scene_family
+
+    sc = load_scene(f"fig1{case}", {"start.perturbation": 0.0, "rod.length": length,
+                                    "rod.edges": int(round(length / 0.13))})
+    return scene_family(sc, "rod.length", max_value=length)
+
+
+def test_a_rod_on_the_closed_form_is_not_compressed_by_its_discretization():
+    """Rest lengths are the sampled chords: the sampled closed form is stretch-free and its
+    residual is the bending/twisting truncation alone (issue 24: 2.0e-3 → 4.3e-8 at
+    h = 0.13; O(h²) per unit length); with rest lengths h the rod is compressed by
+    EA (κh)²/24."""
+    from derod.energy.rod_energy import RodEnergy
+
+    bend = PAPER_B["b"][0]
+    hx = LancretHelix(bend, lambda s: 0.9 * bend(s), 0.05, 0.24, 20.0)
+    res = []
+    for n in (150, 300):
+        rod = rod_on_helix(hx, n)
+        b = Boundary.clamped()
+        lo, hi = b.free_range(n)
+        assert np.max(np.abs(rod.strain())) < 1e-13
+        g = RodEnergy(rod, b).evaluate(rod.q, 1).grad[lo:hi]
+        res.append(float(np.max(np.abs(g))))
+        compressed = rod.copy()
+        compressed.rest_lengths[:] = b.edge_length(20.0, n)  # h: the old rest lengths
+        gc = RodEnergy(compressed, b).evaluate(compressed.q, 1).grad[lo:hi]
+        assert np.max(np.abs(gc)) > 100 * res[-1]
+    assert res[0] < 1e-6
+    # a node's generalized force is the O(h²) error of the force density times its Voronoi
+    # length h: O(h³)
+    assert 7.0 < res[0] / res[1] < 9.0
+
+
+def test_the_compensating_load_makes_the_closed_form_exact_and_keeps_the_hessian():
+    from derod.analysis.helix_critical import compensate
+    from derod.energy.rod_energy import RodEnergy, end_reactions
+
+    bend = PAPER_B["b"][0]
+    hx = LancretHelix(bend, lambda s: 0.9 * bend(s), 0.05, 0.24, 20.0)
+    rod, b = rod_on_helix(hx, 150), Boundary.clamped()
+    lo, hi = b.free_range(150)
+    c = compensate(rod, b)
+    e0 = RodEnergy(rod, b).evaluate(rod.q, 2)
+    h0, g0 = np.array(e0.hband), np.array(e0.grad)
+    e1 = RodEnergy(c, b).evaluate(c.q, 2)
+    assert np.max(np.abs(g0[lo:hi])) > 1e-9
+    assert np.max(np.abs(e1.grad[lo:hi])) <= 1e-15 * np.max(np.abs(h0))
+    assert np.array_equal(h0, e1.hband)  # a dead load: zero Hessian
+    r0, r1 = end_reactions(rod, b), end_reactions(c, b)  # nothing on the held unknowns
+    for key in ("start_force", "end_force", "start_moment", "end_moment"):
+        assert np.array_equal(r0[key], r1[key])
+
+
+@pytest.mark.slow
+def test_first_critical_length_of_helix_b_is_the_continuum_conjugate_point_at_second_order():
+    """(b) B = 1 + 0.007 s at h = 0.13: the helix loses stability at the root of its lowest
+    eigenvalue at the sampled closed form (index 0 → 1), within 5e-4 of the continuum's first
+    conjugate point; at h, h/2, h/4 (exact halving) the order is 2 and Richardson's value
+    within 1e-5 of it. Transcritical (no symmetry: the cubic coefficient is nonzero). The
+    value does not depend on the samples that bracket it."""
+    from derod.analysis.helix_critical import helix_critical_points, refined
+
+    fam = _paper_family("b", 32.0)
+    _, (c,) = helix_critical_points(fam, [30.0, 31.5], name="rod.length", fold=False)
+    ref, acc = continuum_critical("b", 1)
+    assert (c.morse_before, c.morse_after, c.multiplicity) == (0, 1, 1)
+    assert c.direction == "loss" and c.stable_side == "below"
+    assert abs(c.value / ref - 1) < 5e-4
+    assert c.kind == "transcritical" and abs(c.cubic) > 1e3 * c.cubic_noise
+    ex = refined(fam, c)
+    assert 1.8 < ex["order"] < 2.2, ex
+    assert abs(ex["value"] - ref) < 1e-5 * ref + acc, (ex, ref)
+    # another bracket, a dense one: the same root at the same edges
+    for values in ([25.0, 35.0], [30.88, 30.89, 30.9, 30.91]):
+        _, got = helix_critical_points(fam, values, name="rod.length", fold=False,
+                                       classify=False)
+        (same,) = got
+        assert same.edges == c.edges and abs(same.value - c.value) < 1e-11 * c.value
+
+
+@pytest.mark.slow
+def test_first_critical_length_of_the_uniform_helix_is_a_pitchfork():
+    """(a) B = 1: the clamped circular helix is symmetric under the half turn about its
+    middle normal, its first critical mode antisymmetric: a = D³E[φ, φ, φ] vanishes (to its
+    noise), a pitchfork, at the continuum's first conjugate point (5e-4)."""
+    from derod.analysis.helix_critical import helix_critical_points
+
+    fam = _paper_family("a", 30.0)
+    _, (c,) = helix_critical_points(fam, [27.0, 29.0], name="rod.length", fold=False)
+    ref, _ = continuum_critical("a", 1)
+    assert abs(c.value / ref - 1) < 5e-4
+    assert c.kind == "pitchfork" and abs(c.cubic) <= 10 * c.cubic_noise
+
+
+@pytest.mark.slow
+def test_the_branch_bifurcating_from_helix_b_folds_where_the_rod_jumps(tmp_path):
+    """(b)'s first point: the bifurcating branch, followed off the helix, folds at L ≈ 30.99
+    (issue 24: 30.989, the value derod used to report as the critical length) with the rod
+    about 0.6 r0 from the helix; it is reported with the point, not instead of it. The CLI
+    sweep, the Python API and a sweep case give the same numbers."""
+    import json
+
+    from derod.cli.main import main
+    from derod.scene import load_scene
+    from derod.studies.helix_stability import helix_study
+    from derod.sweep.case import _critical
+
+    over = {"start.perturbation": 0.0, "rod.length": 32.0, "rod.edges": 246}
+    sc = load_scene("fig1b", over)
+    st = helix_study(sc, "rod.length", [30.0, 31.5])
+    (c,) = st["critical"]
+    f = c["fold"]
+    assert c["value"] < f["value"] and 30.95 < f["value"] < 31.05
+    assert 0.3 < f["distance_r0"] < 1.0 and (f["morse_before"], f["morse_after"]) == (0, 1)
+    out = tmp_path / "st"
+    args = ["stability", "fig1b", "--quiet", "--out", str(out), "--sweep",
+            "rod.length=30:31.5:2"] + [x for k, v in over.items() for x in ("--set", f"{k}={v}")]
+    assert main(args) == 0
+    (cli,) = json.loads((out / "stability.json").read_text())["critical"]
+    assert cli["value"] == c["value"] and cli["fold"]["value"] == f["value"]
+    rec = _critical(sc, {"param": "rod.length", "values": [30.0, 31.5]}, 4, True)
+    assert rec["critical"] == c["value"] and rec["critical_fold"]["value"] == f["value"]
+    # the single-point report at the critical edges gives the helix's own eigenvalue there
+    from derod.analysis.helix_critical import helix_point
+    from derod.scene.family import scene_family
+
+    one = tmp_path / "one"
+    assert main(["stability", "fig1b", "--quiet", "--out", str(one), "--modes", "2",
+                 "--set", "rod.length=31.0", "--set", "rod.edges=239",
+                 "--set", "start.perturbation=0"]) in (0, 1)
+    helix = json.loads((one / "stability.json").read_text())["helix"]
+    fam = scene_family(load_scene("fig1b", {"start.perturbation": 0.0, "rod.length": 31.0,
+                                            "rod.edges": 239}), "rod.length")
+    hp = helix_point(fam, 31.0, 239, k=2)
+    assert helix["morse_index"] == hp.morse_index == 1
+    assert helix["eigenvalues"][0] == pytest.approx(hp.eigenvalues[0], rel=1e-9)

@@ -30,7 +30,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 from scipy.optimize import brentq
 
-from derod.analysis.spectrum import reduced_hessian, spectrum
+from derod.analysis.spectrum import spectrum
 from derod.energy.banded import lu_solve, reduce_band
 from derod.energy.rod_energy import COMPENSATING_LOAD, RodEnergy
 from derod.kernels.assemble import band_matvec
@@ -195,7 +195,8 @@ def helix_critical_points(family: Family, values, k: int = 4, name: str = "param
     bracket it); roots within SAME_ROOT_RTOL are one point (multiplicity: the index change).
     ``classify``: the cubic coefficient and kind; ``fold``: the fold of the bifurcating branch
     (followed at most ``fold_span``, default 10 % of the value, each side), its distance in
-    units of ``length_scale`` (r0; a number or a function of the value). ``points``: samples already computed at ``values``."""
+    units of ``length_scale`` (r0; a number or a function of the value). ``points``:
+    samples already computed at ``values``."""
     values = sorted(float(v) for v in values)
     if points is None:
         points = []

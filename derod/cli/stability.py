@@ -37,6 +37,7 @@ from derod.scene.setup import setup
 from derod.solvers.interrupt import Interrupted, SolverInterrupt, deferred_signals
 from derod.solvers.relax import relax
 from derod.studies.extrapolation import extrapolate_crossing
+from derod.studies.helix_stability import helix_study, on_helix
 
 
 def add_args(p: argparse.ArgumentParser) -> None:
@@ -287,6 +288,14 @@ def _single(scene, args, out: Path, mw: bool, stop: SolverInterrupt | None = Non
         "zero_window": sp.zero_window,
         "mass_weighted": mw, "provenance": provenance(scene.raw, None, None),
     }
+    if on_helix(scene):
+        # the helix itself: the sampled closed form, an exact equilibrium under its
+        # compensating load (the Hessian is the one the critical points are roots of)
+        hp = spectrum(su.rod, su.boundary, k=args.modes, mass_weighted=mw,
+                      density=scene.solver.density, vectors=False, warn=False)
+        report["helix"] = {"eigenvalues": hp.eigenvalues, "morse_index": hp.morse_index,
+                           "stable": hp.morse_index == 0 and not hp.singular,
+                           "closed_form_residual": hp.residual}
     save_state(out / "state.npz", res.rod, su.boundary, scene.raw, res.outcome)
     s = mesh_arclengths(res.rod)
     pd, cd = rod_fields(res.rod, su.helix, su.boundary)
@@ -321,6 +330,11 @@ def _single(scene, args, out: Path, mw: bool, stop: SolverInterrupt | None = Non
         check = "agrees with" if sp.inertia_consistent else "DISAGREES with"
         print(f"  Morse index {sp.morse_index} (LDLᵀ inertia; {check} the eigenvalue signs); "
               f"{verdict}")
+        if "helix" in report:
+            hh = report["helix"]
+            print("  the sampled closed-form helix (exact equilibrium with its compensating "
+                  f"load): Morse index {hh['morse_index']}, lowest eigenvalue "
+                  f"{hh['eigenvalues'][0]:.6e}")
         if sp.nullity:
             print(f"  {sp.nullity} zero mode(s) from symmetry, not counted: "
                   + ", ".join(sp.symmetries))
@@ -340,6 +354,8 @@ def _single(scene, args, out: Path, mw: bool, stop: SolverInterrupt | None = Non
 
 def _sweep(scene, args, out: Path, mw: bool, param: str, values: np.ndarray,
            on_point=None, check=None) -> int:
+    if on_helix(scene):
+        return _helix_sweep(scene, args, out, mw, param, values, on_point)
     k = min(args.modes, 4)
     opts = {"mass_weighted": mw, "density": scene.solver.density}
     bar = tqdm(total=len(values), desc=f"sweep {param}", disable=True if args.quiet else None,
@@ -397,5 +413,63 @@ def _sweep(scene, args, out: Path, mw: bool, param: str, values: np.ndarray,
                     print(f"    at h, h/2, h/4: {vals}; not extrapolated: {ex['reason']}")
         if not crossings:
             print("  no sign change of the lowest eigenvalue in the sweep")
+        print(f"  written to {out}/")
+    return 0
+
+
+def _helix_sweep(scene, args, out: Path, mw: bool, param: str, values: np.ndarray,
+                 on_point=None) -> int:
+    """A sweep of a scene with a closed form: the critical points of the helix itself
+    (:func:`derod.studies.helix_stability.helix_study`), each with the fold of the branch
+    bifurcating there."""
+    k = min(args.modes, 4)
+    bar = tqdm(total=len(values), desc=f"sweep {param}", disable=True if args.quiet else None,
+               leave=False)
+
+    def progress(p):
+        if p is not None:
+            _progress(bar, on_point, p)
+
+    st = helix_study(scene, param, values, k=k, mass_weighted=mw,
+                     extrapolate=args.extrapolate, callback=progress)
+    bar.close()
+    pts, crit = st.pop("points"), st.pop("crossings")
+    report = {"scene": scene.name, "mass_weighted": mw, "method": st["method"],
+              "sweep": st["sweep"], "critical": st["critical"],
+              "provenance": provenance(scene.raw, None, None)}
+    atomic_write_json(out / "stability.json", report)
+    plot_sweep(out / "sweep.png", param, pts, crit, title=scene.title)
+    if not args.quiet:
+        print(f"{scene.title}: sweep of {param} (the sampled closed-form helix, exact "
+              "equilibrium by its compensating load)")
+        print(f"  {'value':>12} {'edges':>6} {'lowest eigenvalues':>44} {'Morse':>6}")
+        for p in pts:
+            ev = " ".join(f"{v:+.3e}" for v in p.eigenvalues[:3])
+            print(f"  {p.value:12.6g} {p.edges:6d} {ev:>44} {p.morse_index:6d}")
+        for d in st["critical"]:
+            if not d["resolved"]:
+                print(f"  critical {param} NOT located between {d['bracket'][0]:g} and "
+                      f"{d['bracket'][1]:g}: {d['reason']}")
+                continue
+            print(f"  the helix {'loses' if d['direction'] == 'loss' else 'regains'} "
+                  f"stability at {param} = {d['value']:.10g}: {d['kind']} bifurcation, "
+                  f"multiplicity {d['multiplicity']} (Morse index {d['morse_before']} → "
+                  f"{d['morse_after']}, {d['edges']} edges)")
+            f = d.get("fold")
+            if f:
+                dist = f"{f['distance_r0']:.3g} r0" if f["distance_r0"] is not None else \
+                    f"{f['distance']:.3g}"
+                print(f"    the branch bifurcating there folds at {param} = {f['value']:.10g}"
+                      f" ({dist} from the helix): where a slightly imperfect rod jumps")
+            ex = d.get("extrapolated")
+            if ex is not None:
+                vals = ", ".join(f"{v:.10g}" if v is not None else "—" for v in ex["values"])
+                if ex["value"] is not None:
+                    print(f"    at h, h/2, h/4: {vals}; observed order {ex['order']:.2f}, "
+                          f"Richardson {ex['value']:.10g} ± {ex['error']:.1e}")
+                else:
+                    print(f"    at h, h/2, h/4: {vals}; not extrapolated: {ex['reason']}")
+        if not st["critical"]:
+            print("  no change of the helix's Morse index in the sweep")
         print(f"  written to {out}/")
     return 0

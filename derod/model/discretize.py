@@ -82,7 +82,6 @@ def rod_on_helix(
     L = helix.length
     s = boundary.node_arclengths(L, n_edges)
     sm = 0.5 * (s[:-1] + s[1:])
-    h = float(s[1] - s[0])
     B = _per_edge_values(B, helix.bending, sm)
     C = _per_edge_values(C, helix.twisting, sm)
     if EA is not None and callable(EA):

@@ -144,6 +144,10 @@ def _critical(scene: Scene, opts: Mapping[str, Any], k: int, mw: bool, helix=Non
 
     param = opts["param"]
     values = [float(v) for v in opts["values"]]
+    from derod.studies.helix_stability import on_helix
+
+    if on_helix(scene):
+        return _helix_critical(scene, param, values, opts, k, mw, helix)
     sopts = {"mass_weighted": mw, "density": scene.solver.density}
     sopts_spectrum = dict(sopts)
     family = scene_family(scene, param, max_value=max(values), helix=helix)
@@ -196,6 +200,51 @@ def _critical(scene: Scene, opts: Mapping[str, Any], k: int, mw: bool, helix=Non
         out["critical_extrapolated"] = extrap[id(first)]
     note = f" ({first.kind})" if first.resolved else f" (not located: {first.reason})"
     out["_message"] = f"first critical {param} = {first.value:.8g}{note}"
+    return out
+
+
+def _helix_critical(scene: Scene, param: str, values: list[float], opts: Mapping[str, Any],
+                    k: int, mw: bool, helix=None) -> dict:
+    """The helix's own critical points (the study ``derod stability --sweep`` runs,
+    :func:`derod.studies.helix_stability.helix_study`): ``crossings`` lists them all, the
+    ``critical_*`` keys describe the first, ``critical_fold`` the fold of the branch that
+    bifurcates there (where a slightly imperfect rod jumps)."""
+    from derod.studies.helix_stability import helix_study
+
+    st = helix_study(scene, param, values, k=k, mass_weighted=mw,
+                     extrapolate=bool(opts.get("extrapolate")), helix=helix)
+    st.pop("points"), st.pop("crossings")
+    crit = st["critical"]
+    out: dict[str, Any] = {
+        "critical_param": param, "critical_method": "helix",
+        "sweep": {key: st["sweep"][key] for key in ("values", "edges", "morse_index",
+                                                     "lowest_eigenvalue", "nullity",
+                                                     "converged")},
+        "critical": None, "critical_bracket": None, "critical_resolved": None,
+        "critical_edges": None, "critical_direction": None, "critical_morse": None,
+        "critical_sweep_bracket": None, "crossings": crit,
+    }
+    if not crit:
+        out["_message"] = (f"no change of the helix's Morse index for {param} in "
+                           f"[{values[0]:g}, {values[-1]:g}]")
+        return out
+    first = crit[0]
+    out.update(critical=first["value"] if first["resolved"] else None,
+               critical_bracket=first["bracket"], critical_resolved=first["resolved"],
+               critical_edges=first["edges"], critical_direction=first["direction"],
+               critical_morse=[first["morse_before"], first["morse_after"]],
+               critical_kind=first["kind"], critical_multiplicity=first["multiplicity"],
+               critical_reason=first["reason"], critical_sweep_bracket=first["bracket"],
+               critical_fold=first.get("fold"))
+    if "extrapolated" in first:
+        out["critical_extrapolated"] = first["extrapolated"]
+    if first["resolved"]:
+        fold = first.get("fold")
+        tail = (f"; the bifurcating branch folds at {fold['value']:.8g}" if fold else "")
+        out["_message"] = (f"the helix loses stability at {param} = {first['value']:.8g} "
+                           f"({first['kind']}){tail}")
+    else:
+        out["_message"] = f"first critical {param} not located: {first['reason']}"
     return out
 
 
