@@ -2,11 +2,13 @@
 # # Stability of the clamped Lancret helices of the paper (the study in the README)
 #
 # For each of the paper's B(s) (M3 = 0.05, C = 0.9 B, the paper's kF(0)): the lowest
-# eigenvalues of the clamped helix against its length L ≤ 130 at fixed edge length
-# h = 130/1000, every critical length below 130 (with the number of turns at the first), the
-# Morse index at L = 130; the convergence in N of the first critical length (h, h/2, h/4); and,
-# with helical intrinsic curvature (same deformed helix, K0 = f·kF(0)B(0)), how the first
-# critical length moves with f.
+# eigenvalues of the sampled closed-form helix against its length L ≤ 130 at fixed edge length
+# h = 130/1000, every critical length of the helix itself below 130 (roots of its eigenvalues,
+# `derod.analysis.helix_critical`) with its kind, the Morse index at L = 130; each of the
+# first five again at h/2 and h/4 with its Richardson value; for the first, the fold of the
+# branch that bifurcates there (where a slightly imperfect rod jumps) and its distance from the
+# helix; and, with helical intrinsic curvature (same deformed helix, K0 = f·kF(0)B(0)), how the
+# first critical length moves with f.
 #
 # Run: `python examples/helix_stability.py CASE [--out DIR]` with CASE in a, b, c (one process
 # per case, minutes each on one core; DIR defaults to `results/helix_stability` under the
@@ -26,13 +28,13 @@ from pathlib import Path
 
 import numpy as np
 
-from derod.analysis.critical import locate_crossings, sweep
+from derod.analysis.helix_critical import helix_critical_points, refined
 from derod.model.lancret import LancretHelix
 from derod.output.files import atomic_write_json
 from derod.scene import load_scene, scene_from_dict
 from derod.scene.family import scene_family
 from derod.scene.setup import closed_form
-from derod.studies.extrapolation import extrapolate_crossing
+from derod.studies.helix_stability import _r0
 
 SCENES = {"a": "fig1a", "b": "fig1b", "c": "fig1c"}
 FRACTIONS = (0.0, 0.25, 0.5, 0.75, 0.9, 1.0)
@@ -45,49 +47,51 @@ def turns(helix: LancretHelix, length: float) -> float:
     return float(abs(phi[-1] - phi[0]) / (2 * np.pi))
 
 
-def crossings_json(cr) -> list[dict]:
-    return [c.as_dict() for c in cr]
-
-
-def run_case(case: str, out: Path) -> dict:
+def run_case(case: str, out: Path, intrinsic: bool = True) -> dict:
     t0 = time.perf_counter()
-    base = load_scene(SCENES[case])
+    base = load_scene(SCENES[case], {"start.perturbation": 0.0})
+    helix = closed_form(base)
     lengths = np.arange(5.0, 130.0 + 1e-9, 5.0)
-    family = scene_family(base, "rod.length", max_value=130.0)
-    pts = sweep(family, lengths, k=4)
-    cr = locate_crossings(family, pts, name="rod.length")
+    family = scene_family(base, "rod.length", max_value=130.0, helix=helix)
+    pts, cr = helix_critical_points(family, lengths, k=4, name="rod.length", fold=False)
     result: dict = {
         "case": case, "scene": SCENES[case], "edge_length": base.rod.length / base.rod.edges,
         "lengths": [p.value for p in pts], "edges": [p.edges for p in pts],
         "eigenvalues": [p.eigenvalues.tolist() for p in pts],
-        "morse_index": [p.morse_index for p in pts], "converged": [p.converged for p in pts],
-        "critical": crossings_json(cr),
+        "morse_index": [p.morse_index for p in pts],
+        "critical": [c.as_dict() for c in cr],
         "morse_index_at_130": pts[-1].morse_index,
     }
+    for d, c in zip(result["critical"][:5], cr[:5], strict=True):
+        d["extrapolated"] = refined(family, c)
+        print(f"({case}) critical L = {c.value:.8f} ({c.kind}, x{c.multiplicity}); "
+              f"h/2, h/4: {d['extrapolated']['values'][1:]}; order "
+              f"{d['extrapolated']['order']}, Richardson {d['extrapolated']['value']}",
+              flush=True)
     if cr:
-        lc = cr[0].value
-        sc = scene_from_dict(base.raw, base.source, overrides={"rod.length": lc})
-        result["turns_at_first_critical"] = turns(closed_form(sc), lc)
-        # convergence in N of the first critical length: h, h/2, h/4 and Richardson
-        result["first_critical_convergence"] = extrapolate_crossing(base, "rod.length", pts,
-                                                                    cr[0])
-    # intrinsic curvature: same deformed helix, K0 = f kF(0) B(0)
-    helix = closed_form(base)
-    k0max = helix.kappa0 * helix.B0
-    kstudy = []
-    for f in FRACTIONS:
-        sc = scene_from_dict(base.raw, base.source, overrides={"lancret.K0": f * k0max})
-        lk = np.arange(5.0, 130.0 + 1e-9, 5.0)
-        famk = scene_family(sc, "rod.length", max_value=130.0)
-        pk = sweep(famk, lk, k=2)
-        ck = locate_crossings(famk, pk, name="rod.length", first_only=True)
-        kstudy.append({"fraction": f, "K0": f * k0max,
-                       "first_critical": ck[0].value if ck else None,
-                       "critical": crossings_json(ck),
-                       "morse_index_at_130": pk[-1].morse_index,
-                       "lowest_eigenvalue": [float(p.eigenvalues[0]) for p in pk],
-                       "lengths": [p.value for p in pk]})
-    result["intrinsic"] = kstudy
+        first = cr[0]
+        _, (with_fold,) = helix_critical_points(
+            family, list(first.bracket), k=4, name="rod.length",
+            length_scale=_r0(base, "rod.length", helix))
+        result["critical"][0]["fold"] = with_fold.as_dict()["fold"]
+        result["critical"][0]["folds"] = with_fold.as_dict()["folds"]
+        result["turns_at_first_critical"] = turns(helix, first.value)
+    if intrinsic:
+        k0max = helix.kappa0 * helix.B0
+        kstudy = []
+        for f in FRACTIONS:
+            sc = scene_from_dict(base.raw, base.source, overrides={"lancret.K0": f * k0max})
+            famk = scene_family(sc, "rod.length", max_value=130.0)
+            pk, ck = helix_critical_points(famk, lengths, k=2, name="rod.length", fold=False,
+                                           first_only=True)
+            kstudy.append({"fraction": f, "K0": f * k0max,
+                           "first_critical": ck[0].value if ck else None,
+                           "critical": [c.as_dict() for c in ck],
+                           "lowest_eigenvalue": [float(p.eigenvalues[0]) for p in pk],
+                           "lengths": [p.value for p in pk]})
+            print(f"({case}) K0 = {f:g} kF(0)B(0): first critical "
+                  f"{kstudy[-1]['first_critical']}", flush=True)
+        result["intrinsic"] = kstudy
     result["wall_s"] = time.perf_counter() - t0
     atomic_write_json(out / f"stability_{case}.json", result)
     return result
@@ -113,11 +117,13 @@ def figures(out: Path) -> dict:
                     label=f"λ{j + 1}")
         for cr in d["critical"]:
             ax.axvline(cr["value"], color="C3", lw=0.6, ls="--")
+            if cr.get("fold"):  # where a slightly imperfect rod jumps
+                ax.axvline(cr["fold"]["value"], color="C2", lw=0.6, ls=":")
         ax.axhline(0, color="k", lw=0.8)
         ax.set_yscale("symlog", linthresh=1e-5)
         ax.set_xlabel("helix length L (scaled units)")
-        ax.set_title(f"({c}) {d['scene']}: first critical L = "
-                     f"{d['critical'][0]['value']:.2f}" if d["critical"] else f"({c})",
+        ax.set_title(f"({c}) {d['scene']}: helix loses stability at L = "
+                     f"{d['critical'][0]['value']:.3f}" if d["critical"] else f"({c})",
                      fontsize=9)
         if i == 0:
             ax.set_ylabel("lowest eigenvalues (mass-weighted)")
@@ -128,6 +134,8 @@ def figures(out: Path) -> dict:
     fig = Figure(figsize=(6, 4))
     ax = fig.add_subplot(1, 1, 1)
     for i, (c, d) in enumerate(sorted(data.items())):
+        if "intrinsic" not in d:
+            continue
         f = np.array([k["fraction"] for k in d["intrinsic"]])
         lc = np.array([k["first_critical"] if k["first_critical"] is not None else np.nan
                        for k in d["intrinsic"]])
@@ -166,12 +174,13 @@ def main() -> None:
     p.add_argument("--docs", type=Path, default=None,
                    help="plot: where the PNGs go (default: --out; `--docs docs` replaces the "
                         "figures of the documentation)")
+    p.add_argument("--no-intrinsic", action="store_true", help="skip the K0 study")
     args = p.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     if args.case == "plot":
         plot(args.out, args.out if args.docs is None else args.docs)
         return
-    r = run_case(args.case, args.out)
+    r = run_case(args.case, args.out, intrinsic=not args.no_intrinsic)
     print(json.dumps({k: r[k] for k in ("case", "critical", "morse_index_at_130",
                                         "wall_s")}, default=str)[:2000])
 

@@ -183,7 +183,7 @@ def locate_root(family: Family, j: int, lo: float, hi: float, edges: int, k: int
 def helix_critical_points(family: Family, values, k: int = 4, name: str = "parameter",
                           classify: bool = True, fold: bool = True,
                           length_scale=None, fold_span: float | None = None,
-                          points: list[HelixPoint] | None = None,
+                          points: list[HelixPoint] | None = None, first_only: bool = False,
                           callback: Callable[[object], None] | None = None,
                           **spectrum_options) -> tuple[list[HelixPoint], list[HelixCritical]]:
     """(sample points, critical points) of the helix branch over the sorted ``values``.
@@ -196,7 +196,8 @@ def helix_critical_points(family: Family, values, k: int = 4, name: str = "param
     ``classify``: the cubic coefficient and kind; ``fold``: the fold of the bifurcating branch
     (followed at most ``fold_span``, default 10 % of the value, each side), its distance in
     units of ``length_scale`` (r0; a number or a function of the value). ``points``:
-    samples already computed at ``values``."""
+    samples already computed at ``values``; ``first_only``: stop at the first bracket where
+    the index changes (its points only), and sample only up to it."""
     values = sorted(float(v) for v in values)
     if points is None:
         points = []
@@ -204,8 +205,13 @@ def helix_critical_points(family: Family, values, k: int = 4, name: str = "param
             points.append(helix_point(family, v, None, k=k, **spectrum_options))
             if callback is not None:
                 callback(points[-1])
+            if first_only and len(points) > 1 and \
+                    points[-1].morse_index != points[-2].morse_index:
+                break
     out: list[HelixCritical] = []
     for a, b in zip(points[:-1], points[1:], strict=True):
+        if first_only and out:
+            break
         n = a.edges
         ib = b.morse_index if b.edges == n else \
             helix_point(family, b.value, n, k=k, **spectrum_options).morse_index
@@ -298,7 +304,7 @@ def cubic_coefficient(rod: Rod, boundary: Boundary, phi: np.ndarray,
     """(a, noise): a = D³E[φ, φ, φ] at ``rod`` by the central difference of the exact
     Hessian along φ (n_dofs,, zero on the held unknowns), with the reference frames of
     ``rod`` held (E is then one smooth function of q), from the steps ε and ε/2 (ε =
-    ``step``, default ten edge lengths, times φ) combined by Richardson (error O(ε⁴)).
+    ``step``, default one edge length, times φ) combined by Richardson (error O(ε⁴)).
     ``noise``: what a vanishing a would still show: the difference of the two estimates
     (truncation) plus the round-off of the difference quotient, u Σ|φ_i||H_ij||φ_j|/ε
     (u the unit round-off; the entries of H reach EA/h while a is a bending quantity, so
@@ -308,7 +314,7 @@ def cubic_coefficient(rod: Rod, boundary: Boundary, phi: np.ndarray,
     lo, hi = boundary.free_range(r.n_edges, r.closed)
     q = r.q
     pf = phi[lo:hi]
-    eps = float(step) if step else 10.0 * float(np.mean(r.rest_lengths))
+    eps = float(step) if step else float(np.mean(r.rest_lengths))
     e = RodEnergy(r, boundary)
 
     def hess(x):

@@ -41,11 +41,13 @@ def _r0(scene: Scene, param: str, helix) -> Callable[[float], float] | None:
 
 def helix_study(scene: Scene, param: str, values: Sequence[float], k: int = 4,
                 mass_weighted: bool = True, extrapolate: bool = False, fold: bool = True,
-                helix=None, callback: Callable[[object], None] | None = None) -> dict:
+                first_only: bool = False, helix=None,
+                callback: Callable[[object], None] | None = None) -> dict:
     """The helix's own critical points of ``scene`` along ``param`` over ``values``:
     {"sweep": samples at the sampled closed form, "critical": [HelixCritical.as_dict(), each
-    with "extrapolated" (h/2, h/4, Richardson) if ``extrapolate``]}. ``helix``: the scene's
-    closed form if integrated already (its setup's)."""
+    with "extrapolated" (h/2, h/4, Richardson) if ``extrapolate``]}. ``first_only``: the
+    first change of the index only (the samples stop there). ``helix``: the scene's closed
+    form if integrated already (its setup's)."""
     from derod.analysis.helix_critical import helix_critical_points, refined
     from derod.scene.setup import closed_form
 
@@ -56,7 +58,8 @@ def helix_study(scene: Scene, param: str, values: Sequence[float], k: int = 4,
         helix = closed_form(scene)
     r0 = _r0(scene, param, helix)
     pts, crit = helix_critical_points(fam, values, k=k, name=param, fold=fold,
-                                      length_scale=r0, callback=callback, **opts)
+                                      length_scale=r0, callback=callback,
+                                      first_only=first_only, **opts)
     out: list[dict[str, Any]] = []
     for c in crit:
         d = c.as_dict()

@@ -212,7 +212,8 @@ def _helix_critical(scene: Scene, param: str, values: list[float], opts: Mapping
     from derod.studies.helix_stability import helix_study
 
     st = helix_study(scene, param, values, k=k, mass_weighted=mw,
-                     extrapolate=bool(opts.get("extrapolate")), helix=helix)
+                     extrapolate=bool(opts.get("extrapolate")), helix=helix,
+                     first_only=not opts.get("all"))
     st.pop("points"), st.pop("crossings")
     crit = st["critical"]
     out: dict[str, Any] = {
