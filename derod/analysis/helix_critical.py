@@ -101,7 +101,8 @@ def helix_point(family: Family, value: float, edges: int | None = None, k: int =
 @dataclass(frozen=True)
 class Fold:
     """The fold of the branch bifurcating from the helix: ``value``; the rod's largest node
-    distance from the sampled helix there (``distance``, and in units of the length scale,
+    distance from the sampled helix there (``distance``, the vertex of the branch's turn
+    through the continuation points nearest to it; and in units of the length scale,
     r0 for a helix: ``distance_r0``); the Morse index before/after on that branch; which
     half-branch (``side`` +1: leaving towards larger values, −1 smaller)."""
 
@@ -338,6 +339,26 @@ def _distance(rod: Rod, family: Family, value: float) -> float:
     return float(np.max(np.linalg.norm(rod.nodes - ref.nodes, axis=1)))
 
 
+def _fold_distance(points, family: Family, fold: float) -> float:
+    """The rod's largest node distance d from the sampled helix at a fold: near it the
+    branch is p ≈ p_f − c (d − d_f)², so d_f is the vertex of the parabola through the three
+    branch points closest to the fold (in p; the points on both sides of the turn), else the
+    distance at the closest point."""
+    near = sorted(points, key=lambda pt: abs(pt.param - fold))[:3]
+    d = np.array([_distance(pt.rod, family, pt.param) for pt in near])
+    p = np.array([pt.param for pt in near])
+    if len(near) == 3 and np.ptp(d) > 0:
+        try:
+            alpha, beta, _ = np.polyfit(d, p, 2)
+        except (np.linalg.LinAlgError, ValueError):
+            alpha = 0.0
+        if alpha < 0:
+            vertex = -beta / (2 * alpha)
+            if d.min() - np.ptp(d) <= vertex <= d.max() + np.ptp(d):
+                return float(vertex)
+    return float(d[0])
+
+
 def off_helix_start(family: Family, value: float, edges: int, phi: np.ndarray, amplitude: float,
                     tol: float | None = None, max_iter: int = 30):
     """The point (rod, p) of the branch bifurcating at ``value`` with amplitude
@@ -417,8 +438,7 @@ def bifurcating_folds(family: Family, value: float, edges: int, rod: Rod, bounda
         if not folds:
             continue
         cr = folds[0]
-        at = min(c.points, key=lambda pt: abs(pt.param - cr["value"]))
-        dist = _distance(at.rod, family, at.param)
+        dist = _fold_distance(c.points, family, float(cr["value"]))
         before, after = cr["morse_before"], cr["morse_after"]
         u = unit(float(cr["value"]))
         out.append(Fold(float(cr["value"]), dist, dist / u if u else None, int(before),

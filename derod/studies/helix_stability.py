@@ -20,8 +20,19 @@ from derod.scene.spec import Scene
 
 
 def on_helix(scene: Scene) -> bool:
-    """Whether the study is that of the closed-form helix branch (the scene has [lancret])."""
-    return scene.lancret is not None and not scene.rod.closed
+    """Whether the study is that of the closed-form helix branch: the scene has [lancret] and
+    nothing that moves the rod off it (end rotations, forces, couples, clamp displacements or
+    turns, a distributed load: those scenes' equilibria are not the closed form, and are
+    studied on the branch Newton finds, as scenes without one)."""
+    if scene.lancret is None or scene.rod.closed or scene.load is not None:
+        return False
+    b = scene.boundary
+    for side in ("start", "end"):
+        for key in ("rotation", "force", "couple", "displacement", "turn"):
+            v = getattr(b, f"{side}_{key}", None)
+            if v is not None and np.any(np.asarray(v, dtype=float) != 0.0):
+                return False
+    return True
 
 
 def _r0(scene: Scene, param: str, helix) -> Callable[[float], float] | None:
