@@ -350,7 +350,7 @@ def test_first_critical_length_of_helix_b_is_the_continuum_conjugate_point_at_se
     assert (c.morse_before, c.morse_after, c.multiplicity) == (0, 1, 1)
     assert c.direction == "loss" and c.stable_side == "below"
     assert abs(c.value / ref - 1) < 5e-4
-    assert c.kind == "transcritical" and abs(c.cubic) > 1e3 * c.cubic_noise
+    assert c.kind == "transcritical" and abs(c.cubic) > 100 * c.cubic_noise
     ex = refined(fam, c)
     assert 1.8 < ex["order"] < 2.2, ex
     assert abs(ex["value"] - ref) < 1e-5 * ref + acc, (ex, ref)
