@@ -221,16 +221,9 @@ def helix_critical_points(family: Family, values, k: int = 4, name: str = "param
         lo_i, hi_i = sorted((a.morse_index, ib))
         roots = []
         for j in range(lo_i, hi_i):
-            r = locate_root(family, j, a.value, b.value, n, k, **spectrum_options)
-            if r is None:
-                continue
-            n_r = family(r, None)[0].n_edges
-            if n_r != n:  # the root's own edges: what a sample right at it would use
-                r2 = locate_root(family, j, a.value, b.value, n_r, k, **spectrum_options)
-                if r2 is not None:
-                    r, n = r2, n_r
-            roots.append((r, j, n))
-            n = a.edges
+            got = _root_at_own_edges(family, j, a.value, b.value, n, k, spectrum_options)
+            if got is not None:
+                roots.append((got[0], j, got[1]))
         roots.sort()
         groups: list[list[tuple[float, int, int]]] = []
         for r in roots:
@@ -253,6 +246,29 @@ def helix_critical_points(family: Family, values, k: int = 4, name: str = "param
             if callback is not None:
                 callback(None)
     return points, out
+
+
+def _root_at_own_edges(family: Family, j: int, lo: float, hi: float, n: int, k: int,
+                       opts) -> tuple[float, int] | None:
+    """(root of λ_j, edges) with the edges those the family gives at the root itself (a
+    fixed point of root ↦ its edges, from ``n``), so that the value does not depend on the
+    sample it was bracketed from. Where the root sits on the rounding boundary of the edges
+    (along rod.length N = round(L/h): the root at N rounds to N + 1 and the root at N + 1 to
+    N) the two alternate; then the smaller N is taken, whichever it was reached from."""
+    seen: dict[int, float] = {}
+    path: list[int] = []
+    while n not in seen:
+        r = locate_root(family, j, lo, hi, n, k, **opts)
+        if r is None:
+            return (seen[path[-1]], path[-1]) if path else None
+        seen[n] = r
+        path.append(n)
+        n_r = family(r, None)[0].n_edges
+        if n_r == n:
+            return r, n
+        n = n_r
+    cycle = min(path[path.index(n):])  # the edges that alternate: the smaller of them
+    return seen[cycle], cycle
 
 
 def _at_root(family: Family, value: float, j: int, edges: int, bracket, k: int, name: str,
