@@ -47,7 +47,7 @@ SAME_ROOT_RTOL = 1e-9
 #: |a| below this many times its numerical noise counts as zero (pitchfork)
 CUBIC_ZERO_FACTOR = 10.0
 #: the difference step of the cubic coefficient, in units of the length scale (r0)
-CUBIC_STEP = 1e-2
+CUBIC_STEP = 5e-2
 
 
 def compensate(rod: Rod, boundary: Boundary) -> Rod:
