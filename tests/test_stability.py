@@ -255,23 +255,16 @@ def test_a_displacement_on_a_free_end_is_refused(capsys):
 # The helix's own critical points (issue 24, docs/physics.md §6 "The helix's own critical
 # points"): against the continuum conjugate points of the clamped Lancret helix.
 
-#: continuum conjugate points quoted in issue 24 (Jacobi fields along the exact helix, found
-#: independently of derod); used until tests/continuum (the independent shooting reference)
-#: is importable, then that is asked instead (with derod's finite EA = 4B/r²)
-ISSUE_24_CONTINUUM = {("b", 1): 30.8921, ("c", 1): 29.3363, ("a", 1): 27.9730,
-                      ("a", 2): 39.907, ("a", 4): 68.037}
 PAPER_B = {"a": (lambda s: 1.0 + 0.0 * s, 0.24), "b": (lambda s: 1.0 + 0.007 * s, 0.24),
            "c": (lambda s: 1.0 + 0.1 * np.sin(0.04 * s + 2.0), 0.22)}
 
 
 def continuum_critical(case: str, k: int) -> tuple[float, float]:
-    """(k-th continuum critical length of the paper's case, its accuracy): from
-    tests/continuum when present, else the value issue 24 quotes (to its digits)."""
-    try:
-        from continuum.jacobi import conjugate_points
-    except ImportError:
-        v = ISSUE_24_CONTINUUM[(case, k)]
-        return v, 0.5 * 10.0 ** -(len(repr(v).split(".")[1]))
+    """(k-th continuum critical length of the paper's case, its accuracy): the conjugate
+    point of the clamped helix from the independent Jacobi-field shooting of tests/continuum
+    (numpy/scipy only), with derod's finite EA = 4B/r², r = 0.05."""
+    from continuum.jacobi import conjugate_points
+
     B, k0 = PAPER_B[case]
     pts = conjugate_points(B, lambda s: 0.9 * B(s), 0.05, k0, n=k, L_max=130.0,
                            EA=lambda s: 4.0 * B(s) / 0.05**2)
