@@ -347,12 +347,14 @@ def test_first_critical_length_of_helix_b_is_the_continuum_conjugate_point_at_se
     ex = refined(fam, c)
     assert 1.8 < ex["order"] < 2.2, ex
     assert abs(ex["value"] - ref) < 1e-5 * ref + acc, (ex, ref)
-    # another bracket, a dense one: the same root at the same edges
+    # another bracket, a dense one: the same root at the same edges, to the round-off of the
+    # eigenvalue (~1e-12 against its slope 4e-5 per unit L: 2e-8 in L, measured 6.6e-10
+    # relative between [30, 31.5] and [25, 35])
     for values in ([25.0, 35.0], [30.88, 30.89, 30.9, 30.91]):
         _, got = helix_critical_points(fam, values, name="rod.length", fold=False,
                                        classify=False)
         (same,) = got
-        assert same.edges == c.edges and abs(same.value - c.value) < 1e-11 * c.value
+        assert same.edges == c.edges and abs(same.value - c.value) < 1e-8 * c.value
 
 
 @pytest.mark.slow
