@@ -329,7 +329,9 @@ critical = { param = "rod.length", values = [25.0, 31.0], extrapolate = true }
     st = rec["stability"]
     ex = st["critical_extrapolated"]
     assert ex["values"][0] == st["critical"] and None not in ex["values"], ex
-    assert ex["edges"][1] == 2 * ex["edges"][0] and ex["edges"][2] == 4 * ex["edges"][0]
+    # h exactly halved: N − 1 doubles with two centred clamps (docs/physics.md §6)
+    n0 = ex["edges"][0] - 1
+    assert ex["edges"][1] - 1 == 2 * n0 and ex["edges"][2] - 1 == 4 * n0
     assert 1.5 < ex["order"] < 2.5, ex
     # the estimate is the last difference divided by 2^p − 1: below that difference
     assert ex["error"] == pytest.approx(abs(ex["value"] - ex["values"][2]))

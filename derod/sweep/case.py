@@ -242,8 +242,8 @@ def _helix_critical(scene: Scene, param: str, values: list[float], opts: Mapping
     if first["resolved"]:
         fold = first.get("fold")
         tail = (f"; the bifurcating branch folds at {fold['value']:.8g}" if fold else "")
-        out["_message"] = (f"the helix loses stability at {param} = {first['value']:.8g} "
-                           f"({first['kind']}){tail}")
+        out["_message"] = (f"first critical {param} = {first['value']:.8g} (the helix loses "
+                           f"stability: {first['kind']}){tail}")
     else:
         out["_message"] = f"first critical {param} not located: {first['reason']}"
     return out
