@@ -242,7 +242,8 @@ def helix_critical_points(family: Family, values, k: int = 4, name: str = "param
         for g in groups:
             value, j, edges = g[0][0], min(x[1] for x in g), g[0][2]
             out.append(_at_root(family, value, j, edges, (a.value, b.value), k, name,
-                                classify, fold, length_scale, fold_span, spectrum_options))
+                                classify, fold, length_scale, fold_span, spectrum_options,
+                                (a.morse_index, ib) if len(groups) == 1 else None))
             if callback is not None:
                 callback(None)
     return points, out
@@ -272,8 +273,11 @@ def _root_at_own_edges(family: Family, j: int, lo: float, hi: float, n: int, k: 
 
 
 def _at_root(family: Family, value: float, j: int, edges: int, bracket, k: int, name: str,
-             classify: bool, fold: bool, length_scale, fold_span, opts) -> HelixCritical:
-    """The critical point at the root ``value`` of λ_j: index on either side, kind, fold."""
+             classify: bool, fold: bool, length_scale, fold_span, opts,
+             indices: tuple[int, int] | None = None) -> HelixCritical:
+    """The critical point at the root ``value`` of λ_j: index on either side, kind, fold.
+    ``indices``: the bracket's (before, after) when the root is its only one, used if the
+    root is too close to a sample for the index to be read on both sides."""
     kk = max(k, j + 3)
     # the index on either side, close enough that no other root intervenes and far enough
     # that the eigenvalue leaves the zero window of the LDLᵀ count (d grows until it does)
@@ -287,6 +291,8 @@ def _at_root(family: Family, value: float, j: int, edges: int, bracket, k: int, 
             break
         d = min(10.0 * d, room)
     slope = float((pp.eigenvalues[j] - pm.eigenvalues[j]) / (2 * d))
+    if before == after and indices is not None:
+        before, after = indices
     change = after - before
     common = dict(value=float(value), edges=int(edges), eigenvalue_index=int(j),
                   multiplicity=abs(change) or 1, index_change=int(change),
