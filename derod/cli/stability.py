@@ -66,6 +66,10 @@ def add_args(p: argparse.ArgumentParser) -> None:
                    help="with --sweep: locate every critical value again at h/2 and h/4 (twice "
                         "and four times the edges) and report the observed order and the "
                         "Richardson value with an error estimate")
+    p.add_argument("--no-fold", action="store_true",
+                   help="with --sweep of a scene with [lancret]: locate and classify the "
+                        "helix's critical points only, without following the branch that "
+                        "bifurcates at each to its fold (where an imperfect rod jumps)")
     p.add_argument("--edges", type=int, help="number of edges (overrides rod.edges)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scene key (repeatable)")
@@ -193,6 +197,8 @@ def _check_combination(args) -> None:
     if args.sweep and args.cont:
         raise DerodError("--sweep and --continue: choose one (a sweep samples the parameter "
                          "and locates its critical values, a continuation follows one branch)")
+    if getattr(args, "no_fold", False) and not args.sweep:
+        raise DerodError("--no-fold needs --sweep (the folds of a sweep's critical points)")
     if args.extrapolate and not args.sweep:
         raise DerodError("--extrapolate needs --sweep (it locates the sweep's critical values "
                          "again at h/2 and h/4)")
@@ -431,7 +437,7 @@ def _helix_sweep(scene, args, out: Path, mw: bool, param: str, values: np.ndarra
             _progress(bar, on_point, p)
 
     st = helix_study(scene, param, values, k=k, mass_weighted=mw,
-                     extrapolate=args.extrapolate, callback=progress)
+                     extrapolate=args.extrapolate, fold=not args.no_fold, callback=progress)
     bar.close()
     pts, crit = st.pop("points"), st.pop("crossings")
     report = {"scene": scene.name, "mass_weighted": mw, "method": st["method"],
