@@ -11,7 +11,7 @@ import pytest
 
 from derod.errors import DerodError
 from derod.output.files import (
-    LOCK_NAME,
+    MANIFEST_NAME,
     atomic_savez,
     atomic_write,
     atomic_write_json,
@@ -166,14 +166,14 @@ def test_prepare_output_dir_creates_new_nested_directory(tmp_path: Path) -> None
     out = prepare_output_dir(tmp_path / "a" / "b" / "c", force=False)
     assert out == tmp_path / "a" / "b" / "c"
     assert out.is_dir()
-    assert _listing(out) == [LOCK_NAME]  # the probe file is gone; the run's lock is held
+    assert _listing(out) == []  # the probe file is gone; the lock is on the directory itself
     release_outputs()
     assert _listing(out) == []
 
 
 def test_two_runs_cannot_share_one_new_output_directory(tmp_path: Path) -> None:
     """A second process is refused while the first holds the directory; a holder killed by
-    SIGKILL leaves a lock file, but the kernel dropped its lock: the next run takes over."""
+    SIGKILL leaves nothing behind, the kernel dropped its lock: the next run takes over."""
     import subprocess
     import sys
 
@@ -190,7 +190,7 @@ def test_two_runs_cannot_share_one_new_output_directory(tmp_path: Path) -> None:
     finally:
         holder.kill()
         holder.communicate()
-    assert prepare_output_dir(out, force=False) == out  # only the stale lock file was there
+    assert prepare_output_dir(out, force=False) == out  # nothing was left there
     release_outputs()
 
 
@@ -210,7 +210,8 @@ def test_prepare_output_dir_rejects_non_empty_without_force(
     with pytest.raises(DerodError) as info:
         prepare_output_dir("results/x", force=False)
     assert str(info.value) == (
-        "output directory 'results/x' is not empty (use --force to overwrite)"
+        "output directory 'results/x' is not empty: it holds 'old.vtu', which derod did not "
+        "write (use --force to overwrite)"
     )
     assert isinstance(info.value, ValueError)
 
@@ -273,10 +274,10 @@ def test_prepare_output_dir_probe_failure_message(
     """Simulates an unwritable directory (works as root too) by failing the probe file."""
     real_open = os.open
 
-    def fake_open(path: str | os.PathLike[str], flags: int, *args: int) -> int:
+    def fake_open(path: str | os.PathLike[str], flags: int, *args: int, **kw) -> int:
         if Path(path).name.startswith(".derod-write-probe-"):
             raise PermissionError(13, "Permission denied", os.fspath(path))
-        return real_open(path, flags, *args)
+        return real_open(path, flags, *args, **kw)
 
     monkeypatch.setattr(os, "open", fake_open)
     out = tmp_path / "ro"
@@ -285,3 +286,115 @@ def test_prepare_output_dir_probe_failure_message(
     assert str(info.value) == f"output directory '{out}' is not writable: Permission denied"
     monkeypatch.undo()
     assert _listing(out) == []
+
+
+# ------------------------------------------------------------------------------------------
+# the output-directory lock is exclusive (issue 26 items 2, 3) and a rerun replaces derod's own
+# earlier results (issue 30 item 4)
+
+_RACER = r"""
+import os, sys, time
+from derod.errors import DerodError
+from derod.output.files import prepare_output_dir, release_outputs
+out, want = sys.argv[1], int(sys.argv[2])
+got = overlaps = busy = 0
+while got < want:
+    try:
+        prepare_output_dir(out, force=True)
+    except DerodError as exc:
+        assert "in use by another derod run" in str(exc), exc
+        busy += 1
+        time.sleep(0)  # yield the core to the holder
+        continue
+    got += 1
+    # the critical section: only one holder may have the marker at a time
+    try:
+        fd = os.open(os.path.join(out, "holder"), os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+    except FileExistsError:
+        overlaps += 1
+    else:
+        os.close(fd)
+        os.unlink(os.path.join(out, "holder"))
+    release_outputs()
+print(got, overlaps, busy)
+"""
+
+
+def test_output_lock_is_exclusive_under_a_race(tmp_path: Path) -> None:
+    """Three processes take and give up one output directory 800 times each (2400
+    acquisitions): no two ever hold it at once (the earlier lock file, unlinked on release,
+    let a run keep a lock on the orphaned inode while the next took a fresh one: 110 of 812
+    acquisitions overlapped)."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "raced"
+    out.mkdir()
+    procs = [subprocess.Popen([sys.executable, "-c", _RACER, str(out), "800"],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for _ in range(3)]
+    rows = []
+    for p in procs:
+        so, se = p.communicate(timeout=120)
+        assert p.returncode == 0, se
+        rows.append([int(v) for v in so.split()])
+    assert sum(r[0] for r in rows) == 2400
+    assert sum(r[1] for r in rows) == 0, rows
+    assert sum(r[2] for r in rows) > 0  # the runs did contend: a test that cannot fail is none
+    assert _listing(out) == []
+
+
+def test_a_planted_lock_link_is_not_followed(tmp_path: Path) -> None:
+    """A link ``D/.derod.lock → elsewhere/planted`` is an entry like any other: D is not empty,
+    and nothing is created outside D, with or without --force."""
+    out, elsewhere = tmp_path / "D", tmp_path / "elsewhere"
+    out.mkdir()
+    elsewhere.mkdir()
+    (out / ".derod.lock").symlink_to(elsewhere / "planted")
+    with pytest.raises(DerodError, match=r"not empty: it holds '\.derod\.lock'"):
+        prepare_output_dir(out, force=False)
+    prepare_output_dir(out, force=True)
+    release_outputs()
+    assert _listing(elsewhere) == []
+    assert (out / ".derod.lock").is_symlink()
+
+
+def test_a_rerun_replaces_derods_own_results_only(tmp_path: Path) -> None:
+    """What derod wrote (its manifest lists it) is replaced by a rerun without --force; stale
+    files of the earlier run are removed; a file derod did not write is refused, and kept."""
+    out = tmp_path / "run"
+    prepare_output_dir(out)
+    atomic_write_text(out / "report.json", "{}")
+    (out / "sub").mkdir()
+    atomic_write_text(out / "sub" / "frame.vtu", "x")
+    release_outputs()
+    assert _listing(out) == sorted([MANIFEST_NAME, "report.json", "sub"])
+    prepare_output_dir(out)  # the rerun: no --force needed
+    assert _listing(out) == []  # the earlier results are gone, not mixed with the new ones
+    atomic_write_text(out / "report.json", "{}")
+    release_outputs()
+    (out / "notes.txt").write_text("mine")
+    with pytest.raises(DerodError, match=r"holds 'notes\.txt', which derod did not write"):
+        prepare_output_dir(out)
+    prepare_output_dir(out, force=True)  # kept, derod's replaced
+    release_outputs()
+    assert _listing(out) == ["notes.txt"]
+    # an input of the run (a --start state in the folder) is never removed
+    prepare_output_dir(out, force=True)
+    atomic_write_text(out / "state.npz", "s")
+    release_outputs()
+    prepare_output_dir(out, force=True, inputs=(out / "state.npz",))
+    release_outputs()
+    assert "state.npz" in _listing(out)
+
+
+def test_the_same_command_twice_replaces_its_results(tmp_path: Path) -> None:
+    """Issue 30 item 4: the README's main command run a second time exited 2 "not empty"."""
+    from derod.cli.main import main
+
+    out = tmp_path / "res"
+    args = ["relax", "cantilever", "--edges", "12", "--out", str(out), "--quiet"]
+    assert main(args) == 0
+    first = _listing(out)
+    assert main(args) == 0
+    assert _listing(out) == first

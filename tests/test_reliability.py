@@ -36,7 +36,7 @@ import pytest
 import derod.cli.relax as cli_relax
 import derod.studies.relax_run as relax_run
 from derod.cli.main import build_parser, main
-from derod.output.files import LOCK_NAME
+from derod.output.files import MANIFEST_NAME
 from derod.output.state import load_state
 from derod.scene import load_scene
 from derod.scene.setup import setup
@@ -548,7 +548,7 @@ def check_after_kill(out: Path) -> tuple[tuple[str, ...], tuple[str, ...]]:
         if p.name in RESULT_FILES:
             present.append(p.name)
             continue
-        if p.name == LOCK_NAME:  # the killed run's lock file (its lock died with it)
+        if p.name == MANIFEST_NAME:  # the record of what the killed run wrote
             continue
         m = TEMP_NAME.match(p.name)
         assert m and m.group("name") in RESULT_FILES, f"unexpected file {p.name}"

@@ -57,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
     state = read_state(args.state)  # validated (finite, sizes) before anything is written
     rod, scene_dict = state.rod, state.scene
     helix = state_closed_form(args.state, scene_dict, rod.n_edges)
-    out = prepare_output_dir(args.out, force=args.force)
+    out = prepare_output_dir(args.out, force=args.force, inputs=(args.state,))
     radius = args.tube_radius if args.tube_radius is not None else _scene_radius(scene_dict)
     written = write_vtk(rod, out, helix, state.boundary, tube_radius=radius)
     print(f"wrote {', '.join(p.name for p in written)} to {out}/")

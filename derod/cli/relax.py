@@ -106,7 +106,8 @@ def run(args) -> int:
     out = args.out if args.out is not None else Path(scene.output.dir)
     if args.convergence:
         check_convergence_scene(scene)
-    out = prepare_output_dir(out, force=args.force)  # before any computation
+    # before any computation; a start state inside the folder is an input, never removed
+    out = prepare_output_dir(out, force=args.force, inputs=(state_path,))
     su = setup(scene)
     # a state is a start, not a scene: stiffness and rest shape are the scene's
     start = su.start if resumed is None else load_start(resumed, su.rod)

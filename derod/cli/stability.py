@@ -214,7 +214,7 @@ def run(args) -> int:
     if args.modes < 1:
         raise DerodError(f"--modes must be >= 1, got {args.modes}")
     out = args.out if args.out is not None else Path(f"{scene.output.dir}_stability")
-    out = prepare_output_dir(out, force=args.force)
+    out = prepare_output_dir(out, force=args.force, inputs=(scene.start.state,))
     mw = not args.no_mass_weighting
     cont = parse_continue(args.cont) if args.cont else None
     done: list = []  # the points of a sweep or continuation finished so far

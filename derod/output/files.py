@@ -16,9 +16,11 @@ import errno
 import json
 import math
 import os
+import re
 import secrets
 import stat
 from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -96,6 +98,7 @@ def atomic_write(path: str | os.PathLike[str], write: Callable[[Path], None]) ->
     The parent directory must exist. Returns ``path`` as a :class:`~pathlib.Path`.
     """
     target = Path(path)
+    _record(target)
     tmp = _create_temp(target)
     try:
         write(tmp)
@@ -173,61 +176,219 @@ def _first_existing_ancestor(path: Path) -> Path | None:
     return None
 
 
-#: a run holds an exclusive lock on this file in its output directory while it writes there,
-#: so two runs cannot share one directory; the kernel drops the lock if the process dies
-LOCK_NAME = ".derod.lock"
-#: output directories this process holds (path -> open lock descriptor); see release_outputs
-_HELD: dict[Path, int] = {}
+#: the record of what derod wrote in an output directory: a header line, then one path per
+#: line (relative to the directory, '/'-separated), appended before each file is first written.
+#: A rerun recognizes its earlier results by it (see prepare_output_dir)
+MANIFEST_NAME = ".derod-outputs"
+_MANIFEST_HEADER = "derod outputs 1"
+#: what a SIGKILL can leave of derod's own writing: temporary files and write probes
+_DEBRIS = re.compile(r"^\.(?P<name>.+)\.tmp-[0-9a-f]{8}.*$|^\.derod-write-probe-[0-9a-f]{8}$")
 
 
-def _lock(out: Path, name: str) -> None:
+@dataclass
+class _Held:
+    """An output directory this process holds: its open descriptor (which carries the flock)
+    and the paths already entered in its manifest."""
+
+    fd: int
+    recorded: set[str] = field(default_factory=set)
+
+
+#: output directories this process holds (resolved path -> _Held); see release_outputs
+_HELD: dict[Path, _Held] = {}
+
+
+def _lock(out: Path, name: str) -> int:
+    """An open descriptor of the directory ``out`` carrying an exclusive flock.
+
+    The lock is on the directory itself, not on a file in it: nothing is ever created or
+    unlinked for it, so no process can hold a lock on an orphaned inode while another takes a
+    fresh one (the earlier lock file was unlinked on release, which made that possible), and
+    nothing in the directory can redirect it. The kernel drops the lock when the process dies.
+    """
     import fcntl
 
-    lock = out / LOCK_NAME
-    fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o600)
+    try:
+        fd = os.open(out, os.O_RDONLY | os.O_DIRECTORY | os.O_CLOEXEC)
+    except OSError as exc:
+        raise DerodError(f"output directory '{name}' cannot be opened: {exc.strerror or exc}"
+                         ) from exc
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
+    except OSError as exc:
         os.close(fd)
-        raise DerodError(f"output directory '{name}' is in use by another derod run "
-                         "(choose another --out)") from None
-    _HELD[out.resolve()] = fd
+        if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN):
+            raise DerodError(f"output directory '{name}' is in use by another derod run "
+                             "(choose another --out)") from None
+        raise DerodError(f"output directory '{name}' cannot be locked: {exc.strerror or exc}"
+                         ) from exc
+    return fd
 
 
 def release_outputs() -> None:
-    """Give up the output directories this process locked (the CLI calls it at the end)."""
-    for out, fd in list(_HELD.items()):
+    """Give up the output directories this process locked (the CLI calls it at the end).
+
+    Only the descriptors are closed (which drops the locks); nothing is unlinked."""
+    for out, held in list(_HELD.items()):
         with contextlib.suppress(OSError):
-            (out / LOCK_NAME).unlink()
-        with contextlib.suppress(OSError):
-            os.close(fd)
+            os.close(held.fd)
         _HELD.pop(out, None)
 
 
-def prepare_output_dir(path: str | os.PathLike[str], force: bool = False) -> Path:
-    """Check and create the output directory of a command; call it before any computation.
+def _read_manifest(fd: int) -> list[str] | None:
+    """The paths of the manifest in the directory open as ``fd``, or None if it has none (or
+    the entry is not a regular file, or not derod's)."""
+    try:
+        mfd = os.open(MANIFEST_NAME, os.O_RDONLY | os.O_NOFOLLOW | getattr(os, "O_NONBLOCK", 0),
+                      dir_fd=fd)
+    except OSError:
+        return None
+    try:
+        st = os.fstat(mfd)
+        if not stat.S_ISREG(st.st_mode) or st.st_size > 64 * 2**20:
+            return None
+        with os.fdopen(os.dup(mfd), "rb") as fh:
+            text = fh.read().decode("utf-8", "replace")
+    finally:
+        os.close(mfd)
+    lines = text.split("\n")
+    if not lines or lines[0] != _MANIFEST_HEADER:
+        return None
+    # a torn last line (a kill while appending) is dropped; no absolute or '..' paths
+    paths = [p for p in lines[1:-1] if p and not p.startswith("/") and
+             ".." not in p.split("/") and "\0" not in p]
+    return paths
 
-    The directory must not exist yet or be empty, unless ``force`` is true (then existing files
-    are kept and those derod writes are overwritten; nothing is deleted). It is created with its
-    parents, and checked to be writable by creating and removing a probe file.
+
+def _scan(fd: int, own: set[str], prefix: str = "") -> tuple[list[str], list[str], list[str]]:
+    """(derod's files, derod's subdirectories, foreign entries) of the directory open as
+    ``fd``; a subdirectory is derod's if the manifest names a file in it, and then is
+    scanned too. Symbolic links are never followed."""
+    mine, dirs, foreign = [], [], []
+    own_dirs = {p.rsplit("/", 1)[0] for p in own if "/" in p}
+    own_dirs |= {d.rsplit("/", i)[0] for d in list(own_dirs) for i in range(1, d.count("/") + 1)}
+    for entry in sorted(os.listdir(fd)):
+        rel = prefix + entry
+        if not prefix and entry == MANIFEST_NAME:
+            continue
+        try:
+            st = os.stat(entry, dir_fd=fd, follow_symlinks=False)
+        except FileNotFoundError:
+            continue
+        m = _DEBRIS.match(entry)
+        if stat.S_ISDIR(st.st_mode):
+            if rel not in own_dirs:
+                foreign.append(rel)
+                continue
+            sub = os.open(entry, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW, dir_fd=fd)
+            try:
+                a, b, c = _scan(sub, own, rel + "/")
+            finally:
+                os.close(sub)
+            mine += a
+            dirs += [*b, rel]
+            foreign += c
+        elif rel in own or (m is not None and (m.group("name") is None or
+                                               prefix + m.group("name") in own)):
+            mine.append(rel)
+        else:
+            foreign.append(rel)
+    return mine, dirs, foreign
+
+
+def _replace_earlier(fd: int, name: str, force: bool, keep: set[str]) -> None:
+    """Check what the directory open as ``fd`` holds, and remove derod's earlier results.
+
+    Derod's own files are those its manifest lists (and the temporary files of those). Any
+    other entry makes the directory "not empty" unless ``force`` (then it is kept). The earlier
+    results are removed (never following a link; the files in ``keep``, inputs of this run,
+    are kept), so a rerun does not leave another run's files next to its own."""
+    own = _read_manifest(fd)
+    try:
+        mine, dirs, foreign = _scan(fd, set(own or ()))
+    except OSError as exc:
+        raise DerodError(f"output directory '{name}' cannot be read: {exc.strerror or exc}"
+                         ) from exc
+    if own is None and _manifest_entry_exists(fd):
+        foreign.insert(0, MANIFEST_NAME)
+    if foreign and not force:
+        shown = ", ".join(f"'{f}'" for f in foreign[:3]) + (" …" if len(foreign) > 3 else "")
+        raise DerodError(f"output directory '{name}' is not empty: it holds {shown}, which "
+                         "derod did not write (use --force to overwrite)")
+    if own is None:
+        return
+    try:
+        for rel in mine:
+            if rel not in keep:
+                os.unlink(rel, dir_fd=fd)
+        for rel in dirs:  # deepest first (_scan lists a directory after its contents)
+            with contextlib.suppress(OSError):  # not empty: holds a kept or foreign file
+                os.rmdir(rel, dir_fd=fd)
+        if not keep.intersection(mine):
+            os.unlink(MANIFEST_NAME, dir_fd=fd)
+    except OSError as exc:
+        raise DerodError(f"output directory '{name}': cannot remove the earlier results of "
+                         f"derod: {exc.strerror or exc}") from exc
+
+
+def _manifest_entry_exists(fd: int) -> bool:
+    try:
+        os.stat(MANIFEST_NAME, dir_fd=fd, follow_symlinks=False)
+    except OSError:
+        return False
+    return True
+
+
+def _record(target: Path) -> None:
+    """Enter ``target`` in the manifest of the held output directory it lies in (if any)."""
+    if not _HELD:
+        return
+    parent = target.parent.resolve()
+    for base in (parent, *parent.parents):
+        held = _HELD.get(base)
+        if held is not None:
+            break
+    else:
+        return
+    rel = (parent / target.name).relative_to(base).as_posix()
+    if rel in held.recorded or "\n" in rel:
+        return
+    fd = os.open(MANIFEST_NAME, os.O_WRONLY | os.O_APPEND | os.O_CREAT | os.O_NOFOLLOW, 0o666,
+                 dir_fd=held.fd)
+    try:
+        line = rel + "\n"
+        if os.fstat(fd).st_size == 0:
+            line = _MANIFEST_HEADER + "\n" + line
+        os.write(fd, line.encode("utf-8", "surrogateescape"))
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+    held.recorded.add(rel)
+
+
+def prepare_output_dir(path: str | os.PathLike[str], force: bool = False,
+                       inputs: tuple[str | os.PathLike[str] | None, ...] = ()) -> Path:
+    """Check, create and lock the output directory of a command; call it before any
+    computation.
+
+    The directory is created with its parents if needed, then locked (an exclusive flock on the
+    directory itself, held until :func:`release_outputs` or the end of the process; a second
+    run on it is refused). It must then be empty or hold only derod's own earlier results
+    (the files its manifest ``.derod-outputs`` lists): those are removed, so rerunning a
+    command replaces its results. Any other entry is refused unless ``force`` (then it is
+    kept, and the files derod writes are overwritten). ``inputs``: files this run reads that
+    may lie in the directory (a ``--start`` state); they are not removed. Finally the directory
+    is checked to be writable by creating and removing a probe file.
 
     Raises :class:`~derod.errors.DerodError` with a one-line message naming the directory, e.g.
-    ``output directory 'results/x' is not empty (use --force to overwrite)``. Returns the path.
+    ``output directory 'results/x' is not empty: it holds 'notes.txt', which derod did not write
+    (use --force to overwrite)``. Returns the path.
     """
     out = Path(path)
     name = os.fspath(path)
     if os.path.lexists(out) and not out.is_dir():
         raise DerodError(f"output directory '{name}' is a file, not a directory")
-    if out.is_dir():
-        try:
-            not_empty = any(p.name != LOCK_NAME for p in out.iterdir())
-        except OSError as exc:
-            raise DerodError(
-                f"output directory '{name}' cannot be read: {exc.strerror or exc}"
-            ) from exc
-        if not_empty and not force:
-            raise DerodError(f"output directory '{name}' is not empty (use --force to overwrite)")
-    else:
+    if not out.is_dir():
         ancestor = _first_existing_ancestor(out)
         if ancestor is not None and not ancestor.is_dir():
             raise DerodError(
@@ -240,25 +401,41 @@ def prepare_output_dir(path: str | os.PathLike[str], force: bool = False) -> Pat
             raise DerodError(
                 f"output directory '{name}' cannot be created: {exc.strerror or exc}"
             ) from exc
-    probe = out / f".derod-write-probe-{secrets.token_hex(4)}"
+    key = out.resolve()
+    if key in _HELD:
+        return out
+    fd = _lock(out, name)
     try:
-        fd = os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+        keep = set()
+        for p in inputs:
+            if p is not None:
+                with contextlib.suppress(ValueError, OSError):
+                    keep.add(Path(p).resolve().relative_to(key).as_posix())
+        _replace_earlier(fd, name, force, keep)
+        _probe(fd, name)
+    except BaseException:
+        os.close(fd)
+        raise
+    _HELD[key] = _Held(fd)
+    return out
+
+
+def _probe(fd: int, name: str) -> None:
+    probe = f".derod-write-probe-{secrets.token_hex(4)}"
+    try:
+        pfd = os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, 0o600,
+                      dir_fd=fd)
         try:
-            os.write(fd, b"derod")
+            os.write(pfd, b"derod")
         finally:
-            os.close(fd)
-        probe.unlink()
+            os.close(pfd)
+        os.unlink(probe, dir_fd=fd)
     except OSError as exc:
-        try:
-            probe.unlink(missing_ok=True)
-        except OSError:
-            pass
+        with contextlib.suppress(OSError):
+            os.unlink(probe, dir_fd=fd)
         raise DerodError(
             f"output directory '{name}' is not writable: {exc.strerror or exc}"
         ) from exc
-    if out.resolve() not in _HELD:
-        _lock(out, name)
-    return out
 
 
 def open_regular_file(path: str | os.PathLike[str], what: str = "file"):
