@@ -183,3 +183,83 @@ def test_a_sweep_whose_cases_carry_a_damaged_state_records_them_as_errors(tmp_pa
     assert len(recs) == 2
     for r in recs:
         assert r["status"] == "error" and "ref_twist" in r["message"], r["message"]
+
+
+# ------------------------------------------------------------------------------------------
+# issue 26 (third round): honest labels, exclusive folders, bounded resources
+
+
+def _scene_rod(text: str, overrides: dict | None = None):
+    from derod.scene import load_scene
+    from derod.scene.setup import setup
+
+    import tempfile
+    with tempfile.TemporaryDirectory() as d:
+        p = Path(d) / "s.toml"
+        p.write_text(text)
+        su = setup(load_scene(str(p), overrides))
+    return su
+
+
+@pytest.mark.parametrize("method", ["newton", "minimize", "dynamics"])
+@pytest.mark.parametrize("EA", [1e20, 1e60])
+def test_a_rod_too_stiff_to_resolve_is_never_accepted(method, EA):
+    """Item 1: a cantilever (tip load 0.5) with EA = 1e20 was "converged" with a kinked state
+    (bending energy 0.78 against 0.040, residual 7.6e5): the floor-set tolerance was 1.5e7
+    times the force scale. Whatever the method, a state is accepted only with a residual of at
+    most 1 % of the force scale, and the failure says what to change."""
+    from derod import relax
+    from derod.solvers.problem import force_scale
+
+    su = _scene_rod(CANTILEVER, {"rod.stretching": EA, "rod.edges": 50})
+    res = relax(su.start, su.boundary, method, max_iter=40)
+    assert not res.accepted and res.outcome == "failed", res.message
+    assert res.status.name != "SUCCESS"
+    assert "cannot resolve" in res.message and "rod.stretching" in res.message, res.message
+    scale = force_scale(su.rod, su.boundary)
+    assert not res.residual <= 1e-2 * scale
+
+
+def test_a_stiff_but_resolvable_rod_is_accepted_and_right():
+    """EA = 1e12 at 50 edges is near the limit but resolvable: accepted, and its bending
+    energy is that of the nearly inextensible rod (EA = 1e8), to the relative residual."""
+    from derod import relax
+
+    ref = relax(*(lambda s: (s.start, s.boundary))(_scene_rod(CANTILEVER, {"rod.edges": 50})))
+    su = _scene_rod(CANTILEVER, {"rod.stretching": 1e12, "rod.edges": 50})
+    res = relax(su.start, su.boundary)
+    assert ref.accepted and res.accepted, res.message
+    assert abs(res.energy_parts["bend"] / ref.energy_parts["bend"] - 1) < 1e-3
+
+
+def test_one_outcome_one_message_for_every_status_and_method():
+    """Item 4: a dynamics run stopped at max_iter near the round-off floor wrote "converged"
+    with the message "not converged: maximum number of iterations reached". For every status
+    × method × residual (below the floor, at the tolerance, large), the outcome word and the
+    message agree: "converged" is SUCCESS, or a stop within 10 × the round-off floor whose
+    message says so; never a residual above 1 % of the force scale."""
+    from derod.solvers.problem import Problem
+    from derod.solvers.result import Status
+
+    su = _scene_rod(CANTILEVER)
+    for method in ("newton", "minimize", "dynamics"):
+        for status in Status:
+            for kind in ("tiny", "tol", "large"):
+                p = Problem(su.rod, su.boundary)
+                ev = p.evaluate(p.rod.q, 1)
+                r = {"tiny": 0.1 * p.floor, "tol": 0.5 * p.tol, "large": 1e3 * p.force_scale}
+                if status == Status.SUCCESS:
+                    p.converged(r[kind])
+                res = p.result(method, status, [1.0, r[kind]], ev, 5)
+                words = res.message.split(":")[0]
+                where = (method, status.name, kind, res.message)
+                if res.outcome == "converged":
+                    assert words.startswith("converged"), where
+                    assert res.status == Status.SUCCESS or kind == "tiny", where
+                elif res.outcome == "interrupted":
+                    assert words in ("interrupted by the user", "stopped by the callback"), where
+                else:
+                    assert words in ("not converged", "failed"), where
+                assert res.accepted == (res.outcome == "converged"), where
+                if status == Status.SUCCESS and kind == "large":
+                    assert res.outcome == "failed", where

@@ -342,8 +342,9 @@ def continue_branch(
 
     def tol_locate(rr, ll):
         # the points of a critical-point search: LOCATE_TIGHTEN times tighter, above round-off
-        t = tol_at(rr, ll) / LOCATE_TIGHTEN
-        return max(t, ROUNDOFF_FACTOR * roundoff_floor(rr))
+        t = tol_at(rr, ll)
+        # never looser than a point of the branch (whose tol obeys the acceptance rule)
+        return min(max(t / LOCATE_TIGHTEN, ROUNDOFF_FACTOR * roundoff_floor(rr)), t)
 
     b0 = loaded.boundary(start)
     res = relax(r, b0, "newton", tol=tol, rtol=rtol, max_iter=60)

@@ -12,16 +12,26 @@ from derod.model.boundary import Boundary, clamp_edge, place_clamp
 from derod.model.lengths import length_multipliers, project_to_lengths, tangent_moves
 from derod.model.rod import Rod
 from derod.solvers.contact import self_contact
-from derod.solvers.result import MESSAGES, ROUNDOFF_FACTOR, RelaxResult, Status, message_for
+from derod.solvers.result import (
+    ACCEPT_FRACTION,
+    MESSAGES,
+    ROUNDOFF_FACTOR,
+    RelaxResult,
+    Status,
+    acceptable,
+    accepted_state,
+    message_for,
+)
 
 DEFAULT_RTOL = 1e-9
 """Default relative tolerance: max |free force| ≤ rtol · force_scale (see :func:`resolve_tol`)."""
 PLATEAU_FACTOR = 1e3
 """A residual within this multiple of the floor that stops decreasing is at round-off."""
 #: a failed run whose tolerance floor (ROUNDOFF_FACTOR × round-off floor) is at least this
-#: fraction of the force scale is said to be too finely divided: the floor grows as B/h³
-#: (N³ at fixed L), so there fewer edges, not more, are what helps
-UNRESOLVED_FRACTION = 1e-2
+#: fraction of the force scale is said to be unresolved: the floor grows as B/h³ (N³ at fixed
+#: L) and as EA/h, so there fewer edges (or a less stiff EA), not more, are what helps. It is
+#: the acceptance bound: no state with a residual above it is accepted
+UNRESOLVED_FRACTION = ACCEPT_FRACTION
 
 
 def apply_end_rotations(rod: Rod, boundary: Boundary) -> Rod:
@@ -234,6 +244,12 @@ class Problem:
         res = residuals[-1] if residuals else float("nan")
         r0 = residuals[0] if residuals else float("nan")
         floor = roundoff_floor(self.rod)
+        if status == Status.SUCCESS and not acceptable(res, self.force_scale):
+            # the acceptance rule (derod.solvers.result): a stop at a floor-set tolerance or
+            # on a round-off plateau is no equilibrium when the residual is not small against
+            # the loads
+            status = Status.STAGNATED
+            self.limited_by = None
         message = message_for(status, method)
         limited_by = self.limited_by if status == Status.SUCCESS else None
         if limited_by == "round-off":
@@ -246,21 +262,37 @@ class Problem:
                             f"{self.node_load:.1e}) is below this tolerance, so the residual "
                             "does not resolve it: compare with a run on fewer edges")
         limit, scale = ROUNDOFF_FACTOR * floor, self.force_scale
-        if status not in (Status.SUCCESS, Status.INTERRUPTED, Status.STOPPED) and \
+        if status != Status.SUCCESS and accepted_state(status, res, floor, scale):  # at the floor
+            reason = MESSAGES[status].split(": ", 1)[1].split(" (")[0]
+            message = (f"converged at round-off: the solver stopped ({reason}) with the "
+                       f"residual {res:.2e} within {ROUNDOFF_FACTOR:g} × the round-off floor "
+                       f"(about {floor:.1e}) of this rod, the smallest it can resolve")
+            if self.explicit_tol:
+                message += (f"; the tol asked for, {self.tol:.2e}, is below that floor and "
+                            "was not met: raise it (or leave tol unset: the default is "
+                            "relative and never below the floor)")
+        elif status not in (Status.SUCCESS, Status.INTERRUPTED, Status.STOPPED) and \
                 limit >= UNRESOLVED_FRACTION * scale:
+            stretch = _stretching_dominates(self.rod)
             message = MESSAGES[status] + (
                 f"; at {self.rod.n_edges} edges ten times the round-off floor of the node "
-                f"coordinates (floor about {floor:.1e}: one ulp of them times B/h³) is "
+                f"coordinates (floor about {floor:.1e}: one ulp of them times "
+                f"{'EA/h' if stretch else 'B/h³'}) is "
                 f"{100 * limit / scale:.2g} % of the rod's force scale ({scale:.2g}): double "
                 f"precision {'cannot resolve' if limit >= scale else 'barely resolves'} this "
-                "equilibrium and the Newton steps follow the round-off. Use fewer edges (the "
-                "floor grows as N³ at a fixed length)")
+                "equilibrium and the Newton steps follow the round-off. " + (
+                    "Use a smaller stretching stiffness rod.stretching (EA: an inextensible rod "
+                    "needs EA only some decades above B/L²) or fewer edges" if stretch else
+                    "Use fewer edges (the floor grows as N³ at a fixed length)"))
         elif status in (Status.MAX_ITER, Status.LINE_SEARCH, Status.STAGNATED) and \
                 res <= PLATEAU_FACTOR * floor:
             message = MESSAGES[status] + (
                 f"; the residual {res:.2e} has reached the round-off floor (about "
-                f"{floor:.1e}) of this rod: a smaller tol cannot be met, raise it (or leave "
-                "tol unset: the default is relative and never below the floor)")
+                f"{floor:.1e}) of this rod: " + (
+                    "a smaller tol cannot be met, raise it (or leave tol unset: the default is "
+                    "relative and never below the floor)" if self.explicit_tol else
+                    f"it is not within {ROUNDOFF_FACTOR:g} × that floor, so the state is not "
+                    "accepted: resume from it, or use fewer edges"))
         contact = self_contact(self.rod)
         if contact.self_intersecting:
             message += (f"; warning: the rod passes through itself (edges {contact.pair[0]} "
@@ -279,7 +311,7 @@ class Problem:
             wall_s=time.perf_counter() - self.t0, n_evaluations=self.n_evaluations,
             positive_definite=positive_definite, tol=self.tol, limited_by=limited_by,
             min_distance=contact.min_distance, contact_radius=contact.contact_radius,
-            self_intersecting=contact.self_intersecting, **extra,
+            self_intersecting=contact.self_intersecting, force_scale=self.force_scale, **extra,
         )
 
 
@@ -290,6 +322,13 @@ def roundoff_floor(rod: Rod) -> float:
     le = rod.rest_lengths
     B = np.maximum(*rod.bending_pair())
     return 2.0 * ulp * float(np.max(rod.EA / le + B / le**3))
+
+
+def _stretching_dominates(rod: Rod) -> bool:
+    """EA/h, not B/h³, sets the round-off floor of ``rod``."""
+    le = rod.rest_lengths
+    B = np.maximum(*rod.bending_pair())
+    return bool(np.max(rod.EA / le) > np.max(B / le**3))
 
 
 def _nodes_of(q: np.ndarray, n: int) -> np.ndarray:
@@ -322,18 +361,23 @@ def resolve_tol(rod: Rod, boundary: Boundary, tol: float | None, rtol: float,
     units); a ``tol`` below the floor is not met, and the run says so. ``tol`` None: the
     default ``max(rtol · force_scale, ROUNDOFF_FACTOR · floor)``, which means the same
     relative accuracy at every N and never asks for less than round-off; when the floor term
-    is the larger, a converged run reports ``limited_by = "round-off"``.
+    is the larger, a converged run reports ``limited_by = "round-off"``. Either way the
+    tolerance is at most ACCEPT_FRACTION · force_scale (the acceptance rule,
+    :mod:`derod.solvers.result`): a rod whose floor is above that cannot converge.
     """
     if floor is None:
         floor = roundoff_floor(rod)
     if tol is not None:
         if not (np.isfinite(tol) and tol > 0):
             raise ValueError(f"tol must be > 0, got {tol!r}")
-        return float(tol), False
+        return min(float(tol), ACCEPT_FRACTION * force_scale(rod, boundary)), False
     if not (np.isfinite(rtol) and rtol > 0):
         raise ValueError(f"rtol must be > 0, got {rtol!r}")
-    rel = rtol * force_scale(rod, boundary)
-    return (rel, False) if rel >= ROUNDOFF_FACTOR * floor else (ROUNDOFF_FACTOR * floor, True)
+    scale = force_scale(rod, boundary)
+    rel = rtol * scale
+    if rel >= ROUNDOFF_FACTOR * floor:
+        return min(rel, ACCEPT_FRACTION * scale), False
+    return min(ROUNDOFF_FACTOR * floor, ACCEPT_FRACTION * scale), True
 
 
 def finite(ev: Evaluation) -> bool:

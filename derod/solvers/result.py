@@ -5,6 +5,14 @@ A solver's :class:`Status` says how it stopped. The *outcome* of a result is one
 :data:`OUTCOMES`; it is decided here, by :attr:`RelaxResult.accepted`, and nowhere else:
 ``report.json``, ``state.npz``, ``stability.json``, sweep records and ``derod show`` all take
 the word from :attr:`RelaxResult.outcome`.
+
+The acceptance rule is one, :func:`accepted_state`: the residual is finite and at most
+:data:`ACCEPT_FRACTION` of the rod's force scale, and either the solver met its tolerance
+(``SUCCESS``) or it stopped (max_iter, line search, stagnation) within ``ROUNDOFF_FACTOR`` of
+the round-off floor, the smallest residual the rod can resolve. Every result is built by
+:meth:`derod.solvers.problem.Problem.result`, which gives an accepted state a message that
+begins with "converged" and any other one that does not, so the outcome and the message
+never disagree.
 """
 
 from __future__ import annotations
@@ -18,14 +26,34 @@ from derod.model.rod import Rod
 
 #: outcome word -> meaning (documented in the README's "Exit statuses and outcomes")
 OUTCOMES: dict[str, str] = {
-    "converged": "an accepted equilibrium: the residual is below tol, or within "
-                 "ROUNDOFF_FACTOR of the round-off floor",
+    "converged": "an accepted equilibrium: the residual is below tol (or, with the default "
+                 "tol, at the round-off floor), and at most ACCEPT_FRACTION of the force scale",
     "failed": "no equilibrium was reached; the rod is the last finite state",
     "interrupted": "stopped by a signal (or by a solver callback); the rod is the last state "
                    "and can be resumed",
 }
 #: a residual within this factor of the round-off floor is as converged as the rod allows
 ROUNDOFF_FACTOR = 10.0
+#: no state is accepted whose residual exceeds this fraction of the rod's force scale
+#: (:func:`derod.solvers.problem.force_scale`: B/L² plus the loads), whatever tol or the
+#: round-off floor: a rod too stiff or too finely divided to resolve in double precision fails
+ACCEPT_FRACTION = 1e-2
+
+
+def acceptable(residual: float, force_scale: float) -> bool:
+    """The residual half of the acceptance rule: finite and ≤ ACCEPT_FRACTION · force_scale."""
+    return bool(np.isfinite(residual) and residual <= ACCEPT_FRACTION * force_scale)
+
+
+def accepted_state(status: Status, residual: float, floor: float, force_scale: float) -> bool:
+    """The acceptance rule of every state derod calls an equilibrium (relax, stability, sweeps,
+    continuation points): an acceptable residual (:func:`acceptable`), and the tolerance met
+    or a stop at the round-off floor (``residual ≤ ROUNDOFF_FACTOR · floor``)."""
+    if not acceptable(residual, force_scale):
+        return False
+    return status == Status.SUCCESS or (
+        status in (Status.MAX_ITER, Status.LINE_SEARCH, Status.STAGNATED)
+        and residual <= ROUNDOFF_FACTOR * floor)
 
 
 class Status(IntEnum):
@@ -118,6 +146,7 @@ class RelaxResult:
     left_start_equilibrium: bool | None = None  # dynamics: ended away from start_equilibrium
     homotopy_stages: int = 0  # newton: stages of the homotopy fallback (0: plain Newton)
     strategy: str | None = None  # newton: which attempt found the result (see newton's doc)
+    force_scale: float = float("inf")  # the rod's force scale (see ACCEPT_FRACTION)
 
     @property
     def success(self) -> bool:
@@ -125,14 +154,8 @@ class RelaxResult:
 
     @property
     def accepted(self) -> bool:
-        """An equilibrium: converged to tol, or stopped within ``ROUNDOFF_FACTOR`` × the
-        round-off floor (a finite state; never after an interrupt or a NaN)."""
-        if self.success:
-            return True
-        if self.status in (Status.INTERRUPTED, Status.STOPPED, Status.NOT_FINITE):
-            return False
-        return bool(np.isfinite(self.residual)
-                    and self.residual <= ROUNDOFF_FACTOR * self.residual_floor)
+        """An equilibrium by the one rule of every accepted state (:func:`accepted_state`)."""
+        return accepted_state(self.status, self.residual, self.residual_floor, self.force_scale)
 
     @property
     def outcome(self) -> str:
