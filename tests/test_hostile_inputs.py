@@ -190,10 +190,10 @@ def test_a_sweep_whose_cases_carry_a_damaged_state_records_them_as_errors(tmp_pa
 
 
 def _scene_rod(text: str, overrides: dict | None = None):
+    import tempfile
+
     from derod.scene import load_scene
     from derod.scene.setup import setup
-
-    import tempfile
     with tempfile.TemporaryDirectory() as d:
         p = Path(d) / "s.toml"
         p.write_text(text)
@@ -263,3 +263,42 @@ def test_one_outcome_one_message_for_every_status_and_method():
                 assert res.accepted == (res.outcome == "converged"), where
                 if status == Status.SUCCESS and kind == "large":
                     assert res.outcome == "failed", where
+
+
+@pytest.mark.parametrize("scene, value, fragments", [
+    # item 5: the closed form integrates B over [0, 2L]; relax refused it, validate passed it
+    ("fig1b", '"1.6 - s/L"', ["fig1b.toml: rod.bending must be positive everywhere, got "
+                              "-9.76562e-05 at s=208.013", "[0, 260]"]),
+    # item 5: a clamped end edge is centred on s = 0, where B = -0.005
+    ("cantilever", '"s - 0.005"', ["rod.bending must be positive everywhere, got -0.005 at s=0"]),
+    # item 6: B = -1 on a band narrower than an edge (50 edges), between the midpoints
+    ("cantilever", '"1 - 2*exp(-((s-0.515)/0.003)**2)"', ["rod.bending must be positive",
+                                                        "8193 points"]),
+])
+def test_validate_and_relax_refuse_the_same_profiles_with_plain_numbers(
+        tmp_path, monkeypatch, capsys, scene, value, fragments):
+    monkeypatch.chdir(tmp_path)
+    lines = [one_line_error(capsys, argv, *fragments) for argv in (
+        ["validate", scene, "--set", f"rod.bending={value}"],
+        ["relax", scene, "--set", f"rod.bending={value}", "--out", "o", "--quiet"])]
+    assert lines[0] == lines[1]  # one check, one message
+    assert "np.float64" not in lines[0]
+    assert not Path("o").exists()  # refused before the output folder is made
+
+
+def test_validate_keys_says_what_is_checked(capsys):
+    assert main(["validate", "--keys"]) == 0
+    out = capsys.readouterr().out
+    assert "8193 evenly spaced points" in out and "edge midpoints" in out
+
+
+@pytest.mark.parametrize("argv", [
+    ["self_weight", "--set", "rod.bending1=10", "--set", "rod.bending2=1"],
+    [str(Path(__file__).parent.parent / "scenes" / "self_weight.toml"), "--set",
+     'rod.bending1="1 + s"', "--set", "rod.bending2=[" + ", ".join(["2"] * 50) + "]"],
+])
+def test_validate_an_anisotropic_scene(capsys, argv):
+    """Issue 30 item 3: `derod validate` crashed (KeyError: 'bending') on every anisotropic
+    scene that relax runs."""
+    assert main(["validate", *argv]) == 0, capsys.readouterr().err
+    assert "B1 = " in capsys.readouterr().out

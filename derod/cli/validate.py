@@ -3,6 +3,10 @@
 Prints ``SCENE: ok (title; N edges; …)`` and exits 0; a problem raises
 :class:`~derod.errors.SceneError` listing every problem, which the main entry point reports on
 one line (problems separated by ``; ``) with exit status 2.
+
+validate runs exactly the checks ``derod relax`` runs before it computes: the scene's
+(:func:`derod.scene.load_scene`), then the construction of the rod, its boundary and closed form
+(:func:`derod.scene.setup.setup`, what relax builds before solving); only the solve is left out.
 """
 
 from __future__ import annotations
@@ -12,6 +16,11 @@ import argparse
 from derod.errors import DerodError
 from derod.scene import Scene, load_scene, parse_override
 from derod.scene.schema import describe
+
+
+def scene_label(scene: str) -> str:
+    """The name a scene's messages begin with (its file name, or the packaged name)."""
+    return scene.replace("\\", "/").rsplit("/", 1)[-1]
 
 
 def add_args(parser: argparse.ArgumentParser) -> None:
@@ -43,7 +52,8 @@ def summary(scene: Scene) -> str:
         scene.title,
         f"{rod.edges} edges",
         f"L = {rod.length:g}",
-        f"B = {_profile(raw['bending'])}",
+        *([f"B = {_profile(raw['bending'])}"] if "bending" in raw else
+          [f"B1 = {_profile(raw['bending1'])}", f"B2 = {_profile(raw['bending2'])}"]),
         f"C = {_profile(raw['twisting'])}",
     ]
     if scene.lancret is not None:
@@ -65,11 +75,25 @@ def summary(scene: Scene) -> str:
 
 def run(args: argparse.Namespace) -> int:
     if args.keys:
+        from derod.scene.build import PROFILE_GRID
+
         print(describe())
+        print(f"\n\"> 0 everywhere\": an expression profile is checked finite and > 0 at the edge "
+              "midpoints where the rod samples it (a clamped end edge is centred on its end "
+              f"point, so its midpoint is at s = 0 or L) and at {PROFILE_GRID} evenly spaced "
+              "points from the first midpoint to the last (with [lancret], over [0, 2L], which "
+              "the closed form integrates over); a list or a file is checked value by value, "
+              "and is what the rod uses.")
         return 0
     if args.scene is None:
         raise DerodError("validate: give a SCENE (a packaged name or a .toml file), or --keys")
     overrides = dict(parse_override(item) for item in args.overrides)
     scene = load_scene(args.scene, overrides or None)
+    from derod.scene.setup import setup  # the rod relax would build (loads the solvers)
+
+    try:
+        setup(scene)
+    except (DerodError, ValueError) as exc:
+        raise DerodError(f"{scene_label(args.scene)}: {exc}") from None
     print(f"{args.scene}: ok ({summary(scene)})")
     return 0

@@ -68,6 +68,8 @@ def build(data: Mapping[str, Any], source: str, checker: Checker) -> Scene:
         _refuse_for_closed(data, checker, has_lancret)
     lancret = _lancret(data, checker, rod) if has_lancret and not rod["closed"] else None
     boundary = _boundary(data, checker, has_lancret, rod.get("edges"))
+    if boundary is not None or rod["closed"]:
+        _profiles_on_domain(rod, checker, boundary, has_lancret and not rod["closed"])
     load = None if rod["closed"] else _load(data, checker, rod["length"], rod["edges"], boundary)
     start = _start(data, checker)
     solver = _solver(data, checker)
@@ -120,7 +122,7 @@ def _rod(data: Mapping[str, Any], checker: Checker, has_lancret: bool) -> dict[s
     """The [rod] values (None where missing or invalid) and their ``raw`` forms."""
     out: dict[str, Any] = dict.fromkeys(
         ("length", "edges", "radius", "bending", "twisting", "stretching", "bending_fn",
-         "twisting_fn", "shape", "bending2", "bending2_fn"))
+         "twisting_fn", "stretching_fn", "shape", "bending2", "bending2_fn"))
     out["rest"] = "straight"
     out["closed"] = False
     out["twist"] = 0.0
@@ -166,8 +168,7 @@ def _rod(data: Mapping[str, Any], checker: Checker, has_lancret: bool) -> dict[s
         arr, fn, raw = checker.stiffness(rod, key, length, edges, key != "stretching")
         out[key] = arr
         out["raw"][key] = raw
-        if key != "stretching":
-            out[f"{key}_fn"] = fn
+        out[f"{key}_fn"] = fn
     if has_lancret:
         for key in ("shape", "rest"):
             if key in rod:
@@ -245,6 +246,65 @@ def _bending(rod: Mapping, checker: Checker, length: float | None, edges: int | 
         (b1, f1), (b2, f2) = results["bending1"], results["bending2"]
         if b1 is not None and b2 is not None:
             out.update(bending=b1, bending_fn=f1, bending2=b2, bending2_fn=f2)
+
+
+#: an expression profile is checked positive at this many evenly spaced points over the
+#: arclengths where derod samples it (and at the edge midpoints), not only at the midpoints
+PROFILE_GRID = 8193
+
+
+def profile_domain(length: float, edges: int, boundary: BoundarySpec | None,
+                   closed_form: bool) -> tuple[float, float, np.ndarray]:
+    """(a, b, sm): the interval an expression profile is checked on and the edge midpoints sm
+    where the rod samples it, as :meth:`derod.model.boundary.Boundary.edge_midpoints` places
+    them (a clamped end edge is centred on its end point, so its midpoint is at s = 0 or L).
+    With a closed form (``[lancret]``) the interval reaches L (1 + extend), which the
+    closed form integrates over (derod.model.lancret.LancretHelix)."""
+    c = 0 if boundary is None else (boundary.start == "clamp") + (boundary.end == "clamp")
+    h = length / (edges - 0.5 * c)
+    s0 = -0.5 * h if boundary is not None and boundary.start == "clamp" else 0.0
+    sm = s0 + h * (np.arange(edges) + 0.5)
+    a, b = float(sm[0]), float(sm[-1])
+    if closed_form:
+        import inspect
+
+        from derod.model.lancret import LancretHelix
+
+        extend = inspect.signature(LancretHelix).parameters["extend"].default
+        a, b = min(a, 0.0), max(b, length * (1.0 + extend))
+    return a, b, sm
+
+
+def _profiles_on_domain(rod: dict[str, Any], checker: Checker, boundary: BoundarySpec | None,
+                        closed_form: bool) -> None:
+    """Every expression profile positive (and finite) at the edge midpoints as placed for the
+    boundary and on PROFILE_GRID points over the interval it is sampled on (issue 26: a
+    negative band narrower than an edge, or a clamp edge at s = 0, passed the midpoint check)."""
+    length, edges = rod["length"], rod["edges"]
+    if length is None or edges is None:
+        return
+    a, b, sm = profile_domain(length, edges, boundary, closed_form)
+    grid = np.union1d(np.linspace(a, b, PROFILE_GRID), sm)
+    aniso = rod["bending2"] is not None
+    for name, key in (("bending1" if aniso else "bending", "bending"), ("bending2", "bending2"),
+                      ("twisting", "twisting"), ("stretching", "stretching")):
+        fn = rod.get(f"{key}_fn")
+        if fn is None or rod[key] is None:  # no expression, or already reported
+            continue
+        try:
+            with np.errstate(all="ignore"):
+                vals = np.asarray(fn(grid), dtype=float)
+        except ExpressionError as exc:
+            checker.add(f"{exc} (checked on [{num(a)}, {num(b)}])")
+            continue
+        bad = np.flatnonzero(~(np.isfinite(vals) & (vals > 0)))
+        if bad.size:
+            i = int(bad[0])
+            what = ("the closed form integrates over it" if closed_form and grid[i] > sm[-1]
+                    else "the rod samples it at the edge midpoints")
+            checker.add(f"rod.{name} must be positive everywhere, got {num(vals[i])} at "
+                        f"s={num(grid[i])} (checked on {PROFILE_GRID} points over "
+                        f"[{num(a)}, {num(b)}], where {what})")
 
 
 def _director(rod: Mapping, checker: Checker, has_lancret: bool, out: dict[str, Any]) -> None:
