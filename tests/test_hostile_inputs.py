@@ -302,3 +302,24 @@ def test_validate_an_anisotropic_scene(capsys, argv):
     scene that relax runs."""
     assert main(["validate", *argv]) == 0, capsys.readouterr().err
     assert "B1 = " in capsys.readouterr().out
+
+
+def test_a_deeply_nested_set_value_is_a_user_error(tmp_path, monkeypatch, capsys):
+    """Item 11: `--set 'rod.bending=[[[[…]]]]'` was an internal error (RecursionError)."""
+    monkeypatch.chdir(tmp_path)
+    deep = "[" * 3000 + "1" + "]" * 3000
+    for argv in (["validate", "cantilever", "--set", f"rod.bending={deep}"],
+                 ["relax", "cantilever", "--set", f"rod.bending={deep}", "--out", "o"]):
+        one_line_error(capsys, argv, "--set rod.bending: arrays nested too deeply")
+
+
+def test_a_profile_file_that_is_a_symlink_loop_is_a_user_error(tmp_path, monkeypatch, capsys):
+    """Item 11: `rod.bending = "loop.npy"` (a link to itself, relative) was an internal error
+    (RuntimeError: Symlink loop, from Path.resolve)."""
+    monkeypatch.chdir(tmp_path)
+    os.symlink("loop.npy", "loop.npy")
+    (tmp_path / "s.toml").write_text(CANTILEVER.replace("bending = 1.0", 'bending = "loop.npy"'))
+    for argv in (["validate", "s.toml"], ["validate", "cantilever", "--set",
+                                          'rod.bending="loop.npy"']):
+        one_line_error(capsys, argv, "rod.bending: cannot read 'loop.npy'",
+                       "loop of symbolic links")

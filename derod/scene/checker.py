@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import os
 import numbers
 import warnings
 from collections.abc import Callable, Mapping
@@ -223,7 +224,10 @@ class Checker:
             return path
         from_override = f"{section}.{key}" in self.override_keys
         base = Path.cwd() if from_override or self.base_dir is None else self.base_dir
-        return (base / path).resolve()
+        try:
+            return (base / path).resolve()
+        except (RuntimeError, OSError):  # a loop of symbolic links: reported when it is read
+            return Path(os.path.abspath(base / path))
 
     def read_array(self, name: str, shown: str, path: Path) -> np.ndarray | None:
         """A real float64 array from a .npy or .csv file, or None after reporting why not."""

@@ -128,6 +128,8 @@ def parse_override(text: str) -> tuple[str, object]:
         return key, tomllib.loads(f"v = {value}")["v"]
     except tomllib.TOMLDecodeError:
         return key, value
+    except RecursionError:  # tomllib recurses once per level of nesting
+        raise DerodError(f"--set {key}: arrays nested too deeply to read") from None
 
 
 def apply_overrides(
