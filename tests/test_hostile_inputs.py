@@ -323,3 +323,49 @@ def test_a_profile_file_that_is_a_symlink_loop_is_a_user_error(tmp_path, monkeyp
                                           'rod.bending="loop.npy"']):
         one_line_error(capsys, argv, "rod.bending: cannot read 'loop.npy'",
                        "loop of symbolic links")
+
+
+def test_the_python_api_checks_its_arguments():
+    """Item 10: `derod.relax([...])` raised AttributeError, `max_iter=-3` and `max_iter=1.5`
+    were accepted (1.5 ran 2 iterations)."""
+    import derod
+
+    su = _scene_rod(CANTILEVER)
+    with pytest.raises(TypeError, match="rod must be a derod Rod, got list"):
+        derod.relax([[0, 0, 0], [1, 0, 0]], su.boundary)
+    with pytest.raises(TypeError, match="boundary must be a derod Boundary"):
+        derod.relax(su.rod, "clamp")
+    with pytest.raises(ValueError, match="max_iter must be >= 0, got -3"):
+        derod.relax(su.rod, su.boundary, max_iter=-3)
+    for bad in (1.5, True, "5"):
+        with pytest.raises(TypeError, match="max_iter must be an int"):
+            derod.relax(su.rod, su.boundary, max_iter=bad)
+    with pytest.raises(TypeError, match="tol must be a real number"):
+        derod.relax(su.rod, su.boundary, tol="1e-8")
+    with pytest.raises(ValueError, match="method must be one of"):
+        derod.relax(su.rod, su.boundary, "gradient")
+
+
+def test_an_array_file_is_bounded_by_the_scene_not_the_file(tmp_path, monkeypatch, capsys):
+    """Item 7: a profile file was read whole before its size was compared with rod.edges (a
+    1.6 GB .npy: 1.69 GB RSS). The .npy header is checked first (np.load is never called on
+    a mismatch), and a .csv is read no further than edges + 1 rows (the garbage after row 21
+    of a 20-edge rod is never parsed)."""
+    import numpy as np
+
+    monkeypatch.chdir(tmp_path)
+    np.save(tmp_path / "big.npy", np.ones(1_000_000))
+    np.save(tmp_path / "table.npy", np.ones((20, 2)))
+    (tmp_path / "long.csv").write_text("\n".join(["1.0"] * 21 + ["not a number"] * 5) + "\n")
+
+    def no_load(*a, **k):
+        raise AssertionError("np.load read the data before the header was checked")
+
+    monkeypatch.setattr(np, "load", no_load)
+    for value, fragment in (("big.npy", "holds 1000000 values, expected 20"),
+                            ("table.npy", "must hold a 1-D array of one value per edge, got "
+                                          "shape (20, 2)"),
+                            ("long.csv", "holds more than 20 values, expected 20")):
+        (tmp_path / "s.toml").write_text(CANTILEVER.replace("bending = 1.0",
+                                                            f'bending = "{value}"'))
+        one_line_error(capsys, ["validate", "s.toml"], f"rod.bending: '{value}' {fragment}")

@@ -229,8 +229,13 @@ class Checker:
         except (RuntimeError, OSError):  # a loop of symbolic links: reported when it is read
             return Path(os.path.abspath(base / path))
 
-    def read_array(self, name: str, shown: str, path: Path) -> np.ndarray | None:
-        """A real float64 array from a .npy or .csv file, or None after reporting why not."""
+    def read_array(self, name: str, shown: str, path: Path,
+                   edges: int | None = None) -> np.ndarray | None:
+        """A real float64 array from a .npy or .csv file, or None after reporting why not.
+
+        With ``edges`` known, memory is bounded by the scene, not by the file: a .npy header
+        (shape, dtype) is checked before its data are read, and a .csv is read only up to
+        ``edges + 1`` rows (one more than needed shows that there are too many)."""
         try:
             open_regular_file(path, "array file").close()
         except DerodError as exc:  # "cannot read array file 'PATH': REASON"
@@ -241,9 +246,12 @@ class Checker:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 if path.suffix.lower() == ".npy":
+                    if edges is not None and not self._npy_header_ok(name, shown, path, edges):
+                        return None
                     arr = np.load(path, allow_pickle=False)
                 else:
-                    arr = np.loadtxt(path, delimiter=",", comments="#", dtype=np.float64)
+                    arr = np.loadtxt(path, delimiter=",", comments="#", dtype=np.float64,
+                                     max_rows=None if edges is None else edges + 1)
         except Exception as exc:  # noqa: BLE001 - any failure to read is a user error here
             reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
             if "pickle" in reason.lower():  # numpy's hint to allow_pickle is not for us
@@ -258,6 +266,27 @@ class Checker:
             return None
         return np.asarray(arr, dtype=np.float64)
 
+    def _npy_header_ok(self, name: str, shown: str, path: Path, edges: int) -> bool:
+        """The .npy header declares a real 1-D array of ``edges`` values (else reported)."""
+        fmt = np.lib.format
+        with open_regular_file(path, "array file") as fh:
+            version = fmt.read_magic(fh)
+            read = fmt.read_array_header_1_0 if version == (1, 0) else \
+                fmt.read_array_header_2_0
+            shape, _, dtype = read(fh)
+        if dtype.kind not in "iuf":
+            self.add(f"{name}: '{shown}' does not hold real numbers (got {dtype})")
+            return False
+        if len(shape) != 1:
+            self.add(f"{name}: '{shown}' must hold a 1-D array of one value per edge, got "
+                     f"shape {tuple(shape)}")
+            return False
+        if shape[0] != edges:
+            self.add(f"{name}: '{shown}' holds {shape[0]} values, expected {edges} (one per "
+                     "edge)")
+            return False
+        return True
+
     # -- stiffness profiles ------------------------------------------------------------------
 
     def stiffness(
@@ -271,7 +300,7 @@ class Checker:
         usable = length is not None and edges is not None
         if isinstance(value, str) and value.strip().lower().endswith(ARRAY_SUFFIXES):
             path = self.path("rod", key, value.strip())
-            arr = self.read_array(name, value.strip(), path)
+            arr = self.read_array(name, value.strip(), path, edges if usable else None)
             if arr is None:
                 return None, None, None
             if arr.ndim != 1:
@@ -281,9 +310,10 @@ class Checker:
                 )
                 return None, None, None
             if usable and arr.size != edges:
+                many = "more than " if arr.size > edges else ""  # a .csv is read to edges + 1
                 self.add(
-                    f"{name}: '{value.strip()}' holds {arr.size} values, expected {edges} "
-                    "(one per edge)"
+                    f"{name}: '{value.strip()}' holds {many or arr.size}"
+                    f"{edges if many else ''} values, expected {edges} (one per edge)"
                 )
                 return None, None, None
             return self.positive(name, arr, length, edges), None, str(path)

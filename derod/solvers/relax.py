@@ -32,13 +32,42 @@ def relax(rod: Rod, boundary: Boundary, method: str = "newton", **options) -> Re
     where even that is not finite (a start that overflows) the start itself is returned, with
     a note in the message.
     """
-    try:
-        fn = METHODS[method]
-    except KeyError:
-        raise ValueError(f"method must be one of {sorted(METHODS)}, got {method!r}") from None
+    _check_arguments(rod, boundary, method, options)
+    fn = METHODS[method]
     result = fn(rod, boundary, **options)
     if result.rod.is_finite():
         return result
     return replace(result, rod=rod.copy(),
                    message=result.message + "; the final rod was not finite, so the rod returned "
                    "is the start of this run (the last finite state)")
+
+
+#: options that are counts (int ≥ 0) and those that are real numbers
+_COUNTS = ("max_iter", "stall_iter", "frame_every", "watchdog", "max_backtracks")
+_REALS = ("tol", "rtol", "dt", "damping", "density", "rot_inertia", "dt_max")
+
+
+def _check_arguments(rod, boundary, method, options: dict) -> None:
+    """TypeError for an argument of the wrong type, ValueError for a bad value (before any
+    computation): ``relax([...])`` named no argument, ``max_iter=1.5`` ran 2 iterations and
+    ``max_iter=-3`` was accepted."""
+    import numbers
+
+    if not isinstance(rod, Rod):
+        raise TypeError(f"rod must be a derod Rod, got {type(rod).__name__}")
+    if not isinstance(boundary, Boundary):
+        raise TypeError(f"boundary must be a derod Boundary, got {type(boundary).__name__}")
+    if not isinstance(method, str) or method not in METHODS:
+        raise ValueError(f"method must be one of {sorted(METHODS)}, got {method!r}")
+    for name in _COUNTS:
+        v = options.get(name)
+        if v is None:
+            continue
+        if isinstance(v, bool) or not isinstance(v, numbers.Integral):
+            raise TypeError(f"{name} must be an int, got {v!r}")
+        if v < 0:
+            raise ValueError(f"{name} must be >= 0, got {v}")
+    for name in _REALS:
+        v = options.get(name)
+        if v is not None and (isinstance(v, bool) or not isinstance(v, numbers.Real)):
+            raise TypeError(f"{name} must be a real number, got {v!r}")
