@@ -369,3 +369,28 @@ def test_an_array_file_is_bounded_by_the_scene_not_the_file(tmp_path, monkeypatc
         (tmp_path / "s.toml").write_text(CANTILEVER.replace("bending = 1.0",
                                                             f'bending = "{value}"'))
         one_line_error(capsys, ["validate", "s.toml"], f"rod.bending: '{value}' {fragment}")
+
+
+def test_a_full_disk_names_the_file_and_the_run_is_not_complete(tmp_path, monkeypatch,
+                                                                 capsys):
+    """Item 9: ENOSPC exited 2 with "[Errno 28] No space left on device", naming no file, and
+    report.json said converged while the meshes were missing."""
+    import errno
+
+    import meshio
+
+    def full(*a, **k):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.chdir(tmp_path)
+    real = meshio.write
+    monkeypatch.setattr(meshio, "write", full)
+    line = one_line_error(capsys, ["relax", "cantilever", "--edges", "12", "--out", "o"],
+                          "No space left on device", "cannot write 'o/")
+    assert ".vtu'" in line
+    report = json.loads((tmp_path / "o" / "report.json").read_text())
+    assert report["complete"] is False and "files" not in report
+    monkeypatch.setattr(meshio, "write", real)
+    assert main(["relax", "cantilever", "--edges", "12", "--out", "o", "--quiet"]) == 0
+    report = json.loads((tmp_path / "o" / "report.json").read_text())
+    assert report["complete"] is True and "rod.vtu" in report["files"]

@@ -27,7 +27,6 @@ from derod.cli.progress import progress_callback
 from derod.errors import DerodError
 from derod.output.files import atomic_write_json, prepare_output_dir
 from derod.output.report import write_run
-from derod.output.rod_vtk import write_frames
 from derod.output.state import StateFile, load_start, read_state
 from derod.scene import load_scene, parse_override
 from derod.scene.setup import setup
@@ -150,9 +149,7 @@ def _solve_and_write(args, scene, su, start, out: Path) -> tuple[dict, RelaxResu
                                argv, scene.start.seed, meshes=sane and not args.no_meshes,
                                tube_radius=scene.output.tube_radius,
                                morse_index=run_.morse_index, nullity=run_.nullity,
-                               symmetries=run_.symmetries)
-            if result.frames and not args.no_meshes:
-                write_frames(out, result, su.boundary)
+                               symmetries=run_.symmetries, frames=True)
     return report, result, stop.exit_status()
 
 

@@ -98,17 +98,31 @@ def atomic_write(path: str | os.PathLike[str], write: Callable[[Path], None]) ->
     The parent directory must exist. Returns ``path`` as a :class:`~pathlib.Path`.
     """
     target = Path(path)
-    _record(target)
-    tmp = _create_temp(target)
+    try:
+        _record(target)
+        tmp = _create_temp(target)
+    except OSError as exc:
+        raise _naming(exc, target) from exc
     try:
         write(tmp)
         _fsync_file(tmp)
         os.replace(tmp, target)
-    except BaseException:
+    except BaseException as exc:
         tmp.unlink(missing_ok=True)
+        if isinstance(exc, OSError) and exc.errno is not None:
+            raise _naming(exc, target) from exc
         raise
     _fsync_dir(target.parent)
     return target
+
+
+def _naming(exc: OSError, target: Path) -> OSError:
+    """``exc`` (disk full, file too large, …) as the same OSError naming the file that could
+    not be written: "[Errno 28] cannot write 'out/rod.vtu': No space left on device"."""
+    reason = exc.strerror or str(exc)
+    if f"'{target}'" in reason:
+        return exc
+    return type(exc)(exc.errno, f"cannot write '{target}': {reason}")
 
 
 def atomic_write_text(path: str | os.PathLike[str], text: str, encoding: str = "utf-8") -> Path:

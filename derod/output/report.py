@@ -17,7 +17,7 @@ from derod.energy.rod_energy import end_reactions
 from derod.model.boundary import Boundary
 from derod.model.lancret import LancretHelix
 from derod.output.files import atomic_write_json
-from derod.output.rod_vtk import write_vtk
+from derod.output.rod_vtk import write_frames, write_vtk
 from derod.output.state import save_state
 from derod.solvers.result import RelaxResult
 
@@ -123,15 +123,27 @@ def write_run(out: Path, result: RelaxResult, boundary: Boundary, helix: Lancret
               argv: list[str] | None = None, seed: int | None = None,
               meshes: bool = True, tube_radius: float | None = None,
               morse_index: int | None = None, nullity: int | None = None,
-              symmetries: tuple[str, ...] = ()) -> dict:
-    """Write state.npz, report.json and the meshes of a finished (or failed) run."""
+              symmetries: tuple[str, ...] = (), frames: bool = False) -> dict:
+    """Write state.npz, report.json and the meshes (and, ``frames``, the dynamics frames) of a
+    finished (or failed) run.
+
+    ``report["complete"]`` is false until every file is written: the report is written first
+    (never lost to the meshes) saying the meshes are still missing, and again once they are
+    all there, so a run whose meshes could not be written (disk full) is not reported as
+    complete."""
     report = build_report(result, comparison, scene_raw, argv, seed, boundary, morse_index,
                           nullity, symmetries)
+    meshes = meshes and bool(np.isfinite(result.rod.nodes).all() and np.isfinite(result.energy))
+    frames = frames and meshes and bool(result.frames)
+    report["complete"] = not meshes
     save_state(out / "state.npz", result.rod, boundary, scene_raw, result.outcome)
     atomic_write_json(out / "report.json", report)  # before the meshes: never lost to them
-    if meshes and np.isfinite(result.rod.nodes).all() and np.isfinite(result.energy):
+    if meshes:
         report["files"] = [p.name for p in write_vtk(
             result.rod, out, helix, boundary, tube_radius=tube_radius,
             field_data={"energy": result.energy, "residual": result.residual})]
+        if frames:
+            report["files"].append(write_frames(out, result, boundary).name)
+        report["complete"] = True
         atomic_write_json(out / "report.json", report)
     return report
