@@ -40,6 +40,8 @@ __all__ = [
 ]
 
 _TMP_ATTEMPTS = 100
+#: the longest file name (bytes) of the usual file systems (ext4, xfs, btrfs, tmpfs)
+_NAME_MAX = 255
 
 
 def _create_temp(path: Path) -> Path:
@@ -48,10 +50,16 @@ def _create_temp(path: Path) -> Path:
     The name is ``.<name>.tmp-<random><suffix>`` (e.g. ``.rod.vtu.tmp-1a2b3c4d.vtu``) so that
     libraries choosing a format from the suffix (meshio, matplotlib) see the right one. The file is
     created with ``O_EXCL`` and mode ``0o666`` filtered by the process umask, i.e. the permissions
-    an ordinary ``open(path, "w")`` would give the final file.
+    an ordinary ``open(path, "w")`` would give the final file. A name so long that the
+    temporary one would pass the file-name limit (255 bytes) has its copy in the temporary name
+    shortened (a legal 255-character target failed).
     """
+    name = path.name
+    room = _NAME_MAX - len(f"..tmp-00000000{path.suffix}".encode())
+    while len(name.encode("utf-8", "surrogateescape")) > room and name:
+        name = name[:-1]
     for _ in range(_TMP_ATTEMPTS):
-        tmp = path.with_name(f".{path.name}.tmp-{secrets.token_hex(4)}{path.suffix}")
+        tmp = path.with_name(f".{name}.tmp-{secrets.token_hex(4)}{path.suffix}")
         try:
             fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
         except FileExistsError:
@@ -302,8 +310,8 @@ def _scan(fd: int, own: set[str], prefix: str = "") -> tuple[list[str], list[str
             mine += a
             dirs += [*b, rel]
             foreign += c
-        elif rel in own or (m is not None and (m.group("name") is None or
-                                               prefix + m.group("name") in own)):
+        elif rel in own or (m is not None and (m.group("name") is None or any(
+                p.startswith(prefix + m.group("name")) for p in own))):
             mine.append(rel)
         else:
             foreign.append(rel)
