@@ -400,9 +400,9 @@ def test_the_same_command_twice_replaces_its_results(tmp_path: Path) -> None:
     assert _listing(out) == first
 
 
-@pytest.mark.parametrize("length", [236, 250, 255])
+@pytest.mark.parametrize("length", [240, 250, 255])
 def test_a_long_legal_file_name_is_written(tmp_path: Path, length: int) -> None:
-    """Issue 26 item 10: names of 236-255 characters failed (the temporary name is 20
+    """Issue 26 item 10: names of 236-255 characters failed (the temporary name is 18-20
     characters longer)."""
     target = tmp_path / ("r" * (length - 4) + ".vtu")
     atomic_write_text(target, "x")

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import difflib
 import math
-import os
 import numbers
+import os
 import warnings
 from collections.abc import Callable, Mapping
 from pathlib import Path
