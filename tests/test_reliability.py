@@ -525,7 +525,9 @@ def test_two_ctrl_c_while_writing_abort_without_partial_files(tmp_path, monkeypa
     assert rc == 130
     assert err.splitlines()[-1] == "derod: interrupted"
     # the first file (state.npz) was being written: neither it nor its temporary file remain
-    assert list((tmp_path / "o").iterdir()) == []
+    # (only the record that derod was writing it, so that a rerun replaces what is there)
+    assert [p.name for p in (tmp_path / "o").iterdir()] == [MANIFEST_NAME]
+    assert (tmp_path / "o" / MANIFEST_NAME).read_text().splitlines()[1:] == ["state.npz"]
     assert signal.getsignal(signal.SIGINT) is handler
 
 
