@@ -394,3 +394,18 @@ def test_a_full_disk_names_the_file_and_the_run_is_not_complete(tmp_path, monkey
     assert main(["relax", "cantilever", "--edges", "12", "--out", "o", "--quiet"]) == 0
     report = json.loads((tmp_path / "o" / "report.json").read_text())
     assert report["complete"] is True and "rod.vtu" in report["files"]
+
+
+def test_dynamics_frames_that_would_not_fit_are_refused_up_front(tmp_path, monkeypatch, capsys):
+    """Item 8 (in part): every frame is kept until the end (about 0.35 kB per edge and frame),
+    and a MemoryError after the run lost them all; such a run is refused before it starts.
+    (The frames are not yet streamed to disk: see the report.)"""
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr("derod.scene.resources.available_bytes", lambda: 24 * 2**30)
+    args = ["--set", 'solver.method="dynamics"', "--set", "solver.frame_every=1",
+            "--set", "solver.max_iter=100000000", "--set", "rod.edges=2000"]
+    for argv in (["validate", "cantilever", *args],
+                 ["relax", "cantilever", *args, "--out", "o", "--quiet"]):
+        one_line_error(capsys, argv, "solver.frame_every = 1 keeps up to 100000002 frames",
+                       "raise solver.frame_every")
+    assert not Path("o").exists()

@@ -16,7 +16,7 @@ import numpy as np
 
 from derod.errors import ExpressionError, SceneError
 from derod.scene.checker import Checker, num, show
-from derod.scene.resources import memory_problem
+from derod.scene.resources import frames_problem, memory_problem
 from derod.scene.schema import (
     ARRAY_SUFFIXES,
     BOUNDARY_KINDS,
@@ -73,6 +73,10 @@ def build(data: Mapping[str, Any], source: str, checker: Checker) -> Scene:
     load = None if rod["closed"] else _load(data, checker, rod["length"], rod["edges"], boundary)
     start = _start(data, checker)
     solver = _solver(data, checker)
+    if solver is not None and rod["edges"] is not None and solver.method == "dynamics" and \
+            solver.frame_every and solver.max_iter and \
+            (problem := frames_problem(rod["edges"], solver.max_iter, solver.frame_every)):
+        checker.add(problem)
     output = _output(data, checker, name, rod["radius"])
     if checker.problems:
         raise SceneError("\n".join(checker.problems))

@@ -53,6 +53,26 @@ def memory_problem(n_edges: int, copies: int = 1, what: str = "rod.edges") -> st
             "use fewer edges" + ("" if copies == 1 else " or fewer workers"))
 
 
+#: memory of one dynamics frame, kept until the run ends (a rod copy and its centerline mesh):
+#: 345 B per edge measured with tracemalloc at 2000 edges, rounded up
+FRAME_BYTES_PER_EDGE = 400
+
+
+def frames_problem(n_edges: int, max_iter: int, frame_every: int) -> str | None:
+    """Why the dynamics frames of a run (one every ``frame_every`` of at most ``max_iter``
+    steps, plus the first and last) would not fit in memory beside the run, or None."""
+    if frame_every <= 0:
+        return None
+    frames = max_iter // frame_every + 2
+    need = frames * FRAME_BYTES_PER_EDGE * int(n_edges)
+    have = available_bytes()
+    if have is None or estimate_bytes(n_edges) + need <= have:
+        return None
+    return (f"solver.frame_every = {frame_every} keeps up to {frames} frames of {n_edges} "
+            f"edges (solver.max_iter = {max_iter}), about {_gb(need)} of memory, "
+            f"{_gb(have)} are available: raise solver.frame_every or lower solver.max_iter")
+
+
 def check_memory(n_edges: int, copies: int = 1, what: str = "rod.edges") -> None:
     """Raise :class:`DerodError` if :func:`memory_problem` finds one."""
     problem = memory_problem(n_edges, copies, what)
