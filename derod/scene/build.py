@@ -8,6 +8,7 @@ Each ``_section`` builder reads its table through the :class:`~derod.scene.check
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -270,13 +271,18 @@ def profile_domain(length: float, edges: int, boundary: BoundarySpec | None,
     sm = s0 + h * (np.arange(edges) + 0.5)
     a, b = float(sm[0]), float(sm[-1])
     if closed_form:
-        import inspect
-
-        from derod.model.lancret import LancretHelix
-
-        extend = inspect.signature(LancretHelix).parameters["extend"].default
-        a, b = min(a, 0.0), max(b, length * (1.0 + extend))
+        a, b = min(a, 0.0), max(b, length * (1.0 + _closed_form_extend()))
     return a, b, sm
+
+
+@functools.cache
+def _closed_form_extend() -> float:
+    """The default ``extend`` of the closed form (its integration reaches L (1 + extend))."""
+    import inspect
+
+    from derod.model.lancret import LancretHelix
+
+    return float(inspect.signature(LancretHelix).parameters["extend"].default)
 
 
 def _profiles_on_domain(rod: dict[str, Any], checker: Checker, boundary: BoundarySpec | None,
@@ -288,7 +294,7 @@ def _profiles_on_domain(rod: dict[str, Any], checker: Checker, boundary: Boundar
     if length is None or edges is None:
         return
     a, b, sm = profile_domain(length, edges, boundary, closed_form)
-    grid = np.union1d(np.linspace(a, b, PROFILE_GRID), sm)
+    grid = np.concatenate([np.linspace(a, b, PROFILE_GRID), sm])
     aniso = rod["bending2"] is not None
     for name, key in (("bending1" if aniso else "bending", "bending"), ("bending2", "bending2"),
                       ("twisting", "twisting"), ("stretching", "stretching")):
