@@ -187,3 +187,229 @@ def test_a_sweep_whose_cases_carry_a_damaged_state_records_them_as_errors(tmp_pa
     assert len(recs) == 2
     for r in recs:
         assert r["status"] == "error" and "ref_twist" in r["message"], r["message"]
+
+
+# ------------------------------------------------------------------------------------------
+# issue 26 (third round): honest labels, exclusive folders, bounded resources
+
+
+def _scene_rod(text: str, overrides: dict | None = None):
+    import tempfile
+
+    from derod.scene import load_scene
+    from derod.scene.setup import setup
+    with tempfile.TemporaryDirectory() as d:
+        p = Path(d) / "s.toml"
+        p.write_text(text)
+        su = setup(load_scene(str(p), overrides))
+    return su
+
+
+@pytest.mark.parametrize("method", ["newton", "minimize", "dynamics"])
+@pytest.mark.parametrize("EA", [1e20, 1e60])
+def test_a_rod_too_stiff_to_resolve_is_never_accepted(method, EA):
+    """Item 1: a cantilever (tip load 0.5) with EA = 1e20 was "converged" with a kinked state
+    (bending energy 0.78 against 0.040, residual 7.6e5): the floor-set tolerance was 1.5e7
+    times the force scale. Whatever the method, a state is accepted only with a residual of at
+    most 1 % of the force scale, and the failure says what to change."""
+    from derod import relax
+    from derod.solvers.problem import force_scale
+
+    su = _scene_rod(CANTILEVER, {"rod.stretching": EA, "rod.edges": 50})
+    res = relax(su.start, su.boundary, method, max_iter=40)
+    assert not res.accepted and res.outcome == "failed", res.message
+    assert res.status.name != "SUCCESS"
+    assert "cannot resolve" in res.message and "rod.stretching" in res.message, res.message
+    scale = force_scale(su.rod, su.boundary)
+    assert not res.residual <= 1e-2 * scale
+
+
+def test_a_stiff_but_resolvable_rod_is_accepted_and_right():
+    """EA = 1e12 at 50 edges is near the limit but resolvable: accepted, and its bending
+    energy is that of the nearly inextensible rod (EA = 1e8), to the relative residual."""
+    from derod import relax
+
+    ref = relax(*(lambda s: (s.start, s.boundary))(_scene_rod(CANTILEVER, {"rod.edges": 50})))
+    su = _scene_rod(CANTILEVER, {"rod.stretching": 1e12, "rod.edges": 50})
+    res = relax(su.start, su.boundary)
+    assert ref.accepted and res.accepted, res.message
+    assert abs(res.energy_parts["bend"] / ref.energy_parts["bend"] - 1) < 1e-3
+
+
+def test_one_outcome_one_message_for_every_status_and_method():
+    """Item 4: a dynamics run stopped at max_iter near the round-off floor wrote "converged"
+    with the message "not converged: maximum number of iterations reached". For every status
+    × method × residual (below the floor, at the tolerance, large), the outcome word and the
+    message agree: "converged" is SUCCESS, or a stop within 10 × the round-off floor whose
+    message says so; never a residual above 1 % of the force scale."""
+    from derod.solvers.problem import Problem
+    from derod.solvers.result import Status
+
+    su = _scene_rod(CANTILEVER)
+    for method in ("newton", "minimize", "dynamics"):
+        for status in Status:
+            for kind in ("tiny", "tol", "large"):
+                p = Problem(su.rod, su.boundary)
+                ev = p.evaluate(p.rod.q, 1)
+                r = {"tiny": 0.1 * p.floor, "tol": 0.5 * p.tol, "large": 1e3 * p.force_scale}
+                if status == Status.SUCCESS:
+                    p.converged(r[kind])
+                res = p.result(method, status, [1.0, r[kind]], ev, 5)
+                words = res.message.split(":")[0]
+                where = (method, status.name, kind, res.message)
+                if res.outcome == "converged":
+                    assert words.startswith("converged"), where
+                    assert res.status == Status.SUCCESS or kind == "tiny", where
+                elif res.outcome == "interrupted":
+                    assert words in ("interrupted by the user", "stopped by the callback"), where
+                else:
+                    assert words in ("not converged", "failed"), where
+                assert res.accepted == (res.outcome == "converged"), where
+                if status == Status.SUCCESS and kind == "large":
+                    assert res.outcome == "failed", where
+
+
+@pytest.mark.parametrize("scene, value, fragments", [
+    # item 5: the closed form integrates B over [0, 2L]; relax refused it, validate passed it
+    ("fig1b", '"1.6 - s/L"', ["fig1b.toml: rod.bending must be positive everywhere, got "
+                              "-9.76562e-05 at s=208.013", "[0, 260]"]),
+    # item 5: a clamped end edge is centred on s = 0, where B = -0.005
+    ("cantilever", '"s - 0.005"', ["rod.bending must be positive everywhere, got -0.005 at s=0"]),
+    # item 6: B = -1 on a band narrower than an edge (50 edges), between the midpoints
+    ("cantilever", '"1 - 2*exp(-((s-0.515)/0.003)**2)"', ["rod.bending must be positive",
+                                                        "8193 points"]),
+])
+def test_validate_and_relax_refuse_the_same_profiles_with_plain_numbers(
+        tmp_path, monkeypatch, capsys, scene, value, fragments):
+    monkeypatch.chdir(tmp_path)
+    lines = [one_line_error(capsys, argv, *fragments) for argv in (
+        ["validate", scene, "--set", f"rod.bending={value}"],
+        ["relax", scene, "--set", f"rod.bending={value}", "--out", "o", "--quiet"])]
+    assert lines[0] == lines[1]  # one check, one message
+    assert "np.float64" not in lines[0]
+    assert not Path("o").exists()  # refused before the output folder is made
+
+
+def test_validate_keys_says_what_is_checked(capsys):
+    assert main(["validate", "--keys"]) == 0
+    out = capsys.readouterr().out
+    assert "8193 evenly spaced points" in out and "edge midpoints" in out
+
+
+@pytest.mark.parametrize("argv", [
+    ["self_weight", "--set", "rod.bending1=10", "--set", "rod.bending2=1"],
+    [str(Path(__file__).parent.parent / "scenes" / "self_weight.toml"), "--set",
+     'rod.bending1="1 + s"', "--set", "rod.bending2=[" + ", ".join(["2"] * 50) + "]"],
+])
+def test_validate_an_anisotropic_scene(capsys, argv):
+    """Issue 30 item 3: `derod validate` crashed (KeyError: 'bending') on every anisotropic
+    scene that relax runs."""
+    assert main(["validate", *argv]) == 0, capsys.readouterr().err
+    assert "B1 = " in capsys.readouterr().out
+
+
+def test_a_deeply_nested_set_value_is_a_user_error(tmp_path, monkeypatch, capsys):
+    """Item 11: `--set 'rod.bending=[[[[…]]]]'` was an internal error (RecursionError)."""
+    monkeypatch.chdir(tmp_path)
+    deep = "[" * 3000 + "1" + "]" * 3000
+    for argv in (["validate", "cantilever", "--set", f"rod.bending={deep}"],
+                 ["relax", "cantilever", "--set", f"rod.bending={deep}", "--out", "o"]):
+        one_line_error(capsys, argv, "--set rod.bending: arrays nested too deeply")
+
+
+def test_a_profile_file_that_is_a_symlink_loop_is_a_user_error(tmp_path, monkeypatch, capsys):
+    """Item 11: `rod.bending = "loop.npy"` (a link to itself, relative) was an internal error
+    (RuntimeError: Symlink loop, from Path.resolve)."""
+    monkeypatch.chdir(tmp_path)
+    os.symlink("loop.npy", "loop.npy")
+    (tmp_path / "s.toml").write_text(CANTILEVER.replace("bending = 1.0", 'bending = "loop.npy"'))
+    for argv in (["validate", "s.toml"], ["validate", "cantilever", "--set",
+                                          'rod.bending="loop.npy"']):
+        one_line_error(capsys, argv, "rod.bending: cannot read 'loop.npy'",
+                       "loop of symbolic links")
+
+
+def test_the_python_api_checks_its_arguments():
+    """Item 10: `derod.relax([...])` raised AttributeError, `max_iter=-3` and `max_iter=1.5`
+    were accepted (1.5 ran 2 iterations)."""
+    import derod
+
+    su = _scene_rod(CANTILEVER)
+    with pytest.raises(TypeError, match="rod must be a derod Rod, got list"):
+        derod.relax([[0, 0, 0], [1, 0, 0]], su.boundary)
+    with pytest.raises(TypeError, match="boundary must be a derod Boundary"):
+        derod.relax(su.rod, "clamp")
+    with pytest.raises(ValueError, match="max_iter must be >= 0, got -3"):
+        derod.relax(su.rod, su.boundary, max_iter=-3)
+    for bad in (1.5, True, "5"):
+        with pytest.raises(TypeError, match="max_iter must be an int"):
+            derod.relax(su.rod, su.boundary, max_iter=bad)
+    with pytest.raises(TypeError, match="tol must be a real number"):
+        derod.relax(su.rod, su.boundary, tol="1e-8")
+    with pytest.raises(ValueError, match="method must be one of"):
+        derod.relax(su.rod, su.boundary, "gradient")
+
+
+def test_an_array_file_is_bounded_by_the_scene_not_the_file(tmp_path, monkeypatch, capsys):
+    """Item 7: a profile file was read whole before its size was compared with rod.edges (a
+    1.6 GB .npy: 1.69 GB RSS). The .npy header is checked first (np.load is never called on
+    a mismatch), and a .csv is read no further than edges + 1 rows (the garbage after row 21
+    of a 20-edge rod is never parsed)."""
+    import numpy as np
+
+    monkeypatch.chdir(tmp_path)
+    np.save(tmp_path / "big.npy", np.ones(1_000_000))
+    np.save(tmp_path / "table.npy", np.ones((20, 2)))
+    (tmp_path / "long.csv").write_text("\n".join(["1.0"] * 21 + ["not a number"] * 5) + "\n")
+
+    def no_load(*a, **k):
+        raise AssertionError("np.load read the data before the header was checked")
+
+    monkeypatch.setattr(np, "load", no_load)
+    for value, fragment in (("big.npy", "holds 1000000 values, expected 20"),
+                            ("table.npy", "must hold a 1-D array of one value per edge, got "
+                                          "shape (20, 2)"),
+                            ("long.csv", "holds more than 20 values, expected 20")):
+        (tmp_path / "s.toml").write_text(CANTILEVER.replace("bending = 1.0",
+                                                            f'bending = "{value}"'))
+        one_line_error(capsys, ["validate", "s.toml"], f"rod.bending: '{value}' {fragment}")
+
+
+def test_a_full_disk_names_the_file_and_the_run_is_not_complete(tmp_path, monkeypatch,
+                                                                 capsys):
+    """Item 9: ENOSPC exited 2 with "[Errno 28] No space left on device", naming no file, and
+    report.json said converged while the meshes were missing."""
+    import errno
+
+    import meshio
+
+    def full(*a, **k):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.chdir(tmp_path)
+    real = meshio.write
+    monkeypatch.setattr(meshio, "write", full)
+    line = one_line_error(capsys, ["relax", "cantilever", "--edges", "12", "--out", "o"],
+                          "No space left on device", "cannot write 'o/")
+    assert ".vtu'" in line
+    report = json.loads((tmp_path / "o" / "report.json").read_text())
+    assert report["complete"] is False and "files" not in report
+    monkeypatch.setattr(meshio, "write", real)
+    assert main(["relax", "cantilever", "--edges", "12", "--out", "o", "--quiet"]) == 0
+    report = json.loads((tmp_path / "o" / "report.json").read_text())
+    assert report["complete"] is True and "rod.vtu" in report["files"]
+
+
+def test_dynamics_frames_that_would_not_fit_are_refused_up_front(tmp_path, monkeypatch, capsys):
+    """Item 8 (in part): every frame is kept until the end (about 0.35 kB per edge and frame),
+    and a MemoryError after the run lost them all; such a run is refused before it starts.
+    (The frames are not yet streamed to disk: see the report.)"""
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr("derod.scene.resources.available_bytes", lambda: 24 * 2**30)
+    args = ["--set", 'solver.method="dynamics"', "--set", "solver.frame_every=1",
+            "--set", "solver.max_iter=100000000", "--set", "rod.edges=2000"]
+    for argv in (["validate", "cantilever", *args],
+                 ["relax", "cantilever", *args, "--out", "o", "--quiet"]):
+        one_line_error(capsys, argv, "solver.frame_every = 1 keeps up to 100000002 frames",
+                       "raise solver.frame_every")
+    assert not Path("o").exists()

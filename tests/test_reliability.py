@@ -36,7 +36,7 @@ import pytest
 import derod.cli.relax as cli_relax
 import derod.studies.relax_run as relax_run
 from derod.cli.main import build_parser, main
-from derod.output.files import LOCK_NAME
+from derod.output.files import MANIFEST_NAME
 from derod.output.state import load_state
 from derod.scene import load_scene
 from derod.scene.setup import setup
@@ -525,7 +525,9 @@ def test_two_ctrl_c_while_writing_abort_without_partial_files(tmp_path, monkeypa
     assert rc == 130
     assert err.splitlines()[-1] == "derod: interrupted"
     # the first file (state.npz) was being written: neither it nor its temporary file remain
-    assert list((tmp_path / "o").iterdir()) == []
+    # (only the record that derod was writing it, so that a rerun replaces what is there)
+    assert [p.name for p in (tmp_path / "o").iterdir()] == [MANIFEST_NAME]
+    assert (tmp_path / "o" / MANIFEST_NAME).read_text().splitlines()[1:] == ["state.npz"]
     assert signal.getsignal(signal.SIGINT) is handler
 
 
@@ -548,7 +550,7 @@ def check_after_kill(out: Path) -> tuple[tuple[str, ...], tuple[str, ...]]:
         if p.name in RESULT_FILES:
             present.append(p.name)
             continue
-        if p.name == LOCK_NAME:  # the killed run's lock file (its lock died with it)
+        if p.name == MANIFEST_NAME:  # the record of what the killed run wrote
             continue
         m = TEMP_NAME.match(p.name)
         assert m and m.group("name") in RESULT_FILES, f"unexpected file {p.name}"

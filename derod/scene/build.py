@@ -8,6 +8,7 @@ Each ``_section`` builder reads its table through the :class:`~derod.scene.check
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping
 from pathlib import Path
@@ -16,8 +17,9 @@ from typing import Any
 import numpy as np
 
 from derod.errors import ExpressionError, SceneError
+from derod.model.boundary import Boundary, End
 from derod.scene.checker import Checker, num, show
-from derod.scene.resources import memory_problem
+from derod.scene.resources import frames_problem, memory_problem
 from derod.scene.schema import (
     ARRAY_SUFFIXES,
     BOUNDARY_KINDS,
@@ -70,9 +72,15 @@ def build(data: Mapping[str, Any], source: str, checker: Checker) -> Scene:
         _refuse_for_closed(data, checker, has_lancret)
     lancret = _lancret(data, checker, rod) if has_lancret and not rod["closed"] else None
     boundary = _boundary(data, checker, has_lancret, rod.get("edges"))
+    if boundary is not None or rod["closed"]:
+        _profiles_on_domain(rod, checker, boundary, has_lancret and not rod["closed"])
     load = None if rod["closed"] else _load(data, checker, rod["length"], rod["edges"], boundary)
     start = _start(data, checker)
     solver = _solver(data, checker)
+    if solver is not None and rod["edges"] is not None and solver.method == "dynamics" and \
+            solver.frame_every and solver.max_iter and \
+            (problem := frames_problem(rod["edges"], solver.max_iter, solver.frame_every)):
+        checker.add(problem)
     output = _output(data, checker, name, rod["radius"])
     if checker.problems:
         raise SceneError("\n".join(checker.problems))
@@ -122,7 +130,7 @@ def _rod(data: Mapping[str, Any], checker: Checker, has_lancret: bool) -> dict[s
     """The [rod] values (None where missing or invalid) and their ``raw`` forms."""
     out: dict[str, Any] = dict.fromkeys(
         ("length", "edges", "radius", "bending", "twisting", "stretching", "bending_fn",
-         "twisting_fn", "shape", "bending2", "bending2_fn"))
+         "twisting_fn", "stretching_fn", "shape", "bending2", "bending2_fn"))
     out["rest"] = "straight"
     out["closed"] = False
     out["twist"] = 0.0
@@ -171,8 +179,7 @@ def _rod(data: Mapping[str, Any], checker: Checker, has_lancret: bool) -> dict[s
             arr, fn, raw = checker.stiffness(rod, key, length, edges, key != "stretching")
             out[key] = arr
             out["raw"][key] = raw
-            if key != "stretching":
-                out[f"{key}_fn"] = fn
+            out[f"{key}_fn"] = fn
     if has_lancret:
         for key in ("shape", "rest"):
             if key in rod:
@@ -302,6 +309,73 @@ def _bending(rod: Mapping, checker: Checker, length: float | None, edges: int | 
         (b1, f1), (b2, f2) = results["bending1"], results["bending2"]
         if b1 is not None and b2 is not None:
             out.update(bending=b1, bending_fn=f1, bending2=b2, bending2_fn=f2)
+
+
+#: an expression profile is checked positive at this many evenly spaced points over the
+#: arclengths where derod samples it (and at the edge midpoints), not only at the midpoints
+PROFILE_GRID = 8193
+
+
+def profile_domain(length: float, edges: int, boundary: BoundarySpec | None,
+                   closed_form: bool) -> tuple[float, float, np.ndarray]:
+    """(a, b, sm): the interval an expression profile is checked on and the edge midpoints sm
+    where the rod samples it, as :meth:`derod.model.boundary.Boundary.edge_midpoints` places
+    them (a centred end edge — a clamp, a free end with a couple — has its midpoint at s = 0 or L).
+    With a closed form (``[lancret]``) the interval reaches L (1 + extend), which the
+    closed form integrates over (derod.model.lancret.LancretHelix)."""
+    if boundary is None:
+        sm = length / edges * (np.arange(edges) + 0.5)
+    else:
+        sm = Boundary(*(End(kind, couple=couple if kind == "free" else (0.0, 0.0, 0.0))
+                        for kind, couple in ((boundary.start, boundary.start_couple),
+                                             (boundary.end, boundary.end_couple)))
+                      ).edge_midpoints(length, edges)
+    a, b = float(sm[0]), float(sm[-1])
+    if closed_form:
+        a, b = min(a, 0.0), max(b, length * (1.0 + _closed_form_extend()))
+    return a, b, sm
+
+
+@functools.cache
+def _closed_form_extend() -> float:
+    """The default ``extend`` of the closed form (its integration reaches L (1 + extend))."""
+    import inspect
+
+    from derod.model.lancret import LancretHelix
+
+    return float(inspect.signature(LancretHelix).parameters["extend"].default)
+
+
+def _profiles_on_domain(rod: dict[str, Any], checker: Checker, boundary: BoundarySpec | None,
+                        closed_form: bool) -> None:
+    """Every expression profile positive (and finite) at the edge midpoints as placed for the
+    boundary and on PROFILE_GRID points over the interval it is sampled on (issue 26: a
+    negative band narrower than an edge, or a clamp edge at s = 0, passed the midpoint check)."""
+    length, edges = rod["length"], rod["edges"]
+    if length is None or edges is None:
+        return
+    a, b, sm = profile_domain(length, edges, boundary, closed_form)
+    grid = np.concatenate([np.linspace(a, b, PROFILE_GRID), sm])
+    aniso = rod["bending2"] is not None
+    for name, key in (("bending1" if aniso else "bending", "bending"), ("bending2", "bending2"),
+                      ("twisting", "twisting"), ("stretching", "stretching")):
+        fn = rod.get(f"{key}_fn")
+        if fn is None or rod[key] is None:  # no expression, or already reported
+            continue
+        try:
+            with np.errstate(all="ignore"):
+                vals = np.asarray(fn(grid), dtype=float)
+        except ExpressionError as exc:
+            checker.add(f"{exc} (checked on [{num(a)}, {num(b)}])")
+            continue
+        bad = np.flatnonzero(~(np.isfinite(vals) & (vals > 0)))
+        if bad.size:
+            i = int(bad[0])
+            what = ("the closed form integrates over it" if closed_form and grid[i] > sm[-1]
+                    else "the rod samples it at the edge midpoints")
+            checker.add(f"rod.{name} must be positive everywhere, got {num(vals[i])} at "
+                        f"s={num(grid[i])} (checked on {PROFILE_GRID} points over "
+                        f"[{num(a)}, {num(b)}], where {what})")
 
 
 def _director(rod: Mapping, checker: Checker, has_lancret: bool, out: dict[str, Any]) -> None:
