@@ -17,13 +17,14 @@ from __future__ import annotations
 import argparse
 import signal
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
 
 from derod.analysis.compare import ERROR_KEYS
 from derod.cli.arguments import positive_float
-from derod.cli.progress import progress_callback
+from derod.cli.progress import COMPILE_NOTICE, kernels_cached, progress_callback
 from derod.errors import DerodError
 from derod.output.files import atomic_write_json, prepare_output_dir
 from derod.output.report import write_run
@@ -37,6 +38,7 @@ from derod.studies.convergence import check_convergence_scene, convergence_study
 from derod.studies.relax_run import relax_scene
 
 DEFAULT_SCENE = "fig1b"
+WARM_EDGES = 12  # the warm-up run: compiles (or loads from the cache) what the solve will call
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports a Ctrl-C (143 SIGTERM, 129 SIGHUP)
 
 
@@ -107,6 +109,7 @@ def run(args) -> int:
     if args.convergence:
         check_convergence_scene(scene)
     out = prepare_output_dir(out, force=args.force)  # before any computation
+    _warm_up(args, quiet=args.quiet)
     su = setup(scene)
     # a state is a start, not a scene: stiffness and rest shape are the scene's
     start = su.start if resumed is None else load_start(resumed, su.rod)
@@ -130,6 +133,25 @@ def run(args) -> int:
     if args.convergence:
         ok = _convergence(scene, out, args.quiet) and ok
     return 0 if ok else 1
+
+
+def _warm_up(args, quiet: bool) -> None:
+    """Run the scene at WARM_EDGES edges for two iterations, so that the Numba kernels are
+    compiled (first run) or loaded from the cache before the solver's clock starts: the
+    solver time reported is the solve's, not the compiler's. Says so when compiling."""
+    compiling = kernels_cached() is False
+    if compiling and not quiet:
+        print(COMPILE_NOTICE, file=sys.stderr, flush=True)
+    t0 = time.perf_counter()
+    try:
+        small = load_scene(args.scene, {**_overrides(args), "rod.edges": WARM_EDGES,
+                                        "solver.max_iter": 2, "solver.frame_every": 0})
+        relax_scene(small)
+    except (DerodError, ValueError, ArithmeticError):
+        pass  # a scene that exists only at its own size (per-edge data): the solve compiles
+    if compiling and not quiet:
+        print(f"derod: kernels compiled in {time.perf_counter() - t0:.0f} s", file=sys.stderr,
+              flush=True)
 
 
 def _solve_and_write(args, scene, su, start, out: Path) -> tuple[dict, RelaxResult, int]:

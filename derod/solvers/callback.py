@@ -27,7 +27,8 @@ class Iterate:
     ``rod`` is the solver's current state, not a copy: read it, or ``rod.copy()`` it to keep
     it (the solver goes on changing it); never modify it. ``residual``: max |free generalized
     force| (scaled force units). ``energy``: the elastic energy plus the load potential.
-    ``time``: simulated time (dynamics), else None.
+    ``time``: simulated time (dynamics), else None. ``tol``: the residual tolerance the run
+    stops at (resolved: the relative default made absolute), None if not known.
     """
 
     method: str
@@ -36,6 +37,7 @@ class Iterate:
     energy: float
     rod: Rod
     time: float | None = None
+    tol: float | None = None
 
 
 Callback = Callable[[Iterate], object]

@@ -122,7 +122,9 @@ def dynamics(
             p.keep_finite()
             kinetic = 0.5 * float(v @ (mass * v))
             energies.append((float(ev.energy), kinetic))
-            notify(callback, Iterate("dynamics", step, res, float(ev.energy), p.rod, time_now))
+            p.see(step)
+            notify(callback, Iterate("dynamics", step, res, float(ev.energy), p.rod, time_now,
+                                     tol=tol))
             inertial = float(np.max(np.abs(mass * v))) * (1.0 / h + damping) if v.size else 0.0
             if frame_every and (step >= max_iter or (res <= tol and inertial <= tol)):
                 snapshot(last=True)

@@ -148,7 +148,8 @@ def _descent(p: Problem, run: _Run, start: Rod, boundary: Boundary):
 
     def cb(it: Iterate) -> None:
         run.residuals.append(it.residual)
-        notify(run.callback, replace(it, method="newton", iteration=it0 + it.iteration))
+        notify(run.callback, replace(it, method="newton", iteration=it0 + it.iteration,
+                                        tol=p.tol))
 
     m = minimize(p.rod, boundary, tol=max(p.tol, STAGE_TOL * r0),
                  max_iter=max(run.max_iter - run.it, 1), callback=cb)
@@ -251,7 +252,9 @@ class _Run:
                 p.keep_finite()
                 if res < self.best[0]:  # what an interrupt returns (not a watchdog excursion)
                     self.best = (res, p.rod.copy())
-            notify(self.callback, Iterate("newton", self.it, res, float(ev.energy), p.rod))
+            p.see(self.it)
+            notify(self.callback, Iterate("newton", self.it, res, float(ev.energy), p.rod,
+                                          tol=p.tol))
             d, pd = p.newton_direction(ev)
             if not final and res <= tol:
                 return Status.SUCCESS, ev, pd

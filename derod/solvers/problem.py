@@ -12,6 +12,7 @@ from derod.model.boundary import Boundary, clamp_edge, place_clamp
 from derod.model.lengths import length_multipliers, project_to_lengths, tangent_moves
 from derod.model.rod import Rod
 from derod.solvers.contact import self_contact
+from derod.solvers.passage import PassageWatch
 from derod.solvers.result import MESSAGES, ROUNDOFF_FACTOR, RelaxResult, Status, message_for
 
 DEFAULT_RTOL = 1e-9
@@ -85,6 +86,12 @@ class Problem:
         w[: 4 * n].reshape(n, 4)[:, :3] = 1.0 / h
         w[4 * n :] = 1.0 / h
         self.weights = w[self.lo : self.hi]
+        # passages of the rod through itself along the solver's states (no contact model)
+        self.passages = PassageWatch(self.rod.edge_nodes(), self.rod.closed)
+
+    def see(self, iteration: int) -> None:
+        """Record the current state as the solver's next one (the passage check)."""
+        self.passages.see(self.rod.edge_nodes(), iteration)
 
     def norm(self, d: np.ndarray) -> float:
         """RMS of a step on the free unknowns (nodes in edge lengths, angles in radians)."""
@@ -234,6 +241,11 @@ class Problem:
         res = residuals[-1] if residuals else float("nan")
         r0 = residuals[0] if residuals else float("nan")
         floor = roundoff_floor(self.rod)
+        self.see(iterations)  # the state returned (a best or last finite one) is on the path
+        crossed = self.passages.net != 0
+        if crossed and (status == Status.SUCCESS or res <= ROUNDOFF_FACTOR * floor) and \
+                status not in (Status.INTERRUPTED, Status.STOPPED, Status.NOT_FINITE):
+            status = Status.SELF_PASSAGE  # an equilibrium of another topology, not the scene's
         message = message_for(status, method)
         limited_by = self.limited_by if status == Status.SUCCESS else None
         if limited_by == "round-off":
@@ -261,6 +273,7 @@ class Problem:
                 f"; the residual {res:.2e} has reached the round-off floor (about "
                 f"{floor:.1e}) of this rod: a smaller tol cannot be met, raise it (or leave "
                 "tol unset: the default is relative and never below the floor)")
+        message += _passage_note(self.passages, self.rod.closed)
         contact = self_contact(self.rod)
         if contact.self_intersecting:
             message += (f"; warning: the rod passes through itself (edges {contact.pair[0]} "
@@ -279,8 +292,27 @@ class Problem:
             wall_s=time.perf_counter() - self.t0, n_evaluations=self.n_evaluations,
             positive_definite=positive_definite, tol=self.tol, limited_by=limited_by,
             min_distance=contact.min_distance, contact_radius=contact.contact_radius,
-            self_intersecting=contact.self_intersecting, **extra,
+            self_intersecting=contact.self_intersecting,
+            self_passages=self.passages.count, self_passages_net=self.passages.net, **extra,
         )
+
+
+def _passage_note(watch: PassageWatch, closed: bool) -> str:
+    """What the message says of the rod's passages through itself ('' if none)."""
+    if watch.first is None:
+        return ""
+    it, p = watch.first
+    where = (f"first between iterations {max(it - 1, 0)} and {it}, edges {p.i} and {p.j}; "
+             f"{watch.count} passage{'s' if watch.count != 1 else ''} in all")
+    if watch.net == 0:
+        return (f"; warning: the rod passed through itself and back during the solve ({where}, "
+                "net 0: the final state has the start's topology; derod has no contact model)")
+    link = (f": its link Tw + Wr changed by {2 * watch.net:+d} turns" if closed else
+            f": its writhe changed by {2 * watch.net:+d}")
+    return (f"; the rod passed through itself during the solve ({where}){link}. derod has no "
+            "contact model, so this state is not an equilibrium of the scene as posed: start "
+            "closer (smaller perturbation), take smaller steps (newton instead of minimize, or "
+            "dynamics with a smaller dt), or change the scene")
 
 
 def roundoff_floor(rod: Rod) -> float:

@@ -40,6 +40,7 @@ class Status(IntEnum):
     DYNAMICS_BLOWUP = 6
     STAGNATED = 7  # no progress for a few iterations: stopped early instead of at max_iter
     STOPPED = 8  # the callback asked to stop (derod.solvers.callback)
+    SELF_PASSAGE = 9  # the rod passed through itself on the way (derod.solvers.passage)
 
 
 MESSAGES: dict[Status, str] = {
@@ -58,6 +59,8 @@ MESSAGES: dict[Status, str] = {
     "(smaller dt, more damping, or a smaller perturbation)",
     Status.STAGNATED: "not converged: the residual stopped decreasing (see residual_history)",
     Status.STOPPED: "stopped by the callback: the last state is kept; resume from it",
+    Status.SELF_PASSAGE: "failed: the solver reached an equilibrium only by passing the rod "
+    "through itself",
 }
 
 # what to try next, per method and status (appended to the message of a failed run)
@@ -114,6 +117,8 @@ class RelaxResult:
     min_distance: float = float("nan")  # smallest distance between non-neighbouring edges
     contact_radius: float = float("nan")  # threshold of self_intersecting (2 × section radius)
     self_intersecting: bool | None = None  # min_distance < contact_radius (no contact model)
+    self_passages: int = 0  # times two edges passed through each other along the solve
+    self_passages_net: int = 0  # their signed sum (≠ 0: status SELF_PASSAGE if it converged)
     start_equilibrium: dict | None = None  # dynamics: the equilibrium Newton finds at the start
     left_start_equilibrium: bool | None = None  # dynamics: ended away from start_equilibrium
     homotopy_stages: int = 0  # newton: stages of the homotopy fallback (0: plain Newton)
@@ -129,7 +134,8 @@ class RelaxResult:
         round-off floor (a finite state; never after an interrupt or a NaN)."""
         if self.success:
             return True
-        if self.status in (Status.INTERRUPTED, Status.STOPPED, Status.NOT_FINITE):
+        if self.status in (Status.INTERRUPTED, Status.STOPPED, Status.NOT_FINITE,
+                           Status.SELF_PASSAGE):
             return False
         return bool(np.isfinite(self.residual)
                     and self.residual <= ROUNDOFF_FACTOR * self.residual_floor)
