@@ -1,9 +1,12 @@
 # %% [markdown]
 # # A cantilever against the elastica
 #
-# A straight rod clamped at s = 0, bent by a dead tip force P (P L²/B = 2). The tip
-# deflection converges to the elastica, solved here independently with `scipy.solve_bvp`:
-# B φ'' = −P cos φ, φ(0) = 0, φ'(L) = 0 (φ is the tangent's angle from the clamp's axis).
+# A straight rod clamped at s = 0, bent by a dead tip force P (P L²/B = 2). The elastica is
+# inextensible, so the rod is given a stiff EA = 1e7 (the scene's default EA = 4B/r² = 1600
+# stretches it by P/EA ~ 1e-3, which the error would meet at a few hundred edges and stop
+# there). The tip deflection then converges at second order to the elastica, solved here
+# independently with `scipy.solve_bvp`: B φ'' = −P cos φ, φ(0) = 0, φ'(L) = 0 (φ is the
+# tangent's angle from the clamp's axis).
 
 # %%
 import numpy as np
@@ -34,6 +37,7 @@ ns = [25, 50, 100, 200][: size(4, 2)]
 errors = []
 for n in ns:
     scene = derod.load_scene("cantilever", {"rod.edges": n, "rod.length": L,
+                                            "rod.stretching": 1e7,
                                             "boundary.end_force": [P, 0.0, 0.0]})
     su = derod.setup(scene)
     res = derod.relax(su.start, su.boundary)
@@ -41,6 +45,9 @@ for n in ns:
     tip = res.rod.nodes[-1]
     errors.append(abs(tip[0] - exact[0]))
     print(f"N = {n:4d}: tip x = {tip[0]:.6f} (elastica {exact[0]:.6f}), error {errors[-1]:.2e}")
+orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+print("observed orders:", ", ".join(f"{o:.2f}" for o in orders))
+assert np.all(orders > 1.8), orders  # second order, as the text says
 
 # %%
 fig = Figure(figsize=(5, 3.5))

@@ -96,6 +96,7 @@ def newton(
             rested = p.start_at_rest_lengths(start)
             if rested is not None:
                 run.strategy = "rest lengths"
+                run.best = (float("inf"), rested.copy())  # an interrupt resumes this attempt
                 p.rod = rested
                 p.energy.rod = p.rod
                 status, ev, pd = run.solve(p.tol)
@@ -154,10 +155,9 @@ def _descent(p: Problem, run: _Run, start: Rod, boundary: Boundary):
     m = minimize(p.rod, boundary, tol=max(p.tol, STAGE_TOL * r0),
                  max_iter=max(run.max_iter - run.it, 1), callback=cb)
     run.it += m.iterations
-    if m.status == Status.STOPPED:
-        raise StopRequested
-    if m.status == Status.INTERRUPTED:
-        raise KeyboardInterrupt
+    if m.status in (Status.STOPPED, Status.INTERRUPTED):
+        run.best = (m.residual, m.rod.copy())  # resume the descent where it stopped
+        raise StopRequested if m.status == Status.STOPPED else KeyboardInterrupt
     p.rod = m.rod
     p.energy.rod = p.rod
     if run.residuals:
@@ -175,6 +175,10 @@ def _homotopy(p: Problem, run: _Run, start: Rod):
     stage_tol = max(p.tol, STAGE_TOL * float(np.max(np.abs(g0))))
     t, dt = 0.0, 0.25
     good = p.rod.copy()
+    # an interrupt resumes from the last stage reached: Newton's homotopy from that state,
+    # g(q) = (1 − t') g(q_t) = (1 − t')(1 − t) g₀, follows the same path on (the best state of
+    # the attempt that failed before it does not lead anywhere: resuming from it failed)
+    run.best = (float("inf"), good.copy())
     status, ev, pd = Status.STAGNATED, None, None
     budget = min(run.max_iter, run.it + HOMOTOPY_BUDGET)
     while run.it < budget:
@@ -190,6 +194,7 @@ def _homotopy(p: Problem, run: _Run, start: Rod):
                 p.homotopy_load = None
                 return status, ev, pd
             t, good = t_try, p.rod.copy()
+            run.best = (float("inf"), good.copy())
             dt = min(2.0 * dt, 1.0)
             continue
         if status == Status.INTERRUPTED:

@@ -15,7 +15,7 @@ ring: ΔLk/2), and a step back along the same path cancels the passage it undid.
 
 Cost per step: O(N log N) to find the candidate pairs (a KD-tree over the bounding spheres of
 the edges' swept quadrilaterals; at small steps only neighbours along the rod and pairs
-already close are candidates), then O(1) per candidate pair. So the check is cheap next to an
+already close are candidates), then O(1) per candidate pair in a Numba kernel (kernels/passage.py). So the check is cheap next to an
 O(N) Newton iteration with a banded factorization.
 """
 
@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from derod.solvers.contact import segment_distances
+from derod.kernels.passage import VANDER_INV, edge_passages
 
 BISECTIONS = 60  # bisection steps on a bracketed root of f (t to ~1e-18)
 MEET_TOL = 1e-6  # segments at a coplanar instant meet when closer than this × edge length
@@ -41,11 +41,6 @@ class Passage:
     j: int
     t: float
     sign: int
-
-
-def _f(a0, a1, b0, b1) -> np.ndarray:
-    """(d_A × d_B)·(a₀ − b₀) for arrays (m, 3)."""
-    return np.einsum("ij,ij->i", np.cross(a1 - a0, b1 - b0), a0 - b0)
 
 
 def _candidates(x0: np.ndarray, x1: np.ndarray, closed: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -89,64 +84,13 @@ def passages(x0: np.ndarray, x1: np.ndarray, closed: bool) -> list[Passage]:
     i, j = _candidates(x0, x1, closed)
     if not i.size:
         return []
-    A0, A1, B0, B1 = x0[i], x0[i + 1], x0[j], x0[j + 1]
-    dA0, dA1, dB0, dB1 = x1[i] - A0, x1[i + 1] - A1, x1[j] - B0, x1[j + 1] - B1
-
-    def at(t: np.ndarray):
-        tt = t[:, None]
-        return A0 + tt * dA0, A1 + tt * dA1, B0 + tt * dB0, B1 + tt * dB1
-
-    def f(t: np.ndarray) -> np.ndarray:
-        return _f(*at(t))
-
-    # the cubic's coefficients from four samples; breakpoints of its monotone pieces
-    ts = (0.0, 1.0 / 3.0, 2.0 / 3.0, 1.0)
-    fs = np.stack([f(np.full(i.size, t)) for t in ts], axis=1)  # (m, 4)
-    coef = np.linalg.solve(np.vander(np.array(ts), 4, increasing=True), fs.T).T  # c0..c3
-    a, b, cc = 3.0 * coef[:, 3], 2.0 * coef[:, 2], coef[:, 1]  # f' = a t² + b t + cc
-    disc = b * b - 4.0 * a * cc
-    with np.errstate(invalid="ignore", divide="ignore"):
-        sq = np.sqrt(np.maximum(disc, 0.0))
-        r1 = np.where(a != 0, (-b - sq) / (2 * a), np.where(b != 0, -cc / b, np.nan))
-        r2 = np.where(a != 0, (-b + sq) / (2 * a), np.nan)
-    r1 = np.where((disc >= 0) & np.isfinite(r1), np.clip(r1, 0.0, 1.0), 0.0)
-    r2 = np.where((disc >= 0) & np.isfinite(r2), np.clip(r2, 0.0, 1.0), 0.0)
-    brk = np.sort(np.stack([np.zeros(i.size), r1, r2, np.ones(i.size)], axis=1), axis=1)
-    found: list[Passage] = []
-    for k in range(3):
-        lo, hi = brk[:, k].copy(), brk[:, k + 1].copy()
-        flo, fhi = f(lo), f(hi)
-        # a strict sign change inside the piece (a root at an end counts once: on the left)
-        cross = (hi > lo) & (((flo < 0) & (fhi >= 0)) | ((flo > 0) & (fhi <= 0)))
-        if k > 0:
-            cross &= flo != 0
-        if not cross.any():
-            continue
-        m = np.flatnonzero(cross)
-        lo, hi, flo = lo[m], hi[m], flo[m]
-        sub = (A0[m], A1[m], B0[m], B1[m], dA0[m], dA1[m], dB0[m], dB1[m])
-
-        def fm(t, s=sub):
-            tt = t[:, None]
-            return _f(s[0] + tt * s[4], s[1] + tt * s[5], s[2] + tt * s[6], s[3] + tt * s[7])
-
-        for _ in range(BISECTIONS):
-            mid = 0.5 * (lo + hi)
-            fmid = fm(mid)
-            left = np.sign(fmid) == np.sign(flo)
-            lo = np.where(left, mid, lo)
-            flo = np.where(left, fmid, flo)
-            hi = np.where(left, hi, mid)
-        t = 0.5 * (lo + hi)
-        tt = t[:, None]
-        pa, qa = sub[0] + tt * sub[4], sub[1] + tt * sub[5]
-        pb, qb = sub[2] + tt * sub[6], sub[3] + tt * sub[7]
-        dist = segment_distances(pa, qa, pb, qb)
-        h = np.minimum(np.linalg.norm(qa - pa, axis=1), np.linalg.norm(qb - pb, axis=1))
-        meet = dist <= MEET_TOL * h
-        sgn = -np.sign(flo)  # the sign f changes to
-        for q in np.flatnonzero(meet):
-            found.append(Passage(int(i[m[q]]), int(j[m[q]]), float(t[q]), int(sgn[q])))
+    t_out = np.empty(i.size)
+    sign_out = np.zeros(i.size, dtype=np.int64)
+    if edge_passages(x0, x1, i.astype(np.int64), j.astype(np.int64), VANDER_INV, BISECTIONS,
+                     MEET_TOL, t_out, sign_out) == 0:
+        return []
+    found = [Passage(int(i[k]), int(j[k]), float(t_out[k]), int(sign_out[k]))
+             for k in np.flatnonzero(sign_out)]
     found.sort(key=lambda p: p.t)
     return found
 

@@ -1,0 +1,111 @@
+"""A rod passing through itself during a solve (derod has no contact model) is detected and
+not reported as the scene's equilibrium (issue 30, item 1).
+
+The passage test is checked against the writhe (Gauss integral, derod.analysis.writhe): a
+passage changes the writhe of a closed curve by ±2, and that jump's sign is the passage's.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import derod
+from derod.analysis.writhe import writhe_of_polygon
+from derod.cli.main import main
+from derod.scene import load_scene
+from derod.scene.setup import setup
+from derod.solvers.passage import passages
+from derod.solvers.relax import relax
+from derod.solvers.result import Status
+
+
+def figure_eight(h: float, n: int = 64) -> np.ndarray:
+    """A closed space curve (n, 3) whose projection on xy is a figure eight; at the
+    crossing of the projection the strands are 2|h| apart in z (h > 0: the first above)."""
+    u = 2 * np.pi * (np.arange(n) + 0.5) / n
+    return np.column_stack([np.sin(2 * u), np.sin(u), h * np.cos(u)])
+
+
+def closed_edges(x: np.ndarray) -> np.ndarray:
+    return np.vstack([x, x[:1]])
+
+
+@pytest.mark.parametrize("h0, h1", [(0.3, -0.3), (-0.2, 0.4)])
+def test_one_passage_with_the_writhe_jump(h0, h1):
+    x0, x1 = figure_eight(h0), figure_eight(h1)
+    found = passages(closed_edges(x0), closed_edges(x1), closed=True)
+    assert len(found) == 1
+    jump = writhe_of_polygon(x1) - writhe_of_polygon(x0)
+    assert jump == pytest.approx(2 * found[0].sign, abs=1e-6)
+    # back along the same path: the opposite passage
+    back = passages(closed_edges(x1), closed_edges(x0), closed=True)
+    assert len(back) == 1 and back[0].sign == -found[0].sign
+
+
+def test_no_passage_without_crossing():
+    rng = np.random.default_rng(3)
+    x0 = figure_eight(0.3)
+    assert passages(closed_edges(x0), closed_edges(figure_eight(0.6)), True) == []
+    # a rigid motion
+    q, _ = np.linalg.qr(rng.standard_normal((3, 3)))
+    x1 = x0 @ q.T + rng.standard_normal(3)
+    assert passages(closed_edges(x0), closed_edges(x1), True) == []
+    # a planar circle (every pair coplanar: f is round-off) moved off its plane a little
+    u = 2 * np.pi * np.arange(200) / 200
+    c = np.column_stack([np.cos(u), np.sin(u), np.zeros_like(u)])
+    c1 = c + 1e-3 * np.column_stack([0 * u, 0 * u, np.sin(3 * u)])
+    assert passages(closed_edges(c), closed_edges(c1), True) == []
+    # an open rod: its own neighbours never count
+    line = np.column_stack([np.linspace(0, 1, 30), np.zeros(30), np.zeros(30)])
+    assert passages(line, line + 0.01 * rng.standard_normal(line.shape), False) == []
+
+
+def test_open_rod_passage():
+    """An open hairpin whose arms swap sides in z passes once through itself."""
+    s = np.linspace(0, 1, 21)
+    arm1 = np.column_stack([s, 0.0 * s, 0.0 * s])
+    cross = lambda z: np.column_stack([0.5 + 0 * s, s - 0.5, z + 0 * s])  # noqa: E731
+    x0 = np.vstack([arm1, [[1.0, 0.0, 0.2], [0.5, -0.5, 0.2]], cross(0.2)])
+    x1 = np.vstack([arm1, [[1.0, 0.0, -0.2], [0.5, -0.5, -0.2]], cross(-0.2)])
+    assert len(passages(x0, x1, closed=False)) == 1
+
+
+def _ring(twist: float, method: str, edges: int):
+    sc = load_scene("michell", {"rod.twist": twist, "solver.method": method,
+                                "rod.edges": edges})
+    su = setup(sc)
+    return relax(su.start, su.boundary, method, **sc.solver.options())
+
+
+@pytest.mark.parametrize("twist, method", [(1.9, "minimize"), (2.5, "minimize")])
+def test_ring_that_passes_through_itself_is_not_converged(twist, method):
+    """The issue's reproductions (at fewer edges): minimize unknots the over-twisted ring by
+    passing it through itself; the link changes by an even number of turns."""
+    r = _ring(twist, method, 60)
+    link = derod.analysis.writhe.writhe(r.rod) + derod.analysis.writhe.total_twist(r.rod)
+    if abs(link - twist) < 0.5:
+        pytest.skip("this run did not pass through itself")  # pragma: no cover
+    assert r.self_passages >= 1 and r.self_passages_net != 0
+    assert link - twist == pytest.approx(2 * r.self_passages_net, abs=1e-6)
+    assert not r.accepted and r.outcome == "failed"
+    assert r.status == Status.SELF_PASSAGE
+    assert "passed through itself" in r.message
+
+
+def test_ring_by_newton_keeps_its_link():
+    r = _ring(1.9, "newton", 60)
+    assert r.self_passages == 0 and r.accepted
+
+
+def test_cli_says_so_and_exits_1(tmp_path, capsys):
+    status = main(["relax", "michell", "--set", "rod.twist=1.9", "--set", "rod.edges=60",
+                   "--method", "minimize", "--out", str(tmp_path / "o"), "--no-meshes"])
+    out = capsys.readouterr().out
+    report = json.loads((tmp_path / "o" / "report.json").read_text())
+    assert status == 1
+    assert report["status"] == "failed" and not report["converged"]
+    assert report["self_passages"] >= 1
+    assert "passed through itself" in out
