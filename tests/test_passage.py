@@ -38,8 +38,11 @@ def test_one_passage_with_the_writhe_jump(h0, h1):
     x0, x1 = figure_eight(h0), figure_eight(h1)
     found = passages(closed_edges(x0), closed_edges(x1), closed=True)
     assert len(found) == 1
-    jump = writhe_of_polygon(x1) - writhe_of_polygon(x0)
-    assert jump == pytest.approx(2 * found[0].sign, abs=1e-6)
+    # the writhe jumps by 2·sign where the strands meet (h = 0) and changes continuously
+    # elsewhere: across a small interval around h = 0 the change is the jump
+    eps = 1e-4 * np.sign(h0)
+    jump = writhe_of_polygon(figure_eight(-eps)) - writhe_of_polygon(figure_eight(eps))
+    assert jump == pytest.approx(2 * found[0].sign, abs=1e-2)
     # back along the same path: the opposite passage
     back = passages(closed_edges(x1), closed_edges(x0), closed=True)
     assert len(back) == 1 and back[0].sign == -found[0].sign
@@ -64,13 +67,19 @@ def test_no_passage_without_crossing():
 
 
 def test_open_rod_passage():
-    """An open hairpin whose arms swap sides in z passes once through itself."""
-    s = np.linspace(0, 1, 21)
-    arm1 = np.column_stack([s, 0.0 * s, 0.0 * s])
-    cross = lambda z: np.column_stack([0.5 + 0 * s, s - 0.5, z + 0 * s])  # noqa: E731
-    x0 = np.vstack([arm1, [[1.0, 0.0, 0.2], [0.5, -0.5, 0.2]], cross(0.2)])
-    x1 = np.vstack([arm1, [[1.0, 0.0, -0.2], [0.5, -0.5, -0.2]], cross(-0.2)])
-    assert len(passages(x0, x1, closed=False)) == 1
+    """An open rod whose far strand crosses over its first arm, then under it: one passage
+    (no node of either strand at the crossing point)."""
+
+    def rod(z: float) -> np.ndarray:
+        x = np.linspace(0, 1, 22)
+        arm = np.column_stack([x, 0 * x, 0 * x])
+        y = np.linspace(1, -1, 20)
+        strand = np.column_stack([0.5 + 0 * y, y, z + 0 * y])
+        return np.vstack([arm, [[1.0, 1.0, z]], strand])
+
+    found = passages(rod(0.2), rod(-0.2), closed=False)
+    assert len(found) == 1 and {found[0].i, found[0].j} & set(range(21))
+    assert passages(rod(0.2), rod(0.4), closed=False) == []
 
 
 def _ring(twist: float, method: str, edges: int):

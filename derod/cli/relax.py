@@ -184,7 +184,8 @@ def _print_summary(scene, report: dict, out: Path) -> None:
           f"residual {report['residual']:.2e} (relative {report['residual_relative']:.1e}), "
           f"{report['wall_s']:.2f} s, {report['edges']} edges")
     if report["status"] != "converged" or report.get("limited_by") or \
-            report.get("self_intersecting") or report.get("left_start_equilibrium"):
+            report.get("self_intersecting") or report.get("self_passages") or \
+            report.get("left_start_equilibrium"):
         print(f"  {report['message']}")
     if report["morse_index"]:
         print(f"  a saddle: the equilibrium is unstable (Morse index {report['morse_index']}: "

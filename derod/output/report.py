@@ -84,6 +84,8 @@ def build_report(result: RelaxResult, comparison: Comparison | None, scene_raw: 
         "tol": _finite_or_none(result.tol),
         "limited_by": result.limited_by,
         "self_intersecting": result.self_intersecting,
+        "self_passages": result.self_passages,  # edges that passed through each other
+        "self_passages_net": result.self_passages_net,  # signed (≠ 0: another topology)
         "min_distance": _finite_or_none(result.min_distance),
         "contact_radius": _finite_or_none(result.contact_radius),
         "strategy": result.strategy,

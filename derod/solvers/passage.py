@@ -27,6 +27,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from derod.kernels.passage import VANDER_INV, edge_passages
+from derod.solvers.contact import segment_distances
 
 BISECTIONS = 60  # bisection steps on a bracketed root of f (t to ~1e-18)
 MEET_TOL = 1e-6  # segments at a coplanar instant meet when closer than this × edge length
@@ -95,12 +96,33 @@ def passages(x0: np.ndarray, x1: np.ndarray, closed: bool) -> list[Passage]:
     return found
 
 
+def clearance(x: np.ndarray, closed: bool) -> float:
+    """A lower bound of the smallest distance between non-neighbouring edges of the edge
+    nodes ``x`` (N+1, 3): exact for the pairs whose midpoints are within 2 h_max, h_max for
+    the rest (their distance is at least |m_i − m_j| − h_max)."""
+    e = np.diff(x, axis=0)
+    h = float(np.max(np.linalg.norm(e, axis=1)))
+    mid = 0.5 * (x[:-1] + x[1:])
+    pairs = cKDTree(mid).query_pairs(2.0 * h, output_type="ndarray")
+    best = h
+    if pairs.size:
+        i, j = np.minimum(pairs[:, 0], pairs[:, 1]), np.maximum(pairs[:, 0], pairs[:, 1])
+        n = e.shape[0]
+        keep = (j - i > 1) & ~(closed & (i == 0) & (j == n - 1))
+        i, j = i[keep], j[keep]
+        if i.size:
+            best = min(best, float(np.min(segment_distances(x[i], x[i + 1], x[j], x[j + 1]))))
+    return best
+
+
 class PassageWatch:
     """Follows a solver's accepted states and counts the passages between consecutive ones.
 
     ``net`` is the signed sum (≠ 0: the rod's self-linking changed, the state is not in the
     start's topological class); ``first`` the first passage, with the iteration it happened
-    before."""
+    before. O(N) per state while the nodes have moved, in all, less than half the clearance
+    (:func:`clearance`) of the last state checked: no two edges can have met; otherwise the
+    path since that state is checked (:func:`passages`) and the clearance renewed."""
 
     def __init__(self, edge_nodes: np.ndarray, closed: bool):
         self.closed = closed
@@ -108,16 +130,27 @@ class PassageWatch:
         self.count = 0
         self.net = 0
         self.first: tuple[int, Passage] | None = None
+        self.clear = clearance(self.last, closed) if np.isfinite(self.last).all() else 0.0
+        self.prev = self.last.copy()  # the last state seen (the path since .last goes by it)
+        self.moved = 0.0  # sum of the largest node moves since .last
 
     def see(self, edge_nodes: np.ndarray, iteration: int) -> None:
         """The solver is now at ``edge_nodes`` (iteration ``iteration``)."""
         x = np.asarray(edge_nodes, dtype=float)
-        if not np.isfinite(x).all():
+        if not np.isfinite(x).all() or x.shape != self.last.shape:
             return  # a NaN state is not a state (the solver goes back to the last finite)
-        if x.shape == self.last.shape and not np.array_equal(x, self.last):
-            for p in passages(self.last, x, self.closed):
-                self.count += 1
-                self.net += p.sign
-                if self.first is None:
-                    self.first = (iteration, p)
+        self.moved += float(np.max(np.linalg.norm(x - self.prev, axis=1)))
+        self.prev = x.copy()
+        if 2.0 * self.moved < self.clear:
+            return  # every edge stayed within a ball no other edge reached
+        # the straight path from .last: its passages are those of the solver's path (the
+        # signed count is a function of the end states), except for a pair of them that
+        # cancel
+        for p in passages(self.last, x, self.closed):
+            self.count += 1
+            self.net += p.sign
+            if self.first is None:
+                self.first = (iteration, p)
         self.last = x.copy()
+        self.moved = 0.0
+        self.clear = clearance(x, self.closed)
