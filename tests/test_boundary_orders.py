@@ -67,6 +67,7 @@ def elastica_tip(alpha: float, EA: float) -> tuple[float, float]:
 
 
 @pytest.mark.parametrize("alpha", [1.0, 10.0])
+@pytest.mark.slow
 def test_elastica_cantilever_tip_is_second_order(alpha):
     r = 0.005  # EA = 1.6e5 B: the unstrained outer half of the clamp edge is negligible
     xe, ze = elastica_tip(alpha, 4 * B / r**2)
@@ -156,6 +157,7 @@ def _clamped_clamped_load(n: int, r: float) -> float:
     return -float(end_reactions(state["rod"], b)["end_force"][2])
 
 
+@pytest.mark.slow
 def test_clamped_clamped_buckling_4pi2_under_displacement_control_is_second_order():
     r = 0.01  # EA = 4e4 B: ε ≈ 1e-3 at the critical load
     exact = _extensible_euler(4 * np.pi**2 * B / L**2, 4 * B / r**2)

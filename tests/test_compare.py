@@ -42,6 +42,7 @@ def test_metrics_of_the_exact_sampled_helix_are_second_order():
     assert e[0]["centerline"] == 0.0  # nodes are sampled on the closed form
 
 
+@pytest.mark.slow
 def test_relaxed_short_helix_matches_the_closed_form_at_second_order():
     h = helix_b()
     ns = [100, 200, 400]
@@ -88,6 +89,7 @@ def test_wrong_free_standing_relation_leaves_a_clamp_force():
     assert err_s > 100 * err_h
 
 
+@pytest.mark.slow
 def test_straight_twisted_rod_with_variable_C_has_twist_density_M3_over_C():
     scene = load_scene("twisted_straight", {"rod.edges": 4000, "start.perturbation": 0.0})
     su = setup(scene)

@@ -94,6 +94,7 @@ def test_post_buckled_branch_is_followed_to_the_end_of_the_range_with_its_zero_m
     assert tip[2] == pytest.approx(height, abs=3e-3)
 
 
+@pytest.mark.slow
 def test_a_stiff_rod_at_large_n_follows_with_the_relative_tolerance():
     """EA = 1e5 and N = 200: an absolute 1e-9 is below the round-off floor there; the relative
     default (as in relax) is not."""
@@ -207,6 +208,7 @@ def _helix_crossings(name: str):
     return pts, crossings, changes
 
 
+@pytest.mark.slow
 def test_every_crossing_of_helix_b_up_to_130_is_located_and_classified():
     """fig1b (B = 1 + 0.007 s) at its h = 0.13: every change of the Morse index between the 26
     samples of L in [5, 130] is located on the followed branch; each is a fold (the continuum
@@ -219,6 +221,7 @@ def test_every_crossing_of_helix_b_up_to_130_is_located_and_classified():
     assert 30.0 < crossings[0].value < 35.0
 
 
+@pytest.mark.slow
 def test_every_crossing_of_helix_a_up_to_130_is_located_and_classified():
     """fig1a (uniform B: the circular helix) at h = 0.13: all eight changes of the Morse index
     below L = 130 located, bifurcations (the helix's symmetry keeps them) and folds
@@ -230,6 +233,7 @@ def test_every_crossing_of_helix_a_up_to_130_is_located_and_classified():
     assert crossings[0].kind == "bifurcation"
 
 
+@pytest.mark.slow
 def test_every_crossing_of_helix_c_up_to_130_is_located_and_classified():
     """fig1c (oscillating B) at its own h: every change of the Morse index between the 26
     samples of L in [5, 130] is located and classified, the index growing by one each time."""
@@ -249,6 +253,7 @@ def _fold_helix(eps: float):
     return scene_family(sc, "rod.length", max_value=45.0)
 
 
+@pytest.mark.slow
 def test_fold_of_an_imperfect_bifurcation_past_the_sample_is_located_and_classified():
     """At ε = 0.015 the discrete branches near the continuum bifurcation fold on either side
     of the samples: the stable branch from L = 30 folds at L ≈ 35.3, past the sample at 35,
@@ -311,6 +316,7 @@ def test_a_branch_followed_in_the_length_is_the_familys_own_equilibrium():
         assert abs(e_branch - e_ref) < 1e-10 * e_ref
 
 
+@pytest.mark.slow
 def test_a_bifurcation_located_in_the_length_is_the_root_of_the_eigenvalue_at_fixed_length():
     """fig1a's first crossing, independently: Newton from the closed form at fixed L and N on
     either side (relative offsets 1e-4 … 1e-3, where the branch is well conditioned), the
@@ -331,6 +337,7 @@ def test_a_bifurcation_located_in_the_length_is_the_root_of_the_eigenvalue_at_fi
     assert abs(root) < 1e-8
 
 
+@pytest.mark.slow
 def test_a_fold_located_in_the_length_is_where_the_branch_at_fixed_length_ends():
     """fig1b's first crossing, independently of the pseudo-arclength code: Newton at fixed L,
     each started from the last (natural continuation in L), approaches the located fold; there
@@ -394,6 +401,7 @@ def test_a_step_between_the_two_branches_of_an_imperfect_bifurcation_is_no_criti
     assert abs(c.value - cr["value"]) < 1e-8 * c.value
 
 
+@pytest.mark.slow
 def test_extrapolation_refines_at_exactly_twice_and_four_times_the_crossings_edges():
     """Along rod.length the edges are frozen at the sample a branch is followed from; the
     refinements use 2N and 4N of the crossing's own N (they once took the scene's h at the
@@ -413,6 +421,7 @@ def test_extrapolation_refines_at_exactly_twice_and_four_times_the_crossings_edg
     assert 1.8 < ex["order"] < 2.2, ex
 
 
+@pytest.mark.slow
 def test_a_fold_whose_corner_sharpens_with_h_is_located_at_h_over_4_at_second_order():
     """fig1c's first crossing is a fold of an imperfect bifurcation: the followed branch turns
     within ~0.03 in L, more sharply at each h, and from L = 20 at 768 edges the continuation

@@ -682,6 +682,7 @@ def _signal_when_solving(argv: list[str], sig: int, cwd: Path) -> tuple[int, str
 
 
 @pytest.mark.parametrize("signame, status", [("SIGTERM", 143), ("SIGHUP", 129)])
+@pytest.mark.slow
 def test_a_signal_during_derod_paper_writes_an_interrupted_summary(signame, status, tmp_path):
     rc, err = _signal_when_solving(["paper", "--edges", "40", "--out", "p"],
                                    getattr(signal, signame), tmp_path)
@@ -697,6 +698,7 @@ def test_a_signal_during_derod_paper_writes_an_interrupted_summary(signame, stat
 
 
 @pytest.mark.parametrize("mode", ["single", "sweep"])
+@pytest.mark.slow
 def test_a_signal_during_derod_stability_writes_an_interrupted_report(mode, tmp_path):
     if mode == "single":  # the relaxation below the floor runs until the signal
         argv = ["stability", "fig1b", "--edges", "40", "--tol", "1e-30", "--set",
@@ -717,6 +719,7 @@ def test_a_signal_during_derod_stability_writes_an_interrupted_report(mode, tmp_
         assert report["sweep"]["values"][0] == 20.0
 
 
+@pytest.mark.slow
 def test_a_signal_while_the_crossings_are_located_stops_their_continuation(tmp_path,
                                                                          monkeypatch, capsys):
     """Locating the crossings of a sweep can take minutes (along M3 a 10-point fig1b sweep ran

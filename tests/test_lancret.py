@@ -468,6 +468,7 @@ def test_a_family_member_does_not_depend_on_the_members_made_before():
     {"rod.bending": "1 + 0.5*s/L", "rod.twisting": "0.9*(1 + 0.5*s/L)"},
     {"rod.stretching": "2e4*L"}, {"rod.stretching": "4e4*(1 + 0.007*s)"},
     {"load.per_length": [0.0, 0.0, "-0.001*s/L"]}])
+@pytest.mark.slow
 def test_a_family_member_along_the_length_is_the_scene_set_up_at_that_length(sets):
     """A member at L is the scene set up at L, also where a stiffness uses L (the closed form
     of a longer rod restricted to L is then not the member's: a B(s) = 1 + 0.5 s/L was once

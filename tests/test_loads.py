@@ -378,6 +378,7 @@ def test_anisotropic_column_buckles_about_its_soft_axis():
     assert abs(tip @ d2) >= 0.999 * np.linalg.norm(tip), (tip, d2)
 
 
+@pytest.mark.slow
 def test_a_load_below_the_round_off_tolerance_is_flagged():
     """2000 edges, qL³/B = 1e-3: the round-off floor sets the tolerance (3.6e-5) above the
     load lumped on one node (5e-7), so the residual cannot see the load: the result says so

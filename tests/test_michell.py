@@ -38,6 +38,7 @@ def michell_twist(B: float, C: float) -> float:
 
 
 @pytest.mark.parametrize("B, C", [(1.0, 1.0), (1.0, 0.6)])
+@pytest.mark.slow
 def test_michell_threshold_by_the_stability_sweep(tmp_path, capsys, B, C):
     """Stable (Morse index 0 on the complement of the 7 zero modes) below Tw_c, unstable
     (index 2: the critical mode is double, the ring's rotational symmetry) above; the located
@@ -68,6 +69,7 @@ def test_michell_threshold_by_the_stability_sweep(tmp_path, capsys, B, C):
     assert one["nullity"] == 7 and "twist" in one["symmetries"] and one["morse_index"] == 0
 
 
+@pytest.mark.slow
 def test_discrete_michell_threshold_converges_at_second_order():
     """The discrete threshold approaches the continuum one as N grows: the error ratio of
     N = 50, 100, 200 (differences, which cancel the O(B/EA) extensibility offset) is ≈ 4."""
@@ -222,6 +224,7 @@ def test_vtk_of_a_closed_rod_closes(tmp_path):
     assert edges.GetOutput().GetNumberOfCells() == 0
 
 
+@pytest.mark.slow
 def test_buckled_ring_by_branch_switching():
     """The branch that leaves the circle at Michell's point, found by amplitude control
     (derod/analysis/bifurcation.py): equilibria distinct from the circle, a pitchfork
@@ -274,6 +277,7 @@ def test_buckled_ring_by_branch_switching():
         assert np.max(np.abs(p.rod.nodes[:, 2] - p.rod.nodes[:, 2].mean())) > 1e-3  # not planar
 
 
+@pytest.mark.slow
 def test_closed_scene_through_sweep_show_export_and_every_solver(tmp_path, capsys):
     """derod sweep over rod.twist (stable below Tw_c, index 2 above), derod show and export of a
     closed state, and relax by dynamics (newton is used above) reach the twisted circle."""

@@ -8,18 +8,18 @@ import fcntl
 import json
 import os
 import pty
-import struct
-import termios
 import re
+import struct
 import subprocess
 import sys
+import termios
 import time
 from pathlib import Path
 
 import pytest
 
-from derod.cli.main import main as cli_main
 from derod.cli import progress, relax
+from derod.cli.main import main as cli_main
 from derod.cli.progress import COMPILE_NOTICE, fraction_done, progress_callback
 from derod.solvers.callback import Iterate
 

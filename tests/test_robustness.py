@@ -89,6 +89,7 @@ def test_the_perturbed_start_is_a_shape_perturbation(name):
         np.testing.assert_allclose(lengths, lengths0, rtol=1e-10)
 
 
+@pytest.mark.slow
 def test_descent_from_a_bent_fine_cantilever_does_not_crawl():
     """minimize from a 5 % start at 4000 edges, where the Hessian has a tiny negative
     eigenvalue (~-3e-4 against diag H ~1e11): a shift of 2|λ_min| keeps the soft modes;
@@ -101,6 +102,7 @@ def test_descent_from_a_bent_fine_cantilever_does_not_crawl():
 
 
 # ----------------------------------------------------------------------------- round-off
+@pytest.mark.slow
 def test_roundoff_criterion_cantilever_4000_edges():
     """At 4000 edges the round-off floor is far above the relative default rtol · force
     scale: the default run converges at the floor (limited_by round-off, exit status 0 in the

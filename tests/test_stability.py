@@ -88,6 +88,7 @@ def test_morse_index_jumps_from_0_to_2_at_the_twist_threshold():
     assert abs(above.eigenvalues[0] - above.eigenvalues[1]) < 1e-6 * abs(above.eigenvalues[0])
 
 
+@pytest.mark.slow
 def test_twist_buckling_threshold_within_1_percent_at_200_edges_and_its_order():
     mus = {n: critical_M3(n, 8.0, 10.0) for n in (50, 100, 200, 400)}
     exact = _tan_root()
@@ -127,6 +128,7 @@ def test_shooting_reproduces_the_homogeneous_threshold():
     assert abs(m - _tan_root()) < 1e-6
 
 
+@pytest.mark.slow
 def test_inhomogeneous_bending_threshold_against_independent_ode_solution():
     Bf = lambda s: 1.0 + 0.6 * s  # noqa: E731 - B(s) on L = 1
     exact = _shooting_critical(Bf, lambda s: 0.6, 1.0, 8.0, 16.0)
@@ -139,6 +141,7 @@ def test_inhomogeneous_bending_threshold_against_independent_ode_solution():
     assert e200 / e400 > 3.5  # second order, converging to the ODE's value
 
 
+@pytest.mark.slow
 def test_dynamics_confirms_the_spectrum_of_clamped_helices():
     from derod.analysis.critical import equilibrium_at
     from derod.analysis.spectrum import dynamic_confirmation
@@ -200,6 +203,7 @@ def test_stability_cli_writes_report_and_modes(tmp_path):
     assert (out2 / "sweep.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+@pytest.mark.slow
 def test_continuation_in_end_rotation_finds_the_threshold_and_switches_branch():
     from derod.analysis.continuation import continue_branch
     from derod.model.rod import Rod

@@ -18,7 +18,8 @@ from derod.model.rod import Rod
 from derod.solvers.dynamics import lumped_mass
 from derod.solvers.relax import relax
 
-SIZES = (20, 50, 101, 400, 1000)
+SIZES = (20, 50, 101, pytest.param(400, marks=pytest.mark.slow),
+         pytest.param(1000, marks=pytest.mark.slow))
 
 
 def _straight(kinds, n, L=1.0, B=1.0, C=1.0):

@@ -13,10 +13,11 @@ ring's material frame) by ±2, while the twist changes continuously. The signed 
 passages along the solver's path is therefore a function of the two end states only (for a
 ring: ΔLk/2), and a step back along the same path cancels the passage it undid.
 
-Cost per step: O(N log N) to find the candidate pairs (a KD-tree over the bounding spheres of
-the edges' swept quadrilaterals; at small steps only neighbours along the rod and pairs
-already close are candidates), then O(1) per candidate pair in a Numba kernel (kernels/passage.py). So the check is cheap next to an
-O(N) Newton iteration with a banded factorization.
+Cost per step: O(N) while the nodes have moved, since the last state checked, less than half
+its clearance (no two edges can have met); otherwise O(N log N) to find the candidate pairs (a
+KD-tree over the bounding spheres of the edges' swept quadrilaterals) and O(1) per pair in a
+Numba kernel (kernels/passage.py). Measured under load on the shared machine: a full check of
+a slightly moved 1000-edge ring 24 ms, of a 200-edge one 5.5 ms.
 """
 
 from __future__ import annotations
