@@ -69,14 +69,16 @@ def _segment_distance(p1, q1, p2, q2):
 
 
 @jit
-def edge_passages(x0, x1, pi, pj, vinv, bisections, meet_tol, t_out, sign_out):
-    """For each candidate pair (pi[k], pj[k]): the first passage time in t_out[k] and the
-    sign of the writhe jump in sign_out[k] (0: no passage). Returns the number found."""
+def edge_passages(x0, x1, pi, pj, vinv, bisections, meet_tol, t_out, sign_out, meets_out):
+    """For each candidate pair (pi[k], pj[k]): the number of passages in meets_out[k] (up to
+    three: f is a cubic), the sum of the signs of their writhe jumps in sign_out[k] and the
+    first passage time in t_out[k] (nan: none). Returns the number of passages."""
     count = 0
     for k in range(pi.shape[0]):
         i = pi[k]
         j = pj[k]
         sign_out[k] = 0
+        meets_out[k] = 0
         t_out[k] = np.nan
         fs = np.empty(4)
         for m in range(4):
@@ -120,8 +122,9 @@ def edge_passages(x0, x1, pi, pj, vinv, bisections, meet_tol, t_out, sign_out):
             la = np.sqrt((a1 - a0) @ (a1 - a0))
             lb = np.sqrt((b1 - b0) @ (b1 - b0))
             if _segment_distance(a0, a1, b0, b1) <= meet_tol * min(la, lb):
-                t_out[k] = t
-                sign_out[k] = s0
+                if meets_out[k] == 0:
+                    t_out[k] = t
+                sign_out[k] += s0
+                meets_out[k] += 1
                 count += 1
-                break
     return count

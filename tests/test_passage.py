@@ -97,8 +97,9 @@ def test_ring_that_passes_through_itself_is_not_converged(twist, method):
     link = derod.analysis.writhe.writhe(r.rod) + derod.analysis.writhe.total_twist(r.rod)
     if abs(link - twist) < 0.5:
         pytest.skip("this run did not pass through itself")  # pragma: no cover
-    assert r.self_passages >= 1 and r.self_passages_net != 0
-    assert link - twist == pytest.approx(2 * r.self_passages_net, abs=1e-6)
+    assert r.self_passages >= 1
+    jump = link - twist  # Lk of the start is the closure's (a circle: Wr = 0)
+    assert abs(jump) > 0.5 and jump == pytest.approx(round(jump), abs=1e-6)
     assert not r.accepted and r.outcome == "failed"
     assert r.status == Status.SELF_PASSAGE
     assert "passed through itself" in r.message
@@ -106,7 +107,24 @@ def test_ring_that_passes_through_itself_is_not_converged(twist, method):
 
 def test_ring_by_newton_keeps_its_link():
     r = _ring(1.9, "newton", 60)
-    assert r.self_passages == 0 and r.accepted
+    assert r.accepted and r.status == Status.SUCCESS
+
+
+@pytest.mark.slow
+def test_a_wild_path_that_keeps_the_link_is_converged():
+    """Newton's first steps from a 5 % start fling a 400-edge ring about (edges pass through
+    each other), but it ends on the twisted circle with the start's link: converged, with a
+    warning."""
+    from derod.model.boundary import Boundary
+    from derod.model.discretize import perturb
+    from derod.model.rod import Rod
+
+    L, n = 2 * np.pi, 400
+    start = perturb(Rod.ring(L, n, 1.0, 1.0, twist=1.0), 0.05, 2, L)
+    r = relax(start, Boundary(), "newton", max_iter=300)
+    assert r.accepted and r.status == Status.SUCCESS
+    if r.self_passages:
+        assert "keeps its link" in r.message
 
 
 def test_cli_says_so_and_exits_1(tmp_path, capsys):

@@ -1,82 +1,9 @@
-"""Writhe, twist and link of a closed rod (docs/physics.md §9).
-
-``writhe`` is the Gauss double integral Wr = (1/4π) ∮∮ (t(s) × t(σ))·(x(s) − x(σ)) /
-|x(s) − x(σ)|³ ds dσ of the closed polygon, evaluated exactly for straight segments by the
-solid-angle formula of Klenin & Langowski (Biopolymers 54, 307 (2000)): for segments i ≠ j
-(p1 → p2, p3 → p4), with r_ab = p_b − p_a and the unit normals n1 ∝ r13 × r14,
-n2 ∝ r14 × r24, n3 ∝ r24 × r23, n4 ∝ r23 × r13,
-
-    Ω_ij = sign((r34 × r12)·r13) Σ_k arcsin(n_k · n_{k+1})   (k cyclic),
-
-(each arcsin evaluated as π/2 − ∠(n_k, n_{k+1}) with the angle from atan2, which keeps full
-precision where n_k·n_{k+1} → ±1),
-
-and Wr = Σ_{i<j} Ω_ij / 2π (Ω_ij is the signed solid angle the pair sweeps, doubled by the
-symmetric sum over i ≠ j; adjacent segments contribute 0). O(N²) work in blocks of rows.
-"""
+"""Writhe, twist and link of a closed rod (docs/physics.md §9): the functions live in
+:mod:`derod.model.writhe` (the solvers check a ring's link during a solve); this is their
+analysis-layer name."""
 
 from __future__ import annotations
 
-import numpy as np
+from derod.model.writhe import total_twist, writhe, writhe_of_polygon
 
-from derod.model.rod import Rod
-
-BLOCK = 256
-"""Rows of segment pairs per vectorized block (memory O(BLOCK·N))."""
-
-
-def _unit_cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    c = np.cross(a, b)
-    n = np.linalg.norm(c, axis=-1, keepdims=True)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(n > 0, c / np.where(n > 0, n, 1.0), 0.0)
-
-
-def _pair_solid_angles(p1, p2, p3, p4) -> np.ndarray:
-    """Ω for segment pairs (p1 → p2, p3 → p4), arrays (..., 3) broadcast together."""
-    r13, r14, r23, r24 = p3 - p1, p4 - p1, p3 - p2, p4 - p2
-    n = (_unit_cross(r13, r14), _unit_cross(r14, r24), _unit_cross(r24, r23),
-         _unit_cross(r23, r13))
-    om = np.zeros(np.broadcast_shapes(p1.shape, p3.shape)[:-1])
-    for k in range(4):
-        a, b = n[k], n[(k + 1) % 4]
-        # arcsin(a·b) = π/2 − ∠(a, b), with the angle from atan2: accurate where a·b → ±1
-        ang = np.arctan2(np.linalg.norm(np.cross(a, b), axis=-1), np.sum(a * b, axis=-1))
-        om += np.where(np.any(a != 0, axis=-1) & np.any(b != 0, axis=-1), 0.5 * np.pi - ang,
-                       0.0)
-    sgn = np.sign(np.sum(np.cross(p4 - p3, p2 - p1) * r13, axis=-1))
-    return om * sgn
-
-
-def writhe_of_polygon(x: np.ndarray) -> float:
-    """Writhe of the closed polygon through the points x (N, 3) (x_0 not repeated)."""
-    x = np.asarray(x, dtype=float)
-    if x.ndim != 2 or x.shape[1] != 3 or x.shape[0] < 3:
-        raise ValueError(f"a closed polygon needs (N >= 3, 3) points, got {x.shape}")
-    n = x.shape[0]
-    a, b = x, np.roll(x, -1, axis=0)  # segment i: a[i] → b[i]
-    total = 0.0
-    for i0 in range(0, n, BLOCK):
-        i = np.arange(i0, min(i0 + BLOCK, n))
-        om = _pair_solid_angles(a[i, None], b[i, None], a[None, :], b[None, :])
-        j = np.arange(n)
-        gap = (j[None, :] - i[:, None]) % n
-        keep = (j[None, :] > i[:, None]) & (gap != 1) & (gap != n - 1)  # i < j, not adjacent
-        total += float(np.sum(np.where(keep, om, 0.0)))
-    return total / (2.0 * np.pi)
-
-
-def writhe(rod: Rod) -> float:
-    """Writhe of a closed rod's centerline (a ValueError for an open rod)."""
-    if not rod.closed:
-        raise ValueError("writhe: the rod is open (writhe and link need a closed centerline)")
-    return writhe_of_polygon(rod.nodes)
-
-
-def total_twist(rod: Rod) -> float:
-    """Tw in turns: the discrete twists Σ_i m_i / 2π of a closed rod (closure included)."""
-    if not rod.closed:
-        raise ValueError("total_twist: the rod is open")
-    r = rod.copy()
-    r.refresh_frames()
-    return float(np.sum(r.strains()[1])) / (2.0 * np.pi)
+__all__ = ["total_twist", "writhe", "writhe_of_polygon"]

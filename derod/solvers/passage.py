@@ -36,13 +36,15 @@ MEET_TOL = 1e-6  # segments at a coplanar instant meet when closer than this × 
 
 @dataclass(frozen=True)
 class Passage:
-    """Edges ``i`` < ``j`` passed through each other at path time ``t`` ∈ [0, 1]; ``sign``
-    (±1) is the sign of the writhe jump (ΔWr = 2·sign)."""
+    """Edges ``i`` < ``j`` passed through each other ``meets`` times (≤ 3), first at path
+    time ``t`` ∈ [0, 1]; ``sign`` is the sum of the signs of the writhe jumps (ΔWr = 2·sign;
+    0 if they passed and came back)."""
 
     i: int
     j: int
     t: float
     sign: int
+    meets: int = 1
 
 
 def _candidates(x0: np.ndarray, x1: np.ndarray, closed: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -88,11 +90,12 @@ def passages(x0: np.ndarray, x1: np.ndarray, closed: bool) -> list[Passage]:
         return []
     t_out = np.empty(i.size)
     sign_out = np.zeros(i.size, dtype=np.int64)
+    meets = np.zeros(i.size, dtype=np.int64)
     if edge_passages(x0, x1, i.astype(np.int64), j.astype(np.int64), VANDER_INV, BISECTIONS,
-                     MEET_TOL, t_out, sign_out) == 0:
+                     MEET_TOL, t_out, sign_out, meets) == 0:
         return []
-    found = [Passage(int(i[k]), int(j[k]), float(t_out[k]), int(sign_out[k]))
-             for k in np.flatnonzero(sign_out)]
+    found = [Passage(int(i[k]), int(j[k]), float(t_out[k]), int(sign_out[k]), int(meets[k]))
+             for k in np.flatnonzero(meets)]
     found.sort(key=lambda p: p.t)
     return found
 
@@ -148,7 +151,7 @@ class PassageWatch:
         # signed count is a function of the end states), except for a pair of them that
         # cancel
         for p in passages(self.last, x, self.closed):
-            self.count += 1
+            self.count += p.meets
             self.net += p.sign
             if self.first is None:
                 self.first = (iteration, p)

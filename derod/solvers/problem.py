@@ -11,6 +11,7 @@ from derod.energy.rod_energy import Evaluation, RodEnergy, lumped_load
 from derod.model.boundary import Boundary, clamp_edge, place_clamp
 from derod.model.lengths import length_multipliers, project_to_lengths, tangent_moves
 from derod.model.rod import Rod
+from derod.model.writhe import link
 from derod.solvers.contact import self_contact
 from derod.solvers.passage import PassageWatch
 from derod.solvers.result import MESSAGES, ROUNDOFF_FACTOR, RelaxResult, Status, message_for
@@ -88,6 +89,8 @@ class Problem:
         self.weights = w[self.lo : self.hi]
         # passages of the rod through itself along the solver's states (no contact model)
         self.passages = PassageWatch(self.rod.edge_nodes(), self.rod.closed)
+        # a ring's link Tw + Wr: changed (by an integer) only if the rod passed through itself
+        self.link0 = link(self.rod) if self.rod.closed else None
 
     def see(self, iteration: int) -> None:
         """Record the current state as the solver's next one (the passage check)."""
@@ -242,7 +245,14 @@ class Problem:
         r0 = residuals[0] if residuals else float("nan")
         floor = roundoff_floor(self.rod)
         self.see(iterations)  # the state returned (a best or last finite one) is on the path
-        crossed = self.passages.net != 0
+        link1 = link(self.rod) if self.link0 is not None else None
+        if link1 is not None:
+            # a ring: the link decides (a function of the two states alone); the passages
+            # counted along the path only say where
+            crossed = abs(link1 - self.link0) > 0.5
+        else:
+            # an open rod, or a ring too long for the O(N²) writhe: the signed passages
+            crossed = self.passages.net != 0 and self.rod.closed
         if crossed and (status == Status.SUCCESS or res <= ROUNDOFF_FACTOR * floor) and \
                 status not in (Status.INTERRUPTED, Status.STOPPED, Status.NOT_FINITE):
             status = Status.SELF_PASSAGE  # an equilibrium of another topology, not the scene's
@@ -273,7 +283,8 @@ class Problem:
                 f"; the residual {res:.2e} has reached the round-off floor (about "
                 f"{floor:.1e}) of this rod: a smaller tol cannot be met, raise it (or leave "
                 "tol unset: the default is relative and never below the floor)")
-        message += _passage_note(self.passages, self.rod.closed)
+        message += _passage_note(self.passages, self.rod.closed, crossed,
+                                 None if link1 is None else (self.link0, link1))
         contact = self_contact(self.rod)
         if contact.self_intersecting:
             message += (f"; warning: the rod passes through itself (edges {contact.pair[0]} "
@@ -297,23 +308,27 @@ class Problem:
         )
 
 
-def _passage_note(watch: PassageWatch, closed: bool) -> str:
-    """What the message says of the rod's passages through itself ('' if none)."""
-    if watch.first is None:
+def _passage_note(watch: PassageWatch, closed: bool, crossed: bool,
+                  links: tuple[float, float] | None) -> str:
+    """What the message says of the rod's passages through itself ('' if none seen)."""
+    if watch.first is None and not crossed:
         return ""
-    it, p = watch.first
-    where = (f"first between iterations {max(it - 1, 0)} and {it}, edges {p.i} and {p.j}; "
-             f"{watch.count} passage{'s' if watch.count != 1 else ''} in all")
-    if watch.net == 0:
-        return (f"; warning: the rod passed through itself and back during the solve ({where}, "
-                "net 0: the final state has the start's topology; derod has no contact model)")
-    link = (f": its link Tw + Wr changed by {2 * watch.net:+d} turns" if closed else
-            f": its writhe changed by {2 * watch.net:+d}")
-    return (f"; the rod passed through itself during the solve ({where}){link}. derod has no "
+    where = ""
+    if watch.first is not None:
+        it, p = watch.first
+        where = (f" (first between iterations {max(it - 1, 0)} and {it}, edges {p.i} and "
+                 f"{p.j}; {watch.count} edge passage{'s' if watch.count != 1 else ''} counted)")
+    if not crossed:
+        kind = "ring keeps its link" if links else "rod"
+        return (f"; warning: the rod's edges passed through each other during the solve{where}; "
+                f"the {kind}{'' if links else ' may have changed its topology'} (derod has no "
+                "contact model)")
+    what = (f": its link Tw + Wr went from {links[0]:.4f} to {links[1]:.4f} turns" if links
+            else f": the signed passages sum to {watch.net:+d}")
+    return (f"; the rod passed through itself during the solve{where}{what}. derod has no "
             "contact model, so this state is not an equilibrium of the scene as posed: start "
             "closer (smaller perturbation), take smaller steps (newton instead of minimize, or "
             "dynamics with a smaller dt), or change the scene")
-
 
 def roundoff_floor(rod: Rod) -> float:
     """Estimated smallest reachable residual: node coordinates are stored to one ulp of
