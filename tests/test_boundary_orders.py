@@ -39,6 +39,7 @@ def _ratios(errs):
 
 # ------------------------------------------------------------------ elastica cantilever
 @pytest.mark.parametrize("alpha", [1.0, 10.0])
+@pytest.mark.slow
 def test_elastica_cantilever_tip_is_second_order(alpha):
     """Tip under a dead tip force against solve_bvp of the extensible elastica (both in
     tests/classical_checks.py, shared with docs/validation.md)."""
@@ -108,6 +109,7 @@ def _clamped_clamped_load(n: int, r: float) -> float:
     return -float(end_reactions(state["rod"], b)["end_force"][2])
 
 
+@pytest.mark.slow
 def test_clamped_clamped_buckling_4pi2_under_displacement_control_is_second_order():
     r = 0.01  # EA = 4e4 B: ε ≈ 1e-3 at the critical load
     exact = _extensible_euler(4 * np.pi**2 * B / L**2, 4 * B / r**2)

@@ -12,7 +12,9 @@ from derod.model.boundary import Boundary, clamp_edge, place_clamp
 from derod.model.lengths import length_multipliers, project_to_lengths, tangent_moves
 from derod.model.placement import fit_to
 from derod.model.rod import Rod
+from derod.model.writhe import link
 from derod.solvers.contact import self_contact
+from derod.solvers.passage import PassageWatch
 from derod.solvers.result import (
     ACCEPT_FRACTION,
     MESSAGES,
@@ -96,6 +98,14 @@ class Problem:
         w[: 4 * n].reshape(n, 4)[:, :3] = 1.0 / h
         w[4 * n :] = 1.0 / h
         self.weights = w[self.lo : self.hi]
+        # passages of the rod through itself along the solver's states (no contact model)
+        self.passages = PassageWatch(self.rod.edge_nodes(), self.rod.closed)
+        # a ring's link Tw + Wr: changed (by an integer) only if the rod passed through itself
+        self.link0 = link(self.rod) if self.rod.closed else None
+
+    def see(self, iteration: int) -> None:
+        """Record the current state as the solver's next one (the passage check)."""
+        self.passages.see(self.rod.edge_nodes(), iteration)
 
     def norm(self, d: np.ndarray) -> float:
         """RMS of a step on the free unknowns (nodes in edge lengths, angles in radians)."""
@@ -251,6 +261,18 @@ class Problem:
             # the loads
             status = Status.STAGNATED
             self.limited_by = None
+        self.see(iterations)  # the state returned (a best or last finite one) is on the path
+        link1 = link(self.rod) if self.link0 is not None else None
+        if link1 is not None:
+            # a ring: the link decides (a function of the two states alone); the passages
+            # counted along the path only say where
+            crossed = abs(link1 - self.link0) > 0.5
+        else:
+            # an open rod, or a ring too long for the O(N²) writhe: the signed passages
+            crossed = self.passages.net != 0 and self.rod.closed
+        if crossed and (status == Status.SUCCESS or res <= ROUNDOFF_FACTOR * floor) and \
+                status not in (Status.INTERRUPTED, Status.STOPPED, Status.NOT_FINITE):
+            status = Status.SELF_PASSAGE  # an equilibrium of another topology, not the scene's
         message = message_for(status, method)
         limited_by = self.limited_by if status == Status.SUCCESS else None
         if limited_by == "round-off":
@@ -294,6 +316,8 @@ class Problem:
                     "relative and never below the floor)" if self.explicit_tol else
                     f"it is not within {ROUNDOFF_FACTOR:g} × that floor, so the state is not "
                     "accepted: resume from it, or use fewer edges"))
+        message += _passage_note(self.passages, self.rod.closed, crossed,
+                                 None if link1 is None else (self.link0, link1))
         contact = self_contact(self.rod)
         if contact.self_intersecting:
             message += (f"; warning: the rod passes through itself (edges {contact.pair[0]} "
@@ -312,9 +336,32 @@ class Problem:
             wall_s=time.perf_counter() - self.t0, n_evaluations=self.n_evaluations,
             positive_definite=positive_definite, tol=self.tol, limited_by=limited_by,
             min_distance=contact.min_distance, contact_radius=contact.contact_radius,
-            self_intersecting=contact.self_intersecting, force_scale=self.force_scale, **extra,
+            self_intersecting=contact.self_intersecting, force_scale=self.force_scale,
+            self_passages=self.passages.count, self_passages_net=self.passages.net, **extra,
         )
 
+
+def _passage_note(watch: PassageWatch, closed: bool, crossed: bool,
+                  links: tuple[float, float] | None) -> str:
+    """What the message says of the rod's passages through itself ('' if none seen)."""
+    if watch.first is None and not crossed:
+        return ""
+    where = ""
+    if watch.first is not None:
+        it, p = watch.first
+        where = (f" (first between iterations {max(it - 1, 0)} and {it}, edges {p.i} and "
+                 f"{p.j}; {watch.count} edge passage{'s' if watch.count != 1 else ''} counted)")
+    if not crossed:
+        kind = "ring keeps its link" if links else "rod"
+        return (f"; warning: the rod's edges passed through each other during the solve{where}; "
+                f"the {kind}{'' if links else ' may have changed its topology'} (derod has no "
+                "contact model)")
+    what = (f": its link Tw + Wr went from {links[0]:.4f} to {links[1]:.4f} turns" if links
+            else f": the signed passages sum to {watch.net:+d}")
+    return (f"; the rod passed through itself during the solve{where}{what}. derod has no "
+            "contact model, so this state is not an equilibrium of the scene as posed: start "
+            "closer (smaller perturbation), take smaller steps (newton instead of minimize, or "
+            "dynamics with a smaller dt), or change the scene")
 
 def roundoff_floor(rod: Rod) -> float:
     """Estimated smallest reachable residual: node coordinates are stored to one ulp of
