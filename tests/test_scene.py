@@ -397,15 +397,17 @@ def test_cli_validate_errors_are_one_line(capsys, tmp_path):
 
 
 def test_readme_scene_format_names_every_key_of_the_schema():
-    """The README's scene-format example is valid TOML holding exactly the schema's keys, so
-    the schema (the one source of keys and defaults) and the documentation cannot drift."""
+    """The user guide's scene-format example (docs/guide/scenes.md) is valid TOML holding
+    exactly the schema's keys, so the schema (the one source of keys and defaults) and the
+    documentation cannot drift."""
     import re
     import tomllib
     from pathlib import Path
 
     from derod.scene.schema import SCHEMA
 
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    guide = Path(__file__).resolve().parents[1] / "docs" / "guide" / "scenes.md"
+    readme = guide.read_text(encoding="utf-8")
     section = readme.split("## Scene format", 1)[1]
     block = re.search(r"```toml\n(.*?)```", section, re.S).group(1)
     doc = tomllib.loads(block)

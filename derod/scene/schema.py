@@ -61,16 +61,17 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "edges": Key("the number of edges", MISSING,
                      "integer >= 3 (>= 4 with both ends clamped)"),
         "bending": Key("B(s), the bending stiffness", None,
-                       "profile, > 0 everywhere; required unless rod.bending1 and rod.bending2 "
-                       "are given instead"),
+                       "profile, > 0 (at every sample, see below); required unless "
+                       "rod.bending1 and rod.bending2 are given instead"),
         "bending1": Key("B1(s), the stiffness against the curvature k1 (bending about d1)", None,
-                        "profile, > 0; with rod.bending2 for an anisotropic section, instead of "
-                        "rod.bending; not with [lancret] (docs/physics.md §3)"),
+                        "profile, > 0 (at every sample); with rod.bending2 for an anisotropic "
+                        "section, instead of rod.bending; not with [lancret] (docs/physics.md §3)"),
         "bending2": Key("B2(s), the stiffness against the curvature k2 (bending about d2)", None,
                         "as bending1: a force along d1 bends the rod about d2, against B2"),
-        "twisting": Key("C(s), the twisting stiffness", MISSING, "profile, > 0 everywhere"),
+        "twisting": Key("C(s), the twisting stiffness", MISSING,
+                        "profile, > 0 (at every sample)"),
         "stretching": Key("EA(s), the stretching stiffness", None,
-                          "profile; default 4 B / radius²"),
+                          "profile, > 0 (at every sample); default 4 B / radius²"),
         "radius": Key("the section radius for the default EA (and with rod.E)", DEFAULT_RADIUS,
                       "> 0; required with rod.E"),
         "E": Key("Young's modulus E of the material", None,
@@ -178,6 +179,16 @@ OVERRIDE_REPLACES: dict[str, tuple[str, ...]] = {
 }
 #: the material keys of [rod] (rod.E with rod.G or rod.poisson), instead of the stiffnesses
 PHYSICAL_KEYS = ("E", "G", "poisson")
+#: what "> 0" is checked on for a stiffness profile (derod.scene.checker, derod.scene.build)
+PROFILE_NOTE = (
+    "Stiffness profiles (rod.bending, rod.bending1, rod.bending2, rod.twisting, rod.stretching) "
+    "are sampled at the edge midpoints s_j = (j + 1/2) L / edges, j = 0 … edges − 1: \"> 0\" "
+    "means finite and > 0 at every one of those samples (for a list or a file, every value). "
+    "With [lancret], rod.bending and rod.twisting given as an expression or a number are also "
+    "checked > 0 at the edges + 1 nodes s_i = i L / edges, where the closed form samples them. "
+    "A rod with a clamped end places its edges as in docs/physics.md §4 and refuses a "
+    "non-positive sample of its own when it is built."
+)
 REQUIRED: dict[str, tuple[str, ...]] = {
     sec: tuple(k for k, key in keys.items() if key.required) for sec, keys in SCHEMA.items()
 }
@@ -198,7 +209,7 @@ def describe() -> str:
             d = "*required*" if key.required else ("—" if key.default is None else
                                                    repr(key.default))
             rows.append(f"| `{sec}.{name}` | {key.help} | {d} | {key.doc} |")
-    return "\n".join(rows)
+    return "\n".join(rows) + "\n\n" + PROFILE_NOTE
 
 
 def midpoints(length: float, edges: int) -> np.ndarray:
