@@ -61,6 +61,7 @@ sphinx_gallery_conf = {
     "gallery_dirs": "auto_examples",
     "filename_pattern": r"/[0-9][0-9]_",
     "ignore_pattern": r"_common\.py",
+    "within_subsection_order": "FileNameSortKey",
     "image_scrapers": (derod_docs.png_scraper,),
     "download_all_examples": False,
     "remove_config_comments": True,

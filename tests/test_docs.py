@@ -127,7 +127,10 @@ def test_api_reference_documents_every_public_name(gen):
     for name in derod.__all__:
         if name.startswith("__"):
             continue
-        assert re.search(rf"^```{{auto\w+}} derod\.{re.escape(name)}$", text, re.M), name
+        obj = getattr(derod, name)
+        targets = [f"derod.{name}", f"{getattr(obj, '__module__', '')}.{name}"]
+        assert any(re.search(rf"^```{{auto\w+}} {re.escape(t)}$", text, re.M)
+                   for t in targets), name
 
 
 DATE = re.compile(r"\b\d{4}-\d{2}-\d{2}\b")
