@@ -4,7 +4,7 @@ The names users call are re-exported here (``derod.stability_sweep`` is
 :func:`derod.analysis.critical.sweep`; ``derod.sweep`` is the parameter-study subpackage,
 :mod:`derod.sweep`). The package is layered, each layer importing only
 the ones below it: ``cli`` → ``studies``, ``sweep`` → ``scene``, ``output`` → ``analysis`` →
-``solvers`` → ``energy`` → ``model`` → ``kernels`` (Numba). See the README's "Architecture".
+``solvers`` → ``energy`` → ``model`` → ``kernels`` (Numba). See docs/guide/architecture.md.
 """
 
 from __future__ import annotations

@@ -42,7 +42,7 @@ def build_report(result: RelaxResult, comparison: Comparison | None, scene_raw: 
                  argv: list[str] | None, seed: int | None,
                  boundary: Boundary | None = None, morse_index: int | None = None,
                  nullity: int | None = None, symmetries: tuple[str, ...] = ()) -> dict:
-    """The content of ``report.json`` (keys documented in the README).
+    """The content of ``report.json`` (keys documented in docs/outputs.md).
 
     ``energy.total`` is the sum of its parts: bend + twist + stretch + load (the potential of
     the dead loads, −work). ``reactions`` holds what each supported end exerts on the rod

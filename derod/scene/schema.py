@@ -3,14 +3,14 @@
 A scene is a TOML file with a top-level ``title`` and the sections below; every key is
 optional unless it is *required*. :data:`SCHEMA` is the one source for the key names, their
 help text and their defaults: the builders (:mod:`derod.scene.build`) read defaults from it,
-``derod validate --keys`` prints it, and a test checks that the README's scene-format table
-names every key. Stiffness profiles (``rod.bending`` or ``rod.bending1`` with ``rod.bending2``,
-``rod.twisting``, ``rod.stretching``) are
-an expression in ``s`` and ``L``, a number, a list of one value per edge, or the path of a
-``.npy``/``.csv`` file; they are sampled at the edge midpoints ``s_j = (j + 1/2) L / edges``.
-Instead of the stiffnesses, a material can be given: ``rod.E`` with ``rod.G`` or
-``rod.poisson`` and ``rod.radius`` (a solid circular section: B = E π r⁴/4, C = G π r⁴/2,
-EA = E π r²); the resolved scene then holds the stiffnesses.
+``derod validate --keys`` prints it, the documentation's scene reference is generated from it,
+and a test checks that the scene-format example of docs/guide/scenes.md names every key.
+Stiffness profiles (``rod.bending`` or ``rod.bending1`` with ``rod.bending2``,
+``rod.twisting``, ``rod.stretching``) are an expression in ``s`` and ``L``, a number, a list
+of one value per edge, or the path of a ``.npy``/``.csv`` file; they are sampled at the edge
+midpoints ``s_j = (j + 1/2) L / edges``. Instead of the stiffnesses, a material can be given:
+``rod.E`` with ``rod.G`` or ``rod.poisson`` and ``rod.radius`` (a solid circular section:
+B = E π r⁴/4, C = G π r⁴/2, EA = E π r²); the resolved scene then holds the stiffnesses.
 Relative file paths are taken relative to the scene file (to the current directory for
 overrides); ``output.dir`` is relative to the current directory.
 """
@@ -41,7 +41,7 @@ SWEEPABLE = ("rod.length", "lancret.kappa0", "lancret.M3", "lancret.K0", "rod.tw
 
 @dataclass(frozen=True)
 class Key:
-    """One scene key: ``help`` names it in messages; ``doc`` explains it (README, --keys)."""
+    """One scene key: ``help`` names it in messages; ``doc`` explains it (docs, --keys)."""
 
     help: str
     default: object = None

@@ -16,7 +16,7 @@ import numpy as np
 
 from derod.model.rod import Rod
 
-#: outcome word -> meaning (documented in the README's "Exit statuses and outcomes")
+#: outcome word -> meaning (documented in docs/outputs.md and docs/guide/command_line.md)
 OUTCOMES: dict[str, str] = {
     "converged": "an accepted equilibrium: the residual is below tol, or within "
                  "ROUNDOFF_FACTOR of the round-off floor",
