@@ -10,8 +10,9 @@
 - :func:`png_scraper` embeds the PNG files an example block writes (the examples draw on
   matplotlib ``Figure`` objects and save them, so pyplot's scraper sees nothing).
 
-``setup`` writes the generated pages into ``docs/_generated/`` when Sphinx reads its
-configuration, so they are rebuilt from the code on every build (the folder is not tracked).
+``setup`` writes the generated pages into ``docs/_generated/`` (and
+``docs/validation_checks.md``) when Sphinx reads its configuration, so they are rebuilt from
+the code on every build (none of them is tracked).
 """
 
 from __future__ import annotations
@@ -366,10 +367,14 @@ checks; this page shows that file once it is in the repository.
 """
 
 
+#: the generated validation page (docs/validation_checks.md, not tracked)
+VALIDATION_PAGE = "validation_checks"
+
+
 def validation_page() -> str:
     """docs/validation.md included when present, else what makes it."""
     if (DOCS / "validation.md").exists():
-        return "```{include} ../validation.md\n:relative-docs: ..\n:relative-images:\n```\n"
+        return "```{include} validation.md\n```\n"
     return VALIDATION_MISSING
 
 
@@ -397,9 +402,13 @@ def write_generated() -> None:
         "scene_reference.md": scene_reference(),
         "cli_reference.md": _in_subprocess("cli"),
         "api_reference.md": api_reference(),
-        "validation.md": validation_page(),
         "benchmarks_list.md": benchmarks_list(),
     }
+    # beside docs/validation.md, which it includes, so that the links of that file resolve
+    pages[f"../{VALIDATION_PAGE}.md"] = validation_page()
+    for stale in GENERATED.glob("*.md"):
+        if stale.name not in pages:
+            stale.unlink()
     for name, text in pages.items():
         path = GENERATED / name
         if not path.exists() or path.read_text(encoding="utf-8") != text:
