@@ -4,6 +4,11 @@ Build: ``pip install -e '.[docs]' && sphinx-build -W -b html docs docs/_build/ht
 Pages are Markdown (MyST); the scene, CLI and API references and the gallery sources are
 generated from the code by ``docs/_ext/derod_docs.py`` on every build; the gallery runs the
 examples at their reduced sizes (``DEROD_EXAMPLES_SMALL=1``).
+
+Why Sphinx (with MyST and sphinx-gallery) rather than MkDocs: autodoc reads derod's reST
+docstrings as they are written, a few lines of Python generate the scene and CLI references
+from the schema and the parsers, sphinx-gallery runs the examples' ``# %%`` cells and embeds
+their printed output and figures, and ``-W`` makes every broken cross-reference an error.
 """
 
 from __future__ import annotations
