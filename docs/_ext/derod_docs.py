@@ -362,8 +362,9 @@ tests: elastica, Euler–Bernoulli frequencies, Euler and Greenhill buckling, th
 Michell's ring, the Lancret closed form and continuum shooting) are the tests
 `tests/test_boundary_orders.py`, `tests/test_loads.py`, `tests/test_stability.py`,
 `tests/test_continuation.py`, `tests/test_michell.py` and `tests/test_lancret.py`.
-Their convergence tables are written to `docs/validation.md` by the script that runs those
-checks; this page shows that file once it is in the repository.
+Their convergence table is written to `docs/validation.md` by
+`python benchmarks/classical_checks.py` (the checks of `tests/classical_checks.py`); this page
+shows that file when it is in the repository.
 """
 
 
