@@ -412,6 +412,10 @@ def test_the_material_keys_are_in_the_generated_reference(capsys):
     out = capsys.readouterr().out
     for key in ("`rod.E`", "`rod.G`", "`rod.poisson`"):
         assert key in out
-    block = (ROOT / "README.md").read_text(encoding="utf-8").split("## Scene format", 1)[1]
-    rod = tomllib.loads(block.split("```toml\n", 1)[1].split("```", 1)[0])["rod"]
+    page = ROOT / "docs" / "guide" / "scenes.md"
+    block = page.read_text(encoding="utf-8").split("## Scene format", 1)[1]
+    block = block.split("```toml\n", 1)[1].split("```", 1)[0]
+    # the material keys are alternatives to bending/twisting/stretching: shown commented out
+    rod = tomllib.loads(block.replace("\n# E = ", "\nE = ").replace("\n# G = ", "\nG = ")
+                        .replace("\n# poisson = ", "\npoisson = "))["rod"]
     assert {"E", "G", "poisson"} <= set(rod)
