@@ -208,6 +208,14 @@ def test_rotating_a_clamp_by_2pi_about_its_tangent_and_back_returns_to_the_start
     n = 40
     bc0 = Boundary(End("clamp"), End("clamp", position=(0.25, 0.0, 0.9)))
     rod = Rod.straight(L, n, B, B, boundary=Boundary.clamped())
+    # the straight rod between the moved clamps is a symmetric point: which of the two mirror
+    # minima (y -> -y) descent reaches from it is decided by round-off (it changed with the
+    # Numba cache's state), so the start leans to one side (the clamp edges kept). The turn
+    # breaks the mirror symmetry: from the y < 0 minimum the branch of +2π turns is monotone in
+    # the turn, from the y > 0 one it passes folds (111 points) and reaches the same twisted
+    # state, so turning back from there returns to the y < 0 minimum, not to its start.
+    s = np.linspace(0.0, 1.0, n + 1)[2:-2]
+    rod.nodes[2:-2, 1] -= 1e-3 * np.sin(np.pi * s)
     # a stable start (Newton from the straight rod finds a planar saddle of Morse index 2;
     # until the start clamp edge was held exactly, it found a state with that edge tilted)
     start = relax(rod, bc0, "minimize", tol=1e-10, max_iter=2000)
