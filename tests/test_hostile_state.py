@@ -561,7 +561,11 @@ def test_start_energy_is_that_of_the_scene_stiffness():
     with tempfile.TemporaryDirectory() as d:
         path = save_state(Path(d) / "a.npz", su_a.start, su_a.boundary, {}, "failed")
         start = load_start(path, su_b.rod)
-    ea = RodEnergy(su_a.start, su_a.boundary).evaluate(su_a.start.q, 0)
+    # the loaded start takes the scene's rest lengths (the chords of its own closed form,
+    # which B moves): compare at one configuration with one set of rest lengths
+    a = su_a.start.copy()
+    a.rest_lengths = np.array(start.rest_lengths)
+    ea = RodEnergy(a, su_a.boundary).evaluate(a.q, 0)
     eb = RodEnergy(start, su_b.boundary).evaluate(start.q, 0)
     assert eb.bend == pytest.approx(100 * ea.bend, rel=1e-12)
     assert eb.twist == pytest.approx(ea.twist, rel=1e-12)

@@ -279,6 +279,14 @@ def test_a_start_that_overflows(tmp_path, monkeypatch, capsys):
     np.testing.assert_array_equal(rod.nodes, start.nodes)
 
 
+def no_warm_up(monkeypatch) -> None:
+    """Leave out the CLI's small warm-up solve (derod.cli.relax._warm_up), which would take the
+    calls a test counts to fail the run's own solve."""
+    import derod.cli.relax as cli_relax
+
+    monkeypatch.setattr(cli_relax, "_warm_up", lambda *args, **kwargs: None)
+
+
 @pytest.mark.parametrize("method", ["newton", "dynamics"])
 def test_nan_during_the_run_keeps_the_last_finite_state(method, tmp_path, monkeypatch, capsys):
     """The rod becomes NaN in the middle of a run (a frame refresh poisoned at its 4th call):
@@ -302,6 +310,7 @@ def test_nan_during_the_run_keeps_the_last_finite_state(method, tmp_path, monkey
             return real_relax(*args, **kwargs)
 
     monkeypatch.setattr(relax_run, "relax", relax_poisoned)
+    no_warm_up(monkeypatch)
     args = ["relax", "cantilever", "--quiet", "--method", method, "--out", "o"]
     rc, _, err = run_cli(capsys, *args)
     assert rc == 1, err
@@ -358,6 +367,7 @@ def test_dynamics_blowup_after_some_steps(tmp_path, monkeypatch, capsys):
         return q
 
     monkeypatch.setattr(dynamics, "_implicit_step", failing)
+    no_warm_up(monkeypatch)
     rc, _, err = run_cli(capsys, "relax", *SMALL, "--method", "dynamics", "--out", "o")
     assert rc == 1, err
     report = check_failed_run(tmp_path / "o", "dynamics_blowup", "smaller dt")
@@ -513,8 +523,20 @@ def test_one_ctrl_c_while_writing_lets_the_results_finish(tmp_path, monkeypatch,
     assert report["status"] == "converged"  # the run had finished before the Ctrl-C
     load_finite_state(tmp_path / "o" / "state.npz")
     for name in report["files"]:
-        meshio.read(tmp_path / "o" / name)
+        read_output(tmp_path / "o" / name)
     assert no_temp_files(tmp_path / "o")
+
+
+def read_output(path: Path) -> None:
+    """Read a written mesh: meshio's formats, or a .vtp polyline (ParaView's XML reader)."""
+    if path.suffix != ".vtp":
+        meshio.read(path)
+        return
+    vtk = pytest.importorskip("vtk")
+    reader = vtk.vtkXMLPolyDataReader()
+    reader.SetFileName(str(path))
+    reader.Update()
+    assert reader.GetOutput().GetNumberOfPoints() > 0, path
 
 
 def test_two_ctrl_c_while_writing_abort_without_partial_files(tmp_path, monkeypatch, capsys):

@@ -410,7 +410,8 @@ def test_readme_scene_format_names_every_key_of_the_schema():
     readme = guide.read_text(encoding="utf-8")
     section = readme.split("## Scene format", 1)[1]
     block = re.search(r"```toml\n(.*?)```", section, re.S).group(1)
-    doc = tomllib.loads(block)
+    # keys shown commented out (alternatives that conflict with keys set) are documented too
+    doc = tomllib.loads(re.sub(r"^# (\w+ *=)", r"\1", block, flags=re.M))
     documented = {f"{sec}.{k}" for sec, table in doc.items() if isinstance(table, dict)
                   for k in table}
     schema = {f"{sec}.{k}" for sec, keys in SCHEMA.items() for k in keys}

@@ -42,6 +42,20 @@ class SelfContact:
     pair: tuple[int, int] | None  # the two edges of min_distance
 
 
+
+def near_pairs(points: np.ndarray, radius: float) -> np.ndarray:
+    """Index pairs (k, 2) of ``points`` (n, 3) closer than ``radius`` (a KD-tree query).
+
+    The tree squares distances, so points and radius are first scaled to order one: a state
+    at 1e200 (an overflowing start, reported by the solver) does not overflow the query."""
+    scale = float(np.max(np.abs(points))) if points.size else 1.0
+    if not np.isfinite(scale) or not np.isfinite(radius):
+        n = points.shape[0]
+        i, j = np.triu_indices(n, 1)
+        return np.stack([i, j], axis=1)  # nothing can be told apart: every pair
+    scale = scale or 1.0
+    return cKDTree(points / scale).query_pairs(radius / scale, output_type="ndarray")
+
 def section_radius(rod: Rod) -> float:
     """r: ``rod.radius``, ``rod.meta["radius"]``, else 2 √(B/EA) (smallest over the edges)."""
     r = getattr(rod, "radius", None)

@@ -28,7 +28,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from derod.kernels.passage import VANDER_INV, edge_passages
-from derod.solvers.contact import segment_distances
+from derod.solvers.contact import near_pairs, segment_distances
 
 BISECTIONS = 60  # bisection steps on a bracketed root of f (t to ~1e-18)
 MEET_TOL = 1e-6  # segments at a coplanar instant meet when closer than this × edge length
@@ -53,16 +53,18 @@ def _candidates(x0: np.ndarray, x1: np.ndarray, closed: bool) -> tuple[np.ndarra
     pts = np.stack([x0[:-1], x0[1:], x1[:-1], x1[1:]], axis=1)  # (n, 4, 3)
     c = pts.mean(axis=1)
     rho = np.max(np.linalg.norm(pts - c[:, None], axis=2), axis=1) * (1 + 1e-12) + 1e-300
-    tree = cKDTree(c)
     cut = 4.0 * float(np.median(rho))
     small = rho <= cut
-    pairs = tree.query_pairs(2.0 * cut, output_type="ndarray")
+    pairs = near_pairs(c, 2.0 * cut)
+    scale = float(np.max(np.abs(c))) or 1.0  # order one for the tree (see near_pairs)
+    tree = cKDTree(c / scale)
     if pairs.size:
         pairs = pairs[small[pairs[:, 0]] & small[pairs[:, 1]]]
     extra = []
     rho_max = float(rho.max())
     for k in np.flatnonzero(~small):  # edges that moved far: each against every edge near it
-        nb = np.asarray(tree.query_ball_point(c[k], rho[k] + rho_max), dtype=np.intp)
+        nb = np.asarray(tree.query_ball_point(c[k] / scale, (rho[k] + rho_max) / scale),
+                        dtype=np.intp)
         nb = nb[(nb != k) & (small[nb] | (nb > k))]  # big-big pairs once
         extra.append(np.column_stack([np.full(nb.size, k, dtype=np.intp), nb]))
     if extra:
@@ -106,8 +108,10 @@ def clearance(x: np.ndarray, closed: bool) -> float:
     the rest (their distance is at least |m_i − m_j| − h_max)."""
     e = np.diff(x, axis=0)
     h = float(np.max(np.linalg.norm(e, axis=1)))
+    if not np.isfinite(h):
+        return 0.0  # edges too long to measure: every step is checked
     mid = 0.5 * (x[:-1] + x[1:])
-    pairs = cKDTree(mid).query_pairs(2.0 * h, output_type="ndarray")
+    pairs = near_pairs(mid, 2.0 * h)
     best = h
     if pairs.size:
         i, j = np.minimum(pairs[:, 0], pairs[:, 1]), np.maximum(pairs[:, 0], pairs[:, 1])
@@ -126,7 +130,12 @@ class PassageWatch:
     start's topological class); ``first`` the first passage, with the iteration it happened
     before. O(N) per state while the nodes have moved, in all, less than half the clearance
     (:func:`clearance`) of the last state checked: no two edges can have met; otherwise the
-    path since that state is checked (:func:`passages`) and the clearance renewed."""
+    path since that state is checked (:func:`passages`) and the clearance renewed.
+
+    Only a ring is watched: the passages of an open rod change no invariant of it (an open
+    rod with a free end can undo any of them), and checking the path of a step that moves
+    many edges far costs O(N · move / h) pairs — 44 s a Newton step for a 20,000-edge
+    cantilever bent from straight — for a warning with no consequence."""
 
     def __init__(self, edge_nodes: np.ndarray, closed: bool):
         self.closed = closed
@@ -134,12 +143,15 @@ class PassageWatch:
         self.count = 0
         self.net = 0
         self.first: tuple[int, Passage] | None = None
-        self.clear = clearance(self.last, closed) if np.isfinite(self.last).all() else 0.0
+        finite = bool(np.isfinite(self.last).all())
+        self.clear = (clearance(self.last, closed) if finite else 0.0) if closed else np.inf
         self.prev = self.last.copy()  # the last state seen (the path since .last goes by it)
         self.moved = 0.0  # sum of the largest node moves since .last
 
     def see(self, edge_nodes: np.ndarray, iteration: int) -> None:
         """The solver is now at ``edge_nodes`` (iteration ``iteration``)."""
+        if not self.closed:
+            return
         x = np.asarray(edge_nodes, dtype=float)
         if not np.isfinite(x).all() or x.shape != self.last.shape:
             return  # a NaN state is not a state (the solver goes back to the last finite)

@@ -25,6 +25,7 @@ from derod.solvers.result import (
     accepted_state,
     message_for,
 )
+from derod.solvers.zero_modes import off_zero_modes as off_open_zero_modes
 
 DEFAULT_RTOL = 1e-9
 """Default relative tolerance: max |free force| ≤ rtol · force_scale (see :func:`resolve_tol`)."""
@@ -163,7 +164,7 @@ class Problem:
         the uniform twist of an isotropic, naturally straight ring; docs/physics.md §9) are
         removed: H is singular there, so they are round-off amplified by the solve and would
         move the ring rigidly, far enough to lose digits in the coordinates."""
-        H = self.reduced_hessian(ev)
+        H = self._H = self.reduced_hessian(ev)
         g = self.free(ev.grad)
         d = cholesky_solve(H, -g)
         if d is not None:
@@ -176,10 +177,16 @@ class Problem:
         return (None if d is None else self.off_zero_modes(d)), False
 
     def off_zero_modes(self, d: np.ndarray) -> np.ndarray:
-        """d minus its least-squares fit by the zero-mode generators of a closed rod (d
-        unchanged for an open rod)."""
+        """d minus its least-squares fit by the zero-mode generators of a closed rod; of an
+        open rod, by those its supports admit and the Hessian annihilates
+        (:mod:`derod.solvers.zero_modes`)."""
         rod = self.rod
-        if not rod.closed or not np.isfinite(d).all():
+        if not rod.closed:
+            H = getattr(self, "_H", None)  # the Hessian of the last Newton direction
+            if H is None or H.shape[1] != d.size:
+                return d
+            return off_open_zero_modes(rod, H, self.lo, self.hi, d)
+        if not np.isfinite(d).all():
             return d
         G = rod.symmetry_generators()
         isotropic = rod.B2 is None and not np.any(rod.rest_kappa)
@@ -275,7 +282,12 @@ class Problem:
             status = Status.SELF_PASSAGE  # an equilibrium of another topology, not the scene's
         message = message_for(status, method)
         limited_by = self.limited_by if status == Status.SUCCESS else None
-        if limited_by == "round-off":
+        if limited_by == "round-off" and res > self.tol:
+            message = (f"converged at round-off: the residual stopped falling at {res:.2e} "
+                       f"with a vanishing Newton step, within {PLATEAU_FACTOR:g} × the "
+                       f"estimated round-off floor (about {floor:.1e}) of this rod, above "
+                       f"tol {self.tol:.2e}")
+        elif limited_by == "round-off":
             message = (f"converged at round-off: residual {res:.2e} ≤ tol {self.tol:.2e}, which "
                        f"the round-off floor of this rod sets (10 × about {floor:.1e}; "
                        f"rtol · force scale, {self.tol_rel:.1e}, is below what double "

@@ -48,12 +48,16 @@ def acceptable(residual: float, force_scale: float) -> bool:
 def accepted_state(status: Status, residual: float, floor: float, force_scale: float) -> bool:
     """The acceptance rule of every state derod calls an equilibrium (relax, stability, sweeps,
     continuation points): an acceptable residual (:func:`acceptable`), and the tolerance met
-    or a stop at the round-off floor (``residual ≤ ROUNDOFF_FACTOR · floor``)."""
+    or a stop at the round-off floor (``residual ≤ ROUNDOFF_FACTOR · floor``) of a rod whose
+    floor is itself resolvable (``ROUNDOFF_FACTOR · floor`` acceptable: where it is not, the
+    rod is too stiff or too finely divided for double precision, and a stop there is no
+    equilibrium, however small its residual happens to be)."""
     if not acceptable(residual, force_scale):
         return False
     return status == Status.SUCCESS or (
         status in (Status.MAX_ITER, Status.LINE_SEARCH, Status.STAGNATED)
-        and residual <= ROUNDOFF_FACTOR * floor)
+        and residual <= ROUNDOFF_FACTOR * floor
+        and acceptable(ROUNDOFF_FACTOR * floor, force_scale))
 
 
 class Status(IntEnum):
