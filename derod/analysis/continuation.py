@@ -42,7 +42,7 @@ from derod.model.boundary import (
 from derod.model.rod import Rod
 from derod.solvers.problem import DEFAULT_RTOL, apply_end_rotations, resolve_tol, roundoff_floor
 from derod.solvers.relax import relax
-from derod.solvers.result import ROUNDOFF_FACTOR
+from derod.solvers.result import DONE, FAILED, ROUNDOFF_FACTOR, STOPPED
 
 PARAMS = ("end_rotation", "end_force", "end_displacement", "end_turn")
 
@@ -66,7 +66,7 @@ class Continuation:
     # each: value (the critical λ), bracket, morse_before/after, index_change, multiplicity,
     # branch, kind ("fold"/"bifurcation"), resolved, reason, eigenvalue, arclength_tol
     critical: list[dict]
-    status: str
+    status: str  # DONE, STOPPED or FAILED (derod.solvers.result.STUDY_OUTCOMES)
     message: str
 
     def __repr__(self) -> str:
@@ -351,7 +351,7 @@ def continue_branch(
     b0 = loaded.boundary(start)
     res = relax(r, b0, "newton", tol=tol, rtol=rtol, max_iter=60)
     if not res.accepted:
-        return Continuation(param, [], [], "failed", f"no equilibrium at the start: {res.message}")
+        return Continuation(param, [], [], FAILED, f"no equilibrium at the start: {res.message}")
     r = res.rod
     sign = 1.0 if stop >= start else -1.0
     lam = start
@@ -376,7 +376,7 @@ def continue_branch(
     g, H, b, lo, hi = _state(r, lam, loaded, pins)
     tau = _tangent(H, b)
     if tau is None:
-        return Continuation(param, points, critical, "failed",
+        return Continuation(param, points, critical, FAILED,
                             f"singular Hessian at the start ({param} = {start:.6g}): the start "
                             "is a critical point; start slightly before or after it")
     if tau[-1] * sign < 0:
@@ -384,7 +384,7 @@ def continue_branch(
     ds = abs(ds) if ds else abs(stop - start) / (steps * max(abs(tau[-1]), 1e-6))
     ds_max = 4.0 * ds
     sp = record(r, lam, res.residual, tau[-1])
-    status, message = "done", ""  # every way out of the loop below says why
+    status, message = DONE, ""  # every way out of the loop below says why
     switched = False
     probe = None  # a step being redone shorter: {"step", "retries", "gave_up"}
     while True:
@@ -393,7 +393,7 @@ def continue_branch(
             message = f"reached {param} = {lam:.8g}, past the end of the range {stop:g}"
             break
         if len(points) >= max_points:
-            status, message = "stopped", (f"max_points={max_points} reached at {param} = "
+            status, message = STOPPED, (f"max_points={max_points} reached at {param} = "
                                           f"{lam:.6g}: raise max_points or the step ds")
             break
         # do not step far past stop
@@ -411,7 +411,7 @@ def continue_branch(
                 continue
             ds *= 0.5
             if ds < 1e-8 * abs(stop - start):
-                status, message = "failed", (
+                status, message = FAILED, (
                     f"the corrector failed even with tiny steps at {param} = {lam:.6g} "
                     f"(residual tolerance {tol_at(r, lam):.2e}): set a larger tol or rtol")
                 break
@@ -421,7 +421,7 @@ def continue_branch(
         g, H, b, lo, hi = _state(r_new, lam_new, loaded, pins)
         t_new = _tangent(H, b, tau)
         if t_new is None:
-            status, message = "failed", f"singular Hessian at {param} = {lam_new:.6g}"
+            status, message = FAILED, f"singular Hessian at {param} = {lam_new:.6g}"
             break
         sp = record(r_new, lam_new, float(np.max(np.abs(g))) if g.size else 0.0, t_new[-1],
                     notify=False)
@@ -446,7 +446,7 @@ def continue_branch(
             callback(points[-1])
         if index != prev_pt.morse_index:
             if first_only:
-                status, message = "done", f"located the first critical point ({cr['kind']})"
+                status, message = DONE, f"located the first critical point ({cr['kind']})"
                 break
             if switch and not switched and index > prev_pt.morse_index and \
                     cr["kind"] == "bifurcation":
@@ -462,7 +462,7 @@ def continue_branch(
                     g, H, b, lo, hi = _state(r_new, lam_new, loaded, pins)
                     t_new = _tangent(H, b)
                     if t_new is None:
-                        status, message = "failed", ("singular Hessian on the new branch at "
+                        status, message = FAILED, ("singular Hessian on the new branch at "
                                                      f"{param} = {lam_new:.6g}")
                         break
                     if t_new[-1] * sign < 0:  # keep going towards stop

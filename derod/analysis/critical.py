@@ -22,6 +22,7 @@ from derod.analysis.spectrum import Spectrum, spectrum
 from derod.model.boundary import Boundary
 from derod.model.rod import Rod
 from derod.solvers.relax import relax
+from derod.solvers.result import DONE
 
 #: value, edges (None: the family's own choice) -> (rod near the equilibrium, boundary)
 Family = Callable[[float, "int | None"], tuple[Rod, Boundary]]
@@ -227,7 +228,7 @@ def _first_critical(family: Family, p_from: StudyPoint, stop: float, name: str, 
                         first_only=True, switch=False, steps=steps, max_points=max_steps,
                         k=j + 2, callback=callback)
     if not c.critical:
-        if c.status != "done":
+        if c.status != DONE:
             return None, f"continuation from {p_from.value:g} stopped: {c.message}", False
         return None, (f"the branch from {p_from.value:g} reached {stop:g} without an index "
                       "change, and so did the other sample's branch (the sweep's Newton found "

@@ -27,6 +27,7 @@ from derod.errors import DerodError
 from derod.output.figures import save_figure
 from derod.output.files import atomic_write_json, atomic_write_text, prepare_output_dir
 from derod.solvers.interrupt import SolverInterrupt, deferred_signals
+from derod.solvers.result import CONVERGED, INTERRUPTED
 from derod.studies.paper import (
     CaseResult,
     csv_text,
@@ -62,7 +63,7 @@ def _print_case(res: CaseResult) -> None:
     print(f"    max|g_lambda| = {g_txt}   (paper {bound}; pitch continued past L)")
     print(f"    turns = {res.turns:.3f}")
     r = res.result
-    state = "converged" if res.converged else "NOT CONVERGED"
+    state = CONVERGED if res.converged else "NOT CONVERGED"
     print(f"    newton, {res.edges} edges: {state} after {r.iterations} iterations, "
           f"residual {r.residual:.2e}, relax {res.timings['relax_s']:.2f} s, "
           f"case {res.timings['total_s']:.2f} s")
@@ -85,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
         with deferred_signals():
             for res in results:
                 atomic_write_text(out / f"closed_form_{res.case.key}.csv", csv_text(res))
-            if stop.requested or any(r.result.outcome == "interrupted" for r in results):
+            if stop.requested or any(r.result.outcome == INTERRUPTED for r in results):
                 data = summary(results)
                 data["interrupted"] = True
                 data["timings"] = {"computation_s": time.perf_counter() - t0}

@@ -32,7 +32,7 @@ from derod.output.state import StateFile, load_start, read_state
 from derod.scene import load_scene, parse_override
 from derod.scene.setup import setup
 from derod.solvers.interrupt import Interrupted, SolverInterrupt, deferred_sigint
-from derod.solvers.result import RelaxResult, Status
+from derod.solvers.result import CONVERGED, INTERRUPTED, RelaxResult, Status
 from derod.studies.convergence import check_convergence_scene, convergence_study
 from derod.studies.relax_run import relax_scene
 
@@ -123,7 +123,7 @@ def run(args) -> int:
         return exc.exit_status
     if not args.quiet:
         _print_summary(scene, report, out)
-    if report["status"] == "interrupted":
+    if report["status"] == INTERRUPTED:
         state = out / "state.npz"
         print(f"derod: interrupted after {report['iterations']} iterations; the last state is "
               f"in {state} (resume with --start {state}, and --force or another --out)",
@@ -181,7 +181,7 @@ def _print_summary(scene, report: dict, out: Path) -> None:
     print(f"  {report['method']}: {report['status']} after {report['iterations']} iterations, "
           f"residual {report['residual']:.2e} (relative {report['residual_relative']:.1e}), "
           f"{report['wall_s']:.2f} s, {report['edges']} edges")
-    if report["status"] != "converged" or report.get("limited_by") or \
+    if report["status"] != CONVERGED or report.get("limited_by") or \
             report.get("self_intersecting") or report.get("self_passages") or \
             report.get("left_start_equilibrium"):
         print(f"  {report['message']}")

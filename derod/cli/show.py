@@ -17,6 +17,7 @@ from derod.errors import DerodError
 from derod.output.figures import save_figure
 from derod.output.rod_plot import plot_rod
 from derod.output.state import read_state
+from derod.solvers.result import CONVERGED
 
 DEFAULT_FIELD = "B"
 DPI = 110
@@ -66,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
     lines = [title, f"{rod.n_edges} edges, coloured by {args.field}; x, y, z in scaled units"]
     if helix is not None:
         lines[1] += "; black line: closed form"
-    if status and status != "converged":
+    if status and status != CONVERGED:
         lines.append(f"run status: {status.upper()} (not a converged equilibrium)")
     fig = plot_rod(rod, args.field, helix, state.boundary, title="\n".join(lines),
                    cmap=args.cmap, view=tuple(args.view), size=tuple(args.size), dpi=args.dpi)

@@ -36,6 +36,7 @@ from derod.scene.family import SWEEPABLE, scene_family
 from derod.scene.setup import setup
 from derod.solvers.interrupt import Interrupted, SolverInterrupt, deferred_signals
 from derod.solvers.relax import relax
+from derod.solvers.result import CONVERGED, DONE, INTERRUPTED
 from derod.studies.extrapolation import extrapolate_crossing
 from derod.studies.helix_stability import helix_study, on_helix
 
@@ -174,7 +175,7 @@ def _continue(scene, args, out: Path, param: str, lo: float, hi: float,
         write_mesh(out / f"branch_{b}_end.vtu", centerline_of(last.rod, None, pd, cd),
                    {param: float(last.param)})
         # every point of a branch is a corrector-converged equilibrium
-        save_state(out / f"branch_{b}_end.npz", last.rod, su.boundary, scene.raw, "converged")
+        save_state(out / f"branch_{b}_end.npz", last.rod, su.boundary, scene.raw, CONVERGED)
     if not args.quiet:
         print(f"{scene.title}: continuation in {param} from {lo:g} to {hi:g}: {c.status} "
               f"({c.message}), {len(c.points)} points")
@@ -189,7 +190,7 @@ def _continue(scene, args, out: Path, param: str, lo: float, hi: float,
                   f" at the end its largest displacement is {transverse[-1]:.4g}, "
                   f"Morse index {c.points[-1].morse_index}")
         print(f"  written to {out}/")
-    return 0 if c.status == "done" else 1
+    return 0 if c.status == DONE else 1
 
 
 def _check_combination(args) -> None:
@@ -247,7 +248,7 @@ def run(args) -> int:
 
 def _interrupted_report(out: Path, scene, cont, sweep_spec, done: list, signum) -> None:
     """stability.json of a sweep or continuation stopped by a signal: the points done."""
-    report = {"scene": scene.name, "status": "interrupted", "signal": int(signum),
+    report = {"scene": scene.name, "status": INTERRUPTED, "signal": int(signum),
               "message": f"interrupted after {len(done)} points; rerun to complete",
               "provenance": provenance(scene.raw, None, None)}
     if cont is not None:
@@ -277,7 +278,7 @@ def _single(scene, args, out: Path, mw: bool, stop: SolverInterrupt | None = Non
         with deferred_signals():
             save_state(out / "state.npz", res.rod, su.boundary, scene.raw, res.outcome)
             atomic_write_json(out / "stability.json", {
-                "scene": scene.name, "edges": res.rod.n_edges, "status": "interrupted",
+                "scene": scene.name, "edges": res.rod.n_edges, "status": INTERRUPTED,
                 "relax_status": res.outcome, "signal": stop.signum, "message": res.message,
                 "residual": res.residual, "provenance": provenance(scene.raw, None, None)})
         print(f"derod stability: interrupted while relaxing; the last state is in "

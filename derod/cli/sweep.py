@@ -116,6 +116,7 @@ def _csv(args) -> int:
 
 
 def _sweep(args) -> int:
+    from derod.solvers.result import CONVERGED
     from derod.sweep import latest_records, load_sweep, read_results, run_sweep, write_csv
 
     spec = load_sweep(Path(args.target), results=args.out)
@@ -146,7 +147,7 @@ def _sweep(args) -> int:
         if summary.repaired:
             print("  (a truncated last line of the results file was dropped)")
         for r in summary.records:
-            if r.get("status") != "converged":
+            if r.get("status") != CONVERGED:
                 print(f"  case {r.get('index')} {r.get('params')}: {r.get('status')}: "
                       f"{r.get('message')}")
         if args.csv is not None:

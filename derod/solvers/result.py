@@ -19,18 +19,32 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import IntEnum
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from derod.model.rod import Rod
+if TYPE_CHECKING:  # the words above are read by modules that must not load Numba
+    from derod.model.rod import Rod
 
+#: the outcome words of one solve (:attr:`RelaxResult.outcome`)
+CONVERGED, FAILED, INTERRUPTED = "converged", "failed", "interrupted"
 #: outcome word -> meaning (documented in docs/outputs.md and docs/guide/command_line.md)
 OUTCOMES: dict[str, str] = {
-    "converged": "an accepted equilibrium: the residual is below tol (or, with the default "
-                 "tol, at the round-off floor), and at most ACCEPT_FRACTION of the force scale",
-    "failed": "no equilibrium was reached; the rod is the last finite state",
-    "interrupted": "stopped by a signal (or by a solver callback); the rod is the last state "
-                   "and can be resumed",
+    CONVERGED: "an accepted equilibrium: the residual is below tol (or, with the default "
+               "tol, at the round-off floor), and at most ACCEPT_FRACTION of the force scale",
+    FAILED: "no equilibrium was reached; the rod is the last finite state",
+    INTERRUPTED: "stopped by a signal (or by a solver callback); the rod is the last state "
+                 "and can be resumed",
+}
+#: the further words of a study made of many solves: a continuation ends DONE (the range or
+#: what was asked is covered), STOPPED (its point limit) or FAILED; a sweep case whose
+#: computation raised is recorded as ERROR (its other records say CONVERGED or FAILED)
+DONE, STOPPED, ERROR = "done", "stopped", "error"
+STUDY_OUTCOMES: dict[str, str] = {
+    DONE: "a continuation covered its range, or found what it was asked to find",
+    STOPPED: "a continuation reached its point limit before the end of its range",
+    FAILED: "a continuation could not go on (no equilibrium, a singular Hessian)",
+    ERROR: "a sweep case raised an exception; the record's message says which",
 }
 #: a residual within this factor of the round-off floor is as converged as the rod allows
 ROUNDOFF_FACTOR = 10.0
@@ -166,8 +180,8 @@ class RelaxResult:
     def outcome(self) -> str:
         """One of :data:`OUTCOMES`."""
         if self.accepted:
-            return "converged"
-        return "interrupted" if self.status in (Status.INTERRUPTED, Status.STOPPED) else "failed"
+            return CONVERGED
+        return INTERRUPTED if self.status in (Status.INTERRUPTED, Status.STOPPED) else FAILED
 
     def __repr__(self) -> str:
         return (

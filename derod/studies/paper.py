@@ -39,7 +39,7 @@ from derod.scene import load_scene
 from derod.scene.setup import setup
 from derod.solvers.callback import Callback
 from derod.solvers.relax import relax
-from derod.solvers.result import RelaxResult
+from derod.solvers.result import INTERRUPTED, RelaxResult
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -221,7 +221,7 @@ def reproduce(edges: int = 1000, cases: Sequence[PaperCase] = CASES,
         if on_case is not None:
             on_case(res)
         out.append(res)
-        if res.result.outcome == "interrupted":
+        if res.result.outcome == INTERRUPTED:
             break
     return out
 
@@ -251,7 +251,7 @@ def csv_text(res: CaseResult) -> str:
 
 def summary(results: Sequence[CaseResult]) -> dict:
     """The content of ``summary.json``: per case r0, max |gλ|, turns, errors, converged."""
-    interrupted = any(r.result.outcome == "interrupted" for r in results)
+    interrupted = any(r.result.outcome == INTERRUPTED for r in results)
     cases = {}
     for r in results:
         cases[r.case.key] = {

@@ -20,7 +20,11 @@ from derod.scene import (
     Scene,
     scene_from_dict,
 )
+from derod.solvers.result import CONVERGED, ERROR, FAILED
 from derod.sweep.spec import BLAS_ENV
+
+#: the keys of a stability record's "sweep" table
+SWEEP_FIELDS = ("values", "edges", "morse_index", "lowest_eigenvalue", "nullity", "converged")
 
 # --------------------------------------------------------------------------------------------
 # one case (runs on a worker)
@@ -35,13 +39,13 @@ def run_case(task: Mapping[str, Any]) -> dict:
     t0 = time.perf_counter()
     rec: dict[str, Any] = {"case_id": task["case_id"], "index": task["index"],
                            "params": dict(task["params"]), "run": list(task["run"]),
-                           "status": "error", "message": ""}
+                           "status": ERROR, "message": ""}
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
             rec.update(_compute(task))
         except Exception as exc:  # noqa: BLE001 - a failing case is recorded, never raised
-            rec["status"] = "error"
+            rec["status"] = ERROR
             rec["message"] = f"{type(exc).__name__}: {exc}".strip()
     seen: list[str] = []
     for w in caught:
@@ -74,7 +78,7 @@ def _compute(task: Mapping[str, Any]) -> dict:
     start = None
     if scene.start.state is not None:  # a start, not a scene: stiffness stays the case's
         start = load_start(scene.start.state, su.rod)
-    status, message = "converged", ""
+    status, message = CONVERGED, ""
     eq_rod = None
     if "relax" in run:
         run_ = relax_scene(scene, start, su=su)
@@ -84,7 +88,7 @@ def _compute(task: Mapping[str, Any]) -> dict:
         report.pop("provenance", None)
         out.update(report)
         if not result.accepted:
-            status = "failed"
+            status = FAILED
         message = result.message
         eq_rod = result.rod
     if "stability" in run:
@@ -97,7 +101,7 @@ def _compute(task: Mapping[str, Any]) -> dict:
             st["relax_iterations"] = res.iterations
             st["relax_residual"] = res.residual
             if not res.accepted:
-                status = "failed"
+                status = FAILED
             message = res.message
             eq_rod = res.rod
         t1 = time.perf_counter()
@@ -119,7 +123,7 @@ def _compute(task: Mapping[str, Any]) -> dict:
             crit = _critical(scene, opts["critical"], k, mw, su.helix)
             note = crit.pop("_message")
             st.update(crit)
-            message = note if status == "converged" or not message else f"{message}; {note}"
+            message = note if status == CONVERGED or not message else f"{message}; {note}"
         st["wall_s"] = time.perf_counter() - t1
         out["stability"] = st
     if task.get("mesh_dir") and eq_rod is not None:
@@ -218,9 +222,7 @@ def _helix_critical(scene: Scene, param: str, values: list[float], opts: Mapping
     crit = st["critical"]
     out: dict[str, Any] = {
         "critical_param": param, "critical_method": "helix",
-        "sweep": {key: st["sweep"][key] for key in ("values", "edges", "morse_index",
-                                                     "lowest_eigenvalue", "nullity",
-                                                     "converged")},
+        "sweep": {key: st["sweep"][key] for key in SWEEP_FIELDS},
         "critical": None, "critical_bracket": None, "critical_resolved": None,
         "critical_edges": None, "critical_direction": None, "critical_morse": None,
         "critical_sweep_bracket": None, "crossings": crit,
@@ -270,7 +272,7 @@ def warmup() -> dict:
 def _error_record(task: Mapping[str, Any], exc: BaseException) -> dict:
     return to_jsonable({
         "case_id": task["case_id"], "index": task["index"], "params": dict(task["params"]),
-        "run": list(task["run"]), "status": "error",
+        "run": list(task["run"]), "status": ERROR,
         "message": f"{type(exc).__name__}: {exc}".strip(), "warnings": [],
         "case_wall_s": None, "computed_at": datetime.now(UTC).isoformat(timespec="milliseconds"),
         "worker": None, "run_id": task.get("run_id", ""), "derod": __version__,

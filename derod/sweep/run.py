@@ -13,6 +13,7 @@ from pathlib import Path
 
 from derod.errors import DerodError
 from derod.scene.resources import check_memory
+from derod.solvers.result import CONVERGED, ERROR
 from derod.sweep.case import _error_record, run_case, warmup
 from derod.sweep.spec import BLAS_ENV, SweepSpec
 from derod.sweep.store import ResultsWriter, latest_records
@@ -45,7 +46,7 @@ class SweepSummary:
 
     @property
     def ok(self) -> bool:
-        return all(r.get("status") == "converged" for r in self.records)
+        return all(r.get("status") == CONVERGED for r in self.records)
 
 
 def default_workers() -> int:
@@ -85,7 +86,7 @@ def run_sweep(spec: SweepSpec, workers: int | None = None, scheduler: str | None
         todo = []
         for case in spec.cases:
             prev = done.get(case.case_id)
-            if prev is None or (retry_errors and prev.get("status") == "error"):
+            if prev is None or (retry_errors and prev.get("status") == ERROR):
                 todo.append(case)
         summary = SweepSummary(results=spec.results, total=len(spec.cases),
                                skipped=len(spec.cases) - len(todo), repaired=writer.repaired,
@@ -101,9 +102,9 @@ def run_sweep(spec: SweepSpec, workers: int | None = None, scheduler: str | None
             writer.append(rec)
             done[rec["case_id"]] = rec
             bar.update(1)
-            if rec.get("status") != "converged":
+            if rec.get("status") != CONVERGED:
                 bad = sum(1 for c in todo if done.get(c.case_id, {}).get("status")
-                          not in (None, "converged"))
+                          not in (None, CONVERGED))
                 bar.set_postfix_str(f"{bad} not converged", refresh=False)
             if on_record is not None:
                 on_record(rec)

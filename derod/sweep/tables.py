@@ -16,6 +16,7 @@ import numpy as np
 
 from derod.errors import DerodError
 from derod.output.files import atomic_write_text
+from derod.solvers.result import CONVERGED
 from derod.sweep.store import latest_records
 
 # --------------------------------------------------------------------------------------------
@@ -110,7 +111,7 @@ def plot_results(records: Iterable[Mapping], x: str, y: str, out: str | os.PathL
             continue
         hv = lookup(r, hue) if hue else None
         key = json.dumps(hv) if isinstance(hv, list | dict) else hv
-        groups.setdefault(key, []).append((xv, yv, r.get("status") == "converged"))
+        groups.setdefault(key, []).append((xv, yv, r.get("status") == CONVERGED))
     if not groups:
         known = sorted(flatten_record(recs[0]))
         close = difflib.get_close_matches(y, known, n=1) or difflib.get_close_matches(
