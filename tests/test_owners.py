@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
+
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1] / "derod"
 OUTCOME_WORDS = {"converged", "failed", "interrupted", "done", "stopped", "error"}
@@ -54,3 +57,160 @@ def test_study_outcomes_are_documented_words():
     assert set(result.OUTCOMES) == {result.CONVERGED, result.FAILED, result.INTERRUPTED}
     assert set(result.STUDY_OUTCOMES) == {result.DONE, result.STOPPED, result.FAILED,
                                           result.ERROR}
+
+
+# --------------------------------------------------------------------------------------------
+# solver defaults and options
+
+
+_BYPASS = re.compile(r"\b\w+\.solver\.(tol|rtol|max_iter|stall_iter|dt|damping|frame_every)\b")
+
+
+def test_every_solve_of_a_scene_takes_its_options_from_solver_spec_options():
+    """No module reads a solver option of a scene field by field (``scene.solver.tol``):
+    every call site goes through :meth:`SolverSpec.options`, so none drops one (``--rtol``
+    was dropped by two paths of ``derod stability``)."""
+    bad = [f"{rel}:{i} {m.group(0)}" for rel, p in _modules() if rel != "scene/spec.py"
+           for i, line in enumerate(p.read_text(encoding="utf-8").splitlines(), 1)
+           for m in _BYPASS.finditer(line)]
+    assert not bad, bad
+
+
+def test_the_solver_defaults_are_the_api_defaults():
+    """derod.solvers.defaults is the one source: the methods' keyword defaults and the scene
+    schema's defaults are its values."""
+    import inspect
+
+    from derod.scene.schema import default
+    from derod.solvers import defaults, dynamics, minimize, newton
+    from derod.solvers.problem import DEFAULT_RTOL
+
+    for method, fn in (("newton", newton), ("minimize", minimize), ("dynamics", dynamics)):
+        sig = inspect.signature(fn).parameters
+        assert sig["max_iter"].default == defaults.MAX_ITER[method], method
+        assert sig["rtol"].default == defaults.RTOL, method
+    assert inspect.signature(newton).parameters["stall_iter"].default == defaults.STALL_ITER
+    assert DEFAULT_RTOL == defaults.RTOL
+    sig = inspect.signature(dynamics).parameters
+    for key in ("dt", "damping", "density", "frame_every"):
+        assert sig[key].default == getattr(defaults, key.upper()) == default(f"solver.{key}")
+    assert default("solver.rtol") == defaults.RTOL
+    assert default("solver.stall_iter") == defaults.STALL_ITER
+    assert default("solver.max_iter") is None  # unset: the method's own
+
+
+_ROD = {"rod": {"length": 1.0, "edges": 8, "bending": 1.0, "twisting": 0.9},
+        "boundary": {"start": "clamp", "end": "clamp", "end_rotation": 1.0}}
+
+
+@pytest.mark.parametrize(("method", "expected"), [("newton", 100), ("minimize", 200),
+                                                  ("dynamics", 10_000)])
+def test_a_scene_without_max_iter_gets_the_default_of_its_method(method, expected):
+    from derod.scene import scene_from_dict
+
+    sc = scene_from_dict({**_ROD, "solver": {"method": method}})
+    assert sc.solver.options()["max_iter"] == expected
+    # a stability study runs newton on any scene: newton's limit, not the scene method's
+    assert sc.solver.options("newton")["max_iter"] == 100
+    assert "max_iter" not in sc.raw["solver"]  # and a rebuilt scene keeps it unset
+    assert scene_from_dict(sc.raw).solver.options()["max_iter"] == expected
+    given = scene_from_dict({**_ROD, "solver": {"method": method, "max_iter": 7}})
+    assert given.solver.options()["max_iter"] == 7
+    assert given.solver.options("newton")["max_iter"] == 7
+
+
+def test_relax_scene_passes_the_dynamics_default_to_dynamics(monkeypatch):
+    import derod.studies.relax_run as rr
+    from derod.scene import scene_from_dict
+
+    seen = {}
+
+    def spy(rod, boundary, method, **opts):
+        seen.update(opts, method=method)
+        raise RuntimeError("stop here")
+
+    monkeypatch.setattr(rr, "relax", spy)
+    sc = scene_from_dict({**_ROD, "solver": {"method": "dynamics"}})
+    with pytest.raises(RuntimeError, match="stop here"):
+        rr.relax_scene(sc)
+    assert seen["method"] == "dynamics" and seen["max_iter"] == 10_000
+    assert seen["dt"] == 1.0 and "stall_iter" not in seen
+
+
+def _newton_spy(monkeypatch, module):
+    """Record the options of every Newton solve that ``module`` makes through relax."""
+    from derod.solvers.relax import relax as real
+
+    calls: list[dict] = []
+
+    def spy(rod, boundary, method="newton", **opts):
+        calls.append({"method": method, **opts})
+        return real(rod, boundary, method, **opts)
+
+    monkeypatch.setattr(module, "relax", spy)
+    return calls
+
+
+@pytest.fixture
+def rod_toml(tmp_path):
+    path = tmp_path / "twisted.toml"
+    path.write_text('title = "twisted"\n[rod]\nlength = 1.0\nedges = 8\nbending = 1.0\n'
+                    'twisting = 0.9\n[boundary]\nstart = "clamp"\nend = "clamp"\n'
+                    'end_rotation = 1.0\n', encoding="utf-8")
+    return path
+
+
+def test_rtol_and_max_iter_reach_the_single_stability_path(monkeypatch, tmp_path, rod_toml):
+    import derod.studies.stability as study
+    from derod.cli.main import main
+
+    calls = _newton_spy(monkeypatch, study)
+    assert main(["stability", str(rod_toml), "--rtol", "1e-7", "--set", "solver.max_iter=33",
+                 "--modes", "2", "--quiet", "--out", str(tmp_path / "a")]) == 0
+    assert calls and all(c["rtol"] == 1e-7 and c["max_iter"] == 33 and c["stall_iter"] == 8
+                         for c in calls), calls
+
+
+def test_rtol_reaches_the_sweep_stability_path_without_a_hard_coded_max_iter(
+        monkeypatch, tmp_path, rod_toml):
+    import derod.analysis.critical as critical
+    from derod.cli.main import main
+
+    calls = _newton_spy(monkeypatch, critical)
+    assert main(["stability", str(rod_toml), "--rtol", "1e-7", "--sweep", "rod.length=1:1.2:2",
+                 "--modes", "2", "--quiet", "--out", str(tmp_path / "b")]) == 0
+    assert len(calls) == 2, calls
+    # newton's own limit (the sweep used to hard-code 50), the scene's rtol
+    assert all(c["rtol"] == 1e-7 and c["max_iter"] == 100 for c in calls), calls
+
+
+# --------------------------------------------------------------------------------------------
+# one stability study
+
+
+def test_the_same_study_through_the_cli_and_a_sweep_gives_the_same_values_and_keys(tmp_path):
+    """derod stability --sweep and a sweep's stability.critical call one study
+    (derod.studies.stability): the same samples, critical points and keys."""
+    import json
+
+    from derod.cli.main import main
+    from derod.sweep import load_sweep, run_sweep
+
+    out = tmp_path / "cli"
+    assert main(["stability", "fig1a", "--edges", "60", "--set", "rod.length=30",
+                 "--modes", "2", "--sweep", "rod.length=25:31:2", "--quiet",
+                 "--out", str(out)]) == 0
+    cli = json.loads((out / "stability.json").read_text(encoding="utf-8"))
+    path = tmp_path / "s.toml"
+    path.write_text('base = "fig1a"\nrun = ["stability"]\n[set]\n"rod.edges" = 60\n'
+                    '"rod.length" = 30.0\n[stability]\nmodes = 2\ncritical = { param = '
+                    '"rod.length", values = [25.0, 31.0], all = true }\n', encoding="utf-8")
+    rec = run_sweep(load_sweep(path), workers=0, progress=False).records[0]
+    st = rec["stability"]
+    assert rec["status"] == "converged", rec["message"]
+    assert st["sweep"] == cli["sweep"]
+    assert st["crossings"] == cli["critical"] and len(cli["critical"]) == 1
+    (c,) = cli["critical"]
+    assert c["resolved"] and 26.0 < c["value"] < 30.0
+    assert st["critical"] == c["value"] and st["critical_kind"] == c["kind"]
+    assert st["critical_method"] == cli["method"] == "helix"

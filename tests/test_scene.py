@@ -145,7 +145,8 @@ def test_defaults_are_filled():
     assert (scene.start.perturbation, scene.start.seed, scene.start.state) == (0.0, 0, None)
     sv = scene.solver
     assert (sv.method, sv.tol, sv.rtol, sv.stall_iter, sv.max_iter) == (
-        "newton", None, 1e-9, 8, 100)  # tol unset: the relative default
+        "newton", None, 1e-9, 8, None)  # tol unset: the relative default
+    assert sv.options()["max_iter"] == 100  # max_iter unset: the method's own
     assert (sv.dt, sv.damping, sv.density, sv.frame_every) == (1.0, 1.0, 1.0, 0)
     assert scene.output.dir == Path("results/probe")
     assert scene.rod.radius == DEFAULT_RADIUS and scene.rod.rest == "straight"

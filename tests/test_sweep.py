@@ -85,7 +85,8 @@ results = "out/r.jsonl"
         (10.0, 40), (10.0, 50), (10.0, 60), (11.0, 40), (11.0, 50), (11.0, 60)]
     assert all(isinstance(c.params["rod.edges"], int) for c in spec.cases)
     assert spec.cases[3].scene_raw["solver"]["max_iter"] == 7
-    assert spec.cases[0].scene_raw["solver"]["max_iter"] == 100
+    # unset: each method's own limit (derod.solvers.defaults.MAX_ITER), not one for all
+    assert "max_iter" not in spec.cases[0].scene_raw["solver"]
     assert spec.results == (tmp_path / "out" / "r.jsonl").resolve()
 
 

@@ -36,8 +36,12 @@ class Comparison:
     closed_form_moment: np.ndarray  # (m3/cos α) a (3,)
 
 
-def compare(rod: Rod, helix: LancretHelix, boundary: Boundary | None = None) -> Comparison:
-    """Errors of ``rod`` (clamped at ``helix``, N edges) against the closed form."""
+def compare(rod: Rod, helix: LancretHelix, boundary: Boundary | None = None,
+            reactions: dict[str, np.ndarray] | None = None) -> Comparison:
+    """Errors of ``rod`` (clamped at ``helix``, N edges) against the closed form.
+    ``reactions``: those of :func:`derod.energy.rod_energy.end_reactions` at ``rod`` under
+    ``boundary`` if computed already (:attr:`derod.analysis.equilibrium.Equilibrium.
+    reactions`)."""
     boundary = boundary or Boundary.clamped()
     L = helix.length
     # the placement (centred clamps: s_0 = −h/2); the rest lengths are chords, so their sums
@@ -65,7 +69,7 @@ def compare(rod: Rod, helix: LancretHelix, boundary: Boundary | None = None) -> 
     inside = (s >= 0.0) & (s <= helix.span)  # the outer clamp nodes lie beyond [0, L]
     errs["centerline"] = float(np.max(np.linalg.norm(
         rod.nodes[inside] - helix.centerline(s[inside]), axis=1)) / scale)
-    reac = end_reactions(rod, boundary)
+    reac = end_reactions(rod, boundary) if reactions is None else reactions
     f_scale = abs(helix.M3) / L if straight else abs(helix.M3) * helix.kappa0
     m_cf = helix.moment
     errs["clamp_force"] = float(np.linalg.norm(reac["end_force"]) / f_scale)

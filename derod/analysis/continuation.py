@@ -40,7 +40,8 @@ from derod.model.boundary import (
     place_clamp,
 )
 from derod.model.rod import Rod
-from derod.solvers.problem import DEFAULT_RTOL, apply_end_rotations, resolve_tol, roundoff_floor
+from derod.solvers.defaults import RTOL
+from derod.solvers.problem import apply_end_rotations, resolve_tol, roundoff_floor
 from derod.solvers.relax import relax
 from derod.solvers.result import DONE, FAILED, ROUNDOFF_FACTOR, STOPPED
 
@@ -310,7 +311,7 @@ def continue_branch(
     direction: tuple[float, float, float] | None = None,
     switch: bool = True,
     callback: Callable[[BranchPoint], None] | None = None,
-    rtol: float = DEFAULT_RTOL,
+    rtol: float = RTOL,
     family=None,
     locate: bool = True,
     first_only: bool = False,

@@ -13,14 +13,16 @@ followed, located and told from bifurcations.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
 from derod.analysis.spectrum import Spectrum, spectrum
 from derod.model.boundary import Boundary
 from derod.model.rod import Rod
+from derod.solvers.defaults import RTOL
 from derod.solvers.relax import relax
 from derod.solvers.result import DONE
 
@@ -40,17 +42,34 @@ class StudyPoint:
     nullity: int = 0  # zero modes from symmetry, not counted in morse_index
 
 
+def newton_options(solver: Mapping[str, Any] | None = None, tol: float | None = None) -> dict:
+    """The keyword options of every Newton solve of a study: ``solver`` (those of
+    :func:`derod.relax`, e.g. :meth:`derod.scene.spec.SolverSpec.options` with ``"newton"``:
+    tol, rtol, max_iter, stall_iter; none: the solver's defaults), ``tol`` replacing its tol
+    if given."""
+    opts = dict(solver or {})
+    if tol is not None:
+        opts["tol"] = tol
+    return opts
+
+
 def equilibrium_at(family: Family, value: float, edges: int | None = None,
-                   tol: float | None = None, max_iter: int = 50):
-    """(boundary, Newton result) of ``family`` at ``value``."""
+                   tol: float | None = None, max_iter: int | None = None,
+                   solver: Mapping[str, Any] | None = None):
+    """(boundary, Newton result) of ``family`` at ``value`` (options: :func:`newton_options`,
+    ``max_iter`` replacing its max_iter if given)."""
     rod, boundary = family(float(value), edges)
-    return boundary, relax(rod, boundary, "newton", tol=tol, max_iter=max_iter)
+    opts = newton_options(solver, tol)
+    if max_iter is not None:
+        opts["max_iter"] = max_iter
+    return boundary, relax(rod, boundary, "newton", **opts)
 
 
 def point(family: Family, value: float, k: int = 4, edges: int | None = None,
-          tol: float | None = None, keep_spectrum: bool = False, **spectrum_options) -> StudyPoint:
+          tol: float | None = None, keep_spectrum: bool = False,
+          solver: Mapping[str, Any] | None = None, **spectrum_options) -> StudyPoint:
     """The equilibrium of ``family`` at ``value`` and its ``k`` lowest eigenvalues."""
-    boundary, res = equilibrium_at(family, value, edges, tol=tol)
+    boundary, res = equilibrium_at(family, value, edges, tol=tol, solver=solver)
     sp = spectrum(res.rod, boundary, k=k, vectors=keep_spectrum, warn=False,
                   **spectrum_options)
     return StudyPoint(value=float(value), edges=res.rod.n_edges, eigenvalues=sp.eigenvalues,
@@ -61,11 +80,11 @@ def point(family: Family, value: float, k: int = 4, edges: int | None = None,
 
 def sweep(family: Family, values, k: int = 4,
           callback: Callable[[StudyPoint], None] | None = None, tol: float | None = None,
-          **spectrum_options) -> list[StudyPoint]:
+          solver: Mapping[str, Any] | None = None, **spectrum_options) -> list[StudyPoint]:
     """:func:`point` at every value, in order."""
     out = []
     for v in values:
-        p = point(family, float(v), k=k, tol=tol, **spectrum_options)
+        p = point(family, float(v), k=k, tol=tol, solver=solver, **spectrum_options)
         out.append(p)
         if callback is not None:
             callback(p)
@@ -112,6 +131,7 @@ class Crossing:
 def locate_crossings(family: Family, points: list[StudyPoint],
                      max_steps: int = 60, tol: float | None = None, name: str = "parameter",
                      first_only: bool = False, callback: Callable[[object], None] | None = None,
+                     solver: Mapping[str, Any] | None = None,
                      **spectrum_options) -> list[Crossing]:
     """Every change of the Morse index between consecutive converged sweep points (points where
     the relaxation failed are skipped, so a bracket may span them), located on the branch
@@ -127,6 +147,7 @@ def locate_crossings(family: Family, points: list[StudyPoint],
     Each is located to a relative 1e-8 on the followed branch. ``max_steps``: continuation
     steps allowed inside one bracket.
     """
+    opts = newton_options(solver, tol)
     out: list[Crossing] = []
     good = _on_one_branch([p for p in points if p.converged])  # skip where Newton failed
     lo_all = min((p.value for p in good), default=0.0)
@@ -152,7 +173,7 @@ def locate_crossings(family: Family, points: list[StudyPoint],
             if stop == p_from.value:
                 continue
             if i == 0 and tries[2][1] > b.value:
-                past_b = _first_critical(family, p_from, tries[2][1], name, tol, 2 * max_steps,
+                past_b = _first_critical(family, p_from, tries[2][1], name, opts, 2 * max_steps,
                                          j, (a.morse_index, b.morse_index), steps=12,
                                          callback=callback)
                 got, why, _ = past_b
@@ -164,7 +185,7 @@ def locate_crossings(family: Family, points: list[StudyPoint],
             elif i == 2 and past_b is not None and past_b[2]:
                 got, why, _ = past_b  # followed there already
             else:
-                got, why, _ = _first_critical(family, p_from, stop, name, tol, max_steps, j,
+                got, why, _ = _first_critical(family, p_from, stop, name, opts, max_steps, j,
                                               (a.morse_index, b.morse_index), callback=callback)
             if got is not None:
                 c, n = got, p_from.edges
@@ -210,7 +231,7 @@ def locate_crossings(family: Family, points: list[StudyPoint],
     return out
 
 
-def _first_critical(family: Family, p_from: StudyPoint, stop: float, name: str, tol,
+def _first_critical(family: Family, p_from: StudyPoint, stop: float, name: str, solver: dict,
                     max_steps: int, j: int, indices: tuple[int, int], steps: int = 6,
                     callback: Callable[[object], None] | None = None):
     """The branch of ``p_from`` (at its edges) followed towards ``stop`` to its first critical
@@ -220,11 +241,12 @@ def _first_critical(family: Family, p_from: StudyPoint, stop: float, name: str, 
     got to ``stop`` or to a critical point). ``steps``: initial steps over the distance."""
     from derod.analysis.continuation import continue_branch
 
-    boundary, res = equilibrium_at(family, p_from.value, p_from.edges, tol=tol)
+    boundary, res = equilibrium_at(family, p_from.value, p_from.edges, solver=solver)
     if not res.accepted:
         return None, (f"no equilibrium at {p_from.value:g} with {p_from.edges} edges: "
                       f"{res.message}"), False
-    c = continue_branch(res.rod, boundary, name, p_from.value, stop, family=family, tol=tol,
+    c = continue_branch(res.rod, boundary, name, p_from.value, stop, family=family,
+                        tol=solver.get("tol"), rtol=solver.get("rtol", RTOL),
                         first_only=True, switch=False, steps=steps, max_points=max_steps,
                         k=j + 2, callback=callback)
     if not c.critical:

@@ -157,9 +157,10 @@ def _warm_up(args, quiet: bool) -> None:
 def _solve_and_write(args, scene, su, start, out: Path) -> tuple[dict, RelaxResult, int]:
     """Relax under :class:`SolverInterrupt` and write the results with signals deferred;
     (report, result, the exit status if the run was interrupted: 128 + the signal)."""
+    opts = scene.solver.options()
     with deferred_sigint():
         with SolverInterrupt() as stop, progress_callback(
-                f"{scene.name} {scene.solver.method}", scene.solver.max_iter, scene.solver.tol,
+                f"{scene.name} {scene.solver.method}", opts["max_iter"], opts["tol"],
                 disable=args.quiet) as cb:
             run_ = relax_scene(scene, start, callback=stop.wrap(cb), su=su)
         result = run_.result
@@ -171,7 +172,8 @@ def _solve_and_write(args, scene, su, start, out: Path) -> tuple[dict, RelaxResu
                                argv, scene.start.seed, meshes=sane and not args.no_meshes,
                                tube_radius=scene.output.tube_radius,
                                morse_index=run_.morse_index, nullity=run_.nullity,
-                               symmetries=run_.symmetries, frames=True)
+                               symmetries=run_.symmetries, frames=True,
+                               equilibrium=run_.equilibrium)
     return report, result, stop.exit_status()
 
 

@@ -21,24 +21,28 @@ import numpy as np
 from tqdm import tqdm
 
 from derod.analysis.continuation import continue_branch
-from derod.analysis.critical import locate_crossings, sweep
-from derod.analysis.spectrum import dynamic_confirmation, spectrum
+from derod.analysis.equilibrium import Equilibrium
+from derod.analysis.spectrum import dynamic_confirmation
 from derod.cli.arguments import positive_float
 from derod.errors import DerodError
 from derod.output.figures import plot_continuation, plot_sweep
 from derod.output.files import atomic_write_json, prepare_output_dir
 from derod.output.report import provenance
 from derod.output.rod_vtk import centerline_of, mesh_arclengths, rod_fields
-from derod.output.state import save_state
+from derod.output.state import load_start, save_state
 from derod.output.vtk import mode_meshes, write_mesh, write_series
 from derod.scene import load_scene, parse_override
-from derod.scene.family import SWEEPABLE, scene_family
+from derod.scene.family import SWEEPABLE
 from derod.scene.setup import setup
 from derod.solvers.interrupt import Interrupted, SolverInterrupt, deferred_signals
-from derod.solvers.relax import relax
 from derod.solvers.result import CONVERGED, DONE, INTERRUPTED
-from derod.studies.extrapolation import extrapolate_crossing
-from derod.studies.helix_stability import helix_study, on_helix
+from derod.studies.stability import (
+    at_equilibrium,
+    helix_record,
+    relax_equilibrium,
+    relax_record,
+    stability_sweep,
+)
 
 
 def add_args(p: argparse.ArgumentParser) -> None:
@@ -140,11 +144,12 @@ def _continue(scene, args, out: Path, param: str, lo: float, hi: float,
             raise DerodError("--direction: expected three finite numbers X,Y,Z, not all zero, "
                              f"got {args.force_direction!r}") from None
     su = setup(scene)
+    newton = scene.solver.options("newton")
     bar = tqdm(desc=f"continue {param}", disable=True if args.quiet else None, leave=False,
                unit="pt")
     c = continue_branch(su.rod, su.boundary, CONTINUABLE[param], lo, hi, k=min(args.modes, 4),
                         direction=direction, callback=lambda p: _progress(bar, on_point, p),
-                        tol=scene.solver.tol, rtol=scene.solver.rtol)
+                        tol=newton["tol"], rtol=newton["rtol"])
     bar.close()
     x0 = su.rod.nodes
     transverse = [float(np.max(np.linalg.norm(p.rod.nodes - x0, axis=1))) for p in c.points]
@@ -271,9 +276,8 @@ def _progress(bar, on_point, p) -> None:
 
 def _single(scene, args, out: Path, mw: bool, stop: SolverInterrupt | None = None) -> int:
     su = setup(scene)
-    res = relax(su.start, su.boundary, "newton", tol=scene.solver.tol,
-                max_iter=scene.solver.max_iter,
-                callback=None if stop is None else stop.wrap(None))
+    start = load_start(scene.start.state, su.rod) if scene.start.state is not None else None
+    res = relax_equilibrium(scene, su, start, None if stop is None else stop.wrap(None))
     if stop is not None and stop.requested:  # a signal: the relaxed state so far, no spectrum
         with deferred_signals():
             save_state(out / "state.npz", res.rod, su.boundary, scene.raw, res.outcome)
@@ -284,28 +288,18 @@ def _single(scene, args, out: Path, mw: bool, stop: SolverInterrupt | None = Non
         print(f"derod stability: interrupted while relaxing; the last state is in "
               f"{out}/state.npz", file=sys.stderr)
         return stop.exit_status()
-    sp = spectrum(res.rod, su.boundary, k=args.modes, mass_weighted=mw,
-                  density=scene.solver.density, warn=False)
-    report = {
-        "scene": scene.name, "edges": res.rod.n_edges, "relax_status": res.outcome,
-        "residual": sp.residual, "equilibrium": sp.equilibrium,
-        "eigenvalues": sp.eigenvalues, "morse_index": sp.morse_index,
-        "inertia_consistent": sp.inertia_consistent, "stable": sp.stable,
-        "nullity": sp.nullity, "symmetries": list(sp.symmetries), "singular": sp.singular,
-        "zero_window": sp.zero_window,
-        "mass_weighted": mw, "provenance": provenance(scene.raw, None, None),
-    }
-    if on_helix(scene):
-        # the helix itself: the sampled closed form, an exact equilibrium under its
-        # compensating load (the Hessian is the one the critical points are roots of)
-        hp = spectrum(su.rod, su.boundary, k=args.modes, mass_weighted=mw,
-                      density=scene.solver.density, vectors=False, warn=False)
-        report["helix"] = {"eigenvalues": hp.eigenvalues, "morse_index": hp.morse_index,
-                           "stable": hp.morse_index == 0 and not hp.singular,
-                           "closed_form_residual": hp.residual}
+    eq = Equilibrium(res.rod, su.boundary)  # the final state: spectrum and fields read it
+    sp, record = at_equilibrium(scene, eq, args.modes, mw, vectors=True)
+    if sp is None:
+        raise DerodError(f"derod stability: the relaxed rod is not finite ({res.message})")
+    report = {"scene": scene.name, **relax_record(res), **record,
+              "provenance": provenance(scene.raw, None, None)}
+    helix = helix_record(scene, su, args.modes, mw)
+    if helix is not None:
+        report["helix"] = helix
     save_state(out / "state.npz", res.rod, su.boundary, scene.raw, res.outcome)
     s = mesh_arclengths(res.rod)
-    pd, cd = rod_fields(res.rod, su.helix, su.boundary)
+    pd, cd = rod_fields(res.rod, su.helix, su.boundary, eq.resultants)
     # mode_1 is the lowest: every computed eigenpair, named as the summary counts them
     for j in range(len(sp.eigenvalues)):
         dx = sp.mode_displacement(res.rod, j)
@@ -361,75 +355,6 @@ def _single(scene, args, out: Path, mw: bool, stop: SolverInterrupt | None = Non
 
 def _sweep(scene, args, out: Path, mw: bool, param: str, values: np.ndarray,
            on_point=None, check=None) -> int:
-    if on_helix(scene):
-        return _helix_sweep(scene, args, out, mw, param, values, on_point)
-    k = min(args.modes, 4)
-    opts = {"mass_weighted": mw, "density": scene.solver.density}
-    bar = tqdm(total=len(values), desc=f"sweep {param}", disable=True if args.quiet else None,
-               leave=False)
-    family = scene_family(scene, param, max_value=float(np.max(values)))
-    pts = sweep(family, values, k=k, callback=lambda p: _progress(bar, on_point, p),
-                tol=scene.solver.tol,
-                **opts)
-    bar.close()
-    # check: a signal stops the crossings' continuations too (minutes along M3 or κ0)
-    crossings = locate_crossings(family, pts, tol=scene.solver.tol, name=param,
-                                 callback=check, **opts)
-    if args.extrapolate:
-        for c, d in zip(crossings, crit := [c.as_dict() for c in crossings], strict=True):
-            d["extrapolated"] = extrapolate_crossing(scene, param, pts, c, opts,
-                                                     callback=check)
-    else:
-        crit = [c.as_dict() for c in crossings]
-    report = {
-        "scene": scene.name, "mass_weighted": mw,
-        "sweep": {
-            "param": param, "values": [p.value for p in pts], "edges": [p.edges for p in pts],
-            "lowest_eigenvalue": [float(p.eigenvalues[0]) for p in pts],
-            "eigenvalues": [p.eigenvalues for p in pts],
-            "morse_index": [p.morse_index for p in pts],
-            "nullity": [p.nullity for p in pts],
-            "residual": [p.residual for p in pts], "converged": [p.converged for p in pts],
-        },
-        "critical": crit,
-        "provenance": provenance(scene.raw, None, None),
-    }
-    atomic_write_json(out / "stability.json", report)
-    plot_sweep(out / "sweep.png", param, pts, crossings, title=scene.title)
-    if not args.quiet:
-        print(f"{scene.title}: sweep of {param}")
-        print(f"  {'value':>12} {'edges':>6} {'lowest eigenvalues':>44} {'Morse':>6} "
-              f"{'residual':>9}")
-        for p in pts:
-            ev = " ".join(f"{v:+.3e}" for v in p.eigenvalues[:3])
-            flag = "" if p.converged else "  (relax not converged)"
-            print(f"  {p.value:12.6g} {p.edges:6d} {ev:>44} {p.morse_index:6d} "
-                  f"{p.residual:9.1e}{flag}")
-        for c in crossings:
-            note = "" if c.resolved else f"; NOT located: {c.reason}"
-            print(f"  critical {param} = {c.value:.10g}: {c.kind}, multiplicity "
-                  f"{c.multiplicity} (Morse index {c.morse_before} → {c.morse_after}, "
-                  f"{c.edges} edges{note})")
-            ex = next((d.get("extrapolated") for d in crit if d["value"] == c.value), None)
-            if ex is not None:
-                vals = ", ".join(f"{v:.10g}" if v is not None else "—" for v in ex["values"])
-                if ex["value"] is not None:
-                    print(f"    at h, h/2, h/4: {vals}; observed order {ex['order']:.2f}, "
-                          f"Richardson {ex['value']:.10g} ± {ex['error']:.1e}")
-                else:
-                    print(f"    at h, h/2, h/4: {vals}; not extrapolated: {ex['reason']}")
-        if not crossings:
-            print("  no sign change of the lowest eigenvalue in the sweep")
-        print(f"  written to {out}/")
-    return 0
-
-
-def _helix_sweep(scene, args, out: Path, mw: bool, param: str, values: np.ndarray,
-                 on_point=None) -> int:
-    """A sweep of a scene with a closed form: the critical points of the helix itself
-    (:func:`derod.studies.helix_stability.helix_study`), each with the fold of the branch
-    bifurcating there."""
-    k = min(args.modes, 4)
     bar = tqdm(total=len(values), desc=f"sweep {param}", disable=True if args.quiet else None,
                leave=False)
 
@@ -437,46 +362,76 @@ def _helix_sweep(scene, args, out: Path, mw: bool, param: str, values: np.ndarra
         if p is not None:
             _progress(bar, on_point, p)
 
-    st = helix_study(scene, param, values, k=k, mass_weighted=mw,
-                     extrapolate=args.extrapolate, fold=not args.no_fold, callback=progress)
+    # check: a signal stops the crossings' continuations too (minutes along M3 or κ0)
+    st = stability_sweep(scene, param, values, k=min(args.modes, 4), mass_weighted=mw,
+                         extrapolate=args.extrapolate, fold=not args.no_fold,
+                         callback=progress, check=check)
     bar.close()
-    pts, crit = st.pop("points"), st.pop("crossings")
+    pts, crossings = st.pop("points"), st.pop("crossings")
     report = {"scene": scene.name, "mass_weighted": mw, "method": st["method"],
               "sweep": st["sweep"], "critical": st["critical"],
               "provenance": provenance(scene.raw, None, None)}
     atomic_write_json(out / "stability.json", report)
-    plot_sweep(out / "sweep.png", param, pts, crit, title=scene.title)
+    plot_sweep(out / "sweep.png", param, pts, crossings, title=scene.title)
     if not args.quiet:
-        print(f"{scene.title}: sweep of {param} (the sampled closed-form helix, exact "
-              "equilibrium by its compensating load)")
-        print(f"  {'value':>12} {'edges':>6} {'lowest eigenvalues':>44} {'Morse':>6}")
-        for p in pts:
-            ev = " ".join(f"{v:+.3e}" for v in p.eigenvalues[:3])
-            print(f"  {p.value:12.6g} {p.edges:6d} {ev:>44} {p.morse_index:6d}")
-        for d in st["critical"]:
-            if not d["resolved"]:
-                print(f"  critical {param} NOT located between {d['bracket'][0]:g} and "
-                      f"{d['bracket'][1]:g}: {d['reason']}")
-                continue
-            print(f"  the helix {'loses' if d['direction'] == 'loss' else 'regains'} "
-                  f"stability at {param} = {d['value']:.10g}: {d['kind']} bifurcation, "
-                  f"multiplicity {d['multiplicity']} (Morse index {d['morse_before']} → "
-                  f"{d['morse_after']}, {d['edges']} edges)")
-            f = d.get("fold")
-            if f:
-                dist = f"{f['distance_r0']:.3g} r0" if f["distance_r0"] is not None else \
-                    f"{f['distance']:.3g}"
-                print(f"    the branch bifurcating there folds at {param} = {f['value']:.10g}"
-                      f" ({dist} from the helix): where a slightly imperfect rod jumps")
-            ex = d.get("extrapolated")
-            if ex is not None:
-                vals = ", ".join(f"{v:.10g}" if v is not None else "—" for v in ex["values"])
-                if ex["value"] is not None:
-                    print(f"    at h, h/2, h/4: {vals}; observed order {ex['order']:.2f}, "
-                          f"Richardson {ex['value']:.10g} ± {ex['error']:.1e}")
-                else:
-                    print(f"    at h, h/2, h/4: {vals}; not extrapolated: {ex['reason']}")
-        if not st["critical"]:
-            print("  no change of the helix's Morse index in the sweep")
+        (_print_helix_sweep if st["method"] == "helix" else _print_branch_sweep)(
+            scene, param, pts, st["critical"])
         print(f"  written to {out}/")
     return 0
+
+
+def _print_extrapolated(ex: dict | None) -> None:
+    if ex is None:
+        return
+    vals = ", ".join(f"{v:.10g}" if v is not None else "—" for v in ex["values"])
+    if ex["value"] is not None:
+        print(f"    at h, h/2, h/4: {vals}; observed order {ex['order']:.2f}, "
+              f"Richardson {ex['value']:.10g} ± {ex['error']:.1e}")
+    else:
+        print(f"    at h, h/2, h/4: {vals}; not extrapolated: {ex['reason']}")
+
+
+def _print_branch_sweep(scene, param: str, pts, critical: list[dict]) -> None:
+    print(f"{scene.title}: sweep of {param}")
+    print(f"  {'value':>12} {'edges':>6} {'lowest eigenvalues':>44} {'Morse':>6} "
+          f"{'residual':>9}")
+    for p in pts:
+        ev = " ".join(f"{v:+.3e}" for v in p.eigenvalues[:3])
+        flag = "" if p.converged else "  (relax not converged)"
+        print(f"  {p.value:12.6g} {p.edges:6d} {ev:>44} {p.morse_index:6d} "
+              f"{p.residual:9.1e}{flag}")
+    for d in critical:
+        note = "" if d["resolved"] else f"; NOT located: {d['reason']}"
+        print(f"  critical {param} = {d['value']:.10g}: {d['kind']}, multiplicity "
+              f"{d['multiplicity']} (Morse index {d['morse_before']} → {d['morse_after']}, "
+              f"{d['edges']} edges{note})")
+        _print_extrapolated(d.get("extrapolated"))
+    if not critical:
+        print("  no sign change of the lowest eigenvalue in the sweep")
+
+
+def _print_helix_sweep(scene, param: str, pts, critical: list[dict]) -> None:
+    print(f"{scene.title}: sweep of {param} (the sampled closed-form helix, exact "
+          "equilibrium by its compensating load)")
+    print(f"  {'value':>12} {'edges':>6} {'lowest eigenvalues':>44} {'Morse':>6}")
+    for p in pts:
+        ev = " ".join(f"{v:+.3e}" for v in p.eigenvalues[:3])
+        print(f"  {p.value:12.6g} {p.edges:6d} {ev:>44} {p.morse_index:6d}")
+    for d in critical:
+        if not d["resolved"]:
+            print(f"  critical {param} NOT located between {d['bracket'][0]:g} and "
+                  f"{d['bracket'][1]:g}: {d['reason']}")
+            continue
+        print(f"  the helix {'loses' if d['direction'] == 'loss' else 'regains'} "
+              f"stability at {param} = {d['value']:.10g}: {d['kind']} bifurcation, "
+              f"multiplicity {d['multiplicity']} (Morse index {d['morse_before']} → "
+              f"{d['morse_after']}, {d['edges']} edges)")
+        f = d.get("fold")
+        if f:
+            dist = f"{f['distance_r0']:.3g} r0" if f["distance_r0"] is not None else \
+                f"{f['distance']:.3g}"
+            print(f"    the branch bifurcating there folds at {param} = {f['value']:.10g}"
+                  f" ({dist} from the helix): where a slightly imperfect rod jumps")
+        _print_extrapolated(d.get("extrapolated"))
+    if not critical:
+        print("  no change of the helix's Morse index in the sweep")

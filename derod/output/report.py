@@ -12,8 +12,8 @@ import numpy as np
 
 import derod
 from derod.analysis.compare import Comparison
+from derod.analysis.equilibrium import Equilibrium
 from derod.analysis.writhe import total_twist, writhe
-from derod.energy.rod_energy import end_reactions
 from derod.model.boundary import Boundary
 from derod.model.lancret import LancretHelix
 from derod.output.files import atomic_write_json
@@ -41,18 +41,21 @@ def _finite_or_none(v: float) -> float | None:
 def build_report(result: RelaxResult, comparison: Comparison | None, scene_raw: dict | None,
                  argv: list[str] | None, seed: int | None,
                  boundary: Boundary | None = None, morse_index: int | None = None,
-                 nullity: int | None = None, symmetries: tuple[str, ...] = ()) -> dict:
+                 nullity: int | None = None, symmetries: tuple[str, ...] = (),
+                 equilibrium: Equilibrium | None = None) -> dict:
     """The content of ``report.json`` (keys documented in docs/outputs.md).
 
     ``energy.total`` is the sum of its parts: bend + twist + stretch + load (the potential of
     the dead loads, −work). ``reactions`` holds what each supported end exerts on the rod
-    (force, and moment about the end node; a pin takes none), for the ends that are supported.
+    (force, and moment about the end node; a pin takes none), for the ends that are supported;
+    read from ``equilibrium`` (the final state's, :class:`derod.analysis.equilibrium.
+    Equilibrium`; default: one made here).
     """
     rod = result.rod
     reactions: dict[str, dict] = {}
     if boundary is not None and rod.is_finite() and not rod.closed:
-        with np.errstate(all="ignore"):
-            reac = end_reactions(rod, boundary)
+        eq = equilibrium if equilibrium is not None else Equilibrium(rod, boundary)
+        reac = eq.reactions
         for side, end in (("start", boundary.start), ("end", boundary.end)):
             if end.kind != "free":
                 reactions[side] = {"kind": end.kind, "force": reac[f"{side}_force"],
@@ -125,16 +128,19 @@ def write_run(out: Path, result: RelaxResult, boundary: Boundary, helix: Lancret
               argv: list[str] | None = None, seed: int | None = None,
               meshes: bool = True, tube_radius: float | None = None,
               morse_index: int | None = None, nullity: int | None = None,
-              symmetries: tuple[str, ...] = (), frames: bool = False) -> dict:
+              symmetries: tuple[str, ...] = (), frames: bool = False,
+              equilibrium: Equilibrium | None = None) -> dict:
     """Write state.npz, report.json and the meshes (and, ``frames``, the dynamics frames) of a
     finished (or failed) run.
 
     ``report["complete"]`` is false until every file is written: the report is written first
     (never lost to the meshes) saying the meshes are still missing, and again once they are
     all there, so a run whose meshes could not be written (disk full) is not reported as
-    complete."""
+    complete. ``equilibrium``: the final state's (default: one made here), which the report
+    and the meshes read their reactions and internal resultants from."""
+    eq = equilibrium if equilibrium is not None else Equilibrium(result.rod, boundary)
     report = build_report(result, comparison, scene_raw, argv, seed, boundary, morse_index,
-                          nullity, symmetries)
+                          nullity, symmetries, equilibrium=eq)
     meshes = meshes and bool(np.isfinite(result.rod.nodes).all() and np.isfinite(result.energy))
     frames = frames and meshes and bool(result.frames)
     report["complete"] = not meshes
@@ -143,7 +149,8 @@ def write_run(out: Path, result: RelaxResult, boundary: Boundary, helix: Lancret
     if meshes:
         report["files"] = [p.name for p in write_vtk(
             result.rod, out, helix, boundary, tube_radius=tube_radius,
-            field_data={"energy": result.energy, "residual": result.residual})]
+            field_data={"energy": result.energy, "residual": result.residual},
+            resultants=eq.resultants)]
         if frames:
             report["files"].append(write_frames(out, result, boundary, tube_radius).name)
         report["complete"] = True

@@ -95,14 +95,17 @@ def _closed_fields(rod: Rod) -> tuple[dict, dict]:
 
 
 def rod_fields(rod: Rod, helix: LancretHelix | None = None,
-               boundary: Boundary | None = None) -> tuple[dict, dict]:
-    """(point data, cell data) of ``rod.vtu`` (see the module docstring)."""
+               boundary: Boundary | None = None,
+               resultants: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[dict, dict]:
+    """(point data, cell data) of ``rod.vtu`` (see the module docstring). ``resultants``:
+    the internal (force, moment) if computed already (:attr:`derod.analysis.equilibrium.
+    Equilibrium.resultants`, under the same ``boundary``)."""
     if rod.closed:
         return _closed_fields(rod)
     n = rod.n_edges
     s = rod.arclength_nodes()
     d1, d2 = rod.material_frame()
-    force, moment = internal_resultants(rod, boundary)
+    force, moment = internal_resultants(rod, boundary) if resultants is None else resultants
     pd = {
         "s": s,
         "curvature": _vertex_to_node(rod.curvature()),
@@ -151,10 +154,12 @@ def rod_fields(rod: Rod, helix: LancretHelix | None = None,
 
 
 def node_fields(rod: Rod, helix: LancretHelix | None = None,
-                boundary: Boundary | None = None) -> dict[str, np.ndarray]:
+                boundary: Boundary | None = None,
+                fields: tuple[dict, dict] | None = None) -> dict[str, np.ndarray]:
     """Every field of :func:`rod_fields` as node values (cell fields averaged to the nodes):
-    what ``tube.vtu`` and ``derod show`` colour by."""
-    pd, cd = rod_fields(rod, helix, boundary)
+    what ``tube.vtu`` and ``derod show`` colour by. ``fields``: those of :func:`rod_fields`
+    if computed already."""
+    pd, cd = rod_fields(rod, helix, boundary) if fields is None else fields
     out = dict(pd)
     for k, v in cd.items():
         out.setdefault(k, 0.5 * (np.roll(v, 1, axis=0) + v) if rod.closed else edge_to_node(v))
@@ -163,7 +168,8 @@ def node_fields(rod: Rod, helix: LancretHelix | None = None,
 
 def write_vtk(rod: Rod, out_dir: str | Path, helix: LancretHelix | None = None,
               boundary: Boundary | None = None, *, tube_radius: float | None = None,
-              field_data: Mapping[str, float] | None = None) -> list[Path]:
+              field_data: Mapping[str, float] | None = None,
+              resultants: tuple[np.ndarray, np.ndarray] | None = None) -> list[Path]:
     """Write ``rod.vtu`` (centerline, one line cell per edge with the exact per-edge fields),
     ``rod.vtp`` (the same centerline as one polyline for ParaView's Tube filter, every field as
     node values), ``tube.vtu`` and, with a closed form, ``closed_form.vtu`` into ``out_dir``
@@ -172,17 +178,17 @@ def write_vtk(rod: Rod, out_dir: str | Path, helix: LancretHelix | None = None,
     ``boundary`` (default: free ends) only changes the force on clamped end edges (see
     :func:`derod.energy.resultants.internal_resultants`); ``field_data`` (e.g. energy,
     residual) goes into every file, and the derod version into an XML comment.
+    ``resultants``: as in :func:`rod_fields`. The fields are computed once for every file.
     """
     out = Path(out_dir)
     fd = dict(field_data or {})
     note = f"written by derod {derod.__version__}"
     out.mkdir(parents=True, exist_ok=True)
-    pd, cd = rod_fields(rod, helix, boundary)
-    polyline = write_polyline(out / "rod.vtp", rod.nodes, node_fields(rod, helix, boundary),
-                              fd, note, closed=rod.closed)
+    pd, cd = rod_fields(rod, helix, boundary, resultants)
+    nodal = node_fields(rod, fields=(pd, cd))
+    polyline = write_polyline(out / "rod.vtp", rod.nodes, nodal, fd, note, closed=rod.closed)
     log.info("write_vtk: %s (%d edges%s)", out, rod.n_edges, ", closed" if rod.closed else "")
     if rod.closed:
-        nodal = node_fields(rod)
         radius = scaled_radius(nodal["B"], DEFAULT_RADIUS if tube_radius is None
                                else float(tube_radius))
         tube_pd = {k: v for k, v in nodal.items() if v.ndim == 1 or k in ("d1", "d2")}
@@ -194,7 +200,6 @@ def write_vtk(rod: Rod, out_dir: str | Path, helix: LancretHelix | None = None,
     written = [write_mesh(out / "rod.vtu", centerline_mesh(rod.nodes, pd, cd), fd, note),
                polyline]
     d1, _ = rod.material_frame()
-    nodal = node_fields(rod, helix, boundary)
     r0 = DEFAULT_RADIUS if tube_radius is None else float(tube_radius)
     B = nodal["B"] if "B" in nodal else np.sqrt(nodal["B1"] * nodal["B2"])
     radius = scaled_radius(B, r0)
@@ -244,7 +249,7 @@ def write_frames(out: Path, result: RelaxResult, boundary: Boundary | None = Non
     for t, rod in result.frames:
         pd, cd = rod_fields(rod, None, boundary)
         lines.append(centerline_of(rod, None, pd, cd))
-        nodal = node_fields(rod, None, boundary)
+        nodal = node_fields(rod, fields=(pd, cd))
         B = nodal["B"] if "B" in nodal else np.sqrt(nodal["B1"] * nodal["B2"])
         tube_pd = {k: v for k, v in nodal.items() if v.ndim == 1 or k in ("d1", "d2")}
         d1 = rod.material_frame()[0]

@@ -78,8 +78,9 @@ def build(data: Mapping[str, Any], source: str, checker: Checker) -> Scene:
     start = _start(data, checker)
     solver = _solver(data, checker)
     if solver is not None and rod["edges"] is not None and solver.method == "dynamics" and \
-            solver.frame_every and solver.max_iter and \
-            (problem := frames_problem(rod["edges"], solver.max_iter, solver.frame_every)):
+            solver.frame_every and \
+            (problem := frames_problem(rod["edges"], solver.max_iter_for(),
+                                       solver.frame_every)):
         checker.add(problem)
     output = _output(data, checker, name, rod["radius"])
     if checker.problems:
@@ -602,7 +603,7 @@ def _solver(data: Mapping[str, Any], checker: Checker) -> SolverSpec:
         method=checker.choice(sv, "solver", "method", default("solver.method"), SOLVER_METHODS),
         tol=real("tol", positive=True) if sv.get("tol") is not None else None,
         rtol=real("rtol", positive=True), stall_iter=integer("stall_iter", 1),
-        max_iter=integer("max_iter", 1),
+        max_iter=integer("max_iter", 1) if sv.get("max_iter") is not None else None,
         dt=_scaled(checker, "solver.dt", real("dt", positive=True)),
         damping=real("damping", nonnegative=True),
         density=real("density", positive=True), frame_every=integer("frame_every", 0),

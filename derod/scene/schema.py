@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from derod.model.rod import DEFAULT_RADIUS
+from derod.solvers import defaults
 
 if TYPE_CHECKING:
     from derod.scene.spec import Scene
@@ -148,16 +149,19 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "tol": Key("the absolute residual tolerance", None,
                    "> 0: max |generalized force| on the free unknowns; unset: the relative "
                    "default rtol · force scale, never below 10 × the round-off floor"),
-        "rtol": Key("the relative residual tolerance", 1e-9,
+        "rtol": Key("the relative residual tolerance", defaults.RTOL,
                     "> 0: with tol unset, max |force| ≤ rtol · (B/L² + |F| + |M|/L + ∫|q| ds)"),
-        "stall_iter": Key("the stagnation window", 8,
+        "stall_iter": Key("the stagnation window", defaults.STALL_ITER,
                           "integer >= 1: stop when neither the residual nor the step has "
                           "halved in this many iterations (newton)"),
-        "max_iter": Key("the iteration limit", 100, "integer >= 1"),
-        "dt": Key("the time step", 1.0, "dynamics: > 0"),
-        "damping": Key("the damping rate", 1.0, "dynamics: >= 0 (1/time)"),
-        "density": Key("the mass per unit length", 1.0, "dynamics: > 0"),
-        "frame_every": Key("the frame interval", 0,
+        "max_iter": Key("the iteration limit", None,
+                        "integer >= 1; unset: the method's own ("
+                        + ", ".join(f"{m} {n}" for m, n in defaults.MAX_ITER.items())
+                        + "; dynamics counts time steps)"),
+        "dt": Key("the time step", defaults.DT, "dynamics: > 0"),
+        "damping": Key("the damping rate", defaults.DAMPING, "dynamics: >= 0 (1/time)"),
+        "density": Key("the mass per unit length", defaults.DENSITY, "dynamics: > 0"),
+        "frame_every": Key("the frame interval", defaults.FRAME_EVERY,
                            "dynamics: record every k-th step (0: none)"),
     },
     "output": {

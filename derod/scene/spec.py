@@ -10,6 +10,7 @@ import numpy as np
 
 from derod.model.summary import span
 from derod.scene.schema import midpoints
+from derod.solvers.defaults import max_iter_for
 
 
 @dataclass(frozen=True, eq=False)
@@ -93,22 +94,33 @@ class StartSpec:
 
 @dataclass(frozen=True)
 class SolverSpec:
+    """[solver]. Every call of a solver on a scene takes its options from :meth:`options`."""
+
     method: str
     tol: float | None  # absolute; None: the relative default (rtol)
     rtol: float
     stall_iter: int
-    max_iter: int
+    max_iter: int | None  # None: the default of the method run (derod.solvers.defaults)
     dt: float
     damping: float
     density: float
     frame_every: int
 
-    def options(self) -> dict:
-        """Keyword options of :func:`derod.relax` for this method."""
-        opts = {"tol": self.tol, "rtol": self.rtol, "max_iter": self.max_iter}
-        if self.method == "newton":
+    def max_iter_for(self, method: str | None = None) -> int:
+        """The iteration limit of ``method`` (default: the scene's): max_iter if the scene
+        gives it, else that method's default (:data:`derod.solvers.defaults.MAX_ITER`)."""
+        return max_iter_for(self.method if method is None else method, self.max_iter)
+
+    def options(self, method: str | None = None) -> dict:
+        """Keyword options of :func:`derod.relax` for ``method`` (default: the scene's; a
+        stability study runs ``"newton"`` whatever the scene's method): tol, rtol and the
+        iteration limit of that method; newton also stall_iter, dynamics dt, damping,
+        density and frame_every."""
+        method = self.method if method is None else method
+        opts = {"tol": self.tol, "rtol": self.rtol, "max_iter": self.max_iter_for(method)}
+        if method == "newton":
             opts["stall_iter"] = self.stall_iter
-        if self.method == "dynamics":
+        if method == "dynamics":
             opts.update(dt=self.dt, damping=self.damping, density=self.density,
                         frame_every=self.frame_every)
         return opts

@@ -30,7 +30,8 @@ from derod.kernels.ldlt import band_ldlt_inertia
 from derod.model.boundary import Boundary
 from derod.model.rod import Rod
 from derod.solvers.callback import Callback, Iterate, StopRequested, notify
-from derod.solvers.problem import DEFAULT_RTOL, Problem, finite, roundoff_floor
+from derod.solvers.defaults import DAMPING, DENSITY, DT, FRAME_EVERY, MAX_ITER, RTOL
+from derod.solvers.problem import Problem, finite, roundoff_floor
 from derod.solvers.result import RelaxResult, Status
 
 
@@ -56,16 +57,16 @@ def dynamics(
     rod: Rod,
     boundary: Boundary,
     tol: float | None = None,
-    max_iter: int = 10000,
-    dt: float = 1.0,
-    damping: float = 1.0,
-    density: float = 1.0,
+    max_iter: int = MAX_ITER["dynamics"],
+    dt: float = DT,
+    damping: float = DAMPING,
+    density: float = DENSITY,
     rot_inertia: float | None = None,
-    frame_every: int = 0,
+    frame_every: int = FRAME_EVERY,
     callback: Callback | None = None,
     max_inner: int = 30,
     max_halvings: int = 12,
-    rtol: float = DEFAULT_RTOL,
+    rtol: float = RTOL,
     adapt_dt: bool = True,
     dt_max: float | None = None,
     check_start: bool = True,

@@ -17,7 +17,8 @@ from derod.energy.banded import cholesky_solve, shift_band
 from derod.model.boundary import Boundary
 from derod.model.rod import Rod
 from derod.solvers.callback import Callback, Iterate, StopRequested, notify
-from derod.solvers.problem import DEFAULT_RTOL, Problem, finite
+from derod.solvers.defaults import MAX_ITER, RTOL
+from derod.solvers.problem import Problem, finite
 from derod.solvers.result import RelaxResult, Status
 
 ZERO_MODE_SHIFT = 1e3 * float(np.finfo(float).eps)
@@ -86,10 +87,10 @@ def minimize(
     rod: Rod,
     boundary: Boundary,
     tol: float | None = None,
-    max_iter: int = 200,
+    max_iter: int = MAX_ITER["minimize"],
     callback: Callback | None = None,
     max_backtracks: int = 50,
-    rtol: float = DEFAULT_RTOL,
+    rtol: float = RTOL,
 ) -> RelaxResult:
     """Descend the energy to a local minimum; ``tol`` bounds max |free generalized force|
     (None: the relative default of :func:`derod.solvers.problem.resolve_tol`)."""

@@ -49,8 +49,7 @@ def convergence_study(scene: Scene, factors: tuple[int, ...] = (1, 2, 4)) -> Con
     for n in ns:
         sc = scene_from_dict(scene.raw, scene.source, overrides={"rod.edges": n})
         su = setup(sc)
-        res = relax(su.rod, su.boundary, "newton", tol=sc.solver.tol,
-                    max_iter=sc.solver.max_iter)
+        res = relax(su.rod, su.boundary, "newton", **sc.solver.options("newton"))
         if not res.accepted:
             return ConvergenceStudy(done, rows, observed_orders(done, rows),
                                     failed=f"N={n} did not converge: {res.message}")

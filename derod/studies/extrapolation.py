@@ -37,6 +37,7 @@ def extrapolate_crossing(scene: Scene, param: str, points: Sequence[StudyPoint],
     if brackets:
         sc = scene_from_dict(scene.raw, scene.source, overrides={"start.perturbation": 0.0})
         fam = scene_family(sc, param, max_value=max(b.value for _, b in brackets))
+        newton = scene.solver.options("newton")
         for factor in (2, 4):
             n = factor * crossing.edges
             found = None
@@ -44,11 +45,11 @@ def extrapolate_crossing(scene: Scene, param: str, points: Sequence[StudyPoint],
             for a, b in brackets:
                 for v in (a.value, b.value):
                     if v not in at:
-                        at[v] = point(fam, v, k=4, edges=n, tol=scene.solver.tol, **opts)
+                        at[v] = point(fam, v, k=4, edges=n, solver=newton, **opts)
                         if callback is not None:
                             callback(None)
                 ends = [at[a.value], at[b.value]]
-                found = next((c for c in locate_crossings(fam, ends, tol=scene.solver.tol,
+                found = next((c for c in locate_crossings(fam, ends, solver=newton,
                                                           name=param, callback=callback,
                                                           **opts)
                               if c.resolved and (c.morse_before, c.morse_after) ==

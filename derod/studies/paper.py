@@ -195,8 +195,8 @@ def run_case(case: PaperCase, edges: int = 1000, callback: Callback | None = Non
     table = closed_form_table(su.helix)
     turns = count_turns(su.helix)
     t2 = time.perf_counter()
-    result = relax(su.start, su.boundary, "newton", tol=scene.solver.tol,
-                   max_iter=scene.solver.max_iter, callback=callback)
+    result = relax(su.start, su.boundary, "newton", callback=callback,
+                   **scene.solver.options("newton"))
     t3 = time.perf_counter()
     if np.isfinite(result.rod.nodes).all():
         errors = compare(result.rod, su.helix, su.boundary).errors

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from derod.analysis.compare import Comparison, compare
-from derod.analysis.spectrum import morse_index
+from derod.analysis.equilibrium import Equilibrium
 from derod.model.rod import Rod
 from derod.scene.setup import Setup, setup
 from derod.scene.spec import Scene
@@ -19,12 +19,15 @@ from derod.solvers.result import RelaxResult
 
 @dataclass(frozen=True)
 class RelaxRun:
-    """The set-up of a scene, the solver's result from its start, and the comparison with the
-    closed form (None without ``[lancret]``)."""
+    """The set-up of a scene, the solver's result from its start, what is known at its final
+    state (reactions, resultants, Morse index: each computed once, for the report, the VTK
+    files and the comparison) and the comparison with the closed form (None without
+    ``[lancret]``)."""
 
     setup: Setup
     result: RelaxResult
     comparison: Comparison | None
+    equilibrium: Equilibrium | None = None
     morse_index: int | None = None  # negative directions of the Hessian (None: not accepted)
     nullity: int | None = None  # zero modes from symmetry, not counted in morse_index
     symmetries: tuple[str, ...] = ()
@@ -37,14 +40,15 @@ def relax_scene(scene: Scene, start: Rod | None = None,
     su = setup(scene) if su is None else su
     result = relax(su.start if start is None else start, su.boundary, scene.solver.method,
                    callback=callback, **scene.solver.options())
+    eq = Equilibrium(result.rod, su.boundary)
     comparison = None
     # a state that overflowed (finite coordinates, infinite energy) has nothing to compare
     if su.helix is not None and result.rod.is_finite() and np.isfinite(result.energy):
-        comparison = compare(result.rod, su.helix, su.boundary)
+        comparison = compare(result.rod, su.helix, su.boundary, reactions=eq.reactions)
     if not result.accepted:
-        return RelaxRun(setup=su, result=result, comparison=comparison)
+        return RelaxRun(setup=su, result=result, comparison=comparison, equilibrium=eq)
     # O(N): the inertia of the banded Hessian (Sylvester, LDLᵀ) on the complement of the
     # symmetry zero modes
-    ix = morse_index(result.rod, su.boundary, mass_weighted=False)
-    return RelaxRun(setup=su, result=result, comparison=comparison, morse_index=ix.morse_index,
-                    nullity=ix.nullity, symmetries=ix.symmetries)
+    ix = eq.morse
+    return RelaxRun(setup=su, result=result, comparison=comparison, equilibrium=eq,
+                    morse_index=ix.morse_index, nullity=ix.nullity, symmetries=ix.symmetries)

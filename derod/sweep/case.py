@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import itertools
 import os
 import socket
 import time
@@ -17,14 +16,10 @@ import numpy as np
 from derod import __version__
 from derod.output.files import to_jsonable
 from derod.scene import (
-    Scene,
     scene_from_dict,
 )
 from derod.solvers.result import CONVERGED, ERROR, FAILED
 from derod.sweep.spec import BLAS_ENV
-
-#: the keys of a stability record's "sweep" table
-SWEEP_FIELDS = ("values", "edges", "morse_index", "lowest_eigenvalue", "nullity", "converged")
 
 # --------------------------------------------------------------------------------------------
 # one case (runs on a worker)
@@ -63,12 +58,11 @@ def run_case(task: Mapping[str, Any]) -> dict:
 
 
 def _compute(task: Mapping[str, Any]) -> dict:
-    from derod.analysis.spectrum import spectrum
+    from derod.analysis.equilibrium import Equilibrium
     from derod.output.report import build_report
     from derod.output.rod_vtk import write_vtk
     from derod.output.state import load_start, save_state
     from derod.scene.setup import setup
-    from derod.solvers.relax import relax
     from derod.studies.relax_run import relax_scene
 
     scene = scene_from_dict(task["scene"], task["source"])
@@ -79,175 +73,63 @@ def _compute(task: Mapping[str, Any]) -> dict:
     if scene.start.state is not None:  # a start, not a scene: stiffness stays the case's
         start = load_start(scene.start.state, su.rod)
     status, message = CONVERGED, ""
-    eq_rod = None
+    eq = None  # the final state (derod.analysis.equilibrium), read by every output below
     if "relax" in run:
         run_ = relax_scene(scene, start, su=su)
         result = run_.result
+        eq = run_.equilibrium
         report = build_report(result, run_.comparison, None, None, scene.start.seed,
-                              su.boundary)
+                              su.boundary, equilibrium=eq)
         report.pop("provenance", None)
         out.update(report)
         if not result.accepted:
             status = FAILED
         message = result.message
-        eq_rod = result.rod
     if "stability" in run:
+        from derod.studies.stability import (
+            at_equilibrium,
+            first_critical,
+            relax_equilibrium,
+            relax_record,
+            stability_sweep,
+        )
+
         opts = task["stability"] or {}
         st: dict[str, Any] = {}
-        if eq_rod is None:
-            res = relax(start if start is not None else su.rod, su.boundary, "newton",
-                        tol=scene.solver.tol, max_iter=scene.solver.max_iter)
-            st["relax_status"] = res.outcome
-            st["relax_iterations"] = res.iterations
-            st["relax_residual"] = res.residual
+        if eq is None:
+            res = relax_equilibrium(scene, su, start)
+            st.update(relax_record(res))
             if not res.accepted:
                 status = FAILED
             message = res.message
-            eq_rod = res.rod
+            eq = Equilibrium(res.rod, su.boundary)
         t1 = time.perf_counter()
         mw = bool(opts.get("mass_weighted", True))
         k = int(opts.get("modes", 4))
-        if np.isfinite(eq_rod.nodes).all():
-            sp = spectrum(eq_rod, su.boundary, k=k, mass_weighted=mw,
-                          density=scene.solver.density, vectors=False, warn=False)
-            st.update(eigenvalues=sp.eigenvalues, morse_index=sp.morse_index,
-                      negative_eigenvalues=sp.negative_eigenvalues,
-                      inertia_consistent=sp.inertia_consistent, singular=sp.singular,
-                      nullity=sp.nullity, symmetries=list(sp.symmetries),
-                      residual=sp.residual, equilibrium=sp.equilibrium, stable=sp.stable)
-        else:
-            st.update(eigenvalues=None, morse_index=None, equilibrium=False, stable=False)
-        st["mass_weighted"] = mw
-        st["edges"] = eq_rod.n_edges
+        st.update(at_equilibrium(scene, eq, k, mw)[1])
         if opts.get("critical"):
-            crit = _critical(scene, opts["critical"], k, mw, su.helix)
-            note = crit.pop("_message")
-            st.update(crit)
+            crit = opts["critical"]
+            values = [float(v) for v in crit["values"]]
+            study = stability_sweep(scene, crit["param"], values, k=k, mass_weighted=mw,
+                                    extrapolate=bool(crit.get("extrapolate")),
+                                    first_only=not crit.get("all"), helix=su.helix)
+            first, note = first_critical(study, values)
+            st.update(first, sweep=study["sweep"], crossings=study["critical"])
             message = note if status == CONVERGED or not message else f"{message}; {note}"
         st["wall_s"] = time.perf_counter() - t1
         out["stability"] = st
-    if task.get("mesh_dir") and eq_rod is not None:
+    if task.get("mesh_dir") and eq is not None:
         from derod.sweep.store import mesh_folder
 
         d = Path(task["mesh_dir"]) / mesh_folder(task.get("params") or {}, task["case_id"])
         d.mkdir(parents=True, exist_ok=True)
-        save_state(d / "state.npz", eq_rod, su.boundary, scene.raw, status)
-        if np.isfinite(eq_rod.nodes).all():
-            write_vtk(eq_rod, d, su.helix, su.boundary, tube_radius=scene.output.tube_radius)
+        save_state(d / "state.npz", eq.rod, su.boundary, scene.raw, status)
+        if np.isfinite(eq.rod.nodes).all():
+            write_vtk(eq.rod, d, su.helix, su.boundary, tube_radius=scene.output.tube_radius,
+                      resultants=eq.resultants)
         out["files"] = str(d)
     out["status"] = status
     out["message"] = message
-    return out
-
-
-def _critical(scene: Scene, opts: Mapping[str, Any], k: int, mw: bool, helix=None) -> dict:
-    """critical.sweep along the parameter, then the first (or every) Morse-index change
-    (``helix``: the scene's closed form, if set up already)."""
-    from derod.analysis.critical import locate_crossings, sweep
-    from derod.scene.family import scene_family
-
-    param = opts["param"]
-    values = [float(v) for v in opts["values"]]
-    from derod.studies.helix_stability import on_helix
-
-    if on_helix(scene):
-        return _helix_critical(scene, param, values, opts, k, mw, helix)
-    sopts = {"mass_weighted": mw, "density": scene.solver.density}
-    sopts_spectrum = dict(sopts)
-    family = scene_family(scene, param, max_value=max(values), helix=helix)
-    sopts = {**sopts, "tol": scene.solver.tol}
-    pts = sweep(family, values, k=k, **sopts)
-    good = [p for p in pts if p.converged]
-    pairs = [(a, b) for a, b in itertools.pairwise(good) if a.morse_index != b.morse_index]
-    out: dict[str, Any] = {
-        "critical_param": param,
-        "sweep": {"values": [p.value for p in pts], "edges": [p.edges for p in pts],
-                  "morse_index": [p.morse_index for p in pts],
-                  "lowest_eigenvalue": [float(p.eigenvalues[0]) for p in pts],
-                  "nullity": [p.nullity for p in pts],
-                  "converged": [p.converged for p in pts]},
-        "critical": None, "critical_bracket": None, "critical_resolved": None,
-        "critical_edges": None, "critical_direction": None, "critical_morse": None,
-        "critical_sweep_bracket": None,
-    }
-    if not pairs:
-        out["_message"] = (f"no change of the Morse index for {param} in "
-                           f"[{values[0]:g}, {values[-1]:g}]")
-        return out
-    a, b = pairs[0]
-    out["critical_sweep_bracket"] = [a.value, b.value]
-    crossings = locate_crossings(family, pts, name=param,
-                                 first_only=not opts.get("all"), **sopts)
-    extrap = {}
-    if opts.get("extrapolate"):
-        from derod.studies.extrapolation import extrapolate_crossing
-
-        extrap = {id(c): extrapolate_crossing(scene, param, pts, c, sopts_spectrum)
-                  for c in crossings}
-    if opts.get("all"):
-        out["crossings"] = [c.as_dict() | ({"extrapolated": extrap[id(c)]} if extrap else {})
-                            for c in crossings]
-    # the first crossing (it may lie up to one sample spacing past the first bracket: the
-    # branch followed from a folds just past b, see locate_crossings)
-    first = crossings[0] if crossings else None
-    if first is None:
-        out["_message"] = (f"the Morse index changes between {param} = {a.value:g} and "
-                           f"{b.value:g} but the crossing could not be located")
-        return out
-    out.update(critical=first.value, critical_bracket=list(first.bracket),
-               critical_resolved=first.resolved, critical_edges=first.edges,
-               critical_direction=first.direction,
-               critical_morse=[first.morse_before, first.morse_after],
-               critical_kind=first.kind, critical_multiplicity=first.multiplicity,
-               critical_reason=first.reason, critical_followed_from=first.followed_from)
-    if extrap:
-        out["critical_extrapolated"] = extrap[id(first)]
-    note = f" ({first.kind})" if first.resolved else f" (not located: {first.reason})"
-    out["_message"] = f"first critical {param} = {first.value:.8g}{note}"
-    return out
-
-
-def _helix_critical(scene: Scene, param: str, values: list[float], opts: Mapping[str, Any],
-                    k: int, mw: bool, helix=None) -> dict:
-    """The helix's own critical points (the study ``derod stability --sweep`` runs,
-    :func:`derod.studies.helix_stability.helix_study`): ``crossings`` lists them all, the
-    ``critical_*`` keys describe the first, ``critical_fold`` the fold of the branch that
-    bifurcates there (where a slightly imperfect rod jumps)."""
-    from derod.studies.helix_stability import helix_study
-
-    st = helix_study(scene, param, values, k=k, mass_weighted=mw,
-                     extrapolate=bool(opts.get("extrapolate")), helix=helix,
-                     first_only=not opts.get("all"))
-    st.pop("points"), st.pop("crossings")
-    crit = st["critical"]
-    out: dict[str, Any] = {
-        "critical_param": param, "critical_method": "helix",
-        "sweep": {key: st["sweep"][key] for key in SWEEP_FIELDS},
-        "critical": None, "critical_bracket": None, "critical_resolved": None,
-        "critical_edges": None, "critical_direction": None, "critical_morse": None,
-        "critical_sweep_bracket": None, "crossings": crit,
-    }
-    if not crit:
-        out["_message"] = (f"no change of the helix's Morse index for {param} in "
-                           f"[{values[0]:g}, {values[-1]:g}]")
-        return out
-    first = crit[0]
-    out.update(critical=first["value"] if first["resolved"] else None,
-               critical_bracket=first["bracket"], critical_resolved=first["resolved"],
-               critical_edges=first["edges"], critical_direction=first["direction"],
-               critical_morse=[first["morse_before"], first["morse_after"]],
-               critical_kind=first["kind"], critical_multiplicity=first["multiplicity"],
-               critical_reason=first["reason"], critical_sweep_bracket=first["bracket"],
-               critical_fold=first.get("fold"))
-    if "extrapolated" in first:
-        out["critical_extrapolated"] = first["extrapolated"]
-    if first["resolved"]:
-        fold = first.get("fold")
-        tail = (f"; the bifurcating branch folds at {fold['value']:.8g}" if fold else "")
-        out["_message"] = (f"first critical {param} = {first['value']:.8g} (the helix loses "
-                           f"stability: {first['kind']}){tail}")
-    else:
-        out["_message"] = f"first critical {param} not located: {first['reason']}"
     return out
 
 
