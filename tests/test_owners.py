@@ -214,3 +214,37 @@ def test_the_same_study_through_the_cli_and_a_sweep_gives_the_same_values_and_ke
     assert c["resolved"] and 26.0 < c["value"] < 30.0
     assert st["critical"] == c["value"] and st["critical_kind"] == c["kind"]
     assert st["critical_method"] == cli["method"] == "helix"
+
+
+# --------------------------------------------------------------------------------------------
+# the post-solve equilibrium
+
+
+def test_a_relax_run_evaluates_reactions_and_resultants_once(monkeypatch, tmp_path):
+    """After a solve, the report, the comparison and every VTK file read one Equilibrium:
+    one end_reactions and one internal_resultants for all of them (write_vtk used to
+    evaluate the resultants twice, the report and the comparison the reactions twice)."""
+    import derod.analysis.compare as compare
+    import derod.analysis.equilibrium as equilibrium
+    import derod.output.rod_vtk as rod_vtk
+    from derod.output.report import write_run
+    from derod.scene import load_scene
+    from derod.studies.relax_run import relax_scene
+
+    counts = {"end_reactions": 0, "internal_resultants": 0}
+    for module, name in ((equilibrium, "end_reactions"), (equilibrium, "internal_resultants"),
+                         (compare, "end_reactions"), (rod_vtk, "internal_resultants")):
+        real = getattr(module, name)
+
+        def spy(*a, _real=real, _name=name, **kw):
+            counts[_name] += 1
+            return _real(*a, **kw)
+
+        monkeypatch.setattr(module, name, spy)
+    sc = load_scene("fig1b", {"rod.edges": 30, "start.perturbation": 0.0})
+    run = relax_scene(sc)
+    write_run(tmp_path, run.result, run.setup.boundary, run.setup.helix, run.comparison,
+              sc.raw, ["derod"], 0, equilibrium=run.equilibrium)
+    assert (tmp_path / "tube.vtu").is_file() and (tmp_path / "rod.vtp").is_file()
+    assert counts == {"end_reactions": 1, "internal_resultants": 1}
+    assert run.equilibrium.morse.morse_index == run.morse_index
