@@ -248,3 +248,19 @@ def test_a_relax_run_evaluates_reactions_and_resultants_once(monkeypatch, tmp_pa
     assert (tmp_path / "tube.vtu").is_file() and (tmp_path / "rod.vtp").is_file()
     assert counts == {"end_reactions": 1, "internal_resultants": 1}
     assert run.equilibrium.morse.morse_index == run.morse_index
+
+
+# --------------------------------------------------------------------------------------------
+# module sizes
+
+
+MAX_MODULE_LINES = 600
+#: modules over the limit that another branch owns (split there)
+OVER_LIMIT_ELSEWHERE = {"model/lancret.py"}
+
+
+def test_no_module_is_over_600_lines():
+    """Modules hold one thing each: none over MAX_MODULE_LINES lines."""
+    big = {rel: n for rel, p in _modules()
+           if (n := len(p.read_text(encoding="utf-8").splitlines())) > MAX_MODULE_LINES}
+    assert set(big) <= OVER_LIMIT_ELSEWHERE, big

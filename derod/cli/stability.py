@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from derod.analysis.branch_parameter import LoadParameter
 from derod.analysis.continuation import continue_branch
 from derod.analysis.equilibrium import Equilibrium
 from derod.analysis.spectrum import dynamic_confirmation
@@ -170,9 +171,7 @@ def _continue(scene, args, out: Path, param: str, lo: float, hi: float,
     atomic_write_json(out / "stability.json", report)
     plot_continuation(out / "continuation.png", param, c.points, transverse, c.critical,
                       title=scene.title)
-    from derod.analysis.continuation import _Loaded  # the boundary at a parameter value
-
-    loaded = _Loaded(su.rod, su.boundary, CONTINUABLE[param], direction)
+    loaded = LoadParameter(su.rod, su.boundary, CONTINUABLE[param], direction)
     for b in sorted({p.branch for p in c.points}):
         last = [p for p in c.points if p.branch == b][-1]
         # the fields of rod.vtu, with the loads at the branch end's parameter value
@@ -276,7 +275,9 @@ def _progress(bar, on_point, p) -> None:
 
 def _single(scene, args, out: Path, mw: bool, stop: SolverInterrupt | None = None) -> int:
     su = setup(scene)
-    start = load_start(scene.start.state, su.rod) if scene.start.state is not None else None
+    # the unperturbed rod (start.perturbation is 0 unless --set), or the saved start.state
+    start = load_start(scene.start.state, su.rod) if scene.start.state is not None \
+        else su.start
     res = relax_equilibrium(scene, su, start, None if stop is None else stop.wrap(None))
     if stop is not None and stop.requested:  # a signal: the relaxed state so far, no spectrum
         with deferred_signals():

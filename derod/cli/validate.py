@@ -75,7 +75,7 @@ def summary(scene: Scene) -> str:
 
 def run(args: argparse.Namespace) -> int:
     if args.keys:
-        from derod.scene.build import PROFILE_GRID
+        from derod.scene.stiffness import PROFILE_GRID
 
         print(describe())
         print(f"\n\"> 0 everywhere\": an expression profile is checked finite and > 0 at the edge "

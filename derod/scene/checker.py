@@ -15,7 +15,15 @@ import numpy as np
 from derod.errors import DerodError, ExpressionError
 from derod.output.files import open_regular_file
 from derod.scene.expressions import parse_expression
-from derod.scene.schema import ALL_KEYS, ARRAY_SUFFIXES, MISSING, SCHEMA, midpoints
+from derod.scene.schema import (
+    ALL_KEYS,
+    ARRAY_SUFFIXES,
+    MISSING,
+    SCALE_MAX,
+    SCALE_MIN,
+    SCHEMA,
+    midpoints,
+)
 
 
 def show(value: object, limit: int = 60) -> str:
@@ -377,3 +385,10 @@ class Checker:
             return None
         return arr
 
+
+def scaled(checker: Checker, name: str, value: float | None) -> float | None:
+    """``value`` if it lies in [SCALE_MIN, SCALE_MAX] (else reported)."""
+    if value is not None and not (SCALE_MIN <= value <= SCALE_MAX):
+        checker.add(f"{name}: must be between {SCALE_MIN:g} and {SCALE_MAX:g}, got {show(value)}")
+        return None
+    return value
