@@ -31,6 +31,7 @@ from derod.output.report import write_run
 from derod.output.state import StateFile, load_start, read_state
 from derod.scene import load_scene, parse_override
 from derod.scene.setup import setup
+from derod.solvers.defaults import MAX_ITER, RTOL
 from derod.solvers.interrupt import Interrupted, SolverInterrupt, deferred_sigint
 from derod.solvers.result import CONVERGED, INTERRUPTED, RelaxResult, Status
 from derod.studies.convergence import check_convergence_scene, convergence_study
@@ -53,8 +54,10 @@ def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--tol", type=positive_float,
                    help="absolute residual tolerance (solver.tol; default: relative, --rtol)")
     p.add_argument("--rtol", type=positive_float,
-                   help="relative residual tolerance (solver.rtol, default 1e-9)")
-    p.add_argument("--max-iter", type=int, help="iteration limit (solver.max_iter)")
+                   help=f"relative residual tolerance (solver.rtol, default {RTOL:g})")
+    p.add_argument("--max-iter", type=int,
+                   help="iteration limit (solver.max_iter; default the method's own: "
+                        + ", ".join(f"{m} {n}" for m, n in MAX_ITER.items()) + ")")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override any scene key, e.g. --set lancret.M3=0.06 (repeatable)")
     p.add_argument("--start", type=Path, metavar="STATE.npz",

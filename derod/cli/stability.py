@@ -35,6 +35,7 @@ from derod.output.vtk import mode_meshes, write_mesh, write_series
 from derod.scene import load_scene, parse_override
 from derod.scene.family import SWEEPABLE
 from derod.scene.setup import setup
+from derod.solvers.defaults import RTOL
 from derod.solvers.interrupt import Interrupted, SolverInterrupt, deferred_signals
 from derod.solvers.result import CONVERGED, DONE, INTERRUPTED
 from derod.studies.stability import (
@@ -67,7 +68,7 @@ def add_args(p: argparse.ArgumentParser) -> None:
                    help="absolute residual tolerance of every equilibrium (solver.tol; "
                         "default: relative, --rtol)")
     p.add_argument("--rtol", type=positive_float,
-                   help="relative residual tolerance (solver.rtol, default 1e-9)")
+                   help=f"relative residual tolerance (solver.rtol, default {RTOL:g})")
     p.add_argument("--extrapolate", action="store_true",
                    help="with --sweep: locate every critical value again at h/2 and h/4 (twice "
                         "and four times the edges) and report the observed order and the "
