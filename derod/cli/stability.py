@@ -40,6 +40,7 @@ from derod.solvers.interrupt import Interrupted, SolverInterrupt, deferred_signa
 from derod.solvers.result import CONVERGED, DONE, INTERRUPTED
 from derod.studies.stability import (
     at_equilibrium,
+    continuation_record,
     helix_record,
     relax_equilibrium,
     relax_record,
@@ -153,22 +154,9 @@ def _continue(scene, args, out: Path, param: str, lo: float, hi: float,
                         direction=direction, callback=lambda p: _progress(bar, on_point, p),
                         tol=newton["tol"], rtol=newton["rtol"])
     bar.close()
-    x0 = su.rod.nodes
-    transverse = [float(np.max(np.linalg.norm(p.rod.nodes - x0, axis=1))) for p in c.points]
-    report = {
-        "scene": scene.name, "status": c.status, "message": c.message,
-        "continuation": {
-            "param": param, "values": [p.param for p in c.points],
-            "branch": [p.branch for p in c.points],
-            "lowest_eigenvalue": [float(p.eigenvalues[0]) for p in c.points],
-            "eigenvalues": [p.eigenvalues for p in c.points],
-            "morse_index": [p.morse_index for p in c.points],
-            "nullity": [p.neutral for p in c.points],
-            "tangent_param": [p.tangent_param for p in c.points],
-            "max_displacement": transverse,
-        },
-        "critical": c.critical, "provenance": provenance(scene.raw, None, None),
-    }
+    report = {"scene": scene.name, **continuation_record(param, c, su.rod),
+              "provenance": provenance(scene.raw, None, None)}
+    transverse = report["continuation"]["max_displacement"]
     atomic_write_json(out / "stability.json", report)
     plot_continuation(out / "continuation.png", param, c.points, transverse, c.critical,
                       title=scene.title)

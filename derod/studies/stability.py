@@ -6,6 +6,7 @@ keys.
   options for newton) and :func:`stability_record` (the spectrum: eigenvalues, Morse index,
   nullity, symmetries, whether stable), plus, for a scene on its closed-form helix,
   :func:`helix_record` (the spectrum of the sampled closed form itself).
+- Along a branch: :func:`continuation_record`, the keys of a continuation.
 - Along a parameter: :func:`stability_sweep`, the helix's own critical points for a scene on
   its closed form (:func:`derod.studies.helix_stability.helix_study`), else the Morse-index
   changes of the branch Newton finds (:func:`derod.analysis.critical.locate_crossings`);
@@ -21,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from derod.analysis.continuation import Continuation
 from derod.analysis.critical import locate_crossings, sweep
 from derod.analysis.equilibrium import Equilibrium
 from derod.analysis.spectrum import Spectrum
@@ -96,6 +98,28 @@ def helix_record(scene: Scene, su: Setup, k: int, mass_weighted: bool = True) ->
     return {"eigenvalues": hp.eigenvalues, "morse_index": hp.morse_index,
             "stable": hp.morse_index == 0 and not hp.singular,
             "closed_form_residual": hp.residual}
+
+
+def continuation_record(param: str, c: Continuation, start: Rod) -> dict[str, Any]:
+    """The keys of a continuation (``derod stability --continue``): its status and message,
+    the table of its points ("continuation", with each point's largest displacement from
+    ``start``) and its critical points."""
+    x0 = start.nodes
+    return {
+        "status": c.status, "message": c.message,
+        "continuation": {
+            "param": param, "values": [p.param for p in c.points],
+            "branch": [p.branch for p in c.points],
+            "lowest_eigenvalue": [float(p.eigenvalues[0]) for p in c.points],
+            "eigenvalues": [p.eigenvalues for p in c.points],
+            "morse_index": [p.morse_index for p in c.points],
+            "nullity": [p.neutral for p in c.points],
+            "tangent_param": [p.tangent_param for p in c.points],
+            "max_displacement": [float(np.max(np.linalg.norm(p.rod.nodes - x0, axis=1)))
+                                 for p in c.points],
+        },
+        "critical": c.critical,
+    }
 
 
 def stability_sweep(scene: Scene, param: str, values: Sequence[float], k: int = 4,
