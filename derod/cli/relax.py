@@ -31,8 +31,9 @@ from derod.output.report import write_run
 from derod.output.state import StateFile, load_start, read_state
 from derod.scene import load_scene, parse_override
 from derod.scene.setup import setup
+from derod.solvers.defaults import MAX_ITER, RTOL
 from derod.solvers.interrupt import Interrupted, SolverInterrupt, deferred_sigint
-from derod.solvers.result import RelaxResult, Status
+from derod.solvers.result import CONVERGED, INTERRUPTED, RelaxResult, Status
 from derod.studies.convergence import check_convergence_scene, convergence_study
 from derod.studies.relax_run import relax_scene
 
@@ -53,8 +54,10 @@ def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--tol", type=positive_float,
                    help="absolute residual tolerance (solver.tol; default: relative, --rtol)")
     p.add_argument("--rtol", type=positive_float,
-                   help="relative residual tolerance (solver.rtol, default 1e-9)")
-    p.add_argument("--max-iter", type=int, help="iteration limit (solver.max_iter)")
+                   help=f"relative residual tolerance (solver.rtol, default {RTOL:g})")
+    p.add_argument("--max-iter", type=int,
+                   help="iteration limit (solver.max_iter; default the method's own: "
+                        + ", ".join(f"{m} {n}" for m, n in MAX_ITER.items()) + ")")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override any scene key, e.g. --set lancret.M3=0.06 (repeatable)")
     p.add_argument("--start", type=Path, metavar="STATE.npz",
@@ -123,7 +126,7 @@ def run(args) -> int:
         return exc.exit_status
     if not args.quiet:
         _print_summary(scene, report, out)
-    if report["status"] == "interrupted":
+    if report["status"] == INTERRUPTED:
         state = out / "state.npz"
         print(f"derod: interrupted after {report['iterations']} iterations; the last state is "
               f"in {state} (resume with --start {state}, and --force or another --out)",
@@ -157,9 +160,10 @@ def _warm_up(args, quiet: bool) -> None:
 def _solve_and_write(args, scene, su, start, out: Path) -> tuple[dict, RelaxResult, int]:
     """Relax under :class:`SolverInterrupt` and write the results with signals deferred;
     (report, result, the exit status if the run was interrupted: 128 + the signal)."""
+    opts = scene.solver.options()
     with deferred_sigint():
         with SolverInterrupt() as stop, progress_callback(
-                f"{scene.name} {scene.solver.method}", scene.solver.max_iter, scene.solver.tol,
+                f"{scene.name} {scene.solver.method}", opts["max_iter"], opts["tol"],
                 disable=args.quiet) as cb:
             run_ = relax_scene(scene, start, callback=stop.wrap(cb), su=su)
         result = run_.result
@@ -171,7 +175,8 @@ def _solve_and_write(args, scene, su, start, out: Path) -> tuple[dict, RelaxResu
                                argv, scene.start.seed, meshes=sane and not args.no_meshes,
                                tube_radius=scene.output.tube_radius,
                                morse_index=run_.morse_index, nullity=run_.nullity,
-                               symmetries=run_.symmetries, frames=True)
+                               symmetries=run_.symmetries, frames=True,
+                               equilibrium=run_.equilibrium)
     return report, result, stop.exit_status()
 
 
@@ -181,7 +186,7 @@ def _print_summary(scene, report: dict, out: Path) -> None:
     print(f"  {report['method']}: {report['status']} after {report['iterations']} iterations, "
           f"residual {report['residual']:.2e} (relative {report['residual_relative']:.1e}), "
           f"{report['wall_s']:.2f} s, {report['edges']} edges")
-    if report["status"] != "converged" or report.get("limited_by") or \
+    if report["status"] != CONVERGED or report.get("limited_by") or \
             report.get("self_intersecting") or report.get("self_passages") or \
             report.get("left_start_equilibrium"):
         print(f"  {report['message']}")
