@@ -49,271 +49,29 @@ tan(alpha) = (K + K0)/(T + T0) = K/m3 (Eq. tanalfa_ic), M = (m3 / cos(alpha)) a:
 moment of the straight rod with M3 replaced by m3; M = 0 when K0 = kF(0) B(0) (unstressed).
 """
 
+
 from __future__ import annotations
 
 from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.integrate import quad
 
 from derod.errors import DerodError
-from derod.kernels.closed_form import node_values, primitive_values, turn_partials
+from derod.model.lancret_quadrature import (
+    _CELL_ANGLE,
+    MAX_STEPS,
+    _Primitive,
+    _StepLimit,
+    _Turn,
+)
+from derod.model.lancret_stiffness import Stiffness, _real, _Stiffness, straight_rod_M3
 
 __all__ = ["LancretHelix", "straight_rod_M3"]
 
 Array = NDArray[np.float64]
-Stiffness = Callable[[Array], ArrayLike] | ArrayLike | float
 
 _TWO_PI = 2.0 * np.pi
-
-#: most cells one closed-form quadrature may use (12 stiffness evaluations and 12 complex
-#: exponentials each; 10^6 cells are about 0.3 GB of coefficients and a few seconds)
-MAX_STEPS = 1_000_000
-
-
-class _StepLimit(Exception):
-    """Raised when a quadrature exceeds its cell budget (:data:`MAX_STEPS`)."""
-
-
-def _real(name: str, value: float) -> float:
-    """``value`` as a finite float, else a ``DerodError`` naming ``name``."""
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise DerodError(f"{name} must be a finite real number, got {value!r}") from None
-    if not np.isfinite(x):
-        raise DerodError(f"{name} must be finite, got {x!r}")
-    return x
-
-
-class _Stiffness:
-    """A stiffness profile s -> value (vectorized), from a callable, a float or per-edge values.
-
-    Per-edge values v_j (j = 0..N-1) sit at the edge midpoints s_j = (j + 1/2) L/N. They are
-    interpolated piecewise linearly through the midpoints, continued linearly over the two end
-    half-edges (the end segments' slopes) up to s = 0 and s = L, and held constant beyond
-    [0, L] (only the analytic continuation past L sees that part). The linear continuation
-    makes a per-edge sampling of a smooth B(s) agree with B(s) to second order in L/N on the
-    whole rod, including B(0), which enters r0 and beta.
-    """
-
-    def __init__(self, value: Stiffness, name: str, length: float) -> None:
-        self.name = name
-        self.knots: tuple[Array, Array] | None = None  # (s, value) nodes of the interpolant
-        self.spacing: float | None = None  # midpoint spacing for per-edge input
-        if callable(value):
-            self._f = value
-            # a parsed scene expression has a fast scalar path (the ODE calls it per step)
-            fast = getattr(value, "scalar", None)
-            self.scalar = fast if callable(fast) else self._scalar_of_callable
-            return
-        arr = np.asarray(value, dtype=float)
-        if arr.ndim == 0:
-            c = float(arr)
-            self._f = lambda s: np.full(np.shape(s), c)
-            self.scalar = lambda s: c
-            return
-        if arr.ndim != 1 or arr.size == 0:
-            raise DerodError(
-                f"{name} must be a callable, a float or a 1-D array of per-edge values, "
-                f"got an array of shape {arr.shape}"
-            )
-        n = arr.size
-        if n == 1:
-            c = float(arr[0])
-            self._f = lambda s: np.full(np.shape(s), c)
-            self.scalar = lambda s: c
-            return
-        h = length / n
-        mid = (np.arange(n) + 0.5) * h
-        v0 = arr[0] - 0.5 * (arr[1] - arr[0])
-        v1 = arr[-1] + 0.5 * (arr[-1] - arr[-2])
-        xp = np.concatenate(([0.0], mid, [length]))
-        fp = np.concatenate(([v0], arr, [v1]))
-        self.knots = (xp, fp)
-        self.spacing = h
-        self._f = lambda s: np.interp(s, xp, fp)
-        self.scalar = lambda s: float(np.interp(s, xp, fp))
-
-    def _scalar_of_callable(self, s: float) -> float:
-        """The value at one arc length (a scalar s -> float, same value as ``self([s])[0]``)."""
-        return float(self(np.array([s]))[0])
-
-    def __call__(self, s: ArrayLike) -> Array:
-        s = np.asarray(s, dtype=float)
-        out = np.asarray(self._f(s), dtype=float)
-        if out.shape != s.shape:
-            try:
-                out = np.broadcast_to(out, s.shape).copy()
-            except ValueError:
-                raise DerodError(
-                    f"{self.name}(s) must return an array of the shape of s {s.shape}, "
-                    f"got shape {out.shape}"
-                ) from None
-        return out
-
-    def check(self, span: float, n: int = 8193) -> Array:
-        """Sample on [0, span] (plus the knots), raise unless finite and positive; the grid."""
-        grid = np.linspace(0.0, span, n)
-        if self.knots is not None:
-            grid = np.union1d(grid, self.knots[0][self.knots[0] <= span])
-        v = self(grid)
-        bad = ~(np.isfinite(v) & (v > 0.0))
-        if bad.any():
-            i = int(np.argmax(bad))
-            raise DerodError(
-                f"{self.name} must be finite and positive on [0, {span:g}], "
-                f"got {v[i]!r} at s={grid[i]:g}"
-            )
-        return grid
-
-
-# -- the closed form as quadratures ----------------------------------------------------------
-#: Gauss–Legendre nodes per cell of the piecewise-polynomial antiderivatives
-_NODES = 12
-_GX, _GW = np.polynomial.legendre.leggauss(_NODES)
-#: largest angle (radians) the frame may turn over one cell: the 12-point Gauss rule then
-#: integrates exp(i phi) to about 1/24! relative
-_CELL_ANGLE = 1.0
-
-
-def _legendre(x: Array, degree: int) -> list[Array]:
-    """P_0(x) … P_degree(x) (Bonnet's recursion), each of the shape of x."""
-    p = [np.ones_like(x), x.copy()]
-    for k in range(1, degree):
-        p.append(((2 * k + 1) * x * p[k] - k * p[k - 1]) / (k + 1))
-    return p[: degree + 1]
-
-
-# discrete Legendre transform on the Gauss nodes (exact for the degree-11 interpolant):
-# c_k = (2k + 1)/2 sum_j w_j f_j P_k(x_j)
-_TRANSFORM = (np.stack(_legendre(_GX, _NODES - 1)) * _GW[None, :]
-              * (np.arange(_NODES) + 0.5)[:, None])
-
-
-class _Primitive:
-    """F(s) = F0 + int_anchor^s f(u) du on [lo, hi] for a positive profile f (here 1/B or
-    1/C), as a piecewise polynomial: on each cell the degree-11 interpolant of f at the 12
-    Gauss–Legendre nodes, integrated exactly (a Legendre series).
-
-    Cells start from ``edges`` (stiffness kinks among them) and are halved until the series'
-    last two coefficients are below ``rtol`` times its mean (+ ``atol``) and ``f`` integrates
-    to at most ``max_dF`` over a cell. ``anchor``: "lo" or "hi", the end where F = F0. Raises
-    :class:`_StepLimit` past ``limit`` cells. Shapes: evaluation takes and returns 1-D arrays.
-    """
-
-    def __init__(self, f: Callable[[Array], Array], edges: Array, anchor: str, F0: float,
-                 rtol: float, atol: float, max_dF: float, limit: int, name: str) -> None:
-        lo, hi = float(edges[0]), float(edges[-1])
-        min_width = 1e-13 * max(hi - lo, 1.0)
-        left, right = edges[:-1], edges[1:]
-        done_a, done_b, done_c = [], [], []
-        count = left.size
-        while left.size:
-            if count > limit:
-                raise _StepLimit
-            mid, half = 0.5 * (left + right), 0.5 * (right - left)
-            u = mid[:, None] + half[:, None] * _GX[None, :]
-            fv = np.asarray(f(u.ravel()), dtype=float).reshape(u.shape)
-            bad = ~(np.isfinite(fv) & (fv > 0.0))
-            if bad.any():
-                i = np.unravel_index(int(np.argmax(bad)), bad.shape)
-                raise DerodError(f"{name} must be finite and positive, got 1/{name} = "
-                                 f"{fv[i]!r} at s={u[i]:g}")
-            c = fv @ _TRANSFORM.T
-            tail = np.abs(c[:, -1]) + np.abs(c[:, -2])
-            ok = (tail <= rtol * c[:, 0] + atol) & (2.0 * half * c[:, 0] <= max_dF)
-            ok |= half <= min_width
-            done_a.append(left[ok])
-            done_b.append(right[ok])
-            done_c.append(c[ok])
-            split = ~ok
-            mids = mid[split]
-            left = np.concatenate((left[split], mids))
-            right = np.concatenate((mids, right[split]))
-            count += int(split.sum())
-        a, b = np.concatenate(done_a), np.concatenate(done_b)
-        coef = np.concatenate(done_c)
-        order = np.argsort(a, kind="stable")
-        self.a, self.b, self.coef = a[order], b[order], coef[order]
-        self.mid, self.half = 0.5 * (self.a + self.b), 0.5 * (self.b - self.a)
-        delta = 2.0 * self.half * self.coef[:, 0]  # int over each cell
-        if anchor == "lo":
-            self.F_left = F0 + np.concatenate(([0.0], np.cumsum(delta)[:-1]))
-        else:
-            self.F_left = F0 - np.cumsum(delta[::-1])[::-1]
-        self.anchor = anchor
-        # F at every cell's own Gauss nodes (the trigonometric integrals' abscissae)
-        self.F_nodes = np.empty((self.a.size, _NODES))
-        node_values(self.half, self.F_left, self.coef, _GX, self.F_nodes)
-
-    @property
-    def cells(self) -> int:
-        return self.a.size
-
-    def __call__(self, s: Array) -> Array:
-        s = np.ascontiguousarray(s, dtype=float)
-        out = np.empty(s.size)
-        primitive_values(self.a, self.mid, self.half, self.F_left, self.coef, s, out)
-        return out
-
-
-class _Turn:
-    """(C(s), S(s)) = (C0, S0) + int_anchor^s (cos, sin)(omega F(u)) du for a
-    :class:`_Primitive` F: the centerline of a frame turning by omega F(s) about a fixed axis
-    (12-point Gauss per cell, which turns by at most :data:`_CELL_ANGLE`)."""
-
-    def __init__(self, prim: _Primitive, omega: float, E0: tuple[float, float] = (0.0, 0.0)
-                 ) -> None:
-        self.prim, self.omega = prim, float(omega)
-        self.x_left: Array | None = None  # the centerline at the cells' left ends (the helix's)
-        phi = self.omega * prim.F_nodes
-        self.left = []
-        for part, e0 in zip((np.cos(phi) @ _GW, np.sin(phi) @ _GW), E0, strict=True):
-            delta = prim.half * part
-            if prim.anchor == "lo":
-                self.left.append(e0 + np.concatenate(([0.0], np.cumsum(delta)[:-1])))
-            else:
-                self.left.append(e0 - np.cumsum(delta[::-1])[::-1])
-
-    def partial(self, s: Array) -> tuple[Array, Array, Array]:
-        """Cell index of every s and the integrals from its cell's left end to s."""
-        p = self.prim
-        s = np.ascontiguousarray(s, dtype=float)
-        cells = np.empty(s.size, dtype=np.int64)
-        dc, ds = np.empty(s.size), np.empty(s.size)
-        turn_partials(p.a, p.mid, p.half, p.F_left, p.coef, self.omega, _GX, _GW, s, cells,
-                      dc, ds)
-        return cells, dc, ds
-
-    def __call__(self, s: Array) -> tuple[Array, Array]:
-        c, dc, ds = self.partial(s)
-        return self.left[0][c] + dc, self.left[1][c] + ds
-
-
-def straight_rod_M3(twisting: Stiffness, length: float, end_rotation: float) -> float:
-    """Torsional moment M3 = Phi / int_0^L ds/C(s) of a straight rod twisted by Phi (radians).
-
-    ``twisting`` is given as for :class:`LancretHelix` (callable, float or per-edge array); the
-    integral is exact for the piecewise-linear interpolant of per-edge values and uses
-    ``scipy.integrate.quad`` for a callable.
-    """
-    length = _real("length", length)
-    if length <= 0.0:
-        raise DerodError(f"length must be > 0, got {length!r}")
-    end_rotation = _real("end_rotation", end_rotation)
-    C = _Stiffness(twisting, "twisting", length)
-    C.check(length)
-    if C.knots is not None:
-        xp, fp = C.knots
-        d = fp[1:] / fp[:-1] - 1.0
-        safe = np.where(d == 0.0, 1.0, d)
-        ratio = np.where(d == 0.0, 1.0, np.log1p(safe) / safe)  # ln(r)/(r - 1)
-        integral = float(np.sum(np.diff(xp) / fp[:-1] * ratio))
-    else:
-        integral = quad(lambda s: 1.0 / float(C(np.array([s]))[0]), 0.0, length, limit=500)[0]
-    return end_rotation / integral
 
 
 class LancretHelix:
