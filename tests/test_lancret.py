@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from derod.errors import DerodError
 from derod.model.lancret import LancretHelix, straight_rod_M3
 
 L = 130.0
@@ -622,3 +623,50 @@ def test_a_family_member_along_the_length_is_the_scene_set_up_at_that_length(set
         x, y = getattr(got, name), getattr(want, name)
         assert (x is None and y is None) or np.allclose(x, y, rtol=0, atol=1e-12), name
     assert np.array_equal(got.EA, want.EA) and np.array_equal(got.B, want.B)
+
+
+@pytest.mark.parametrize(("change", "length"), [({"M3": 0.03}, 30.0), ({"kappa0": 0.3}, 30.0),
+                                                ({"K0": 0.1}, 30.0), ({"kappa0": 3.0}, 130.0)])
+def test_a_closed_form_with_other_parameters_is_the_one_constructed_with_them(change, length):
+    """:meth:`LancretHelix.with_parameters` shares the quadratures of 1/B and 1/C (they do not
+    depend on M3, kappa0, K0) where the new turn rate makes the same cells, else integrates
+    again; either way the curve, frames and the continuation past the ends are, bit for bit,
+    those of a closed form constructed with the new parameters. kappa0 = 3 on L = 130: the
+    frame turns more than the cell bound allows on the stiffness' own cells, so the cells
+    differ and must not be shared."""
+    B = B_b
+    base = LancretHelix(B, lambda s: GAMMA * B(s), M3, 0.24, length)
+    par = {"M3": M3, "kappa0": 0.24, "K0": 0.0, **change}
+    want = LancretHelix(B, lambda s: GAMMA * B(s), par["M3"], par["kappa0"], length,
+                        K0=par["K0"])
+    got = base.with_parameters(**change)
+    shared = got._theta is base._theta
+    assert shared == (base._theta.cells == want._theta.cells
+                      and np.array_equal(base._theta.a, want._theta.a))
+    assert shared == ("kappa0" not in change or change["kappa0"] < 1.0)
+    s = np.linspace(0.0, 2 * length, 401)
+    assert np.array_equal(got._y(s), want._y(s))
+    out = np.array([-0.3, -0.05, 2 * length + 0.05, 2 * length + 0.3])
+    for rest in (False, True):
+        assert np.array_equal(got.continued_centerline(out, rest=rest),
+                              want.continued_centerline(out, rest=rest))
+    if par["K0"] > 0:
+        assert np.array_equal(got._rest(s), want._rest(s))
+    for name in ("M3", "kappa0", "K0", "r0", "alpha", "m3", "K"):
+        assert getattr(got, name) == getattr(want, name), name
+    # the original is untouched
+    assert base.kappa0 == 0.24 and base.M3 == M3 and base.K0 == 0.0
+    assert np.array_equal(base._y(s), LancretHelix(B, lambda s: GAMMA * B(s), M3, 0.24,
+                                                   length)._y(s))
+
+
+def test_a_closed_form_with_other_parameters_refuses_what_the_constructor_refuses():
+    base = _helix("a")
+    with pytest.raises(DerodError, match="K0 must lie in"):
+        base.with_parameters(K0=1.0)
+    with pytest.raises(DerodError, match="M3 must be nonzero"):
+        base.with_parameters(M3=0.0)
+    with pytest.raises(DerodError, match="kappa0 must be >= 0"):
+        base.with_parameters(kappa0=-0.1)
+    with pytest.raises(DerodError, match="K0 > 0 requires B/C constant"):
+        LancretHelix(B_b, lambda s: 0.9 + 0.0 * s, M3, 0.24, 30.0).with_parameters(K0=0.1)

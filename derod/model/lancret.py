@@ -52,6 +52,7 @@ moment of the straight rod with M3 replaced by m3; M = 0 when K0 = kF(0) B(0) (u
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable
 
 import numpy as np
@@ -66,6 +67,7 @@ from derod.model.lancret_quadrature import (
     _Turn,
 )
 from derod.model.lancret_stiffness import Stiffness, _real, _Stiffness, straight_rod_M3
+from derod.model.lancret_turns import turn_end
 
 __all__ = ["LancretHelix", "straight_rod_M3"]
 
@@ -116,14 +118,6 @@ class LancretHelix:
         atol = _real("atol", atol)
         if atol <= 0.0:
             raise DerodError(f"atol must be > 0, got {atol!r}")
-        kappa0 = _real("kappa0", kappa0)
-        if kappa0 < 0.0:
-            raise DerodError(f"kappa0 must be >= 0, got {kappa0!r}")
-        M3 = _real("M3", M3)
-        if M3 == 0.0 and kappa0 > 0.0:
-            raise DerodError(f"M3 must be nonzero when kappa0 > 0, got {M3!r}")
-        K0 = _real("K0", K0)
-
         self.length = length
         self.extend = extend
         self.span = length * (1.0 + extend)
@@ -133,20 +127,45 @@ class LancretHelix:
         if not np.isfinite(self.span):
             raise DerodError(f"closed form: the integration range length * (1 + extend) = "
                              f"{length!r} * {1.0 + extend!r} overflows; use a shorter rod.length")
-        self.M3 = M3
-        self.kappa0 = kappa0
         self._B = _Stiffness(bending, "bending", length)
         self._C = _Stiffness(twisting, "twisting", length)
         grid = self._B.check(self.span)
         self._C.check(self.span)
-
         self.B0 = float(self._B(np.array([0.0]))[0])
+        self.rtol, self.atol = rtol, atol
+        # the polar grid's scale (turn_end), and the quadratures' initial cell width (they
+        # refine themselves; a per-edge interpolant's knots are cell boundaries)
+        self._max_step = length / 500.0
+        for stiff in (self._B, self._C):
+            if stiff.spacing is not None:
+                self._max_step = min(self._max_step, stiff.spacing / 2.0)
+        self._cell = length / 100.0
+        # what depends on the stiffness alone (the quadratures of 1/B and 1/C, the stiffness
+        # grid), shared by the copies of :meth:`with_parameters`
+        self._quadratures: dict = {"grid": grid}
+        self._set_parameters(M3, kappa0, K0)
+        self._integrate()
+
+    def _set_parameters(self, M3: float, kappa0: float, K0: float) -> None:
+        """M3, kappa0, K0 checked, and everything that follows from them alone."""
+        kappa0 = _real("kappa0", kappa0)
+        if kappa0 < 0.0:
+            raise DerodError(f"kappa0 must be >= 0, got {kappa0!r}")
+        M3 = _real("M3", M3)
+        if M3 == 0.0 and kappa0 > 0.0:
+            raise DerodError(f"M3 must be nonzero when kappa0 > 0, got {M3!r}")
+        K0 = _real("K0", K0)
+        self.M3 = M3
+        self.kappa0 = kappa0
         kb0 = kappa0 * self.B0  # kF(0) B(0) = K + K0
         if K0 < 0.0 or K0 > kb0 * (1.0 + 1e-12):
             raise DerodError(f"K0 must lie in [0, kappa0*B(0)] = [0, {kb0!r}], got {K0!r}")
         K0 = min(K0, kb0)
         if K0 > 0.0:
-            ratio = self._B(grid) / self._C(grid)
+            q = self._quadratures
+            if "ratio" not in q:
+                q["ratio"] = self._B(q["grid"]) / self._C(q["grid"])
+            ratio = q["ratio"]
             if np.ptp(ratio) > 1e-10 * np.max(ratio):
                 raise DerodError(
                     f"K0 > 0 requires B/C constant (paper Eq. TT), got B/C in "
@@ -165,14 +184,6 @@ class LancretHelix:
         self._n0 = np.array([-1.0, 0.0, 0.0])
         self._b0 = np.array([0.0, -ca, sa])
         self._x0 = np.array([self.r0, 0.0, 0.0])
-        self.rtol, self.atol = rtol, atol
-        # the polar grid's scale (turn_end), and the quadratures' initial cell width (they
-        # refine themselves; a per-edge interpolant's knots are cell boundaries)
-        self._max_step = length / 500.0
-        for stiff in (self._B, self._C):
-            if stiff.spacing is not None:
-                self._max_step = min(self._max_step, stiff.spacing / 2.0)
-        self._cell = length / 100.0
 
         # The Darboux vector is omega = tauF t + kF b = (M3 t + kF(0)B(0) b) / B(s): a fixed
         # direction (the helical axis) times 1/B, so the Frenet frame turns rigidly about the
@@ -192,9 +203,17 @@ class LancretHelix:
             self._a_r = w_r / self._omega_r if self._omega_r > 0.0 else self._t0.copy()
         else:
             self._omega_r, self._a_r = 0.0, self._t0.copy()
-        self._check_steps(grid)
-        self._theta = self._primitive(self._B, "B", 0.0, self.span, "lo", 0.0)
-        self._gamma = self._primitive(self._C, "C", 0.0, self.span, "lo", 0.0)
+
+    def _integrate(self) -> None:
+        """Theta = int du/B and Gamma = int du/C (reused from ``_quadratures`` where this turn
+        rate makes the same cells), then the turn integral E."""
+        self._check_steps()
+        q = self._quadratures
+        bound = self._cell_angle_bound()
+        if "theta" not in q or not (q["theta"].serves(bound) and q["gamma"].serves(bound)):
+            q["theta"] = self._primitive(self._B, "B", 0.0, self.span, "lo", 0.0)
+            q["gamma"] = self._primitive(self._C, "C", 0.0, self.span, "lo", 0.0)
+        self._theta, self._gamma = q["theta"], q["gamma"]
         self._turn = _Turn(self._theta, self._omega)
         self._sol = self._state
         self._parts: dict = {}  # the rotation's parts for an axis (_frames)
@@ -202,6 +221,29 @@ class LancretHelix:
         # ``continuations`` shared by the copies (a length family restricts one closed form
         # to every member)
         self._lazy: dict = {}
+
+    def with_parameters(self, M3: float | None = None, kappa0: float | None = None,
+                        K0: float | None = None) -> LancretHelix:
+        """The closed form of the same rod (stiffness, length, tolerances) with other
+        ``M3``, ``kappa0``, ``K0`` (None: this one's). Theta and Gamma do not depend on them:
+        their quadratures are shared with this closed form where the new turn rate |w| makes
+        the same cells (:meth:`_Primitive.serves`; where the cell size is set by the
+        stiffness, not by the turn, always), else integrated again; the turn integrals are
+        made anew (a few cos/sin per cell). The result is, bit for bit, the closed form
+        constructed with these parameters."""
+        out = copy.copy(self)
+        out.continuations = {}
+        out._set_parameters(self.M3 if M3 is None else M3,
+                            self.kappa0 if kappa0 is None else kappa0,
+                            self.K0 if K0 is None else K0)
+        bound = out._cell_angle_bound()
+        q = out._quadratures
+        if not (q["theta"].serves(bound) and q["gamma"].serves(bound)):
+            # another turn rate makes other cells: a new integration, not shared back
+            out._quadratures = {k: v for k, v in self._quadratures.items()
+                                if k in ("grid", "ratio", "inverse_B")}
+        out._integrate()
+        return out
 
     # -- quadrature helpers --------------------------------------------------------------
     def __repr__(self) -> str:
@@ -213,17 +255,21 @@ class LancretHelix:
         omega = max(self._omega, self._omega_r)
         return _CELL_ANGLE / omega if omega > 0.0 else np.inf
 
-    def _check_steps(self, grid: Array) -> None:
+    def _check_steps(self) -> None:
         """Refuse up front a quadrature that would take more than :data:`MAX_STEPS` cells.
 
         Estimate: the larger of the initial cells (span / (L/100) plus the per-edge knots)
         and the angle the frames turn, max(|w|, |w°|) int ds/B (on the stiffness grid), over
         :data:`_CELL_ANGLE` per cell.
         """
-        b = self._B(grid)
+        q = self._quadratures
         with np.errstate(over="ignore", invalid="ignore"):
-            turned = float(np.sum(0.5 * (1.0 / b[1:] + 1.0 / b[:-1]) * np.diff(grid)))
-            turned *= max(self._omega, self._omega_r)
+            if "inverse_B" not in q:
+                grid = q["grid"]
+                b = self._B(grid)
+                q["inverse_B"] = float(np.sum(0.5 * (1.0 / b[1:] + 1.0 / b[:-1])
+                                              * np.diff(grid)))
+            turned = q["inverse_B"] * max(self._omega, self._omega_r)
             knots = sum(s.knots[0].size for s in (self._B, self._C) if s.knots is not None)
             need = max(self.span / self._cell + knots, turned / _CELL_ANGLE)
         if not need <= MAX_STEPS:
@@ -396,64 +442,11 @@ class LancretHelix:
         x = self.centerline(s)
         return np.hypot(x[:, 0], x[:, 1]).reshape(np.shape(s))
 
-    def _polar(self) -> tuple[Array, Array]:
-        """Fine grid and unwrapped, increasing polar angle psi = sign(alpha) atan2(y, x)."""
-        if "polar" not in self._lazy:
-            n = max(20001, int(8 * self.span / self._max_step) + 1)
-            while True:
-                g = np.linspace(0.0, self.span, n)
-                x = self._sol(g)[9:12]
-                psi = np.sign(self.alpha) * np.unwrap(np.arctan2(x[1], x[0]))
-                if np.max(np.abs(np.diff(psi))) < 0.25 or n > 2**22:
-                    break
-                n = 2 * n - 1
-            self._lazy["polar"] = (g, psi)
-        return self._lazy["polar"]
-
-    def _psi_near(self, s: Array, psi_ref: Array) -> Array:
-        """Polar angle at s, unwrapped to within pi of psi_ref; and d psi/ds."""
-        y = self._sol(s)
-        x, t = y[9:12], y[0:3]
-        sg = np.sign(self.alpha)
-        raw = sg * np.arctan2(x[1], x[0])
-        psi = psi_ref + np.mod(raw - psi_ref + np.pi, _TWO_PI) - np.pi
-        dpsi = sg * (x[0] * t[1] - x[1] * t[0]) / (x[0] ** 2 + x[1] ** 2)
-        return psi, dpsi
-
     def turn_end(self, s: ArrayLike) -> Array:
         """Arclength where the turn starting at s ends (projection swept 2 pi about the axis);
-        NaN if that is beyond the integrated range L (1 + extend) or for the straight rod."""
-        s = np.atleast_1d(self._s(s))
-        out = np.full(s.shape, np.nan)
-        if self.kappa0 == 0.0 or s.size == 0:
-            return out
-        g, psi_g = self._polar()
-        k = np.clip(np.searchsorted(g, s, side="right") - 1, 0, g.size - 1)
-        psi_s, _ = self._psi_near(s, psi_g[k])
-        target = psi_s + _TWO_PI
-        if np.all(np.diff(psi_g) >= 0.0):
-            j = np.searchsorted(psi_g, target, side="left")
-        else:  # first grid point after s that reaches the target
-            j = np.array(
-                [
-                    kk + 1 + int(np.argmax(psi_g[kk + 1 :] >= tg))
-                    if np.any(psi_g[kk + 1 :] >= tg)
-                    else g.size
-                    for kk, tg in zip(k, target, strict=True)
-                ]
-            )
-        ok = (j > 0) & (j < g.size)
-        if not ok.any():
-            return out
-        j, tg = j[ok], target[ok]
-        lo, hi = g[j - 1], g[j]
-        p_lo, p_hi = psi_g[j - 1], psi_g[j]
-        se = lo + (hi - lo) * np.clip((tg - p_lo) / np.maximum(p_hi - p_lo, 1e-300), 0.0, 1.0)
-        for _ in range(10):  # Newton on psi(s_end) = target inside the bracket
-            p, dp = self._psi_near(se, p_lo)
-            se = np.clip(se - (p - tg) / np.where(dp > 0.0, dp, np.inf), lo, hi)
-        out[ok] = se
-        return out
+        NaN if that is beyond the integrated range L (1 + extend) or for the straight rod
+        (:func:`derod.model.lancret_turns.turn_end`)."""
+        return turn_end(self, s)
 
     def pitch(self, s: ArrayLike) -> Array:
         """z-rise P(s) of the full turn that starts at s (the xy-projection sweeps 2 pi about the
@@ -570,8 +563,11 @@ class LancretHelix:
         turn = self._rest_turn() if rest else self._turn
         E_end = tuple(float(e[0]) for e in turn(np.array([end])))
         B = self._B
-        prim = self._primitive(lambda u: self._stiffness_outside(B, u), "B", lo, hi, anchor,
-                               theta_end)
+        key = ("outside", side, reach)  # Theta past the end: the stiffness's alone
+        prim = self._quadratures.get(key)
+        if prim is None or not prim.serves(self._cell_angle_bound()):
+            prim = self._quadratures[key] = self._primitive(
+                lambda u: self._stiffness_outside(B, u), "B", lo, hi, anchor, theta_end)
         return _Turn(prim, self._omega_r if rest else self._omega, E_end)  # type: ignore[arg-type]
 
     def rest_centerline(self, s: ArrayLike) -> Array:

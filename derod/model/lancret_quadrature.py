@@ -53,8 +53,10 @@ class _Primitive:
 
     Cells start from ``edges`` (stiffness kinks among them) and are halved until the series'
     last two coefficients are below ``rtol`` times its mean (+ ``atol``) and ``f`` integrates
-    to at most ``max_dF`` over a cell. ``anchor``: "lo" or "hi", the end where F = F0. Raises
-    :class:`_StepLimit` past ``limit`` cells. Shapes: evaluation takes and returns 1-D arrays.
+    to at most ``max_dF`` over a cell (the bound the turn rate sets; the same cells serve
+    every bound in ``bounds``, :meth:`serves`). ``anchor``: "lo" or "hi", the end where
+    F = F0. Raises :class:`_StepLimit` past ``limit`` cells. Shapes: evaluation takes and
+    returns 1-D arrays.
     """
 
     def __init__(self, f: Callable[[Array], Array], edges: Array, anchor: str, F0: float,
@@ -64,6 +66,8 @@ class _Primitive:
         left, right = edges[:-1], edges[1:]
         done_a, done_b, done_c = [], [], []
         count = left.size
+        # the bounds max_dF that make every decision below the same (see :meth:`serves`)
+        need, below = 0.0, np.inf
         while left.size:
             if count > limit:
                 raise _StepLimit
@@ -77,8 +81,13 @@ class _Primitive:
                                  f"{fv[i]!r} at s={u[i]:g}")
             c = fv @ _TRANSFORM.T
             tail = np.abs(c[:, -1]) + np.abs(c[:, -2])
-            ok = (tail <= rtol * c[:, 0] + atol) & (2.0 * half * c[:, 0] <= max_dF)
-            ok |= half <= min_width
+            smooth = tail <= rtol * c[:, 0] + atol
+            dF, tiny = 2.0 * half * c[:, 0], half <= min_width
+            ok = (smooth & (dF <= max_dF)) | tiny
+            if (ok & ~tiny).any():
+                need = max(need, float(dF[ok & ~tiny].max()))
+            if (smooth & ~ok).any():
+                below = min(below, float(dF[smooth & ~ok].min()))
             done_a.append(left[ok])
             done_b.append(right[ok])
             done_c.append(c[ok])
@@ -101,6 +110,14 @@ class _Primitive:
         # F at every cell's own Gauss nodes (the trigonometric integrals' abscissae)
         self.F_nodes = np.empty((self.a.size, _NODES))
         node_values(self.half, self.F_left, self.coef, _GX, self.F_nodes)
+
+        self.bounds = (need, below)
+
+    def serves(self, max_dF: float) -> bool:
+        """Whether these cells are, bit for bit, those a new integration with ``max_dF``
+        would make: every cell kept has int f <= max_dF and every cell halved for its
+        integral alone (its series had converged) has int f > max_dF."""
+        return self.bounds[0] <= max_dF < self.bounds[1]
 
     @property
     def cells(self) -> int:

@@ -6,7 +6,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from derod.errors import ExpressionError
+from derod.energy.rod_energy import couple_tangents
+from derod.errors import DerodError, ExpressionError
 from derod.model.boundary import Boundary
 from derod.model.lancret import LancretHelix
 from derod.model.rod import Rod
@@ -40,9 +41,18 @@ def scene_family(scene: Scene, param: str, max_value: float | None = None,
     against milliseconds for the rod itself); the scene is validated once per number of
     edges and the members at other lengths are placed on it (:func:`placed_rod`, the same
     bits as a set-up). ``helix``: the scene's own closed form when the scene's length is
-    ``max_value`` (its :func:`setup`'s), which is then that integration, not done again."""
+    ``max_value`` (its :func:`setup`'s), which is then that integration, not done again.
+
+    Along ``lancret.M3``, ``lancret.kappa0`` or ``lancret.K0`` the scene is validated once
+    per number of edges and each member's closed form is that of the first one with the
+    parameter changed (:meth:`LancretHelix.with_parameters`: the quadratures of 1/B and 1/C
+    do not depend on it and are shared), placed as a set-up places it: the same bits as
+    the scene set up with that value, at about the cost of a member along rod.length. A
+    value the scene would refuse goes through the full validation, which reports it."""
     if param not in SWEEPABLE:
         raise ValueError(f"cannot sweep {param!r}: choose one of {', '.join(SWEEPABLE)}")
+    if param in LANCRET_PARAMS and scene.lancret is not None and not scene.rod.closed:
+        return _lancret_family(scene, param)
     shared: dict = {}
     cached = param == "rod.length" and length_independent_closed_form(scene)
     # a member at another length placed on the scene validated at one length: only where
@@ -81,6 +91,7 @@ def scene_family(scene: Scene, param: str, max_value: float | None = None,
                 if all(
                         np.all(np.isfinite(a)) and 0.0 < np.min(a) and np.max(a) <= STIFFNESS_MAX
                         for a in (rod.B, rod.C, rod.EA)):
+                    couple_tangents(rod, boundary)  # as setup() does
                     return rod, boundary
         sc = scene_from_dict(scene.raw, scene.source,
                              overrides={param: float(value), "rod.edges": n,
@@ -88,6 +99,47 @@ def scene_family(scene: Scene, param: str, max_value: float | None = None,
         if fast:
             validated.setdefault(n, sc)
         su = setup(sc, helix=on)
+        return su.rod, su.boundary
+
+    return family
+
+
+#: the family parameters that change the closed form only (derod.model.lancret)
+LANCRET_PARAMS = {"lancret.M3": "M3", "lancret.kappa0": "kappa0", "lancret.K0": "K0"}
+
+
+def _lancret_family(scene: Scene, param: str) -> Family:
+    """The family of :func:`scene_family` along a [lancret] parameter (see there)."""
+    key = LANCRET_PARAMS[param]
+    # per (edges, K0 > 0): the scene validated with a first value and its closed form (a
+    # positive K0 is checked against the stiffness by the validation, C/B constant)
+    first: dict[tuple[int, bool], tuple[Scene, LancretHelix]] = {}
+
+    def full(value: float, n: int):
+        sc = scene_from_dict(scene.raw, scene.source,
+                             overrides={param: float(value), "rod.edges": n,
+                                        "start.perturbation": 0.0})
+        su = setup(sc)
+        return sc, su
+
+    def family(value: float, edges: int | None = None) -> tuple[Rod, Boundary]:
+        n = edges if edges is not None else edges_for(scene, param, value)
+        v = float(value)
+        K0 = v if key == "K0" else scene.lancret.K0
+        ok = np.isfinite(v) and (v != 0.0 if key == "M3" else v >= 0.0)
+        got = first.get((n, K0 > 0.0)) if ok else None
+        if got is not None:
+            sc, template = got
+            try:
+                helix = template.with_parameters(**{key: v})
+            except DerodError:
+                helix = None  # refused: the validation below says why
+            if helix is not None:
+                rod, boundary, _ = placed_rod(sc, helix)
+                couple_tangents(rod, boundary)  # as setup() does
+                return rod, boundary
+        sc, su = full(v, n)
+        first.setdefault((n, K0 > 0.0), (sc, su.helix))
         return su.rod, su.boundary
 
     return family
