@@ -1,59 +1,101 @@
 # %% [markdown]
-# # Stability of the clamped Lancret helices of the paper (the study in the README)
+# # Stability of the clamped Lancret helices of the paper
 #
-# For each of the paper's B(s) (M3 = 0.05, C = 0.9 B, the paper's kF(0)): the lowest
-# eigenvalues of the sampled closed-form helix against its length L ≤ 130 at fixed edge length
-# h = 130/1000, every critical length of the helix itself below 130 (roots of its eigenvalues,
-# `derod.analysis.helix_critical`) with its kind, the Morse index at L = 130; each of the
-# first five again at h/2 and h/4 with its Richardson value; for the first, the fold of the
-# branch that bifurcates there (where a slightly imperfect rod jumps) and its distance from the
-# helix; and, with helical intrinsic curvature (same deformed helix, K0 = f·kF(0)B(0)), how the
-# first critical length moves with f.
+# For each of the paper's B(s) (M3 = 0.05, C = 0.9 B, the paper's kF(0), clamped at both
+# ends): the lowest eigenvalues of the sampled closed-form helix against its length L ≤ 130 at
+# fixed edge length h = 130/1000; every critical point of the helix itself below 130 (where
+# the helix loses stability: roots of its eigenvalues, `derod.analysis.helix_critical`) with
+# its kind, and the Morse index at L = 130; each of the first five again at h/2 and h/4 with
+# its Richardson value; for the first, the fold of the branch that bifurcates there (**where a
+# slightly imperfect rod jumps**), its distance from the helix, and the same at h/2 and h/4;
+# and, with helical intrinsic curvature (the same deformed helix, K0 = f·kF(0)B(0)), where the
+# helix first loses stability for each f.
 #
-# Run: `python examples/helix_stability.py CASE [--out DIR]` with CASE in a, b, c (one process
-# per case, minutes each on one core; DIR defaults to `results/helix_stability` under the
-# current directory). Writes `DIR/stability_<case>.json`; then
-# `python examples/helix_stability.py plot --out DIR` draws `DIR/stability_length.png` and
-# `DIR/stability_intrinsic.png` from them (`--docs docs` regenerates the figures of docs/).
-# Opened as a notebook, the last cell shows the figures of the results already in DIR.
+# Run as a script, one process per helix (tens of minutes each on a shared core):
+#
+#     python examples/helix_stability.py a|b|c [--out DIR]
+#     python examples/helix_stability.py plot [--out DIR]
+#
+# `DIR` defaults to `results/helix_stability` under the current directory; a case writes
+# `DIR/stability_<case>.json` and prints its tables; `plot` draws `DIR/stability_length.png`
+# and `DIR/stability_intrinsic.png` from the results there (nothing is written anywhere
+# else: the figures of the documentation are these PNGs, copied into `docs/` by hand).
+# Opened as a notebook, the last cells draw and show the figures of the results in `DIR`.
 
 # %%
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+from _common import save_and_show
+from matplotlib.figure import Figure
 
-from derod.analysis.helix_critical import helix_critical_points, refined
+from derod.analysis.critical import richardson
+from derod.analysis.helix_critical import halved_edges, helix_critical_points, refined
 from derod.model.lancret import LancretHelix
 from derod.output.files import atomic_write_json
 from derod.scene import load_scene, scene_from_dict
 from derod.scene.family import scene_family
-from derod.scene.setup import closed_form
+from derod.scene.setup import boundary_of, closed_form
 from derod.studies.helix_stability import _r0
 
 SCENES = {"a": "fig1a", "b": "fig1b", "c": "fig1c"}
+#: intrinsic curvature K0 = f kF(0) B(0)
 FRACTIONS = (0.0, 0.25, 0.5, 0.75, 0.9, 1.0)
+#: the sampled lengths (the helix's index changes between them are located as roots)
+LENGTHS = np.arange(5.0, 130.0 + 1e-9, 5.0)
+DEFAULT_OUT = Path(os.environ.get("DEROD_HELIX_STABILITY_OUT", "results/helix_stability"))
 
 
 def turns(helix: LancretHelix, length: float) -> float:
+    """How many times the helix of ``length`` winds about its axis."""
     s = np.linspace(0.0, length, 4001)
     x = helix.centerline(s)
     phi = np.unwrap(np.arctan2(x[:, 1], x[:, 0]))
     return float(abs(phi[-1] - phi[0]) / (2 * np.pi))
 
 
+# %% [markdown]
+# ## One helix: its critical points, their refinement, the fold, the intrinsic curvature
+
+# %%
+def first_fold(family, boundary, first, length_scale, factors=(1, 2, 4)) -> dict:
+    """The critical point ``first`` and the fold of the branch bifurcating there at h, h/2,
+    h/4 (``first.edges`` N and N' with h exactly halved, as :func:`refined`), and the
+    Richardson values of both."""
+    crit, folds, dist, edges = [], [], [], []
+    at_h = None
+    for f in factors:
+        n = halved_edges(first.edges, boundary, f)
+
+        def fixed(value, edges=None, n=n):  # the family at N' edges, whatever the value
+            return family(value, n if edges is None else edges)
+
+        _, (c,) = helix_critical_points(fixed, list(first.bracket), k=4, name="rod.length",
+                                        length_scale=length_scale, first_only=True)
+        crit.append(c.value)
+        edges.append(c.edges)
+        folds.append(c.fold.value if c.fold else None)
+        dist.append(c.fold.distance_r0 if c.fold else None)
+        at_h = at_h or c.as_dict()
+    return {"critical": richardson(crit), "edges": edges, "at_h": at_h,
+            "fold": richardson(folds) if None not in folds else {"values": folds},
+            "fold_distance_r0": dist}
+
+
 def run_case(case: str, out: Path, intrinsic: bool = True) -> dict:
+    """The study of helix ``case`` (a, b or c), written to ``out/stability_<case>.json``."""
     t0 = time.perf_counter()
     base = load_scene(SCENES[case], {"start.perturbation": 0.0})
     helix = closed_form(base)
-    lengths = np.arange(5.0, 130.0 + 1e-9, 5.0)
     family = scene_family(base, "rod.length", max_value=130.0, helix=helix)
-    pts, cr = helix_critical_points(family, lengths, k=4, name="rod.length", fold=False)
+    pts, cr = helix_critical_points(family, LENGTHS, k=4, name="rod.length", fold=False)
     result: dict = {
         "case": case, "scene": SCENES[case], "edge_length": base.rod.length / base.rod.edges,
         "lengths": [p.value for p in pts], "edges": [p.edges for p in pts],
@@ -62,69 +104,103 @@ def run_case(case: str, out: Path, intrinsic: bool = True) -> dict:
         "critical": [c.as_dict() for c in cr],
         "morse_index_at_130": pts[-1].morse_index,
     }
-    for d, c in zip(result["critical"][:5], cr[:5], strict=True):
-        d["extrapolated"] = refined(family, c)
-        print(f"({case}) critical L = {c.value:.8f} ({c.kind}, x{c.multiplicity}); "
-              f"h/2, h/4: {d['extrapolated']['values'][1:]}; order "
-              f"{d['extrapolated']['order']}, Richardson {d['extrapolated']['value']}",
-              flush=True)
+    print(f"({case}) {SCENES[case]}, h = {result['edge_length']:g}: the helix's critical "
+          f"lengths below 130; Morse index {result['morse_index_at_130']} at L = 130")
+    print("| k | h | h/2 | h/4 | order | Richardson | kind |")
+    print("|---|---|---|---|---|---|---|")
+    for i, (d, c) in enumerate(zip(result["critical"], cr, strict=True), 1):
+        if i <= 5:
+            d["extrapolated"] = ex = refined(family, c)
+            v = ex["values"]
+            print(f"| {i} | {v[0]:.6f} | {v[1]:.6f} | {v[2]:.6f} | {ex['order']:.2f} | "
+                  f"{ex['value']:.6f} | {c.kind} |", flush=True)
+        else:
+            print(f"| {i} | {c.value:.6f} | | | | | {c.kind} |", flush=True)
     if cr:
         first = cr[0]
-        _, (with_fold,) = helix_critical_points(
-            family, list(first.bracket), k=4, name="rod.length",
-            length_scale=_r0(base, "rod.length", helix))
-        result["critical"][0]["fold"] = with_fold.as_dict()["fold"]
-        result["critical"][0]["folds"] = with_fold.as_dict()["folds"]
+        ff = first_fold(family, boundary_of(base), first,
+                        _r0(base, "rod.length", helix))
+        result["first_fold"] = ff
+        result["critical"][0]["fold"] = ff["at_h"]["fold"]
+        result["critical"][0]["folds"] = ff["at_h"]["folds"]
         result["turns_at_first_critical"] = turns(helix, first.value)
+        c, f = ff["critical"], ff["fold"]
+        print(f"({case}) first point at h, h/2, h/4: "
+              + ", ".join(f"{v:.6f}" for v in c["values"])
+              + f" (order {c['order']:.2f}, Richardson {c['value']:.6f}); "
+              f"{result['turns_at_first_critical']:.3f} turns")
+        if f.get("order") is not None:
+            print(f"({case}) the branch bifurcating there folds at "
+                  + ", ".join(f"{v:.6f}" for v in f["values"])
+                  + f" (order {f['order']:.2f}, Richardson {f['value']:.6f}), "
+                  + ", ".join(f"{d:.2f}" for d in ff["fold_distance_r0"])
+                  + " r0 from the helix")
+        else:
+            print(f"({case}) the branch bifurcating there: folds {f['values']}")
     if intrinsic:
         k0max = helix.kappa0 * helix.B0
         kstudy = []
+        print(f"({case}) intrinsic curvature: the first critical length")
+        print("| f = K0/(kF(0)B(0)) | first critical length | kind |")
+        print("|---|---|---|")
         for f in FRACTIONS:
             sc = scene_from_dict(base.raw, base.source, overrides={"lancret.K0": f * k0max})
             famk = scene_family(sc, "rod.length", max_value=130.0)
-            pk, ck = helix_critical_points(famk, lengths, k=2, name="rod.length", fold=False,
+            pk, ck = helix_critical_points(famk, LENGTHS, k=2, name="rod.length", fold=False,
                                            first_only=True)
             kstudy.append({"fraction": f, "K0": f * k0max,
                            "first_critical": ck[0].value if ck else None,
                            "critical": [c.as_dict() for c in ck],
                            "lowest_eigenvalue": [float(p.eigenvalues[0]) for p in pk],
                            "lengths": [p.value for p in pk]})
-            print(f"({case}) K0 = {f:g} kF(0)B(0): first critical "
-                  f"{kstudy[-1]['first_critical']}", flush=True)
+            print(f"| {f:g} | " + (f"{ck[0].value:.6f} | {ck[0].kind} |" if ck
+                                   else "> 130 | |"), flush=True)
         result["intrinsic"] = kstudy
     result["wall_s"] = time.perf_counter() - t0
     atomic_write_json(out / f"stability_{case}.json", result)
     return result
 
 
-DEFAULT_OUT = Path("results/helix_stability")
-
+# %% [markdown]
+# ## The figures
+#
+# Left to right (a), (b), (c): the lowest eigenvalues of the sampled helix against L (symlog
+# scale), the helix's critical points (red dashed: where it loses stability) and, for the
+# first, the fold of the branch that bifurcates there (green dotted: where a slightly
+# imperfect rod jumps). Then the first critical length against the intrinsic curvature.
 
 # %%
-def figures(out: Path) -> dict:
-    """The two figures (name -> matplotlib Figure) of the results in ``out``."""
-    from matplotlib.figure import Figure
-
+def figures(out: Path) -> dict[str, Figure]:
+    """The two figures (file name -> Figure) of the results in ``out``."""
     data = {c: json.loads((out / f"stability_{c}.json").read_text()) for c in SCENES
             if (out / f"stability_{c}.json").exists()}
+    if not data:
+        raise FileNotFoundError(f"no stability_<case>.json in {out}: run "
+                                "`python examples/helix_stability.py a|b|c --out DIR` first")
     fig = Figure(figsize=(11, 3.8))
     for i, (c, d) in enumerate(sorted(data.items())):
         ax = fig.add_subplot(1, len(data), i + 1)
         L = np.array(d["lengths"])
         ev = np.array(d["eigenvalues"])
-        for j in range(ev.shape[1]):
+        for j in range(ev.shape[1]):  # C2, C3 mark the critical points and the fold
             ax.plot(L, ev[:, j], "-" if j == 0 else ":", lw=1.5 if j == 0 else 0.9,
-                    label=f"λ{j + 1}")
-        for cr in d["critical"]:
-            ax.axvline(cr["value"], color="C3", lw=0.6, ls="--")
-            if cr.get("fold"):  # where a slightly imperfect rod jumps
-                ax.axvline(cr["fold"]["value"], color="C2", lw=0.6, ls=":")
+                    color=("C0", "C1", "C4", "C5", "C6", "C7")[j % 6], label=f"λ{j + 1}")
+        for k, cr in enumerate(d["critical"]):
+            ax.axvline(cr["value"], color="C3", lw=0.6, ls="--",
+                       label="helix loses stability (critical point)" if k == 0 else None)
+            if cr.get("fold"):
+                ax.axvline(cr["fold"]["value"], color="C2", lw=1.0, ls=":",
+                           label="its bifurcating branch folds (the rod jumps)")
         ax.axhline(0, color="k", lw=0.8)
         ax.set_yscale("symlog", linthresh=1e-5)
         ax.set_xlabel("helix length L (scaled units)")
-        ax.set_title(f"({c}) {d['scene']}: helix loses stability at L = "
-                     f"{d['critical'][0]['value']:.3f}" if d["critical"] else f"({c})",
-                     fontsize=9)
+        crit = d["critical"]
+        title = f"({c}) {d['scene']}"
+        if crit:
+            title += f": the helix loses stability at L = {crit[0]['value']:.3f}"
+            if crit[0].get("fold"):
+                title += f",\nthe rod jumps at L = {crit[0]['fold']['value']:.3f}"
+        ax.set_title(title, fontsize=9)
         if i == 0:
             ax.set_ylabel("lowest eigenvalues (mass-weighted)")
             ax.legend(fontsize=7)
@@ -145,7 +221,7 @@ def figures(out: Path) -> dict:
                 ms=8)
     ax.plot([], [], "^", color="gray", mfc="none", label="stable up to L = 130")
     ax.set_xlabel("intrinsic curvature K0 / (kF(0) B(0))")
-    ax.set_ylabel("first critical length (scaled units)")
+    ax.set_ylabel("where the helix first loses stability, L")
     ax.set_ylim(0, 140)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
@@ -155,45 +231,39 @@ def figures(out: Path) -> dict:
     return figs
 
 
-def plot(out: Path, docs: Path) -> None:
-    """Write the figures of the results in ``out`` into ``docs``."""
-    from derod.output.figures import save_figure
-
+def plot(out: Path) -> None:
+    """Write (and, in a notebook, show) the figures of the results in ``out``, into ``out``."""
     for name, fig in figures(out).items():
-        print("wrote", save_figure(fig, docs / name))
+        save_and_show(fig, out / name)
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description="Stability of the clamped Lancret helices of the "
                                 "paper: python examples/helix_stability.py a|b|c|plot "
                                 "[--out DIR] (see the first cell of this file)")
     p.add_argument("case", choices=[*SCENES, "plot"])
     p.add_argument("--out", type=Path, default=DEFAULT_OUT,
-                   help=f"the results folder (default: {DEFAULT_OUT} under the current "
-                        "directory)")
-    p.add_argument("--docs", type=Path, default=None,
-                   help="plot: where the PNGs go (default: --out; `--docs docs` replaces the "
-                        "figures of the documentation)")
+                   help=f"the results folder, where `plot` draws too (default: {DEFAULT_OUT} "
+                        "under the current directory)")
     p.add_argument("--no-intrinsic", action="store_true", help="skip the K0 study")
-    args = p.parse_args()
+    args = p.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     if args.case == "plot":
-        plot(args.out, args.out if args.docs is None else args.docs)
+        plot(args.out)
         return
     r = run_case(args.case, args.out, intrinsic=not args.no_intrinsic)
-    print(json.dumps({k: r[k] for k in ("case", "critical", "morse_index_at_130",
-                                        "wall_s")}, default=str)[:2000])
+    print(f"({args.case}) written to {args.out / f'stability_{args.case}.json'} "
+          f"({r['wall_s']:.0f} s)")
 
+
+# %% [markdown]
+# ## Run
+#
+# As a script: the command line above. In a notebook: the figures of the results already in
+# `DEFAULT_OUT` (set `DEROD_HELIX_STABILITY_OUT`, or call `plot(Path(...))`).
 
 # %%
 if __name__ == "__main__" and "ipykernel" not in sys.modules:
     main()
-elif __name__ == "__main__":  # in a notebook: the figures of the results computed already
-    import io
-
-    from IPython.display import Image, display
-
-    for fig in figures(DEFAULT_OUT).values():
-        png = io.BytesIO()
-        fig.savefig(png, format="png", dpi=110, bbox_inches="tight")
-        display(Image(data=png.getvalue(), format="png"))
+elif __name__ == "__main__":
+    plot(DEFAULT_OUT)

@@ -71,7 +71,8 @@ def _fake_stability(out: Path) -> None:
 
 @pytest.mark.slow  # subprocesses / a continuation: tens of seconds on a loaded machine
 def test_helix_stability_plot_writes_into_its_results_folder_not_docs(tmp_path):
-    """`plot --out DIR` draws into DIR (the docs/ figures are replaced only with --docs)."""
+    """`plot --out DIR` draws into DIR, never into docs/ (its figures are copied there by
+    hand)."""
     _fake_stability(tmp_path / "mine")
     _fake_stability(tmp_path / "results" / "helix_stability")
     script = str(EXAMPLES / "helix_stability.py")
