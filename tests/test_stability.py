@@ -375,6 +375,30 @@ def test_first_critical_length_of_the_uniform_helix_is_a_pitchfork():
     assert c.kind == "pitchfork" and abs(c.cubic) <= 10 * c.cubic_noise
 
 
+def test_stability_json_names_the_helix_critical_point_and_the_fold_apart(tmp_path):
+    """(b)'s first point at a coarse h (32/60): stability.json reports where the helix loses
+    stability (``critical[0].value``, within the O(h²) discretization error of the continuum
+    conjugate point, ≈ 1.2e-3 relative at this h) and, as ``critical[0].fold``, where the
+    branch bifurcating there folds: a distinct number, more than 0.05 past it, with the rod
+    more than 0.3 r0 from the helix (issue 24: the fold was once reported as the critical
+    length)."""
+    import json
+
+    from derod.cli.main import main
+
+    out = tmp_path / "st"
+    assert main(["stability", "fig1b", "--quiet", "--out", str(out), "--edges", "60",
+                 "--set", "rod.length=32", "--sweep", "rod.length=30:31.5:2"]) == 0
+    rep = json.loads((out / "stability.json").read_text())
+    (c,) = rep["critical"]
+    ref, _ = continuum_critical("b", 1)
+    assert c["resolved"] and c["of"] == "helix" and c["kind"] == "transcritical"
+    assert abs(c["value"] / ref - 1) < 2e-3
+    f = c["fold"]
+    assert f["value"] - c["value"] > 0.05 and f["distance_r0"] > 0.3
+    assert (c["morse_before"], c["morse_after"]) == (0, 1)
+
+
 @pytest.mark.slow
 def test_the_branch_bifurcating_from_helix_b_folds_where_the_rod_jumps(tmp_path):
     """(b)'s first point: the bifurcating branch, followed off the helix, folds at L ≈ 30.99
@@ -393,7 +417,9 @@ def test_the_branch_bifurcating_from_helix_b_folds_where_the_rod_jumps(tmp_path)
     st = helix_study(sc, "rod.length", [30.0, 31.5])
     (c,) = st["critical"]
     f = c["fold"]
-    assert c["value"] < f["value"] and 30.95 < f["value"] < 31.05
+    ref, _ = continuum_critical("b", 1)
+    assert abs(c["value"] / ref - 1) < 5e-4  # the helix's own point, not the fold
+    assert f["value"] - c["value"] > 0.05 and 30.95 < f["value"] < 31.05
     assert 0.3 < f["distance_r0"] < 1.0 and (f["morse_before"], f["morse_after"]) == (0, 1)
     out = tmp_path / "st"
     args = ["stability", "fig1b", "--quiet", "--out", str(out), "--sweep",
