@@ -48,6 +48,11 @@ SAME_ROOT_RTOL = 1e-9
 CUBIC_ZERO_FACTOR = 10.0
 #: the difference step of the cubic coefficient, in units of the length scale (r0)
 CUBIC_STEP = 5e-2
+#: off the helix (:func:`off_helix_start`): Newton has converged at round-off once this many
+#: steps in a row move p by less than STEP_RTOL of it and q by less than STEP_RTOL of the
+#: amplitude
+STALL_STEPS = 3
+STEP_RTOL = 1e-9
 
 
 def compensate(rod: Rod, boundary: Boundary) -> Rod:
@@ -386,7 +391,12 @@ def off_helix_start(family: Family, value: float, edges: int, phi: np.ndarray, a
     """The point (rod, p) of the branch bifurcating at ``value`` with amplitude
     φᵀ(q − q_h(value))/φᵀφ = ``amplitude``: Newton on (q_free, p) for g(q, p) = 0 with that
     amplitude held (bordered system [H, ∂g/∂p; φᵀ, 0], two banded solves). The family is the
-    compensated one (the helix is an exact equilibrium). None if Newton fails."""
+    compensated one (the helix is an exact equilibrium). Converged when the residual meets
+    the tolerance, or when it has stalled at round-off: STALL_STEPS Newton steps in a row
+    below STEP_RTOL (p relative, q in units of |amplitude|) — the closed form's evaluation
+    noise in the clamp nodes and the load, times EA/h, sets a floor above the nodes' own
+    (at h = 0.0325 about 5e-8 against a tolerance of 2e-9); the iterate with the smallest
+    residual is returned. None if Newton fails."""
     from derod.analysis.continuation import _FamilyLoaded
     from derod.solvers.problem import resolve_tol
 
@@ -400,6 +410,8 @@ def off_helix_start(family: Family, value: float, edges: int, phi: np.ndarray, a
     q[lo:hi] += amplitude * phi[lo:hi]
     r.set_q(q)
     p = float(value)
+    best: tuple[float, Rod, float] | None = None
+    still = 0
     for _ in range(max_iter):
         loaded.apply(r, p)
         r.refresh_frames()
@@ -409,8 +421,14 @@ def off_helix_start(family: Family, value: float, edges: int, phi: np.ndarray, a
         H = reduce_band(ev.hband, lo, hi)
         amp = float(pf @ (r.q[lo:hi] - q0[lo:hi])) - amplitude
         t = resolve_tol(r, b, tol, 1e-10)[0]
-        if float(np.max(np.abs(g))) <= t and abs(amp) <= 1e-10 * abs(amplitude):
+        gmax = float(np.max(np.abs(g)))
+        held = abs(amp) <= 1e-10 * abs(amplitude)
+        if gmax <= t and held:
             return r, p
+        if held and (best is None or gmax < best[0]):
+            best = (gmax, r.copy(), p)
+        if still >= STALL_STEPS and best is not None:
+            return best[1], best[2]
         dg = loaded.dg_dlam(r, ev.hband, lo, hi, p)
         y1, y2 = lu_solve(H, -g), lu_solve(H, -dg)
         if y1 is None or y2 is None:
@@ -419,8 +437,12 @@ def off_helix_start(family: Family, value: float, edges: int, phi: np.ndarray, a
         if den == 0.0 or not np.isfinite(den):
             return None
         dp = (-amp - float(pf @ y1)) / den
+        dq = y1 + dp * y2
+        small = abs(dp) <= STEP_RTOL * abs(p) and \
+            float(np.max(np.abs(dq))) <= STEP_RTOL * abs(amplitude)
+        still = still + 1 if small else 0
         qq = r.q
-        qq[lo:hi] += y1 + dp * y2
+        qq[lo:hi] += dq
         if not np.isfinite(qq).all():
             return None
         r.set_q(qq)
