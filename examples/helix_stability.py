@@ -203,9 +203,14 @@ def figures(out: Path) -> dict[str, Figure]:
         ax.set_title(title, fontsize=9)
         if i == 0:
             ax.set_ylabel("lowest eigenvalues (mass-weighted)")
-            ax.legend(fontsize=7)
         ax.grid(alpha=0.3)
-    fig.tight_layout()
+    legend: dict = {}  # one legend for the panels (the fold is drawn where there is one)
+    for ax in fig.axes:
+        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+            legend.setdefault(lab, h)
+    fig.tight_layout(rect=(0.0, 0.08, 1.0, 1.0))
+    fig.legend(list(legend.values()), list(legend.keys()), loc="lower center",
+               ncol=len(legend), fontsize=8, frameon=False)
     figs = {"stability_length.png": fig}
     fig = Figure(figsize=(6, 4))
     ax = fig.add_subplot(1, 1, 1)
