@@ -345,13 +345,13 @@ def test_a_fold_located_in_the_length_is_where_the_branch_at_fixed_length_ends()
     closest points (1e-6 … 5e-7 · L* below) is the located value to 1e-7 (the eigenvalues,
     about 1e-7 there, carry the round-off of the spectrum), and a step past L* leaves the
     branch."""
-    from derod.analysis.continuation import _FamilyLoaded
+    from derod.analysis.branch_parameter import FamilyParameter
     from derod.analysis.critical import equilibrium_at, locate_crossings, point
 
     fam = _length_family("fig1b")
     (c,) = locate_crossings(fam, [point(fam, v, k=4) for v in (30.0, 35.0)], name="rod.length")
     assert c.resolved and c.kind == "fold" and c.followed_from == 30.0
-    loaded = _FamilyLoaded(fam, c.edges, "rod.length")
+    loaded = FamilyParameter(fam, c.edges, "rod.length")
     _, res = equilibrium_at(fam, 30.0, c.edges)
     rod = res.rod
     near = [2e-6, 1e-6, 5e-7]

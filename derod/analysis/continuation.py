@@ -37,8 +37,6 @@ from derod.solvers.relax import relax
 from derod.solvers.result import DONE, FAILED, ROUNDOFF_FACTOR, STOPPED
 
 __all__ = ["PARAMS", "BranchPoint", "Continuation", "continue_branch"]
-#: the names :mod:`derod.analysis.helix_critical` imports from here
-_Loaded, _FamilyLoaded = LoadParameter, FamilyParameter
 
 
 @dataclass(frozen=True)

@@ -397,10 +397,10 @@ def off_helix_start(family: Family, value: float, edges: int, phi: np.ndarray, a
     noise in the clamp nodes and the load, times EA/h, sets a floor above the nodes' own
     (at h = 0.0325 about 5e-8 against a tolerance of 2e-9); the iterate with the smallest
     residual is returned. None if Newton fails."""
-    from derod.analysis.continuation import _FamilyLoaded
+    from derod.analysis.branch_parameter import FamilyParameter
     from derod.solvers.problem import resolve_tol
 
-    loaded = _FamilyLoaded(family, edges, "p")
+    loaded = FamilyParameter(family, edges, "p")
     rod0, b0 = loaded.member(value)
     lo, hi = b0.free_range(rod0.n_edges, rod0.closed)
     pf = phi[lo:hi] / float(phi[lo:hi] @ phi[lo:hi])
