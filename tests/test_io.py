@@ -296,8 +296,10 @@ _RACER = r"""
 import os, sys, time
 from derod.errors import DerodError
 from derod.output.files import prepare_output_dir, release_outputs
-out, want = sys.argv[1], int(sys.argv[2])
+out, board, want = sys.argv[1], sys.argv[2], int(sys.argv[3])
+me = str(os.getpid()).encode()
 got = overlaps = busy = 0
+fd = os.open(board, os.O_RDWR)
 while got < want:
     try:
         prepare_output_dir(out, force=True)
@@ -307,38 +309,42 @@ while got < want:
         time.sleep(0)  # yield the core to the holder
         continue
     got += 1
-    # the critical section: only one holder may have the marker at a time
-    try:
-        fd = os.open(os.path.join(out, "holder"), os.O_CREAT | os.O_EXCL | os.O_WRONLY)
-    except FileExistsError:
+    # the critical section: the shared board must be blank on entry and still show this
+    # process's pid after yielding the core to the others
+    if os.pread(fd, 64, 0).strip(b"\0 "):
         overlaps += 1
-    else:
-        os.close(fd)
-        os.unlink(os.path.join(out, "holder"))
+    os.pwrite(fd, me.ljust(16), 0)
+    time.sleep(0)
+    if os.pread(fd, 16, 0).strip() != me:
+        overlaps += 1
+    os.pwrite(fd, b"\0" * 16, 0)
     release_outputs()
 print(got, overlaps, busy)
 """
 
 
 def test_output_lock_is_exclusive_under_a_race(tmp_path: Path) -> None:
-    """Three processes take and give up one output directory 800 times each (2400
-    acquisitions): no two ever hold it at once (the earlier lock file, unlinked on release,
-    let a run keep a lock on the orphaned inode while the next took a fresh one: 110 of 812
-    acquisitions overlapped)."""
+    """Three processes take and give up one output directory 1000 times each (3000
+    acquisitions). Each holder writes its pid to a shared board, yields the core, and checks
+    the board still shows it alone: no two ever hold the directory at once (the earlier lock
+    file, unlinked on release, let a run keep a lock on the orphaned inode while the next took
+    a fresh one: 110 of 812 acquisitions overlapped)."""
     import subprocess
     import sys
 
     out = tmp_path / "raced"
     out.mkdir()
-    procs = [subprocess.Popen([sys.executable, "-c", _RACER, str(out), "800"],
+    board = tmp_path / "board"
+    board.write_bytes(b"\0" * 16)
+    procs = [subprocess.Popen([sys.executable, "-c", _RACER, str(out), str(board), "1000"],
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
              for _ in range(3)]
     rows = []
     for p in procs:
-        so, se = p.communicate(timeout=120)
+        so, se = p.communicate(timeout=300)
         assert p.returncode == 0, se
         rows.append([int(v) for v in so.split()])
-    assert sum(r[0] for r in rows) == 2400
+    assert sum(r[0] for r in rows) == 3000
     assert sum(r[1] for r in rows) == 0, rows
     assert sum(r[2] for r in rows) > 0  # the runs did contend: a test that cannot fail is none
     assert _listing(out) == []
