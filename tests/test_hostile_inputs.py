@@ -400,16 +400,133 @@ def test_a_full_disk_names_the_file_and_the_run_is_not_complete(tmp_path, monkey
     assert report["complete"] is True and "rod.vtu" in report["files"]
 
 
-def test_dynamics_frames_that_would_not_fit_are_refused_up_front(tmp_path, monkeypatch, capsys):
-    """Item 8 (in part): every frame is kept until the end (about 0.35 kB per edge and frame),
-    and a MemoryError after the run lost them all; such a run is refused before it starts.
-    (The frames are not yet streamed to disk: see the report.)"""
+def test_dynamics_frames_past_the_disk_limit_are_refused_up_front(tmp_path, monkeypatch, capsys):
+    """Item 8: the frames' disk use is estimated before the run (about 12 kB + 0.8 kB per edge
+    and frame); past the limit (2 GB) validate and relax refuse, naming solver.frame_every and
+    solver.max_iter; past the room free in the output folder relax refuses, naming it."""
     monkeypatch.chdir(tmp_path)
-    monkeypatch.setattr("derod.scene.resources.available_bytes", lambda: 24 * 2**30)
     args = ["--set", 'solver.method="dynamics"', "--set", "solver.frame_every=1",
-            "--set", "solver.max_iter=100000000", "--set", "rod.edges=2000"]
+            "--set", "solver.max_iter=10000", "--set", "rod.edges=2000"]
     for argv in (["validate", "cantilever", *args],
                  ["relax", "cantilever", *args, "--out", "o", "--quiet"]):
-        one_line_error(capsys, argv, "solver.frame_every = 1 keeps up to 100000002 frames",
-                       "raise solver.frame_every")
+        one_line_error(capsys, argv, "solver.frame_every = 1 writes up to 10002 frames of 2000 "
+                       "edges (solver.max_iter = 10000), about 16.1 GB on disk, more than the "
+                       "limit of 2.0 GB", "raise solver.frame_every or lower solver.max_iter")
+    # (10002 frames × (12 kB + 0.8 kB × 2000 edges) = 16.1 GB; 102 × (12 + 0.8 × 20) kB below)
     assert not Path("o").exists()
+    # within the limit, but not within the room in the folder (1 MB free)
+    import shutil
+
+    monkeypatch.setattr("derod.cli.relax.shutil.disk_usage",
+                        lambda p: shutil._ntuple_diskusage(10**12, 10**12 - 10**6, 10**6))
+    small = ["--set", 'solver.method="dynamics"', "--set", "solver.frame_every=1",
+             "--set", "solver.max_iter=100", "--set", "rod.edges=20"]
+    assert main(["validate", "cantilever", *small]) == 0
+    capsys.readouterr()
+    one_line_error(capsys, ["relax", "cantilever", *small, "--out", "o", "--quiet"],
+                   "about 2.86 MB on disk, more than the 1 MB free in 'o'")
+    assert not list(Path("o").iterdir())  # nothing computed, nothing written
+
+
+def _dynamics_cantilever(n_edges: int = 20):
+    from derod.model.boundary import Boundary, End
+    from derod.model.rod import Rod
+
+    rod = Rod.straight(1.0, n_edges, 1.0, 1.0)
+    return rod, Boundary(End("clamp"), End("free", force=(0.5, 0.0, 0.0)))
+
+
+def test_dynamics_frames_stream_to_disk_as_they_come(tmp_path):
+    """Item 8: with a sink, no frame is kept (result.frames is empty) and each frame is on disk
+    before the next step is taken; the collections name every frame, in order, and the last
+    frame is the state the run ends on."""
+    import meshio
+    import numpy as np
+
+    from derod.output.rod_vtk import FrameWriter
+    from derod.output.vtk import read_series
+    from derod.solvers.relax import relax
+
+    rod, bc = _dynamics_cantilever()
+    writer = FrameWriter(tmp_path, bc)
+    seen = []
+
+    def check(it):  # called at step `it.iteration`: frames 0, 3, 6, … up to it are written
+        on_disk = sorted(p.name for p in (tmp_path / "dynamics_frames").iterdir())
+        seen.append(len(on_disk))
+        assert len(on_disk) == it.iteration // 3 + 1, (it.iteration, on_disk)
+
+    res = relax(rod, bc, "dynamics", max_iter=30, frame_every=3, adapt_dt=False, dt=0.05,
+                frame_sink=writer, callback=check)
+    assert res.iterations == 30 and res.frames == []
+    assert seen[-1] == 11  # steps 0, 3, …, 30
+    pvd = writer.finish()
+    lines, tubes = read_series(pvd), read_series(tmp_path / "dynamics_tube.pvd")
+    assert len(lines) == len(tubes) == 11
+    for k, ((t, f), (_, g)) in enumerate(zip(lines, tubes, strict=True)):
+        assert t == k and f.exists() and g.exists()
+        assert float(meshio.read(f).field_data["frame"][0]) == k
+    np.testing.assert_array_equal(meshio.read(lines[-1][1]).points, res.rod.nodes)
+    # the in-memory path (no sink) keeps the same frames
+    kept = relax(rod, bc, "dynamics", max_iter=30, frame_every=3, adapt_dt=False, dt=0.05)
+    assert [t for t, _ in kept.frames] == writer.times
+
+
+def test_dynamics_memory_does_not_grow_with_the_number_of_frames(tmp_path):
+    """Item 8: streaming, the solver keeps no frame: the sink gets the solver's own rod every
+    time (no copy), the result holds none. The peak memory (tracemalloc) of 20 steps with a
+    frame at each step over that of 20 steps with 2 frames: keeping them (no sink) costs about
+    a rod copy per frame, streaming them a fraction of that (the objects meshio leaves to the
+    garbage collector, measured the same at 200 and 1000 edges)."""
+    import gc
+    import tracemalloc
+
+    from derod.output.rod_vtk import FrameWriter
+    from derod.solvers.relax import relax
+
+    rod, bc = _dynamics_cantilever(200)
+    opts = {"max_iter": 20, "adapt_dt": False, "dt": 0.05, "check_start": False}
+    rods = []
+    res = relax(rod, bc, "dynamics", frame_every=1, frame_sink=lambda t, r: rods.append(r),
+                **opts)
+    assert res.frames == [] and len(rods) == 21 and all(r is rods[0] for r in rods)
+
+    def peak(every: int, stream: bool) -> int:
+        sink = FrameWriter(tmp_path / f"{every}{stream}", bc) if stream else None
+        if sink is not None:
+            sink.out.mkdir()
+        gc.collect()
+        tracemalloc.start()
+        try:
+            res = relax(rod, bc, "dynamics", frame_every=every, frame_sink=sink, **opts)
+            assert res.iterations == 20 and (sink is None or sink.count == 20 // every + 1)
+            return tracemalloc.get_traced_memory()[1]
+        finally:
+            tracemalloc.stop()
+
+    kept = peak(1, False) - peak(20, False)  # 21 frames against 2
+    streamed = peak(1, True) - peak(20, True)
+    assert kept > 19 * rod.q.nbytes, (kept, rod.q.nbytes)  # the control: a copy holds more
+    assert streamed < 0.5 * kept, (streamed, kept)
+
+
+def test_relax_says_how_much_the_dynamics_frames_take_and_writes_them_all(tmp_path, monkeypatch,
+                                                                         capsys):
+    """Item 8: the CLI says up front how many frames and how much disk a dynamics run may take
+    (12 frames: 10 steps, every one, the first and the last; 12 × (12 + 0.8 × 20) kB), streams
+    them, and report.json names the collection of every frame written."""
+    from derod.output.vtk import read_series
+
+    monkeypatch.chdir(tmp_path)
+    rc = main(["relax", "cantilever", "--method", "dynamics", "--max-iter", "10", "--edges", "20",
+               "--set", "solver.frame_every=1", "--set", "solver.dt=0.01", "--out", "d"])
+    err = capsys.readouterr().err
+    assert rc in (0, 1), err
+    assert "derod: dynamics frames: up to 12 (solver.frame_every = 1, solver.max_iter = 10), " \
+           "24 files, about 0.336 MB, written to d as they come" in err
+    report = json.loads(Path("d/report.json").read_text())
+    assert report["complete"] is True and "dynamics.pvd" in report["files"]
+    series = read_series(Path("d/dynamics.pvd"))
+    assert len(series) == report["iterations"] + 1
+    assert sorted(p.name for p in Path("d/dynamics_frames").iterdir()) == \
+        [f"frame_{k:05d}.vtu" for k in range(len(series))]

@@ -15,6 +15,7 @@ angles and frames only: stiffness and rest shape are the scene's (with ``--set``
 from __future__ import annotations
 
 import argparse
+import shutil
 import signal
 import sys
 import time
@@ -28,8 +29,10 @@ from derod.cli.progress import COMPILE_NOTICE, kernels_cached, progress_callback
 from derod.errors import DerodError
 from derod.output.files import atomic_write_json, prepare_output_dir
 from derod.output.report import write_run
+from derod.output.rod_vtk import FrameWriter
 from derod.output.state import StateFile, load_start, read_state
 from derod.scene import load_scene, parse_override
+from derod.scene.resources import disk_size, frames_estimate, frames_problem
 from derod.scene.setup import setup
 from derod.solvers.interrupt import Interrupted, SolverInterrupt, deferred_sigint
 from derod.solvers.result import RelaxResult, Status
@@ -109,13 +112,15 @@ def run(args) -> int:
         check_convergence_scene(scene)
     # before any computation; a start state inside the folder is an input, never removed
     out = prepare_output_dir(out, force=args.force, inputs=(state_path,))
+    frames = _check_frames(args, scene, out)
     _warm_up(args, quiet=args.quiet)
     su = setup(scene)
     # a state is a start, not a scene: stiffness and rest shape are the scene's
     start = su.start if resumed is None else load_start(resumed, su.rod)
     # signals: while solving, stop at the next iteration; from then on, finish the writing
     try:
-        report, result, interrupted_status = _solve_and_write(args, scene, su, start, out)
+        report, result, interrupted_status = _solve_and_write(args, scene, su, start, out,
+                                                               frames)
     except Interrupted as exc:  # a signal while the results were written
         if exc.signum == signal.SIGINT:
             raise  # derod.cli.main: "derod: interrupted", 130
@@ -154,14 +159,35 @@ def _warm_up(args, quiet: bool) -> None:
               flush=True)
 
 
-def _solve_and_write(args, scene, su, start, out: Path) -> tuple[dict, RelaxResult, int]:
+def _check_frames(args, scene, out: Path) -> bool:
+    """Whether the run streams dynamics frames to ``out``, after checking (before any
+    computation) that their estimated size fits on its disk, and saying how much it is."""
+    sv = scene.solver
+    if sv.method != "dynamics" or not sv.frame_every or args.no_meshes:
+        return False
+    problem = frames_problem(scene.rod.edges, sv.max_iter, sv.frame_every,
+                             free=shutil.disk_usage(out).free, where=str(out))
+    if problem:
+        raise DerodError(problem)
+    if not args.quiet:
+        frames, size = frames_estimate(scene.rod.edges, sv.max_iter, sv.frame_every)
+        print(f"derod: dynamics frames: up to {frames} (solver.frame_every = {sv.frame_every}, "
+              f"solver.max_iter = {sv.max_iter}), {2 * frames} files, about "
+              f"{disk_size(size)}, written to {out} as they come", file=sys.stderr, flush=True)
+    return True
+
+
+def _solve_and_write(args, scene, su, start, out: Path, frames: bool = False
+                     ) -> tuple[dict, RelaxResult, int]:
     """Relax under :class:`SolverInterrupt` and write the results with signals deferred;
-    (report, result, the exit status if the run was interrupted: 128 + the signal)."""
+    (report, result, the exit status if the run was interrupted: 128 + the signal).
+    ``frames``: stream the dynamics frames to ``out`` as they come."""
+    writer = FrameWriter(out, su.boundary, scene.output.tube_radius) if frames else None
     with deferred_sigint():
         with SolverInterrupt() as stop, progress_callback(
                 f"{scene.name} {scene.solver.method}", scene.solver.max_iter, scene.solver.tol,
                 disable=args.quiet) as cb:
-            run_ = relax_scene(scene, start, callback=stop.wrap(cb), su=su)
+            run_ = relax_scene(scene, start, callback=stop.wrap(cb), su=su, frame_sink=writer)
         result = run_.result
         argv = getattr(args, "_argv", None) or ["derod", *sys.argv[1:]]
         # a NaN/overflowing rod: no meshes (they need finite geometry), no floating-point noise
@@ -171,7 +197,7 @@ def _solve_and_write(args, scene, su, start, out: Path) -> tuple[dict, RelaxResu
                                argv, scene.start.seed, meshes=sane and not args.no_meshes,
                                tube_radius=scene.output.tube_radius,
                                morse_index=run_.morse_index, nullity=run_.nullity,
-                               symmetries=run_.symmetries, frames=True)
+                               symmetries=run_.symmetries, frame_writer=writer)
     return report, result, stop.exit_status()
 
 

@@ -17,7 +17,7 @@ from derod.energy.rod_energy import end_reactions
 from derod.model.boundary import Boundary
 from derod.model.lancret import LancretHelix
 from derod.output.files import atomic_write_json
-from derod.output.rod_vtk import write_frames, write_vtk
+from derod.output.rod_vtk import FrameWriter, write_frames, write_vtk
 from derod.output.state import save_state
 from derod.solvers.result import RelaxResult
 
@@ -125,9 +125,11 @@ def write_run(out: Path, result: RelaxResult, boundary: Boundary, helix: Lancret
               argv: list[str] | None = None, seed: int | None = None,
               meshes: bool = True, tube_radius: float | None = None,
               morse_index: int | None = None, nullity: int | None = None,
-              symmetries: tuple[str, ...] = (), frames: bool = False) -> dict:
-    """Write state.npz, report.json and the meshes (and, ``frames``, the dynamics frames) of a
-    finished (or failed) run.
+              symmetries: tuple[str, ...] = (), frames: bool = False,
+              frame_writer: FrameWriter | None = None) -> dict:
+    """Write state.npz, report.json and the meshes (and, ``frames``, the dynamics frames kept
+    in the result) of a finished (or failed) run. ``frame_writer``: the sink the run streamed
+    its frames to; its collections are written here.
 
     ``report["complete"]`` is false until every file is written: the report is written first
     (never lost to the meshes) saying the meshes are still missing, and again once they are
@@ -146,6 +148,10 @@ def write_run(out: Path, result: RelaxResult, boundary: Boundary, helix: Lancret
             field_data={"energy": result.energy, "residual": result.residual})]
         if frames:
             report["files"].append(write_frames(out, result, boundary, tube_radius).name)
+        if frame_writer is not None and frame_writer.count:
+            report["files"].append(frame_writer.finish().name)
         report["complete"] = True
         atomic_write_json(out / "report.json", report)
+    elif frame_writer is not None:
+        frame_writer.finish()  # the frames streamed are finite states: name them
     return report

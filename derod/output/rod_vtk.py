@@ -44,9 +44,9 @@ from derod.output.vtk import (
     closed_tube_mesh,
     edge_to_node,
     tube_mesh,
+    write_collection,
     write_mesh,
     write_polyline,
-    write_series,
 )
 from derod.output.vtk import tube_radius as scaled_radius
 from derod.solvers.result import RelaxResult
@@ -230,31 +230,70 @@ def mesh_arclengths(rod: Rod) -> np.ndarray:
 
 def write_frames(out: Path, result: RelaxResult, boundary: Boundary | None = None,
                  tube_radius: float | None = None) -> Path:
-    """The recorded dynamics frames as ParaView collections: ``dynamics.pvd`` (centerlines with
-    the point and cell fields of ``rod.vtu``, internal ``force`` and ``moment`` included;
-    ``boundary`` as in :func:`write_vtk`) and ``dynamics_tube.pvd`` (the tubes of ``tube.vtu``,
-    radius ``tube_radius``), frames in ``dynamics_frames/`` and ``dynamics_tube_frames/``.
+    """The dynamics frames kept in ``result.frames`` as ParaView collections (those of
+    :class:`FrameWriter`, which writes them as they come)."""
+    writer = FrameWriter(out, boundary, tube_radius)
+    for t, rod in result.frames:
+        writer(t, rod)
+    path = writer.finish()
+    if path is None:
+        raise ValueError("a time series needs at least one frame")
+    return path
+
+
+class FrameWriter:
+    """A frame sink for :func:`derod.solvers.dynamics.dynamics` (``frame_sink``): each frame
+    is written when it comes, so memory does not grow with the number of frames.
+
+    Frame k goes to ``dynamics_frames/frame_{k:05d}.vtu`` (the centerline with the point and
+    cell fields of ``rod.vtu``, internal ``force`` and ``moment`` included; ``boundary`` as in
+    :func:`write_vtk`) and ``dynamics_tube_frames/frame_{k:05d}.vtu`` (the tube of
+    ``tube.vtu``, radius ``tube_radius``), each atomically; :meth:`finish` then writes the
+    collections ``dynamics.pvd`` and ``dynamics_tube.pvd`` naming them.
 
     The damped dynamics takes adaptive steps that grow geometrically, so the collections'
     time is the frame index k = 0, 1, 2, … (ParaView's animation steps through the frames
     evenly); every frame carries field data ``time`` (its physical time, scaled units),
     ``frame`` (k) and ``TimeValue`` (= k)."""
-    lines, tubes, physical = [], [], []
-    r0 = DEFAULT_RADIUS if tube_radius is None else float(tube_radius)
-    for t, rod in result.frames:
-        pd, cd = rod_fields(rod, None, boundary)
-        lines.append(centerline_of(rod, None, pd, cd))
-        nodal = node_fields(rod, None, boundary)
+
+    STEMS = ("dynamics", "dynamics_tube")
+
+    def __init__(self, out: Path, boundary: Boundary | None = None,
+                 tube_radius: float | None = None) -> None:
+        self.out = Path(out)
+        self.boundary = boundary
+        self.radius = DEFAULT_RADIUS if tube_radius is None else float(tube_radius)
+        self.times: list[float] = []  # physical time of each frame written
+
+    @property
+    def count(self) -> int:
+        """Frames written so far."""
+        return len(self.times)
+
+    def __call__(self, t: float, rod: Rod) -> None:
+        k = len(self.times)
+        pd, cd = rod_fields(rod, None, self.boundary)
+        line = centerline_of(rod, None, pd, cd)
+        nodal = node_fields(rod, None, self.boundary)
         B = nodal["B"] if "B" in nodal else np.sqrt(nodal["B1"] * nodal["B2"])
-        tube_pd = {k: v for k, v in nodal.items() if v.ndim == 1 or k in ("d1", "d2")}
+        tube_pd = {k_: v for k_, v in nodal.items() if v.ndim == 1 or k_ in ("d1", "d2")}
         d1 = rod.material_frame()[0]
-        if rod.closed:
-            tubes.append(closed_tube_mesh(rod.nodes, d1, scaled_radius(B, r0), rod.closure,
-                                          point_data=tube_pd))
-        else:
-            tubes.append(tube_mesh(rod.nodes, d1, scaled_radius(B, r0), point_data=tube_pd))
-        physical.append(float(t))
-    index = [float(k) for k in range(len(lines))]
-    extra = [{"time": t, "frame": float(k)} for k, t in enumerate(physical)]
-    write_series(out / "dynamics_tube.pvd", tubes, index, frame_data=extra)
-    return write_series(out / "dynamics.pvd", lines, index, frame_data=extra)
+        r = scaled_radius(B, self.radius)
+        tube = (closed_tube_mesh(rod.nodes, d1, r, rod.closure, point_data=tube_pd)
+                if rod.closed else tube_mesh(rod.nodes, d1, r, point_data=tube_pd))
+        data = {"time": float(t), "frame": float(k), "TimeValue": float(k)}
+        for stem, mesh in zip(self.STEMS, (line, tube), strict=True):
+            folder = self.out / f"{stem}_frames"
+            folder.mkdir(exist_ok=True)
+            write_mesh(folder / f"frame_{k:05d}.vtu", mesh, data)
+        self.times.append(float(t))
+
+    def finish(self) -> Path | None:
+        """Write the two collections of the frames written; the path of ``dynamics.pvd``, or
+        None when no frame was written."""
+        if not self.times:
+            return None
+        for stem in reversed(self.STEMS):  # dynamics.pvd last
+            path = write_collection(self.out / f"{stem}.pvd", [
+                (float(k), f"{stem}_frames/frame_{k:05d}.vtu") for k in range(self.count)])
+        return path

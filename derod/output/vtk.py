@@ -45,6 +45,7 @@ __all__ = [
     "tube_radius",
     "write_mesh",
     "write_polyline",
+    "write_collection",
     "write_series",
     "read_series",
     "mode_meshes",
@@ -609,18 +610,28 @@ def write_series(
         raise ValueError("times must be finite")
     frames_dir = pvd.parent / f"{pvd.stem}_frames"
     frames_dir.mkdir(exist_ok=True)
-
-    root = ET.Element("VTKFile", type="Collection", version="0.1", byte_order="LittleEndian")
-    collection = ET.SubElement(root, "Collection")
+    entries = []
     for k, (mesh, t) in enumerate(zip(meshes, ts, strict=True)):
         frame = frames_dir / f"frame_{k:05d}.vtu"
         own = frame_data[k] if frame_data is not None else {}
         write_mesh(frame, mesh, {**(field_data or {}), **own, "TimeValue": t})
-        rel = f"{frames_dir.name}/{frame.name}"
-        ET.SubElement(collection, "DataSet", timestep=repr(t), group="", part="0", file=rel)
+        entries.append((t, f"{frames_dir.name}/{frame.name}"))
+    return write_collection(pvd, entries)
+
+
+def write_collection(path_pvd: str | os.PathLike[str],
+                     entries: Sequence[tuple[float, str]]) -> Path:
+    """Write the ParaView ``.pvd`` collection of frames already written, atomically:
+    ``entries`` (time, frame path relative to the ``.pvd``'s directory, '/'-separated), times
+    written with ``repr`` so they read back exactly (see :func:`write_series`)."""
+    root = ET.Element("VTKFile", type="Collection", version="0.1", byte_order="LittleEndian")
+    collection = ET.SubElement(root, "Collection")
+    for t, rel in entries:
+        ET.SubElement(collection, "DataSet", timestep=repr(float(t)), group="", part="0",
+                      file=rel)
     ET.indent(root)
     text = '<?xml version="1.0"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
-    return atomic_write_text(pvd, text)
+    return atomic_write_text(Path(path_pvd), text)
 
 
 def read_series(path_pvd: str | os.PathLike[str]) -> list[tuple[float, Path]]:

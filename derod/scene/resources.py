@@ -41,6 +41,11 @@ def _gb(n: float) -> str:
     return f"{n / 1e9:.1f} GB"
 
 
+def disk_size(n: float) -> str:
+    """A size in bytes as a short text: MB below a GB."""
+    return _gb(n) if n >= 1e9 else f"{n / 1e6:.3g} MB"
+
+
 def memory_problem(n_edges: int, copies: int = 1, what: str = "rod.edges") -> str | None:
     """Why ``copies`` simultaneous runs of ``n_edges`` edges would not fit, or None."""
     need = copies * estimate_bytes(n_edges)
@@ -53,24 +58,40 @@ def memory_problem(n_edges: int, copies: int = 1, what: str = "rod.edges") -> st
             "use fewer edges" + ("" if copies == 1 else " or fewer workers"))
 
 
-#: memory of one dynamics frame, kept until the run ends (a rod copy and its centerline mesh):
-#: 345 B per edge measured with tracemalloc at 2000 edges, rounded up
-FRAME_BYTES_PER_EDGE = 400
+#: disk use of one dynamics frame (its centerline and tube .vtu), written as it comes:
+#: FRAME_BYTES + FRAME_BYTES_PER_EDGE · edges, from 50 kB at 50 edges and 401 kB at 500 edges
+#: measured (`derod relax cantilever --edges N --set solver.method="dynamics"
+#: --set solver.frame_every=1`), rounded up
+FRAME_BYTES = 12_000
+FRAME_BYTES_PER_EDGE = 800
+#: the most disk the frames of one run may take (a run past it is refused before it starts)
+FRAMES_DISK_LIMIT = 2_000_000_000
 
 
-def frames_problem(n_edges: int, max_iter: int, frame_every: int) -> str | None:
-    """Why the dynamics frames of a run (one every ``frame_every`` of at most ``max_iter``
-    steps, plus the first and last) would not fit in memory beside the run, or None."""
+def frames_estimate(n_edges: int, max_iter: int, frame_every: int) -> tuple[int, int]:
+    """(frames, bytes on disk): the most dynamics frames a run writes (one every
+    ``frame_every`` of at most ``max_iter`` steps, plus the first and the last) and their
+    size."""
     if frame_every <= 0:
-        return None
+        return 0, 0
     frames = max_iter // frame_every + 2
-    need = frames * FRAME_BYTES_PER_EDGE * int(n_edges)
-    have = available_bytes()
-    if have is None or estimate_bytes(n_edges) + need <= have:
+    return frames, frames * (FRAME_BYTES + FRAME_BYTES_PER_EDGE * int(n_edges))
+
+
+def frames_problem(n_edges: int, max_iter: int, frame_every: int,
+                   free: int | None = None, where: str | None = None) -> str | None:
+    """Why the dynamics frames of a run would take too much disk, or None: more than
+    :data:`FRAMES_DISK_LIMIT`, or (``free``, the bytes free where they go, ``where``) more
+    than there is room for."""
+    frames, need = frames_estimate(n_edges, max_iter, frame_every)
+    limit, what = FRAMES_DISK_LIMIT, f"the limit of {disk_size(FRAMES_DISK_LIMIT)}"
+    if free is not None and free < limit:
+        limit, what = free, f"the {disk_size(free)} free in '{where}'"
+    if need <= limit:
         return None
-    return (f"solver.frame_every = {frame_every} keeps up to {frames} frames of {n_edges} "
-            f"edges (solver.max_iter = {max_iter}), about {_gb(need)} of memory, "
-            f"{_gb(have)} are available: raise solver.frame_every or lower solver.max_iter")
+    return (f"solver.frame_every = {frame_every} writes up to {frames} frames of {n_edges} "
+            f"edges (solver.max_iter = {max_iter}), about {disk_size(need)} on disk, more than "
+            f"{what}: raise solver.frame_every or lower solver.max_iter")
 
 
 def check_memory(n_edges: int, copies: int = 1, what: str = "rod.edges") -> None:

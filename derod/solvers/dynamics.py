@@ -22,6 +22,8 @@ polar inertia per unit length of a solid disk of the rod's radius ``rod.radius``
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from derod.energy.banded import cholesky_solve, lu_solve, shift_band
@@ -62,6 +64,7 @@ def dynamics(
     density: float = 1.0,
     rot_inertia: float | None = None,
     frame_every: int = 0,
+    frame_sink: Callable[[float, Rod], None] | None = None,
     callback: Callback | None = None,
     max_inner: int = 30,
     max_halvings: int = 12,
@@ -75,6 +78,9 @@ def dynamics(
     ``tol`` None: the relative default of :func:`~derod.solvers.problem.resolve_tol`.
     ``max_iter`` counts time steps; frames (time, rod copy) are kept every ``frame_every``
     steps (0: none) in ``result.frames``, from the start to the state the run ends on.
+    ``frame_sink(time, rod)``: frames go to it as they come instead (``result.frames`` stays
+    empty, so memory does not grow with their number); ``rod`` is the solver's live rod, to be
+    written or copied before the call returns (e.g. :class:`derod.output.rod_vtk.FrameWriter`).
     ``dt_max`` (default 1e6 · dt) caps the adaptive step; ``check_start``: at the end,
     compare with the start's equilibrium (module doc).
     """
@@ -100,10 +106,18 @@ def dynamics(
     h = dt
     ev = p.evaluate(p.rod.q, 1)
 
+    last_time: float | None = None  # of the latest frame
+
     def snapshot(last: bool = False):
         """Keep a frame; ``last``: the state a run ends on, unless it is the last frame."""
-        if not (last and frames and frames[-1][0] == time_now):
+        nonlocal last_time
+        if last and last_time == time_now:
+            return
+        if frame_sink is None:
             frames.append((time_now, p.rod.copy()))
+        else:
+            frame_sink(time_now, p.rod)
+        last_time = time_now
 
     try:
         if frame_every:

@@ -17,7 +17,8 @@ def relax(rod: Rod, boundary: Boundary, method: str = "newton", **options) -> Re
 
     Options go to the method (``tol``, ``rtol``, ``max_iter``, ``callback``; newton:
     ``stall_iter``, ``homotopy``, ``descent``; dynamics: ``dt``, ``damping``, ``density``,
-    ``rot_inertia``, ``frame_every``, ``adapt_dt``, ``dt_max``). The input rod is not changed.
+    ``rot_inertia``, ``frame_every``, ``frame_sink``, ``adapt_dt``, ``dt_max``). The input rod
+    is not changed.
 
     ``callback(iterate)`` is called at every iteration with a
     :class:`~derod.solvers.callback.Iterate` (method, iteration, residual, energy, the current
@@ -73,6 +74,9 @@ def _check_arguments(rod, boundary, method, options: dict) -> None:
             raise TypeError(f"{name} must be an int, got {v!r}")
         if v < 0:
             raise ValueError(f"{name} must be >= 0, got {v}")
+    sink = options.get("frame_sink")
+    if sink is not None and not callable(sink):
+        raise TypeError(f"frame_sink must be a function (time, rod), got {sink!r}")
     for name in _REALS:
         v = options.get(name)
         if v is not None and (isinstance(v, bool) or not isinstance(v, numbers.Real)):

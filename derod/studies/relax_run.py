@@ -3,6 +3,7 @@ compared with the closed form where the scene has one."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,11 +33,17 @@ class RelaxRun:
 
 def relax_scene(scene: Scene, start: Rod | None = None,
                 callback: Callback | None = None,
-                su: Setup | None = None) -> RelaxRun:
-    """Relax ``scene`` from ``start`` (default: its perturbed start) with its solver spec."""
+                su: Setup | None = None,
+                frame_sink: Callable[[float, Rod], None] | None = None) -> RelaxRun:
+    """Relax ``scene`` from ``start`` (default: its perturbed start) with its solver spec.
+    ``frame_sink``: where a dynamics run's frames go as they come (see
+    :func:`derod.solvers.dynamics.dynamics`); None keeps them in the result."""
     su = setup(scene) if su is None else su
+    opts = scene.solver.options()
+    if frame_sink is not None and scene.solver.method == "dynamics":
+        opts["frame_sink"] = frame_sink
     result = relax(su.start if start is None else start, su.boundary, scene.solver.method,
-                   callback=callback, **scene.solver.options())
+                   callback=callback, **opts)
     comparison = None
     # a state that overflowed (finite coordinates, infinite energy) has nothing to compare
     if su.helix is not None and result.rod.is_finite() and np.isfinite(result.energy):

@@ -77,7 +77,8 @@ def _compute(task: Mapping[str, Any]) -> dict:
     status, message = "converged", ""
     eq_rod = None
     if "relax" in run:
-        run_ = relax_scene(scene, start, su=su)
+        # a case keeps no dynamics frames (a sink that drops them keeps none in memory)
+        run_ = relax_scene(scene, start, su=su, frame_sink=lambda t, rod: None)
         result = run_.result
         report = build_report(result, run_.comparison, None, None, scene.start.seed,
                               su.boundary)
