@@ -623,3 +623,55 @@ def test_hostile_expressions_create_no_file_and_import_nothing(tmp_path, monkeyp
     assert list(tmp_path.iterdir()) == []
     assert not (REPO / "pwned").exists() and not (REPO / "x").exists()
     assert set(sys.modules) == modules
+
+
+# ------------------------------------------------------------------------------------------
+# a signal during the first compilation of the kernels (issue 26 item 10)
+
+
+def test_a_signal_during_the_warm_up_is_not_lost(tmp_path, monkeypatch, capsys):
+    """The warm-up's solver caught the signal as an interrupted warm-up and the run went on (a
+    SIGTERM 25 s into a first run: exit 0 after 116 s): it now stops the command, exit 143."""
+    import contextlib
+
+    real = relax_run.relax_scene
+    calls = []
+
+    def warm_up_hit_by_sigterm(scene, *a, **k):
+        if not calls:  # the warm-up: the signal comes inside the solver, which catches it
+            calls.append(scene)
+            with contextlib.suppress(KeyboardInterrupt):
+                os.kill(os.getpid(), signal.SIGTERM)
+                time.sleep(5)  # the handler raises here
+        return real(scene, *a, **k)
+
+    monkeypatch.setattr(cli_relax, "relax_scene", warm_up_hit_by_sigterm)
+    monkeypatch.setattr(cli_relax, "signals_exit_at_once", contextlib.nullcontext)
+    monkeypatch.chdir(tmp_path)
+    t0 = time.monotonic()
+    assert main(["relax", "cantilever", "--edges", "20", "--out", "o", "--no-meshes"]) == 143
+    assert time.monotonic() - t0 < 4.0 and len(calls) == 1
+    assert "interrupted" in capsys.readouterr().err
+    assert not (tmp_path / "o" / "report.json").exists()
+
+
+_HELD_IN_C = r"""
+import ctypes, os, signal, threading, time
+from derod.solvers.interrupt import signals_exit_at_once, signals_raise
+libc = ctypes.CDLL(None)
+with signals_raise(), signals_exit_at_once():
+    threading.Timer(0.5, os.kill, (os.getpid(), signal.SIGTERM)).start()
+    libc.pause()  # a long C call (as LLVM's passes): no Python handler can run inside
+print("not reached")
+"""
+
+
+def test_a_signal_ends_a_long_c_call_inside_signals_exit_at_once():
+    """In a C call that never returns to the interpreter (libc pause, with the signals
+    blocked), the watcher thread still exits the process with 128 + the signal."""
+    t0 = time.monotonic()
+    proc = subprocess.run([sys.executable, "-c", _HELD_IN_C], capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode == 143, proc.stderr
+    assert proc.stderr.strip() == "derod: interrupted" and "not reached" not in proc.stdout
+    assert time.monotonic() - t0 < 30

@@ -34,7 +34,13 @@ from derod.output.state import StateFile, load_start, read_state
 from derod.scene import load_scene, parse_override
 from derod.scene.resources import disk_size, frames_estimate, frames_problem
 from derod.scene.setup import setup
-from derod.solvers.interrupt import Interrupted, SolverInterrupt, deferred_sigint
+from derod.solvers.interrupt import (
+    Interrupted,
+    SolverInterrupt,
+    deferred_sigint,
+    signals_exit_at_once,
+    signals_raise,
+)
 from derod.solvers.result import RelaxResult, Status
 from derod.studies.convergence import check_convergence_scene, convergence_study
 from derod.studies.relax_run import relax_scene
@@ -148,12 +154,19 @@ def _warm_up(args, quiet: bool) -> None:
     if compiling and not quiet:
         print(COMPILE_NOTICE, file=sys.stderr, flush=True)
     t0 = time.perf_counter()
-    try:
-        small = load_scene(args.scene, {**_overrides(args), "rod.edges": WARM_EDGES,
-                                        "solver.max_iter": 2, "solver.frame_every": 0})
-        relax_scene(small)
-    except (DerodError, ValueError, ArithmeticError):
-        pass  # a scene that exists only at its own size (per-edge data): the solve compiles
+    # a signal during the compilation acts at once (exit 128 + the signal; nothing is written
+    # yet): a Python handler waits for LLVM to return, up to a minute and more, and raises
+    # where the solver catches it as an interrupted warm-up (a SIGTERM 25 s into a first run
+    # was lost); `received` covers a signal that comes as the block ends
+    with signals_raise() as received, signals_exit_at_once():
+        try:
+            small = load_scene(args.scene, {**_overrides(args), "rod.edges": WARM_EDGES,
+                                            "solver.max_iter": 2, "solver.frame_every": 0})
+            relax_scene(small)
+        except (DerodError, ValueError, ArithmeticError):
+            pass  # a scene that exists only at its own size (per-edge data): the solve compiles
+    if received:
+        raise Interrupted(received[0])
     if compiling and not quiet:
         print(f"derod: kernels compiled in {time.perf_counter() - t0:.0f} s", file=sys.stderr,
               flush=True)

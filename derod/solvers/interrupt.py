@@ -20,7 +20,12 @@ the outcome predictable:
     signal raises at once (every file is written atomically, so that leaves each file complete
     or absent, never partial).
 
-Outside the main thread (where signal handlers cannot be installed) both leave the signals
+:func:`signals_exit_at_once`
+    While the Numba kernels compile (the CLI's warm-up, which writes nothing), a signal ends the
+    process at once with 128 + the signal: the compiler holds the interpreter in LLVM for up
+    to a minute at a stretch, so a Python handler would only run that much later.
+
+Outside the main thread (where signal handlers cannot be installed) they leave the signals
 alone, and a signal that is ignored (SIGINT of a background job, SIGHUP under ``nohup``)
 stays ignored.
 
@@ -50,7 +55,8 @@ SIGNALS: tuple[int, ...] = tuple(getattr(signal, name) for name in ("SIGINT", "S
                                  if hasattr(signal, name))
 
 __all__ = ["DELAY_ENV", "READY_ENV", "SIGNALS", "Interrupted", "SolverInterrupt",
-           "deferred_signals", "deferred_sigint", "exit_status", "signals_raise"]
+           "deferred_signals", "deferred_sigint", "exit_status", "signals_exit_at_once",
+           "signals_raise"]
 
 
 class Interrupted(KeyboardInterrupt):
@@ -90,18 +96,73 @@ def _restore(previous: dict[int, object]) -> None:
 
 
 @contextlib.contextmanager
-def signals_raise() -> Iterator[None]:
+def signals_raise() -> Iterator[list[int]]:
     """SIGINT, SIGTERM and SIGHUP raise :class:`Interrupted` (a ``KeyboardInterrupt``) while
     inside; the CLI wraps every command in it, so a batch scheduler's SIGTERM unwinds like a
-    Ctrl-C (sweeps shut their cluster down, files stay whole) and exits 128 + the signal."""
+    Ctrl-C (sweeps shut their cluster down, files stay whole) and exits 128 + the signal.
+    Yields the list of the signals received, for code inside that may catch the exception (a
+    solver returns an interrupted result instead) and must still act on it."""
+    received: list[int] = []
 
     def handler(signum, frame) -> None:
+        received.append(signum)
         raise Interrupted(signum)
 
     previous = _install(handler)
     try:
+        yield received
+    finally:
+        _restore(previous)
+
+
+@contextlib.contextmanager
+def signals_exit_at_once(message: str = "derod: interrupted") -> Iterator[None]:
+    """SIGINT, SIGTERM and SIGHUP end the process at once while inside (print ``message``,
+    exit 128 + the signal), for code that saves nothing and may hold the interpreter in C for
+    long stretches (the first compilation of the kernels: LLVM keeps the main thread from
+    running a Python handler for a minute or more).
+
+    Python's C-level handler, in whichever thread the signal lands (numpy's BLAS threads
+    included), writes the signal number to the wakeup fd at once; a watcher thread waits on it
+    (LLVM, called through ctypes, lets the watcher run) and exits. Signals without a Python
+    handler get one that raises :class:`Interrupted`. Outside the main thread the signals are
+    left alone."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    import select
+
+    def handler(signum, frame) -> None:
+        raise Interrupted(signum)
+
+    sigs = [s for s in SIGNALS if signal.getsignal(s) is not signal.SIG_IGN]
+    previous = {s: signal.signal(s, handler) for s in sigs
+                if not callable(signal.getsignal(s))}
+    r, w = os.pipe()
+    os.set_blocking(w, False)
+    old_fd = signal.set_wakeup_fd(w, warn_on_full_buffer=False)
+    done = threading.Event()
+
+    def watch() -> None:
+        while not done.is_set():
+            if not select.select([r], [], [], 0.05)[0]:
+                continue
+            for signum in os.read(r, 64):
+                if signum in sigs:
+                    with contextlib.suppress(Exception):
+                        print(message, file=sys.stderr, flush=True)
+                    os._exit(exit_status(signum))
+
+    watcher = threading.Thread(target=watch, name="derod-signal-watcher", daemon=True)
+    watcher.start()
+    try:
         yield
     finally:
+        signal.set_wakeup_fd(old_fd)
+        done.set()
+        watcher.join()
+        os.close(r)
+        os.close(w)
         _restore(previous)
 
 
