@@ -404,3 +404,66 @@ results = "kill.jsonl"
     assert {r["case_id"] for r in added}.isdisjoint(r["case_id"] for r in first_recs)
     assert all(r["status"] == "converged" for r in recs)
     assert len({r["worker"] for r in added}) <= 2
+
+
+# ------------------------------------------------------------------------------------------
+# validating a large sweep (issue 26 item 10): one full validation per scene shape and per
+# extreme of each number, not one per case
+
+
+def test_a_large_sweep_validates_a_few_representatives_and_resolves_every_case(tmp_path,
+                                                                            monkeypatch):
+    """2000 cases that differ in two numbers: at most 1 + 2·2 full validations (each cost
+    2.3 ms of CPU: 10⁴ cases took 23 s), and every case's resolved scene and case id are those
+    of its own full validation."""
+    import random
+
+    import derod.sweep.parse as parse
+    from derod.scene import scene_from_dict
+    from derod.sweep.spec import case_id
+
+    calls = []
+    real = parse.scene_from_dict
+
+    def counting(*a, **k):
+        calls.append(k.get("overrides"))
+        return real(*a, **k)
+
+    monkeypatch.setattr(parse, "scene_from_dict", counting)
+    data = {"base": "fig1b", "set": {"rod.edges": 50},
+            "vary": {"rod.length": {"range": [10.0, 20.0, 200]},
+                     "lancret.M3": {"range": [0.04, 0.06, 10]}}}
+    spec = sweep_from_dict(data, results=tmp_path / "r.jsonl")
+    assert len(spec.cases) == 2000 and len(calls) <= 5, len(calls)
+    monkeypatch.undo()
+    for case in random.Random(3).sample(spec.cases, 12):
+        sc = scene_from_dict(load_scene_raw("fig1b"), overrides=case.overrides)
+        assert case.scene_raw == sc.raw
+        assert case.case_id == case_id(sc.raw, spec.run, spec.stability, spec.meshes)
+
+
+def load_scene_raw(name: str) -> dict:
+    from derod.scene import load_scene
+
+    return load_scene(name).raw
+
+
+@pytest.mark.parametrize("lengths, bad", [([-1.0, 10.0, 20.0], "-1"),
+                                          ([10.0, 20.0, 1e300], "1e+300")])
+def test_an_out_of_range_number_at_either_end_is_refused_up_front(lengths, bad, tmp_path):
+    with pytest.raises(SweepError, match="rod.length") as info:
+        sweep_from_dict({"base": "fig1b", "set": {"rod.edges": 50},
+                         "vary": {"rod.length": lengths, "lancret.M3": [0.04, 0.05]}},
+                        results=tmp_path / "r.jsonl")
+    assert bad in str(info.value)
+
+
+def test_each_distinct_expression_is_validated(tmp_path):
+    """An expression is part of a case's shape: a bending stiffness negative for one template
+    value only is refused up front, whatever the numbers beside it."""
+    with pytest.raises(SweepError, match=r"eps=-0\.9.*rod\.bending must be positive"):
+        sweep_from_dict({"base": "fig1b", "template": {"eps": [0.0, -0.9, 0.01]},
+                         "set": {"rod.edges": 50, "rod.bending": "1 + {eps}*s",
+                                 "rod.twisting": "0.9"},
+                         "vary": {"lancret.M3": [0.04, 0.05, 0.06]}},
+                        results=tmp_path / "r.jsonl")

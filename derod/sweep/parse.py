@@ -305,10 +305,7 @@ class _Builder:
                      f"more than {MAX_CASES}: split it into several sweeps")
             self.fail()
         grid = list(itertools.product(*[vals for _, vals in dims]))
-        index = 0
-        seen: dict[str, Case] = {}
-        case_problems: list[str] = []
-        n_bad = 0
+        drafts = []
         for c in case_tables or [{}]:
             for combo in grid:
                 params = dict(zip([n for n, _ in dims], combo, strict=True))
@@ -322,10 +319,21 @@ class _Builder:
                 for key, v in c.items():
                     overrides[key] = _substitute(v, tvars)
                 overrides = {k: self.absolute(k, v) for k, v in overrides.items()}
-                draft = Case(index, params, overrides, {}, "")
+                drafts.append(Case(len(drafts), params, overrides, {}, ""))
+        full = _fully_validated(drafts)
+        seen: dict[str, Case] = {}
+        case_problems: list[str] = []
+        n_bad = 0
+        reps: dict[str, dict] = {}  # shape -> the resolved scene of its representative
+        for draft in drafts:
+            shape = _shape(draft.overrides)
+            raw = None
+            if draft.index not in full and shape in reps:
+                raw = _with_numbers(reps[shape], draft.overrides)
+            if raw is None:
                 try:
                     sc = scene_from_dict(base_scene.raw, str(base_path), base_path.parent,
-                                         overrides=overrides)
+                                         overrides=draft.overrides)
                     if stability is not None and stability.critical_param is not None:
                         self.critical_ends(sc, stability)
                 except SceneError as exc:
@@ -333,17 +341,21 @@ class _Builder:
                     if n_bad <= _MAX_CASE_PROBLEMS:
                         case_problems.extend(f"{self.label}: {draft.label()}: {line}"
                                              for line in str(exc).splitlines())
-                    index += 1
                     continue
-                cid = case_id(sc.raw, run, stability, meshes)
-                case = Case(index, params, overrides, sc.raw, cid)
-                if cid in seen:
-                    case_problems.append(
-                        f"{self.label}: {case.label()} resolves to the same scene as "
-                        f"{seen[cid].label()} (is a [template] variable unused?)")
-                seen[cid] = case
-                cases.append(case)
-                index += 1
+                raw = sc.raw
+                if shape not in reps:
+                    reps[shape] = raw
+                elif _with_numbers(reps[shape], draft.overrides) != raw:
+                    # the substitution does not give the validated scene: validate every case
+                    full = set(range(len(drafts)))
+            cid = case_id(raw, run, stability, meshes)
+            case = Case(draft.index, draft.params, draft.overrides, raw, cid)
+            if cid in seen:
+                case_problems.append(
+                    f"{self.label}: {case.label()} resolves to the same scene as "
+                    f"{seen[cid].label()} (is a [template] variable unused?)")
+            seen[cid] = case
+            cases.append(case)
         if n_bad > _MAX_CASE_PROBLEMS:
             case_problems.append(f"{self.label}: ... and {n_bad - _MAX_CASE_PROBLEMS} more "
                                  "invalid cases")
@@ -495,6 +507,52 @@ class _Builder:
             if n not in used:
                 self.add(f"[template] '{n}': not used in any string of [set], [vary] or "
                          "[[case]] (write {" + n + "} where it goes)")
+
+
+def _is_number(value: object) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
+def _shape(overrides: Mapping[str, object]) -> str:
+    """What cases share but their numbers: the override keys, every value that is not a
+    number (expressions, file names, arrays, booleans) and the type of those that are."""
+    return repr(sorted((k, type(v).__name__ if _is_number(v) else repr(v))
+                       for k, v in overrides.items()))
+
+
+def _fully_validated(drafts: Sequence[Case]) -> set[int]:
+    """The cases validated in full before a sweep runs: for every scene shape (see
+    :func:`_shape`), its first case and the cases holding the smallest and the largest value
+    of each of its numbers (where a range runs out of what is allowed). The others differ from
+    one of these in numbers inside those bounds, and are validated when they run (a bad one
+    is recorded with status ``error`` and the message). Validating every case cost 2.3 ms of
+    CPU each (10⁴ cases: 23 s)."""
+    groups: dict[str, list[Case]] = {}
+    for d in drafts:
+        groups.setdefault(_shape(d.overrides), []).append(d)
+    full: set[int] = set()
+    for members in groups.values():
+        full.add(members[0].index)
+        for key, v in members[0].overrides.items():
+            if _is_number(v):
+                full.add(min(members, key=lambda d, k=key: d.overrides[k]).index)
+                full.add(max(members, key=lambda d, k=key: d.overrides[k]).index)
+    return full
+
+
+def _with_numbers(raw: Mapping[str, Any], overrides: Mapping[str, object]) -> dict | None:
+    """The resolved scene ``raw`` of a case of the same shape with the numbers of
+    ``overrides`` put in (tables copied, nothing else), or None where a number is not a
+    plain ``section.key``."""
+    out = {k: dict(v) if isinstance(v, dict) else v for k, v in raw.items()}
+    for dotted, v in overrides.items():
+        if not _is_number(v):
+            continue
+        section, _, key = str(dotted).partition(".")
+        if not key or not isinstance(out.get(section), dict):
+            return None
+        out[section][key] = v
+    return out
 
 
 def _substitute(value: object, tvars: Mapping[str, object]) -> object:

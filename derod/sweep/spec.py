@@ -47,8 +47,11 @@ A sweep file (TOML) names a base scene, the scene keys to vary and what to run p
 
 Dotted keys are scene keys (``rod.length``, ``lancret.M3``, ``solver.max_iter``, …). Relative
 file paths in values (``rod.shape``, array files, ``start.state``) are taken relative to the
-sweep file. Every case's scene is validated before anything runs; all problems are reported
-together in one :class:`SweepError` naming the file and the key.
+sweep file. Before anything runs, the cases are validated: for every scene shape (the same
+keys and non-numeric values, e.g. one expression), its first case and those holding the
+smallest and the largest value of each number in full; all problems are reported together in
+one :class:`SweepError` naming the file and the key. The other cases lie between those in
+every number and are validated when they run (a bad one gets status ``error``).
 
 Per case, ``relax`` relaxes the scene's perturbed start with its solver (as ``derod relax``;
 ``start.state`` is honoured) and keeps the report fields; ``stability`` takes the spectrum at
