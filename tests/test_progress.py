@@ -116,12 +116,13 @@ def test_bar_moves_in_a_terminal(tmp_path):
     assert "| ," not in out
 
 
-@pytest.mark.slow
+@pytest.mark.slow  # compiles every kernel into an empty cache: one to three minutes
 def test_first_run_notice_and_solver_time_without_compilation(tmp_path):
-    """An empty Numba cache (a first run): the notice in a terminal, and the solver time in
-    report.json is the solve's (the compilation, a minute or more, is not in it)."""
+    """An empty Numba cache (a first run), in a terminal: the compile notice, then a progress
+    bar that moves (distinct percentages, from 0 %), and the solver time in report.json is the
+    solve's (the compilation, a minute or more, is not in it)."""
     t0 = time.perf_counter()
-    status, out = _run_in_pty([*DEROD, "relax", "cantilever", "--edges", "100", "--out", "o",
+    status, out = _run_in_pty([*DEROD, "relax", "--edges", "100", "--out", "o",
                                "--no-meshes"], tmp_path,
                               env={"NUMBA_CACHE_DIR": str(tmp_path / "cache")})
     total = time.perf_counter() - t0
@@ -129,6 +130,10 @@ def test_first_run_notice_and_solver_time_without_compilation(tmp_path):
     assert COMPILE_NOTICE in out
     m = re.search(r"kernels compiled in (\d+) s", out)
     assert m, out
+    bar = out[m.end():]  # the bar comes after the compilation
+    pcts = [int(p) for p in re.findall(r"(\d+)%\|", bar)]
+    assert pcts and pcts[0] == 0 and len(set(pcts)) >= 3, out
+    assert out.index(COMPILE_NOTICE) < m.start()
     wall = json.loads((tmp_path / "o" / "report.json").read_text())["wall_s"]
-    # the solve of a 100-edge cantilever takes well under a second once compiled
+    # the solve of fig1b at 100 edges takes well under a second once compiled
     assert wall < 0.1 * total and wall < 0.2 * max(float(m.group(1)), 1.0), (wall, total, out)
