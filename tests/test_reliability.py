@@ -512,8 +512,13 @@ def test_one_ctrl_c_while_writing_lets_the_results_finish(tmp_path, monkeypatch,
     report = strict_json(tmp_path / "o" / "report.json")
     assert report["status"] == "converged"  # the run had finished before the Ctrl-C
     load_finite_state(tmp_path / "o" / "state.npz")
-    for name in report["files"]:
-        meshio.read(tmp_path / "o" / name)
+    for name in report["files"]:  # each complete (meshio reads no .vtp: parse its XML)
+        if name.endswith(".vtp"):
+            import xml.etree.ElementTree as ET
+
+            assert ET.parse(tmp_path / "o" / name).getroot().get("type") == "PolyData"
+        else:
+            meshio.read(tmp_path / "o" / name)
     assert no_temp_files(tmp_path / "o")
 
 
