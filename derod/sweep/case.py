@@ -75,7 +75,8 @@ def _compute(task: Mapping[str, Any]) -> dict:
     status, message = CONVERGED, ""
     eq = None  # the final state (derod.analysis.equilibrium), read by every output below
     if "relax" in run:
-        run_ = relax_scene(scene, start, su=su)
+        # a case keeps no dynamics frames (a sink that drops them keeps none in memory)
+        run_ = relax_scene(scene, start, su=su, frame_sink=lambda t, rod: None)
         result = run_.result
         eq = run_.equilibrium
         report = build_report(result, run_.comparison, None, None, scene.start.seed,
