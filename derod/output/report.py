@@ -91,8 +91,7 @@ def build_report(result: RelaxResult, comparison: Comparison | None, scene_raw: 
         "strategy": result.strategy,
         "start_equilibrium": result.start_equilibrium,
         "left_start_equilibrium": result.left_start_equilibrium,
-        "energy": {k: result.energy_parts[k]
-                   for k in ("bend", "twist", "stretch", "load", "total")},
+        "energy": dict(result.energy_parts),  # bend, twist, stretch, load, other terms, total
         "wall_s": result.wall_s,
         "edges": rod.n_edges,
         "tip": rod.nodes[-1],

@@ -330,9 +330,7 @@ class Problem:
             iterations=iterations, residual=res,
             residual_relative=(res / r0 if r0 > 0 else 0.0) if np.isfinite(r0) else float("nan"),
             residual_history=np.asarray(residuals), energy=float(ev.energy),
-            energy_parts={"bend": float(ev.bend), "twist": float(ev.twist),
-                          "stretch": float(ev.stretch), "load": float(ev.work),
-                          "total": float(ev.energy)},
+            energy_parts=energy_parts(ev),
             wall_s=time.perf_counter() - self.t0, n_evaluations=self.n_evaluations,
             positive_definite=positive_definite, tol=self.tol, limited_by=limited_by,
             min_distance=contact.min_distance, contact_radius=contact.contact_radius,
@@ -426,6 +424,16 @@ def resolve_tol(rod: Rod, boundary: Boundary, tol: float | None, rtol: float,
     if rel >= ROUNDOFF_FACTOR * floor:
         return min(rel, ACCEPT_FRACTION * scale), False
     return min(ROUNDOFF_FACTOR * floor, ACCEPT_FRACTION * scale), True
+
+
+def energy_parts(ev: Evaluation) -> dict[str, float]:
+    """The energy by part: bend, twist, stretch, load (always), those of any other term,
+    and the total."""
+    out = {"bend": float(ev.bend), "twist": float(ev.twist), "stretch": float(ev.stretch),
+           "load": float(ev.work)}
+    out.update({k: float(v) for k, v in ev.parts.items() if k not in out})
+    out["total"] = float(ev.energy)
+    return out
 
 
 def finite(ev: Evaluation) -> bool:
