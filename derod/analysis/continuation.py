@@ -27,10 +27,13 @@ import numpy as np
 import scipy.linalg as sla
 
 from derod.analysis.spectrum import spectrum
-from derod.energy.banded import lu_solve, reduce_band
+from derod.energy.free_dofs import free_dofs
+from derod.energy.linalg import Hessian
 from derod.energy.rod_energy import COMPENSATING_LOAD, RodEnergy
+from derod.energy.term import Coupling
 from derod.errors import DerodError
 from derod.kernels.assemble import band_matvec
+from derod.kernels.layout import node_dof, node_slice, theta_dof
 from derod.model.boundary import (
     Boundary,
     End,
@@ -142,26 +145,26 @@ class _Loaded:
         n = rod.n_edges
         out = np.zeros(hi - lo)
         if self.param == "end_rotation":
-            c = 4 * n - 1  # column of θ^{N-1}: H[r, c] for r in [c − 10, c]
+            c = theta_dof(n - 1)  # column of θ^{N-1}: H[r, c] for r in [c − 10, c]
             ku = hband_full.shape[0] - 1
             for r in range(max(lo, c - ku), min(hi, c)):
                 out[r - lo] = hband_full[ku + r - c, c]
         elif self.param == "end_force":
-            node = 4 * n
+            node = node_dof(n)
             for k in range(3):
                 if lo <= node + k < hi:
                     out[node + k - lo] = -self.direction[k]
         else:
             v = np.zeros(rod.n_dofs)
             if self.param == "end_displacement":
-                v[4 * n - 4 : 4 * n - 1] = self.direction
-                v[4 * n : 4 * n + 3] = self.direction
+                v[node_slice(n - 1)] = self.direction
+                v[node_slice(n)] = self.direction
             else:
                 point = 0.5 * (rod.nodes[n - 1] + rod.nodes[n])
-                v[4 * n - 4 : 4 * n - 1] = np.cross(self.direction, rod.nodes[n - 1] - point)
-                v[4 * n : 4 * n + 3] = np.cross(self.direction, rod.nodes[n] - point)
+                v[node_slice(n - 1)] = np.cross(self.direction, rod.nodes[n - 1] - point)
+                v[node_slice(n)] = np.cross(self.direction, rod.nodes[n] - point)
                 t = rod.nodes[n] - rod.nodes[n - 1]
-                v[4 * n - 1] = float(self.direction @ t) / float(np.linalg.norm(t))
+                v[theta_dof(n - 1)] = float(self.direction @ t) / float(np.linalg.norm(t))
             out[:] = band_matvec(hband_full, v, np.empty_like(v))[lo:hi]
         return out
 
@@ -247,7 +250,7 @@ def _state(rod: Rod, lam: float, loaded, pins: np.ndarray, dg: np.ndarray | None
     boundary = loaded.boundary(lam)
     lo, hi = boundary.free_range(rod.n_edges, rod.closed)
     ev = RodEnergy(rod, boundary).evaluate(rod.q, 2)
-    H = reduce_band(ev.hband, lo, hi)
+    H = free_dofs(boundary, rod.n_edges, rod.closed).hessian(ev.hband, ev.coupling)
     if dg is not None:
         b = dg if dg.size else np.zeros(hi - lo)
     elif isinstance(loaded, _FamilyLoaded):
@@ -263,9 +266,13 @@ def _state(rod: Rod, lam: float, loaded, pins: np.ndarray, dg: np.ndarray | None
     return g, H, b, lo, hi
 
 
-def _pin_band(H: np.ndarray, pins: np.ndarray) -> np.ndarray:
-    """Upper band of H with the rows and columns ``pins`` replaced by those of the identity."""
-    out = np.array(H)
+def _pin_band(H: Hessian, pins: np.ndarray) -> Hessian:
+    """H with the rows and columns ``pins`` replaced by those of the identity."""
+    cp = H.coupling
+    if cp is not None:
+        keep = ~(np.isin(cp.rows, pins) | np.isin(cp.cols, pins))
+        cp = Coupling(cp.rows[keep], cp.cols[keep], cp.vals[keep])
+    out = np.array(H.band)
     ku = out.shape[0] - 1
     n = out.shape[1]
     for i in pins:
@@ -273,7 +280,7 @@ def _pin_band(H: np.ndarray, pins: np.ndarray) -> np.ndarray:
         for c in range(i + 1, min(n, i + ku + 1)):  # row i: H[i, c], c in (i, i + ku]
             out[ku + i - c, c] = 0.0
         out[ku, i] = 1.0
-    return out
+    return Hessian(out, cp)
 
 
 def _phase_pins(sp) -> np.ndarray:
@@ -287,7 +294,7 @@ def _phase_pins(sp) -> np.ndarray:
 
 
 def _tangent(H, b, prev=None):
-    z = lu_solve(H, -b)
+    z = H.lu_solve(-b)
     if z is None:
         return None
     t = np.concatenate([z, [1.0]])
@@ -538,14 +545,14 @@ def _newton_corrector(rod: Rod, lam: float, tau: np.ndarray, step: np.ndarray, l
         history.append(gmax)
         if len(history) >= 3 and history[-1] > history[-2] > history[-3]:
             return None  # diverging: a smaller step will do better than more iterations
-        y1 = lu_solve(H, -g)
+        y1 = H.lu_solve(-g)
         if fixed_lam and y1 is not None:
             q = r.q
             q[lo:hi] += y1
             r.set_q(q)
             loaded.apply(r, lam_c)
             continue
-        y2 = lu_solve(H, -b)
+        y2 = H.lu_solve(-b)
         if y1 is None or y2 is None:
             return None
         denom = float(tau[:-1] @ y2 + tau[-1])
@@ -788,8 +795,7 @@ def _switch(rod: Rod, lam: float, sp, j: int, loaded, tol: float):
     amp = 1e-3 * float(np.ptp(rod.nodes, axis=0).max()) / max(
         float(np.max(np.linalg.norm(dx, axis=1))), 1e-300)
     start = rod.copy()
-    dq = np.zeros(rod.n_dofs)
-    dq[sp.lo : sp.hi] = amp * sp.modes[:, j]
+    dq = sp.free.expand(amp * sp.modes[:, j])
     start.set_q(rod.q + dq)
     res = relax(start, b, "minimize", tol=tol, max_iter=300)
     if not (res.success or res.residual <= 10.0 * tol):  # an equilibrium, stable or not

@@ -304,8 +304,7 @@ def _at_root(family: Family, value: float, j: int, edges: int, bracket, k: int, 
         return HelixCritical(**common)
     rod, b = family(float(value), edges)
     sp = spectrum(rod, b, k=kk, vectors=True, warn=False, **opts)
-    phi = np.zeros(rod.n_dofs)
-    phi[sp.lo : sp.hi] = sp.modes[:, j]
+    phi = sp.free.expand(sp.modes[:, j])
     peak = float(np.max(np.linalg.norm(sp.mode_displacement(rod, j), axis=1)))
     phi /= peak  # largest node displacement 1
     u = length_scale(value) if callable(length_scale) else length_scale

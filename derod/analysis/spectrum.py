@@ -14,16 +14,14 @@ import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.linalg as sla
 import scipy.sparse.linalg as spla
 
 from derod.analysis.symmetry import eigenvalue_scale, find_symmetries, roundoff_eigenvalue
-from derod.energy.banded import reduce_band
+from derod.energy.free_dofs import FreeDofs, free_dofs
+from derod.energy.linalg import Hessian, as_hessian
 from derod.energy.rod_energy import RodEnergy
-from derod.errors import DerodWarning
-from derod.kernels.assemble import band_matvec, band_upper_to_general
-from derod.kernels.layout import unpack_q
-from derod.kernels.ldlt import band_ldlt_inertia
+from derod.errors import DerodError, DerodWarning
+from derod.kernels.layout import node_dof, unpack_q
 from derod.model.boundary import Boundary
 from derod.model.rod import Rod
 from derod.solvers.dynamics import lumped_mass
@@ -35,7 +33,8 @@ ZERO_WINDOW_RTOL = 1e-10
 
 @dataclass(frozen=True)
 class Spectrum:
-    """Lowest eigenpairs of the (mass-weighted) Hessian on the free unknowns q[lo:hi].
+    """Lowest eigenpairs of the (mass-weighted) Hessian on the free unknowns ``free`` (an
+    index set; ``lo``, ``hi``: its range q[lo:hi] when it is one, else −1).
 
     ``modes`` are displacements of the free unknowns (columns, M-orthonormal when mass
     weighted), M-orthogonal to the ``nullity`` exact zero modes that symmetry forces
@@ -63,6 +62,7 @@ class Spectrum:
     #: (hi - lo, nullity) displacements of the zero modes, M-orthonormal when mass weighted
     zero_modes: np.ndarray | None = field(default=None, repr=False)
     zero_window: float = 0.0  # the symmetry eigenvalues lie in [−zero_window, zero_window]
+    free: FreeDofs | None = field(default=None, repr=False)
 
     @property
     def stable(self) -> bool:
@@ -72,42 +72,42 @@ class Spectrum:
     def mode_displacement(self, rod: Rod, j: int = 0) -> np.ndarray:
         """Node displacements (N+1, 3) of mode j (zero at fixed nodes); (N, 3) for a closed
         rod."""
-        dq = np.zeros(rod.n_dofs)
-        dq[self.lo : self.hi] = self.modes[:, j]
+        free = self.free if self.free is not None else FreeDofs(
+            rod.n_dofs, np.setdiff1d(np.arange(rod.n_dofs), np.arange(self.lo, self.hi)))
+        dq = free.expand(self.modes[:, j])
         return np.array(unpack_q(dq, rod.closed)[0])
 
 
-def reduced_hessian(rod: Rod, boundary: Boundary) -> tuple[np.ndarray, float, int, int]:
-    """(upper band of H on the free unknowns, residual max|g_free|, lo, hi), after a frame
-    refresh of a copy of ``rod``."""
+def free_hessian(rod: Rod, boundary: Boundary) -> tuple[Hessian, float, FreeDofs]:
+    """(H on the free unknowns: band + the terms' coupling, residual max|g_free|, the free
+    unknowns), after a frame refresh of a copy of ``rod``."""
     r = rod.copy()
     r.refresh_frames()
     ev = RodEnergy(r, boundary).evaluate(r.q, 2)
-    lo, hi = boundary.free_range(r.n_edges, r.closed)
-    g = ev.grad[lo:hi]
-    return reduce_band(ev.hband, lo, hi), float(np.max(np.abs(g))), lo, hi
+    free = free_dofs(boundary, r.n_edges, r.closed)
+    g = free.take(ev.grad)
+    return (free.hessian(ev.hband, ev.coupling), float(np.max(np.abs(g))) if g.size else 0.0,
+            free)
 
 
-def _mass_scale(rod: Rod, lo: int, hi: int, density: float, rot_inertia: float) -> np.ndarray:
-    return 1.0 / np.sqrt(lumped_mass(rod, density, rot_inertia)[lo:hi])
+def reduced_hessian(rod: Rod, boundary: Boundary) -> tuple[np.ndarray, float, int, int]:
+    """(upper band of H on the free unknowns q[lo:hi], residual, lo, hi) when the Hessian is
+    banded and the free unknowns one range (:func:`free_hessian` in general)."""
+    H, res, free = free_hessian(rod, boundary)
+    if H.coupling is not None:
+        raise DerodError("reduced_hessian: this Hessian has a coupling part (a term couples "
+                         "distant unknowns); use free_hessian")
+    return H.band, res, free.lo, free.hi
 
 
-def _scale_band(hb: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """Band of W H W for W = diag(w)."""
-    ku = hb.shape[0] - 1
-    out = np.array(hb)
-    n = hb.shape[1]
-    for d in range(ku + 1):
-        cols = np.arange(d, n)
-        out[ku - d, d:] *= w[cols - d] * w[cols]
-    return out
+def _mass_scale(rod: Rod, free: FreeDofs, density: float, rot_inertia: float) -> np.ndarray:
+    return 1.0 / np.sqrt(free.take(lumped_mass(rod, density, rot_inertia)))
 
 
-def inertia(hband: np.ndarray, shift: float = 0.0) -> tuple[int, int]:
-    """(number of eigenvalues below ``shift``, zero pivots) by banded LDLᵀ."""
-    d = np.empty(hband.shape[1])
-    neg, zero = band_ldlt_inertia(np.ascontiguousarray(hband), float(shift), d)
-    return int(neg), int(zero)
+def inertia(H: Hessian | np.ndarray, shift: float = 0.0) -> tuple[int, int]:
+    """(number of eigenvalues below ``shift``, zero pivots) of H (a :class:`Hessian` or an
+    upper band), exactly (:meth:`Hessian.inertia`)."""
+    return as_hessian(H).inertia(shift)
 
 
 def spectrum(
@@ -130,19 +130,19 @@ def spectrum(
     """
     if k < 1:
         raise ValueError(f"k must be >= 1, got {k!r}")
-    hb, res, lo, hi = reduced_hessian(rod, boundary)
-    n = hi - lo
+    hb, res, free = free_hessian(rod, boundary)
+    n = free.size
     k = min(k, n)
     if rot_inertia is None:
         rot_inertia = 0.5 * density * rod.radius**2  # J = ρ r²/2, solid disk
-    w = _mass_scale(rod, lo, hi, density, rot_inertia) if mass_weighted else np.ones(n)
-    A = _scale_band(hb, w) if mass_weighted else hb
+    w = _mass_scale(rod, free, density, rot_inertia) if mass_weighted else np.ones(n)
+    A = hb.scaled(w) if mass_weighted else hb
     equilibrium = res <= residual_tol
     if not equilibrium and warn:
         warnings.warn(f"the state is not an equilibrium (residual {res:.2e} > {residual_tol:.0e})"
                       ": its spectrum says nothing about stability; relax it first",
                       DerodWarning, stacklevel=2)
-    ix = _index(rod, boundary, A, lo, hi, w, mass_weighted, density, rot_inertia)
+    ix = _index(rod, boundary, A, free, w, mass_weighted, density, rot_inertia)
     neg, m, window = ix.morse_index, ix.nullity, ix.zero_window
     vals, modes = lowest_eigenpairs(A, k, neg, deflate=ix.basis if m else None)
     if vectors:
@@ -155,12 +155,13 @@ def spectrum(
         warnings.warn(f"Morse index from LDLᵀ ({neg}) disagrees with the {len(vals)} lowest "
                       f"eigenvalues ({n_neg} negative): the Hessian is close to singular",
                       DerodWarning, stacklevel=2)
+    lo, hi = free.range if free.range is not None else (-1, -1)
     return Spectrum(eigenvalues=np.asarray(vals), modes=modes, morse_index=neg,
                     negative_eigenvalues=n_neg, inertia_consistent=consistent,
                     singular=ix.singular, residual=res, equilibrium=equilibrium,
                     mass_weighted=mass_weighted, lo=lo, hi=hi, nullity=m,
                     symmetries=ix.symmetries, zero_modes=ix.basis * w[:, None] if m else None,
-                    zero_window=window)
+                    zero_window=window, free=free)
 
 
 @dataclass(frozen=True)
@@ -184,27 +185,28 @@ def morse_index(rod: Rod, boundary: Boundary, mass_weighted: bool = True,
                 density: float = 1.0, rot_inertia: float | None = None) -> Index:
     """The Morse index, nullity and symmetries at ``rod`` without eigenpairs: O(N) (a few
     banded LDLᵀ inertia counts and products with at most 7 symmetry generators)."""
-    hb, _, lo, hi = reduced_hessian(rod, boundary)
+    hb, _, free = free_hessian(rod, boundary)
     if rot_inertia is None:
         rot_inertia = 0.5 * density * rod.radius**2
-    w = _mass_scale(rod, lo, hi, density, rot_inertia) if mass_weighted else np.ones(hi - lo)
-    A = _scale_band(hb, w) if mass_weighted else hb
-    return _index(rod, boundary, A, lo, hi, w, mass_weighted, density, rot_inertia)
+    w = _mass_scale(rod, free, density, rot_inertia) if mass_weighted else np.ones(free.size)
+    A = hb.scaled(w) if mass_weighted else hb
+    return _index(rod, boundary, A, free, w, mass_weighted, density, rot_inertia)
 
 
-def _index(rod, boundary, A, lo, hi, w, mass_weighted, density, rot_inertia) -> Index:
+def _index(rod, boundary, A: Hessian, free: FreeDofs, w, mass_weighted, density,
+           rot_inertia) -> Index:
     node_mass = 1.0
     if mass_weighted:
         m_all = lumped_mass(rod, density, rot_inertia)
-        node_mass = float(np.mean(m_all[4 * np.arange(rod.n_edges)]))
+        node_mass = float(np.mean(m_all[node_dof(np.arange(rod.n_edges))]))
     scale = eigenvalue_scale(rod, force_scale(rod, boundary), node_mass)
-    sym = find_symmetries(_refreshed(rod), A, lo, hi, w, scale)
+    sym = find_symmetries(_refreshed(rod), A, free, w, scale)
     m = sym.nullity
     # the m symmetry eigenvalues lie within 2‖A Z‖₂ of zero (Kahan's theorem, docs/physics.md
     # §6); the floors keep the window above round-off and far below every elastic eigenvalue
-    window = max(2.0 * sym.residual, ZERO_WINDOW_RTOL * scale, roundoff_eigenvalue(A))
-    neg, zero = inertia(A, -window)
-    near_zero = inertia(A, window)[0] - neg
+    window = max(2.0 * sym.residual, ZERO_WINDOW_RTOL * scale, roundoff_eigenvalue(A.band))
+    neg, zero = A.inertia(-window)
+    near_zero = A.inertia(window)[0] - neg
     # more eigenvalues in the window than symmetries: a zero that nothing explains
     singular = zero > 0 or near_zero > m
     return Index(int(neg), m, sym.names, bool(singular), float(window), sym.basis)
@@ -216,9 +218,10 @@ def _refreshed(rod: Rod) -> Rod:
     return r
 
 
-def lowest_eigenpairs(A: np.ndarray, k: int, morse: int | None = None,
+def lowest_eigenpairs(A: Hessian | np.ndarray, k: int, morse: int | None = None,
                       deflate: np.ndarray | None = None):
-    """The k algebraically lowest eigenpairs of the banded symmetric A (upper band), on the
+    """The k algebraically lowest eigenpairs of the symmetric A (a :class:`Hessian`, band
+    plus coupling, or an upper band), on the
     orthogonal complement of the orthonormal columns ``deflate`` (near null vectors of A; at
     most n − m pairs then).
 
@@ -227,16 +230,12 @@ def lowest_eigenpairs(A: np.ndarray, k: int, morse: int | None = None,
     the spread of the k lowest), so the wanted eigenvalues are well separated after the
     inversion. O(n) work per count and per Lanczos step; no dense or tridiagonal reduction.
     """
-    n = A.shape[1]
+    A = as_hessian(A)
+    n = A.n
     m = 0 if deflate is None else deflate.shape[1]
     k = min(k, n - m)
     if k + m >= n - 1 or n <= 40:
-        H = np.zeros((n, n))
-        ku = A.shape[0] - 1
-        for d in range(ku + 1):
-            idx = np.arange(d, n)
-            H[idx - d, idx] = A[ku - d, idx]
-            H[idx, idx - d] = A[ku - d, idx]
+        H = A.dense()
         if m:
             Qf, _ = np.linalg.qr(deflate, mode="complete")
             basis = Qf[:, m:]  # the complement
@@ -248,8 +247,8 @@ def lowest_eigenpairs(A: np.ndarray, k: int, morse: int | None = None,
     return _eigsh_shift_invert(A, k, sigma, deflate)
 
 
-def _count(A: np.ndarray, sigma: float) -> int:
-    return inertia(A, sigma)[0]
+def _count(A: Hessian, sigma: float) -> int:
+    return A.inertia(sigma)[0]
 
 
 def _first(holds, start: float, grow) -> float:
@@ -274,9 +273,9 @@ def _first(holds, start: float, grow) -> float:
     return term(j)
 
 
-def _shift_below_spectrum(A: np.ndarray, k: int) -> float:
+def _shift_below_spectrum(A: Hessian, k: int) -> float:
     """A shift σ < λ_1 at a distance about half the width of [λ_1, λ_k] (inertia bisection)."""
-    scale = max(float(np.max(np.abs(A[-1]))), 1e-300)
+    scale = max(A.diagonal_max(), 1e-300)
     step = 1e-14 * scale
     # hi: the first of 0, step, 2 step, 4 step, … with at least k eigenvalues below
     hi = _first(lambda t: _count(A, t) >= k, 0.0, lambda t: step if t <= 0 else 2.0 * t)
@@ -296,30 +295,26 @@ def _shift_below_spectrum(A: np.ndarray, k: int) -> float:
     return a - 0.5 * (hi - a)
 
 
-def _eigsh_shift_invert(A: np.ndarray, k: int, sigma: float, deflate: np.ndarray | None = None):
-    """Eigenpairs of A nearest σ by shift-invert Lanczos with a banded LU of A − σI; with
-    ``deflate`` (orthonormal Z, A Z ≈ 0) on the complement: the operator P (A − σI)⁻¹ P,
-    P = I − Z Zᵀ, maps Z to 0, so its largest eigenvalues are those of the complement."""
-    n = A.shape[1]
-    ku = A.shape[0] - 1
-    shifted = np.array(A)
-    shifted[-1] -= sigma
-    general = band_upper_to_general(shifted, np.empty((2 * ku + 1, n)))
-    lub, piv, info = sla.lapack.dgbtrf(np.vstack([np.zeros((ku, n)), general]), ku, ku)
-    if info != 0:
-        raise np.linalg.LinAlgError(f"shift-invert factorization failed (info={info})")
+def _eigsh_shift_invert(A: Hessian, k: int, sigma: float, deflate: np.ndarray | None = None):
+    """Eigenpairs of A nearest σ by shift-invert Lanczos with a banded LU of A − σI (and the
+    Woodbury correction of a coupling, :meth:`Hessian.factor`); with ``deflate``
+    (orthonormal Z, A Z ≈ 0) on the complement: the operator P (A − σI)⁻¹ P, P = I − Z Zᵀ,
+    maps Z to 0, so its largest eigenvalues are those of the complement."""
+    n = A.n
+    inv = A.factor(sigma)
+    if inv is None:
+        raise np.linalg.LinAlgError(f"shift-invert factorization failed at σ = {sigma!r}")
 
     def solve(x):
         if deflate is not None:
             x = x - deflate @ (deflate.T @ x)
-        y, _ = sla.lapack.dgbtrs(lub, ku, ku, x, piv)
+        y = inv(x)
         if deflate is not None:
             y = y - deflate @ (deflate.T @ y)
         return y
 
     op = spla.LinearOperator((n, n), matvec=solve, dtype=float)
-    amat = spla.LinearOperator((n, n), matvec=lambda x: band_matvec(A, x, np.empty(n)),
-                               dtype=float)
+    amat = spla.LinearOperator((n, n), matvec=A.matvec, dtype=float)
     v0 = np.random.default_rng(0).standard_normal(n)
     if deflate is not None:
         v0 -= deflate @ (deflate.T @ v0)
@@ -376,8 +371,7 @@ def dynamic_confirmation(
     scale = float(np.max(np.linalg.norm(dx, axis=1)))
     if amplitude is None:
         amplitude = 1e-3 * float(np.ptp(rod.nodes, axis=0).max())
-    dq = np.zeros(rod.n_dofs)
-    dq[sp.lo : sp.hi] = sp.modes[:, mode] * (amplitude / scale)
+    dq = sp.free.expand(sp.modes[:, mode] * (amplitude / scale))
     start = rod.copy()
     start.set_q(rod.q + dq)
     res = dynamics(start, boundary, tol=1e-12, max_iter=steps, dt=periods * tau / steps,

@@ -28,7 +28,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from derod.kernels.assemble import band_matvec
 from derod.model.rod import Rod
 
 #: a candidate is a symmetry when |A v| ≤ SYMMETRY_RTOL · (elastic eigenvalue scale) |v|, or
@@ -80,14 +79,17 @@ def generators(rod: Rod) -> np.ndarray:
     return rod.symmetry_generators()
 
 
-def find_symmetries(rod: Rod, A: np.ndarray, lo: int, hi: int, w: np.ndarray,
-                    scale: float) -> Symmetries:
-    """Zero modes of the scaled banded Hessian ``A`` = W H W (upper band, on q[lo:hi], W =
-    diag(w)) of ``rod`` that symmetry explains. ``scale``: the elastic eigenvalue scale of A
-    (see :func:`eigenvalue_scale`)."""
+def find_symmetries(rod: Rod, A, free, w: np.ndarray, scale: float) -> Symmetries:
+    """Zero modes of the scaled Hessian ``A`` = W H W (a :class:`~derod.energy.linalg.Hessian`
+    on the free unknowns ``free``, a :class:`~derod.energy.free_dofs.FreeDofs`; W = diag(w))
+    of ``rod`` that symmetry explains. ``scale``: the elastic eigenvalue scale of A (see
+    :func:`eigenvalue_scale`)."""
     G = generators(rod)
-    n_free = hi - lo
-    fixed = np.concatenate([G[:lo], G[hi:]])
+    n_free = free.size
+    pos = free.positions()
+    held = G[pos < 0]
+    tied = np.array([G[j] - G[i] for i, j in free.ties]).reshape(-1, G.shape[1])
+    fixed = np.concatenate([held, tied])  # an admissible motion vanishes on these rows
     if fixed.shape[0]:
         # admissible combinations: the null space of the fixed rows
         _, s, vt = np.linalg.svd(fixed, full_matrices=True)
@@ -99,22 +101,23 @@ def find_symmetries(rod: Rod, A: np.ndarray, lo: int, hi: int, w: np.ndarray,
         C = np.eye(7)
     if C.shape[1] == 0 or n_free == 0:
         return Symmetries(np.zeros((n_free, 0)), (), 0.0, scale)
-    Y = (G[lo:hi] @ C) / w[:, None]  # scaled coordinates y = W^{-1} v
+    Gf = free.values(G)
+    Y = (Gf @ C) / w[:, None]  # scaled coordinates y = W^{-1} v
     u, s, _ = np.linalg.svd(Y, full_matrices=False)
     if s.size == 0 or s.max() == 0:
         return Symmetries(np.zeros((n_free, 0)), (), 0.0, scale)
     Q = u[:, s > DEPENDENT_RTOL * s.max()]  # orthonormal, independent candidates
-    R = np.column_stack([band_matvec(A, Q[:, j], np.empty(n_free)) for j in range(Q.shape[1])])
+    R = np.column_stack([A.matvec(Q[:, j]) for j in range(Q.shape[1])])
     # the directions of span(Q) that A maps least: right singular vectors of A Q
     _, sr, vr = np.linalg.svd(R, full_matrices=False)
-    keep = sr <= max(SYMMETRY_RTOL * scale, 10.0 * roundoff_eigenvalue(A))
+    keep = sr <= max(SYMMETRY_RTOL * scale, 10.0 * roundoff_eigenvalue(A.band))
     if not np.any(keep):
         return Symmetries(np.zeros((n_free, 0)), (), 0.0, scale)
     Z = Q @ vr[keep].T
     Z, _ = np.linalg.qr(Z)
-    AZ = np.column_stack([band_matvec(A, Z[:, j], np.empty(n_free)) for j in range(Z.shape[1])])
+    AZ = np.column_stack([A.matvec(Z[:, j]) for j in range(Z.shape[1])])
     resid = float(np.linalg.norm(AZ, 2))
-    return Symmetries(Z, _names(G[lo:hi] / w[:, None], Z, rod), resid, scale)
+    return Symmetries(Z, _names(Gf / w[:, None], Z, rod), resid, scale)
 
 
 def roundoff_eigenvalue(A: np.ndarray) -> float:

@@ -29,16 +29,17 @@ class Elastic(Term):
     def __init__(self, rod):
         self.ref_twist = np.zeros(rod.n_vertices)
         self._parts = np.zeros(3)
+        self.total = 0.0  # the kernel's sum of the three parts at the last evaluation
 
     def add(self, rod, q, want, grad, hband, parts):
         B1, B2 = rod.bending_pair()
         if rod.closed:
-            assemble_closed(
+            self.total = assemble_closed(
                 q, rod.ref_tangents, rod.ref_directors, rod.ref_twist, rod.rest_lengths, B1,
                 B2, rod.C, rod.EA, rod.rest_kappa, rod.rest_twist, float(rod.closure), want,
                 grad, hband, self.ref_twist, self._parts)
         else:
-            assemble_auto(
+            self.total = assemble_auto(
                 q, rod.ref_tangents, rod.ref_directors, rod.ref_twist, rod.rest_lengths, B1,
                 B2, rod.C, rod.EA, rod.rest_kappa, rod.rest_twist, want, grad, hband,
                 self.ref_twist, self._parts)

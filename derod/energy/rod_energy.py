@@ -112,6 +112,7 @@ class RodEnergy:
         boundary.check(rod.n_edges, rod.closed)
         self.rod = rod
         self.boundary = boundary
+        self._n_edges = rod.n_edges
         n = rod.n_dofs
         self._grad = np.zeros(n)
         ku = CLOSED_HALF_BANDWIDTH if rod.closed else HALF_BANDWIDTH
@@ -121,7 +122,6 @@ class RodEnergy:
             raise DerodError("energy terms: the elastic term must come first (its kernel "
                              f"writes the buffers), got {[t.name for t in self.terms]}")
         self._ref = self.terms[0].ref_twist
-        self.coupled = False  # whether some term returned coupling entries (want == 2)
 
     def evaluate(self, q: np.ndarray, want: int = 2) -> Evaluation:
         """want: 0 energy, 1 + gradient, 2 + Hessian. Arrays are reused between calls."""
@@ -129,17 +129,17 @@ class RodEnergy:
         check_kernel_sizes(r, q)
         if self._grad.shape != q.shape:
             raise DerodError(f"rod arrays: the rod has {r.n_edges} edges but this energy was "
-                             f"built for {(self._grad.size - 3) // 4}")
+                             f"built for {self._n_edges}")
         parts: dict[str, float] = {}
         for term in self.terms:
             term.add(r, q, want, self._grad, self._hband, parts)
         coupling = None
         if want >= 2 and len(self.terms) > 1:
             coupling = Coupling.join([t.coupling(r, q) for t in self.terms[1:]])
-            self.coupled = self.coupled or coupling is not None
-        energy = 0.0
-        for v in parts.values():
-            energy += v
+        energy = self.terms[0].total  # the kernel's own sum (to the last bit)
+        for k, v in parts.items():
+            if k not in Elastic.parts:
+                energy += v
         return Evaluation(
             energy=energy, parts=parts, grad=self._grad if want >= 1 else None,
             hband=self._hband if want >= 2 else None, ref_twist=self._ref, coupling=coupling,

@@ -5,15 +5,21 @@ s = 0 or s = L) and is held with its angle: the clamp prescribes the position of
 point (the edge midpoint) and the whole end frame (d1, d2, t). Optional: an absolute
 ``position`` of the clamp point, an absolute ``orientation`` of its frame, and a prescribed
 ``rotation`` of the end about its tangent (relative, applied once). ``pin``: the end node
-sits at the end point and is held. ``free``: nothing is held. Loads on a non-clamped end: a
+sits at the end point and is held. ``slide``: a sliding clamp: the end edge is centred and its
+frame held along a lab ``axis`` (its tangent along the axis, its angle with the prescribed
+``rotation``), and the end point is free along the axis under the dead ``force`` (with
+``lateral=True`` free across it too: the edge then translates as a whole, frame held).
+``free``: nothing is held. Loads on a non-clamped end: a
 dead ``force`` at the end point and a conservative ``couple`` (see
 :mod:`derod.energy.rod_energy`). A free end with a couple is centred like a clamp (its edge's
 frame is the end frame the couple turns), and its force then acts at the end point, the
 edge midpoint (half on each node); otherwise the end point is the end node. Along the rod:
 a dead load per unit length (:class:`LineLoad`, ``Boundary(load=...)``), lumped on the nodes
-with the weights of :meth:`Boundary.load_weights`. Fixed unknowns are always a prefix and a
-suffix of ``q``, so the free unknowns are one contiguous range and the reduced Hessian stays
-banded.
+with the weights of :meth:`Boundary.load_weights`. Held unknowns elsewhere (an interior node,
+one component, an edge angle, optionally moved to prescribed values): ``Boundary(fixed=...)``
+of :class:`derod.model.constraints.Fixed`. The free unknowns are an index set
+(:meth:`Boundary.fixed_dofs`; :class:`derod.energy.free_dofs.FreeDofs`); a principal
+submatrix of the banded Hessian is banded, so the reduced Hessian stays banded.
 
 Placement: with ``c`` centred ends (:attr:`Boundary.centred`: clamps, free ends with a
 couple), N edges of length h = L/(N − c/2) cover [0, L] plus half an edge beyond each
@@ -27,8 +33,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from derod.errors import DerodError
+from derod.kernels.layout import dofs_of, node_dof, theta_dof
+from derod.model.constraints import AXES, Fixed
 
-KINDS = ("clamp", "pin", "free")
+KINDS = ("clamp", "pin", "slide", "free")
+#: kinds whose end frame is held: the end edge is centred on the end point
+FRAME_HELD = ("clamp", "slide")
 
 
 def rotation_matrix(value) -> np.ndarray:
@@ -82,16 +92,19 @@ class End:
     ``position`` (3,): absolute position of a clamp's end point (None: where the rod is);
     ``orientation``: absolute clamp frame, a rotation matrix whose columns are (d1, d2, t), t
     along the rod from start to end, or an axis-angle vector of that matrix (None: as the rod
-    is). Stored as a 3×3 tuple. Bad input raises an :class:`EndError` (a DerodError) whose
-    ``field`` names the offending field.
+    is). Stored as a 3×3 tuple. ``axis`` ("x", "y" or "z"), ``lateral``: of a sliding clamp
+    (module docstring). Bad input raises an :class:`EndError` (a DerodError) whose ``field``
+    names the offending field.
     """
 
     kind: str = "free"
-    rotation: float = 0.0  # rad, clamp only
+    rotation: float = 0.0  # rad, clamp and slide only
     force: tuple[float, float, float] = (0.0, 0.0, 0.0)
     couple: tuple[float, float, float] = (0.0, 0.0, 0.0)
     position: tuple[float, float, float] | None = None
     orientation: tuple | None = None
+    axis: str | None = None  # slide only
+    lateral: bool = False  # slide only
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -108,14 +121,29 @@ class End:
             except DerodError as exc:
                 raise EndError("orientation", str(exc)) from None
             object.__setattr__(self, "orientation", tuple(tuple(float(c) for c in r) for r in R))
-        if self.kind != "clamp":
+        if self.kind == "slide":
+            if self.axis not in AXES:
+                raise EndError("axis", f"a sliding clamp needs an axis in {tuple(AXES)}, got "
+                                       f"{self.axis!r}")
+            for name, bad in (("position", self.position is not None),
+                              ("orientation", self.orientation is not None),
+                              ("couple", any(self.couple))):
+                if bad:
+                    raise EndError(name, f"a sliding clamp holds its frame along its axis: "
+                                         f"it takes no {name}, got {getattr(self, name)!r}")
+        else:
+            for name, bad in (("axis", self.axis is not None), ("lateral", self.lateral)):
+                if bad:
+                    raise EndError(name, f"{name} is a field of a sliding clamp, got "
+                                         f"{self.kind!r} with {name} = {getattr(self, name)!r}")
+        if self.kind not in FRAME_HELD:
             for name, bad in (("rotation", self.rotation != 0.0),
                               ("position", self.position is not None),
                               ("orientation", self.orientation is not None)):
                 if bad:
                     raise EndError(name, f"a prescribed {name} needs a clamped end, "
                                          f"got {self.kind!r}")
-        else:
+        elif self.kind == "clamp":
             for name, what in (("force", "dead force"), ("couple", "couple")):
                 if any(getattr(self, name)):
                     raise EndError(name, f"a clamped end cannot carry a {what} (the clamp "
@@ -183,14 +211,21 @@ class LineLoad:
 
 @dataclass(frozen=True)
 class Boundary:
-    """Conditions at both ends (start: node 0, end: node N) and the distributed dead load
-    ``load`` (a :class:`LineLoad`, its ``per_length`` 3-tuple, or None)."""
+    """Conditions at both ends (start: node 0, end: node N), the distributed dead load
+    ``load`` (a :class:`LineLoad`, its ``per_length`` 3-tuple, or None) and further held
+    unknowns ``fixed`` (:class:`~derod.model.constraints.Fixed`, e.g. an interior node)."""
 
     start: End = field(default_factory=End)
     end: End = field(default_factory=End)
     load: LineLoad | None = None
+    fixed: tuple[Fixed, ...] = ()
 
     def __post_init__(self) -> None:
+        fixed = (self.fixed,) if isinstance(self.fixed, Fixed) else tuple(self.fixed)
+        for f in fixed:
+            if not isinstance(f, Fixed):
+                raise DerodError(f"boundary.fixed must hold Fixed constraints, got {f!r}")
+        object.__setattr__(self, "fixed", fixed)
         if self.load is not None and not isinstance(self.load, LineLoad):
             object.__setattr__(self, "load", LineLoad(self.load))
         if self.load is not None and self.load.is_zero:
@@ -239,15 +274,49 @@ class Boundary:
                 f"got {n_edges}"
             )
 
-    def free_range(self, n_edges: int, closed: bool = False) -> tuple[int, int]:
-        """Free unknowns are q[lo:hi] (all 4N of a closed rod)."""
+    def fixed_dofs(self, n_edges: int, closed: bool = False
+                   ) -> tuple[np.ndarray, tuple[tuple[int, int], ...]]:
+        """(held unknowns (sorted int64), ties): the ends' supports and ``fixed``. A tie
+        (i, j): unknown j moves as unknown i (the lateral position of a sliding clamp's two
+        nodes). A clamp holds both nodes of its edge and its angle, a pin its node, a sliding
+        clamp its angle and, across its axis, its two nodes (held, or tied to each other
+        when ``lateral``)."""
         self.check(n_edges, closed)
-        if closed:
-            return 0, 4 * n_edges
-        lo = {"clamp": 7, "pin": 3, "free": 0}[self.start.kind]
-        n = 4 * n_edges + 3
-        hi = {"clamp": n - 7, "pin": n - 3, "free": n}[self.end.kind]
-        return lo, hi
+        held: list[int] = []
+        ties: list[tuple[int, int]] = []
+        if not closed:
+            for end, nodes, edge in ((self.start, (0, 1), 0),
+                                     (self.end, (n_edges, n_edges - 1), n_edges - 1)):
+                if end.kind == "clamp":
+                    held += [node_dof(k) + c for k in nodes for c in range(3)]
+                    held.append(theta_dof(edge))
+                elif end.kind == "pin":
+                    held += [node_dof(nodes[0]) + c for c in range(3)]
+                elif end.kind == "slide":
+                    held.append(theta_dof(edge))
+                    across = [c for c in range(3) if c != AXES[end.axis]]
+                    if end.lateral:
+                        ties += [(node_dof(nodes[0]) + c, node_dof(nodes[1]) + c)
+                                 for c in across]
+                    else:
+                        held += [node_dof(k) + c for k in nodes for c in across]
+        for f in self.fixed:
+            held += [int(k) for k in f.dofs(n_edges, closed)]
+        return np.unique(np.asarray(held, dtype=np.int64)), tuple(ties)
+
+    def free_range(self, n_edges: int, closed: bool = False) -> tuple[int, int]:
+        """Free unknowns q[lo:hi] (all 4N of a closed rod) when they are one range; a
+        DerodError otherwise (see :meth:`fixed_dofs` and
+        :class:`derod.energy.free_dofs.FreeDofs` for the index set)."""
+        held, ties = self.fixed_dofs(n_edges, closed)
+        n = dofs_of(n_edges, closed)
+        free = np.setdiff1d(np.arange(n), held)
+        if ties or (free.size and free[-1] - free[0] + 1 != free.size):
+            raise DerodError("free unknowns: not one range q[lo:hi] (interior or component "
+                             "supports, or a sliding clamp); use the index set "
+                             "derod.energy.free_dofs.free_dofs")
+        lo = int(free[0]) if free.size else 0
+        return lo, lo + int(free.size)
 
     @property
     def centred(self) -> tuple[bool, bool]:
@@ -256,7 +325,7 @@ class Boundary:
         (:mod:`derod.model.placement`). An end whose frame is held (a clamp) or loaded (a free
         end with a couple) is centred: the end edge's frame is then the frame at s = 0 or L
         (docs/physics.md §4). A pin holds its node, so a pinned end ends on it."""
-        return tuple(e.kind == "clamp" or (e.kind == "free" and any(e.couple))
+        return tuple(e.kind in FRAME_HELD or (e.kind == "free" and any(e.couple))
                      for e in (self.start, self.end))
 
     def edge_length(self, length: float, n_edges: int) -> float:

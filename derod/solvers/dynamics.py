@@ -24,9 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from derod.energy.banded import cholesky_solve, lu_solve, shift_band
 from derod.kernels.layout import pack_q
-from derod.kernels.ldlt import band_ldlt_inertia
 from derod.model.boundary import Boundary
 from derod.model.rod import Rod
 from derod.solvers.callback import Callback, Iterate, StopRequested, notify
@@ -43,13 +41,7 @@ def lumped_mass(rod: Rod, density: float, rot_inertia: float) -> np.ndarray:
     vor = np.zeros(rod.n_nodes)
     vor[:-1] += 0.5 * le
     vor[1:] += 0.5 * le
-    m = np.empty(rod.n_dofs)
-    n = rod.n_edges
-    m4 = m[: 4 * n].reshape(n, 4)
-    m4[:, :3] = density * vor[:n, None]
-    m4[:, 3] = rot_inertia * le
-    m[4 * n :] = density * vor[n]
-    return m
+    return pack_q(density * np.repeat(vor[:, None], 3, axis=1), rot_inertia * le)
 
 
 def dynamics(
@@ -89,9 +81,9 @@ def dynamics(
     tol = p.tol
     dt_max = 1e6 * dt if dt_max is None else dt_max
     start_eq = (rod, boundary) if check_start else None  # looked at when the run ends
-    lo, hi = p.lo, p.hi
-    mass = lumped_mass(p.rod, density, rot_inertia)[lo:hi]
-    v = np.zeros(hi - lo)
+    free = p.free_dofs
+    mass = free.take(lumped_mass(p.rod, density, rot_inertia))  # Tᵀ M T: a tie sums
+    v = np.zeros(free.size)
     residuals: list[float] = []
     energies: list[tuple[float, float]] = []
     frames: list = []
@@ -145,7 +137,7 @@ def dynamics(
                     snapshot(last=True)
                 return p.result("dynamics", Status.DYNAMICS_BLOWUP, residuals, ev, step,
                                 frames=frames, energy_history=np.asarray(energies))
-            v = (q_new[lo:hi] - qn[lo:hi]) / h
+            v = (free.values(q_new) - free.values(qn)) / h
             p.rod.set_q(q_new)
             time_now += h
             step += 1
@@ -171,13 +163,13 @@ def dynamics(
 
 def _implicit_step(p: Problem, qn, vn, mass, h, damping, tol, max_inner):
     """Minimize the incremental potential; the new q, or None if Newton did not converge."""
-    lo, hi = p.lo, p.hi
+    free = p.free_dofs
     c = 1.0 / h**2 + damping / h
     q = qn.copy()
 
     def phi_grad(qq, want):
         ev = p.evaluate(qq, want)
-        dq = qq[lo:hi] - qn[lo:hi]
+        dq = free.values(qq) - free.values(qn)
         phi = ev.energy + 0.5 * c * float(dq @ (mass * dq)) - float(vn @ (mass * dq)) / h
         r = p.free(ev.grad) + c * mass * dq - mass * vn / h
         return ev, phi, r
@@ -192,10 +184,10 @@ def _implicit_step(p: Problem, qn, vn, mass, h, damping, tol, max_inner):
             return None
         if rmax <= target or rmax <= 1e-13 * scale:
             return q
-        K = shift_band(p.reduced_hessian(ev), c * mass)
-        d = cholesky_solve(K, -r)
+        K = p.reduced_hessian(ev).shifted(c * mass)
+        d = K.cholesky_solve(-r)
         if d is None:
-            d = lu_solve(K, -r)
+            d = K.lu_solve(-r)
             if d is None:
                 return None
         slope = float(r @ d)
@@ -228,8 +220,7 @@ def _start_equilibrium(rod: Rod, boundary: Boundary) -> dict | None:
     if not res.success:
         return None
     pr = Problem(res.rod, boundary)
-    H = pr.reduced_hessian(pr.evaluate(pr.rod.q, 2))
-    neg, zero = band_ldlt_inertia(np.ascontiguousarray(H), 0.0, np.empty(H.shape[1]))
+    neg, zero = pr.reduced_hessian(pr.evaluate(pr.rod.q, 2)).inertia()
     return {"nodes": res.rod.nodes.copy(), "energy": float(res.energy),
             "morse_index": int(neg), "zero_pivots": int(zero)}
 

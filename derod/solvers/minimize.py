@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from derod.energy.banded import cholesky_solve, shift_band
 from derod.model.boundary import Boundary
 from derod.model.rod import Rod
 from derod.solvers.callback import Callback, Iterate, StopRequested, notify
@@ -31,29 +30,28 @@ def _shifted_cholesky_direction(H, g, max_tries: int = 60, bisections: int = 12)
     ladder μ0·10^k and refined by bisection in log μ. The factor 2 gives the most negative
     direction the curvature |λ_min|; a shift far above μ* would damp the soft bending modes
     (eigenvalues ~14 orders below diag H at 4000 edges) and make the descent crawl."""
-    d = cholesky_solve(H, -g)
+    d = H.cholesky_solve(-g)
     if d is not None:
         return d, 0.0, H
-    diag = np.abs(H[-1])
-    scale = max(float(diag.max()), 1e-300)
+    scale = max(H.diagonal_max(), 1e-300)
     lo, hi = 0.0, 1e-16 * scale
     for _ in range(max_tries):
-        if cholesky_solve(shift_band(H, hi), -g) is not None:
+        if H.shifted(hi).cholesky_solve(-g) is not None:
             break
         lo, hi = hi, 10.0 * hi
     else:
         return None, hi, None
     for _ in range(bisections if lo > 0 else 0):
         mid = np.sqrt(lo * hi)
-        if cholesky_solve(shift_band(H, mid), -g) is not None:
+        if H.shifted(mid).cholesky_solve(-g) is not None:
             hi = mid
         else:
             lo = mid
         if hi < 1.5 * lo:
             break
     mu = 2.0 * hi
-    Hs = shift_band(H, mu)
-    d = cholesky_solve(Hs, -g)
+    Hs = H.shifted(mu)
+    d = Hs.cholesky_solve(-g)
     return (d, mu, Hs) if d is not None else (None, mu, None)
 
 
@@ -73,9 +71,9 @@ def _best_step(p: Problem, q: np.ndarray, d: np.ndarray, alpha: float):
 def _negative_curvature(H, Hs, n_iter: int = 30, seed: int = 0) -> np.ndarray:
     """Approximate lowest eigenvector of H by inverse iteration with the shifted factor."""
     rng = np.random.default_rng(seed)
-    v = rng.standard_normal(H.shape[1])
+    v = rng.standard_normal(H.n)
     for _ in range(n_iter):
-        w = cholesky_solve(Hs, v)
+        w = Hs.cholesky_solve(v)
         if w is None:
             break
         v = w / np.linalg.norm(w)
@@ -121,7 +119,7 @@ def minimize(
             if p.rod.closed and not pd:
                 # a ring's exact zero modes (docs/physics.md §9) keep H singular: positive
                 # definite on their complement when a round-off shift suffices
-                pd = mu <= ZERO_MODE_SHIFT * float(np.max(np.abs(H[-1])))
+                pd = mu <= ZERO_MODE_SHIFT * H.diagonal_max()
             if res <= tol and pd:
                 return p.result("minimize", Status.SUCCESS, residuals, ev, it, True)
             if it >= max_iter:
@@ -130,7 +128,7 @@ def minimize(
             if res <= 10 * tol or slope > -1e-14 * abs(ev.energy):
                 # at (or near) a saddle: add negative curvature, oriented downhill
                 v = p.off_zero_modes(_negative_curvature(H, Hs, seed=it))
-                Hv = p.energy.hess_matvec(H, v)
+                Hv = H.matvec(v)
                 if float(v @ Hv) < 0:
                     scale = np.sqrt(max(abs(ev.energy), 1e-12) / max(-float(v @ Hv), 1e-300))
                     d = d + np.sign(-(g @ v) or 1.0) * scale * v

@@ -184,7 +184,7 @@ def _homotopy(p: Problem, run: _Run, start: Rod):
     while run.it < budget:
         t_try = min(1.0, t + dt)
         last = t_try >= 1.0
-        p.homotopy_load = None if last else ((1.0 - t_try) * g0, q0[p.lo : p.hi])
+        p.homotopy_load = None if last else ((1.0 - t_try) * g0, p.free_dofs.values(q0))
         run.stages += 1
         status, ev, pd = run.solve(p.tol if last else stage_tol,
                                    cap=max(budget - run.it, 1) if last else STAGE_ITER,

@@ -6,8 +6,11 @@ import time
 
 import numpy as np
 
-from derod.energy.banded import cholesky_solve, lu_solve, reduce_band, shift_band
+from derod.energy.free_dofs import FreeDofs, free_dofs
+from derod.energy.linalg import Hessian
 from derod.energy.rod_energy import Evaluation, RodEnergy, lumped_load
+from derod.errors import DerodError
+from derod.kernels.layout import DOFS_PER_NODE, unpack_q
 from derod.model.boundary import Boundary, clamp_edge, place_clamp
 from derod.model.lengths import length_multipliers, project_to_lengths, tangent_moves
 from derod.model.placement import fit_to
@@ -44,9 +47,11 @@ def apply_end_rotations(rod: Rod, boundary: Boundary) -> Rod:
     rotation about the tangent is relative: the rotation already applied is kept in
     ``rod.meta["applied_rotation"]`` so that a rod resumed from a result is not rotated twice.
     The interior angles get a linear ramp between the two end rotations as a better initial
-    guess.
+    guess. Held unknowns with prescribed values (``boundary.fixed``) are moved to them.
     """
     out = rod.copy()
+    for f in boundary.fixed:
+        f.apply(out)
     done = out.meta.get("applied_rotation", (0.0, 0.0))
     n = out.n_edges
     for side, end, k in (("start", boundary.start, 0), ("end", boundary.end, 1)):
@@ -64,14 +69,16 @@ def apply_end_rotations(rod: Rod, boundary: Boundary) -> Rod:
 
 
 class Problem:
-    """Working copy of a rod, its energy, and the range of free unknowns q[lo:hi]."""
+    """Working copy of a rod, its energy, and its free unknowns ``free`` (an index set,
+    :class:`~derod.energy.free_dofs.FreeDofs`)."""
 
     def __init__(self, rod: Rod, boundary: Boundary, tol: float | None = None,
                  rtol: float = DEFAULT_RTOL):
         self.rod = apply_end_rotations(fit_to(rod, boundary), boundary)
         self.boundary = boundary
         self.energy = RodEnergy(self.rod, boundary)
-        self.lo, self.hi = boundary.free_range(self.rod.n_edges, self.rod.closed)
+        self.free_dofs: FreeDofs = free_dofs(boundary, self.rod.n_edges, self.rod.closed)
+        check_sliding(self.rod, boundary)
         self.n_evaluations = 0
         self.t0 = time.perf_counter()
         self.last_finite = self.rod.copy()  # returned instead of a state that became NaN/inf
@@ -94,10 +101,11 @@ class Problem:
         h = float(np.mean(self.rod.rest_lengths))
         # weights of the step norm: node coordinates in edge lengths, angles in radians
         w = np.ones(self.rod.n_dofs)
-        n = self.rod.n_edges
-        w[: 4 * n].reshape(n, 4)[:, :3] = 1.0 / h
-        w[4 * n :] = 1.0 / h
-        self.weights = w[self.lo : self.hi]
+        if self.rod.closed:  # the folded layout of a ring: blocks (x, θ)
+            w.reshape(-1, DOFS_PER_NODE)[:, :3] = 1.0 / h
+        else:
+            unpack_q(w)[0][:] = 1.0 / h
+        self.weights = self.free_dofs.values(w)
         # passages of the rod through itself along the solver's states (no contact model)
         self.passages = PassageWatch(self.rod.edge_nodes(), self.rod.closed)
         # a ring's link Tw + Wr: changed (by an integer) only if the rod passed through itself
@@ -140,21 +148,33 @@ class Problem:
         ev = self.energy.evaluate(q, want)
         if self.homotopy_load is not None:
             f, q0 = self.homotopy_load
-            ev.energy -= float(f @ (q[self.lo : self.hi] - q0))
-            ev.work -= float(f @ (q[self.lo : self.hi] - q0))
+            dv = float(f @ (self.free_dofs.values(q) - q0))
+            ev.energy -= dv
+            ev.work -= dv
             if ev.grad is not None:
-                ev.grad[self.lo : self.hi] -= f
+                ev.grad[self.free_dofs.sel] -= f  # Tᵀ of it is −f: a tie's follower gets none
         return ev
 
     def free(self, v: np.ndarray) -> np.ndarray:
-        return v[self.lo : self.hi]
+        """Tᵀ v: a gradient (n_dofs,) on the free unknowns."""
+        return self.free_dofs.take(v)
+
+    @property
+    def lo(self) -> int:
+        """Start of the free range (DerodError unless the free unknowns are one range)."""
+        return self.free_dofs.lo
+
+    @property
+    def hi(self) -> int:
+        return self.free_dofs.hi
 
     def residual(self, ev: Evaluation) -> float:
         g = self.free(ev.grad)
         return float(np.max(np.abs(g))) if g.size else 0.0
 
-    def reduced_hessian(self, ev: Evaluation) -> np.ndarray:
-        return reduce_band(ev.hband, self.lo, self.hi)
+    def reduced_hessian(self, ev: Evaluation) -> Hessian:
+        """Tᵀ H T on the free unknowns: band plus the terms' coupling."""
+        return self.free_dofs.hessian(ev.hband, ev.coupling)
 
     def newton_direction(self, ev: Evaluation) -> tuple[np.ndarray | None, bool]:
         """Solve H d = −g on the free unknowns; (d, positive definite). d None: singular.
@@ -165,14 +185,14 @@ class Problem:
         move the ring rigidly, far enough to lose digits in the coordinates."""
         H = self.reduced_hessian(ev)
         g = self.free(ev.grad)
-        d = cholesky_solve(H, -g)
+        d = H.cholesky_solve(-g)
         if d is not None:
             return self.off_zero_modes(d), True
-        d = lu_solve(H, -g)
+        d = H.lu_solve(-g)
         if d is None:
             # exactly singular (e.g. a symmetric zero mode): a tiny Levenberg shift
-            scale = max(float(np.max(np.abs(H[-1]))), 1e-300)
-            d = lu_solve(shift_band(H, 1e-12 * scale), -g)
+            scale = max(H.diagonal_max(), 1e-300)
+            d = H.shifted(1e-12 * scale).lu_solve(-g)
         return (None if d is None else self.off_zero_modes(d)), False
 
     def off_zero_modes(self, d: np.ndarray) -> np.ndarray:
@@ -189,9 +209,8 @@ class Problem:
         return d - G @ coef
 
     def step(self, q: np.ndarray, d: np.ndarray, alpha: float) -> np.ndarray:
-        out = q.copy()
-        out[self.lo : self.hi] += alpha * d
-        return out
+        """q + α T d (a new array)."""
+        return self.free_dofs.step(q, d, alpha)
 
     def step_keep_lengths(self, q: np.ndarray, d: np.ndarray, alpha: float) -> np.ndarray:
         """``step``, then the second-order stretch of the step removed from the free nodes.
@@ -206,9 +225,8 @@ class Problem:
         out = self.step(q, d, alpha)
         if self.rod.closed:  # the projection is written for an open chain of edges
             return out
-        n = self.rod.n_edges
-        x0 = _nodes_of(q, n)
-        x1 = _nodes_of(out, n)
+        x0 = np.array(unpack_q(q)[0])
+        x1 = np.array(unpack_q(out)[0])
         e0 = np.diff(x0, axis=0)
         e1 = np.diff(x1, axis=0)
         l0 = np.linalg.norm(e0, axis=1)
@@ -219,14 +237,11 @@ class Problem:
         if not (np.all(target > 0) and np.isfinite(excess).all()):
             return out
         t1 = e1 / l1[:, None]
-        node = np.arange(n + 1)
-        free = ((4 * node >= self.lo) & (4 * node + 2 < self.hi)).astype(float)
+        free = self.free_dofs.free_nodes(self.rod.n_nodes)
         lam = length_multipliers(t1, free, -excess)
         if lam is None:
             return out
-        x1 = x1 + tangent_moves(t1, lam, free)
-        out[: 4 * n].reshape(n, 4)[:, :3] = x1[:n]
-        out[4 * n :] = x1[n]
+        unpack_q(out)[0][:] = x1 + tangent_moves(t1, lam, free)
         return out
 
     def start_at_rest_lengths(self, rod: Rod, iterations: int = 6) -> Rod | None:
@@ -235,8 +250,7 @@ class Problem:
         start stretched so much that the projection folds it)."""
         if rod.closed:  # the projection is written for an open chain of edges
             return None
-        node = np.arange(rod.n_edges + 1)
-        free = ((4 * node >= self.lo) & (4 * node + 2 < self.hi)).astype(float)
+        free = self.free_dofs.free_nodes(rod.n_nodes)
         x = project_to_lengths(rod.nodes, rod.rest_lengths, free, iterations)
         if x is None:
             return None
@@ -377,12 +391,23 @@ def _stretching_dominates(rod: Rod) -> bool:
     return bool(np.max(rod.EA / le) > np.max(B / le**3))
 
 
-def _nodes_of(q: np.ndarray, n: int) -> np.ndarray:
-    """Node positions (n+1, 3) from the interleaved unknowns."""
-    x = np.empty((n + 1, 3))
-    x[:n] = q[: 4 * n].reshape(n, 4)[:, :3]
-    x[n] = q[4 * n :]
-    return x
+def check_sliding(rod: Rod, boundary: Boundary) -> None:
+    """DerodError unless the end edge of every sliding clamp lies along its axis (the clamp
+    holds it there; the placement puts a straight rod along its own axis)."""
+    if rod.closed:
+        return
+    n = rod.n_edges
+    for side, end, (i, k) in (("start", boundary.start, (0, 1)),
+                              ("end", boundary.end, (n - 1, n))):
+        if end.kind != "slide":
+            continue
+        e = rod.nodes[k] - rod.nodes[i]
+        t = e / np.linalg.norm(e)
+        axis = {"x": 0, "y": 1, "z": 2}[end.axis]
+        if abs(abs(t[axis]) - 1.0) > 1e-9:
+            raise DerodError(f"boundary.{side}: a sliding clamp along {end.axis} holds its end "
+                             f"edge along {end.axis}, but the rod's end edge has the tangent "
+                             f"{tuple(round(float(c), 6) for c in t)}")
 
 
 def force_scale(rod: Rod, boundary: Boundary) -> float:

@@ -1,0 +1,238 @@
+"""Linear algebra of a rod's Hessian on its free unknowns: a band plus a sparse coupling.
+
+:class:`Hessian` is H = A + S with A symmetric banded (upper band storage) and S a sparse
+symmetric :class:`~derod.energy.term.Coupling` from terms that couple distant unknowns
+(or None). Solves and the inertia (the Morse index) go through it.
+
+*No coupling*: exactly the banded path (LAPACK banded Cholesky / LU, the banded LDLᵀ inertia
+of :mod:`derod.kernels.ldlt`): O(N).
+
+*With coupling*: S touches a set K of k unknowns; its k × k block is S_KK = V diag(c) Vᵀ of
+rank r (c ≠ 0), so H = A + U C Uᵀ with U = P_K V (n × r) and C = diag(c). Solves by the
+Woodbury identity on one banded factorization of A:
+
+    H⁻¹ b = y − Y (C⁻¹ + Uᵀ Y)⁻¹ Uᵀ y,   y = A⁻¹ b,  Y = A⁻¹ U.
+
+Inertia, exactly, from the bordered matrix M = [[A, U], [Uᵀ, −C⁻¹]] whose two Schur
+complements are H (of −C⁻¹) and T = −C⁻¹ − Uᵀ A⁻¹ U (of A): by Haynsworth's additivity,
+In(M) = In(−C⁻¹) + In(H) = In(A) + In(T), so
+
+    neg(H) = neg(A) + neg(T) − #{c > 0},   zero(H) = zero(T)   (A nonsingular).
+
+Cost O(N (ku² + r ku) + r³): one banded LDLᵀ count and one banded LU with r right-hand
+sides, the band path's order for a few coupled unknowns (``benchmarks/bench_coupling.py``
+measures it against the dense inertia). SciPy has no sparse symmetric-indefinite
+factorization that reports inertia (``splu``'s pivots do not give it), so the additivity is
+the exact route. When A − σI itself is exactly singular (a zero pivot), the count falls back
+to the dense eigenvalues (small problems) or a shift by a few ulps of the band.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import scipy.linalg as sla
+from scipy.linalg import lapack
+
+from derod.energy.banded import cholesky_solve, lu_solve, shift_band
+from derod.energy.term import Coupling
+from derod.errors import DerodError
+from derod.kernels.assemble import band_matvec, band_upper_to_general
+from derod.kernels.ldlt import band_ldlt_inertia
+
+#: relative size below which an eigenvalue of S_KK is dropped from its low-rank form
+RANK_RTOL = 1e-14
+#: a coupling on more unknowns than this is refused (the dense k × k block would dominate)
+MAX_COUPLED = 2000
+#: dense fallback of the inertia when A − σI has an exact zero pivot, up to this size
+DENSE_MAX = 3000
+
+
+class Hessian:
+    """H = band + coupling on n unknowns (the free ones of a problem, or all).
+
+    ``band``: upper band (ku + 1, n); ``coupling``: a :class:`Coupling` on the indices
+    0..n−1 of this matrix, or None.
+    """
+
+    def __init__(self, band: np.ndarray, coupling: Coupling | None = None):
+        self.band = band
+        self.coupling = coupling if coupling is not None and coupling.vals.size else None
+        self._low: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    @property
+    def n(self) -> int:
+        return self.band.shape[1]
+
+    @property
+    def ku(self) -> int:
+        return self.band.shape[0] - 1
+
+    # ------------------------------------------------------------------ forms
+    def low_rank(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(K (k,) coupled unknowns, V (k, r), c (r,)) with S_KK = V diag(c) Vᵀ."""
+        if self._low is None:
+            cp = self.coupling
+            K, inv = np.unique(np.concatenate([cp.rows, cp.cols]), return_inverse=True)
+            if K.size > MAX_COUPLED:
+                raise DerodError(f"coupling: {K.size} coupled unknowns, more than "
+                                 f"{MAX_COUPLED}: the low-rank form is not meant for this")
+            m = cp.rows.size
+            S = np.zeros((K.size, K.size))
+            np.add.at(S, (inv[:m], inv[m:]), cp.vals)
+            asym = float(np.max(np.abs(S - S.T)))
+            if asym > 1e-12 * max(float(np.max(np.abs(S))), 1e-300):
+                raise DerodError(f"coupling: the matrix is not symmetric (max |S − Sᵀ| = "
+                                 f"{asym:.3e}); list both (r, c) and (c, r)")
+            c, V = np.linalg.eigh(0.5 * (S + S.T))
+            keep = np.abs(c) > RANK_RTOL * max(float(np.max(np.abs(c))), 1e-300)
+            self._low = (K, V[:, keep], c[keep])
+        return self._low
+
+    def _U(self) -> tuple[np.ndarray, np.ndarray]:
+        """(U (n, r) dense, c (r,))."""
+        K, V, c = self.low_rank()
+        U = np.zeros((self.n, c.size))
+        U[K] = V
+        return U, c
+
+    def shifted(self, shift: float | np.ndarray) -> Hessian:
+        """H + diag(shift)."""
+        return Hessian(shift_band(self.band, shift), self.coupling)
+
+    def scaled(self, w: np.ndarray) -> Hessian:
+        """W H W for W = diag(w) (n,)."""
+        ku, n = self.ku, self.n
+        out = np.array(self.band)
+        for d in range(ku + 1):
+            cols = np.arange(d, n)
+            out[ku - d, d:] *= w[cols - d] * w[cols]
+        cp = self.coupling
+        if cp is not None:
+            cp = Coupling(cp.rows, cp.cols, cp.vals * w[cp.rows] * w[cp.cols])
+        return Hessian(out, cp)
+
+    def matvec(self, x: np.ndarray) -> np.ndarray:
+        """H x for x (n,)."""
+        out = band_matvec(self.band, x, np.empty_like(x))
+        if self.coupling is not None:
+            out += self.coupling.matvec(x)
+        return out
+
+    def dense(self) -> np.ndarray:
+        """H as a dense (n, n) array (tests and small problems)."""
+        ku, n = self.ku, self.n
+        H = np.zeros((n, n))
+        for d in range(ku + 1):
+            idx = np.arange(d, n)
+            H[idx - d, idx] = self.band[ku - d, idx]
+            H[idx, idx - d] = self.band[ku - d, idx]
+        if self.coupling is not None:
+            np.add.at(H, (self.coupling.rows, self.coupling.cols), self.coupling.vals)
+        return H
+
+    def diagonal_max(self) -> float:
+        """max |H_ii| (of the band: the coupling's diagonal is not included)."""
+        return float(np.max(np.abs(self.band[-1]))) if self.n else 0.0
+
+    # ------------------------------------------------------------------ solves
+    def cholesky_solve(self, rhs: np.ndarray) -> np.ndarray | None:
+        """H x = rhs when H is positive definite; None otherwise."""
+        if self.coupling is None:
+            return cholesky_solve(self.band, rhs)
+        neg, zero = self.inertia()
+        if neg or zero:
+            return None
+        return self.lu_solve(rhs)
+
+    def lu_solve(self, rhs: np.ndarray) -> np.ndarray | None:
+        """H x = rhs for any nonsingular H (banded LU, with Woodbury for the coupling);
+        None if singular."""
+        if self.coupling is None:
+            return lu_solve(self.band, rhs)
+        f = self.factor()
+        return None if f is None else f(rhs)
+
+    def solve(self, rhs: np.ndarray) -> tuple[np.ndarray | None, bool]:
+        """(x, positive definite): Cholesky when H is positive definite, LU otherwise."""
+        x = self.cholesky_solve(rhs)
+        if x is not None:
+            return x, True
+        return self.lu_solve(rhs), False
+
+    def band_factor(self, sigma: float = 0.0) -> Callable[[np.ndarray], np.ndarray] | None:
+        """A solver x ↦ (A − σI)⁻¹ x of the band alone (x (n,) or (n, m)), from one banded LU
+        with partial pivoting; None if A − σI is singular."""
+        ku, n = self.ku, self.n
+        ab = np.zeros((3 * ku + 1, n), order="F")
+        band_upper_to_general(shift_band(self.band, -sigma) if sigma else self.band, ab[ku:])
+        lub, piv, info = lapack.dgbtrf(ab, ku, ku, overwrite_ab=1)
+        if info != 0:
+            return None
+
+        def band_solve(x: np.ndarray) -> np.ndarray:
+            y, _ = lapack.dgbtrs(lub, ku, ku, x, piv)
+            return y
+
+        return band_solve
+
+    def factor(self, sigma: float = 0.0) -> Callable[[np.ndarray], np.ndarray] | None:
+        """A solver x ↦ (H − σI)⁻¹ x (x (n,) or (n, m)) from one banded LU of A − σI and, with
+        a coupling, the Woodbury correction; None if A − σI or the capacitance is singular."""
+        band_solve = self.band_factor(sigma)
+        if band_solve is None or self.coupling is None:
+            return band_solve
+        U, c = self._U()
+        Y = band_solve(U)
+        cap = np.diag(1.0 / c) + U.T @ Y
+        try:
+            cap_lu = sla.lu_factor(cap, check_finite=True)
+        except (ValueError, sla.LinAlgError):
+            return None
+        if not np.all(np.isfinite(cap_lu[0])) or np.any(np.diag(cap_lu[0]) == 0.0):
+            return None
+
+        def solve(x: np.ndarray) -> np.ndarray:
+            y = band_solve(x)
+            return y - Y @ sla.lu_solve(cap_lu, U.T @ y)
+
+        return solve
+
+    # ------------------------------------------------------------------ inertia
+    def inertia(self, shift: float = 0.0) -> tuple[int, int]:
+        """(number of eigenvalues of H below ``shift``, number equal to it), exactly: the
+        banded LDLᵀ count, plus the Schur complement of the bordered system with a
+        coupling (module docstring)."""
+        d = np.empty(self.n)
+        neg, zero = band_ldlt_inertia(np.ascontiguousarray(self.band), float(shift), d)
+        neg, zero = int(neg), int(zero)
+        if self.coupling is None:
+            return neg, zero
+        if zero:
+            return self._dense_inertia(shift)
+        U, c = self._U()
+        f = self.band_factor(shift)
+        if f is None:
+            return self._dense_inertia(shift)
+        T = -np.diag(1.0 / c) - U.T @ f(U)
+        t = np.linalg.eigvalsh(0.5 * (T + T.T))
+        tiny = 64.0 * np.spacing(1.0) * max(float(np.max(np.abs(t))), 1e-300) * t.size
+        n_zero = int(np.sum(np.abs(t) <= tiny))
+        n_neg = int(np.sum(t < -tiny))
+        return neg + n_neg - int(np.sum(c > 0)), n_zero
+
+    def _dense_inertia(self, shift: float) -> tuple[int, int]:
+        """The inertia from the dense eigenvalues (A − σI exactly singular: rare)."""
+        if self.n > DENSE_MAX:
+            # a shift by a few ulps of the band moves off the exact zero pivot
+            eps = 16.0 * np.spacing(max(self.diagonal_max(), 1e-300))
+            return self.inertia(shift - eps)[0], 0
+        w = np.linalg.eigvalsh(self.dense()) - shift
+        tiny = 64.0 * np.spacing(1.0) * max(float(np.max(np.abs(w))), 1e-300) * self.n
+        return int(np.sum(w < -tiny)), int(np.sum(np.abs(w) <= tiny))
+
+
+def as_hessian(H: Hessian | np.ndarray) -> Hessian:
+    """H itself, or the upper band H as a :class:`Hessian` without coupling."""
+    return H if isinstance(H, Hessian) else Hessian(H)
