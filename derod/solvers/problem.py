@@ -47,11 +47,13 @@ def apply_end_rotations(rod: Rod, boundary: Boundary) -> Rod:
     rotation about the tangent is relative: the rotation already applied is kept in
     ``rod.meta["applied_rotation"]`` so that a rod resumed from a result is not rotated twice.
     The interior angles get a linear ramp between the two end rotations as a better initial
-    guess. Held unknowns with prescribed values (``boundary.fixed``) are moved to them.
+    guess. Unknowns held by ``boundary.fixed`` keep their values through these moves (the
+    ramps are guesses for the free unknowns), then go to their prescribed values, if any.
     """
     out = rod.copy()
-    for f in boundary.fixed:
-        f.apply(out)
+    held = np.concatenate([f.dofs(out.n_edges, out.closed) for f in boundary.fixed]
+                          ) if boundary.fixed else None
+    q_held = None if held is None else out.q[held]
     done = out.meta.get("applied_rotation", (0.0, 0.0))
     n = out.n_edges
     for side, end, k in (("start", boundary.start, 0), ("end", boundary.end, 1)):
@@ -65,6 +67,12 @@ def apply_end_rotations(rod: Rod, boundary: Boundary) -> Rod:
     if d0 or d1:
         out.theta += d0 + (d1 - d0) * np.arange(n) / max(n - 1, 1)
         out.meta["applied_rotation"] = want
+    if held is not None:
+        q = out.q
+        q[held] = q_held
+        out.set_q(q)
+        for f in boundary.fixed:
+            f.apply(out)
     return out
 
 
