@@ -11,7 +11,10 @@ Fields of ``rod.vtu`` (lab frame, scaled units; docs/physics.md §8):
 * cell data (per edge): ``edge_length``, ``strain``, ``B`` (an anisotropic rod has ``B1``, the
   stiffness against k1, and ``B2``, against k2, instead), ``C``, ``force`` (the internal force
   resultant on the edge: what the part beyond exerts on the part before) and
-  ``force_magnitude``.
+  ``force_magnitude``;
+* with the boundary, the fields of the energy's terms (:meth:`Term.fields
+  <derod.energy.term.Term.fields>`, per node or per edge), e.g. ``dead_force`` (the dead
+  load on each node).
 
 ``tube.vtu`` carries the scalar point fields plus ``B``, ``C`` (node averages), ``d1``, ``d2``
 and ``Normals`` (the active normals); its radius is ``tube_radius`` (default: the rod's section
@@ -34,6 +37,7 @@ import numpy as np
 
 import derod
 from derod.energy.resultants import internal_resultants
+from derod.energy.rod_energy import RodEnergy
 from derod.model.boundary import Boundary
 from derod.model.lancret import LancretHelix
 from derod.model.rod import DEFAULT_RADIUS, Rod
@@ -147,6 +151,9 @@ def rod_fields(rod: Rod, helix: LancretHelix | None = None,
         "force": force,
         "force_magnitude": np.linalg.norm(force, axis=1),
     }
+    if boundary is not None:  # the fields of the energy's terms (derod/energy/term.py)
+        for key, v in RodEnergy(rod, boundary).fields(rod.q).items():
+            (pd if v.shape[0] == n + 1 else cd).setdefault(key, v)
     return pd, cd
 
 
