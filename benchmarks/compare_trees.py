@@ -3,8 +3,9 @@
     python benchmarks/compare_trees.py OLD_TREE NEW_TREE [script] [--pairs 3]
 
 Runs ``python <tree>/benchmarks/<script>`` (default ``bench_core.py``) with ``PYTHONPATH`` =
-the tree, alternating old, new, old, new, …, ``pairs`` times each, so that both meet the same
-load of a shared machine. Parses the key=value floats of each run's last line and prints, per
+the tree, ``pairs`` times each, alternating old, new, new, old, old, new, … (the order swapped
+every pair, so that neither tree always runs first), so that both meet the same load of a
+shared machine. Parses the key=value floats of each run's last line and prints, per
 key, the median over the runs of each tree and the ratio new/old.
 """
 
@@ -40,9 +41,9 @@ def main() -> None:
     ap.add_argument("--pairs", type=int, default=3)
     a = ap.parse_args()
     got: dict[str, list[dict[str, float]]] = {"old": [], "new": []}
-    for _ in range(a.pairs):
-        got["old"].append(run(a.old, a.script))
-        got["new"].append(run(a.new, a.script))
+    for k in range(a.pairs):
+        for which in (("old", "new") if k % 2 == 0 else ("new", "old")):
+            got[which].append(run(getattr(a, which), a.script))
     print(f"# {a.script}: {a.pairs} runs of each tree, alternating; medians (s)")
     for key in got["old"][0]:
         o = statistics.median(r[key] for r in got["old"])
