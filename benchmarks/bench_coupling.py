@@ -1,12 +1,12 @@
-"""The inertia (Morse index) and a solve of H = band + S, S a sparse coupling, N = 250 … 1e5.
+"""The inertia (Morse index) and a solve of H = band + S, S a sparse coupling, N = 125 … 1e5.
 
 S: ``n_springs`` springs between distant node pairs (the block of each on its 6 unknowns),
 added to the clamped Hessian of the seeded perturbed helix. Timed (round-robin medians):
 ``band``: the banded LDLᵀ count of the band alone (the path without coupling); ``bordered``:
 :meth:`derod.energy.linalg.Hessian.inertia` (the band count plus the Schur complement of the
 bordered system: exact); ``solve``: :meth:`Hessian.lu_solve` (banded LU + Woodbury);
-``dense_ldl``: the inertia from ``scipy.linalg.ldl`` of the dense matrix (exact, O(N³), up to
-N = 2000); ``splu``: one ``scipy.sparse.linalg.splu`` solve of the sparse H (no inertia).
+``dense_ldl``: the inertia from ``scipy.linalg.ldl`` of the dense matrix (exact, O(N³), to
+N = 500 edges); ``splu``: one ``scipy.sparse.linalg.splu`` solve of the sparse H (no inertia).
 Each row also checks that the bordered count equals the dense one (where computed).
 
     python benchmarks/bench_coupling.py
@@ -32,9 +32,9 @@ from derod.energy.term import Coupling  # noqa: E402
 from derod.kernels.layout import node_slice  # noqa: E402
 from derod.model.boundary import Boundary  # noqa: E402
 
-SIZES = (250, 500, 1000, 2000, 10_000, 100_000)
-DENSE_MAX = 2000
-ROUNDS = 5
+SIZES = (125, 250, 500, 1000, 10_000, 100_000)
+DENSE_MAX = 500  # edges (4N + 3 unknowns: the dense factorization is O(N³))
+ROUNDS = 3
 
 
 def coupled_hessian(n_edges: int, n_springs: int, k: float = 50.0) -> Hessian:
