@@ -11,8 +11,10 @@ import numpy as np
 import scipy.linalg as sla
 
 from derod.analysis.branch_parameter import FamilyParameter
-from derod.energy.banded import lu_solve, reduce_band
+from derod.energy.free_dofs import free_dofs
+from derod.energy.linalg import Hessian
 from derod.energy.rod_energy import RodEnergy
+from derod.energy.term import Coupling
 from derod.errors import DerodError
 from derod.model.rod import Rod
 
@@ -26,7 +28,7 @@ def branch_state(rod: Rod, lam: float, loaded, pins: np.ndarray, dg: np.ndarray 
     boundary = loaded.boundary(lam)
     lo, hi = boundary.free_range(rod.n_edges, rod.closed)
     ev = RodEnergy(rod, boundary).evaluate(rod.q, 2)
-    H = reduce_band(ev.hband, lo, hi)
+    H = free_dofs(boundary, rod.n_edges, rod.closed).hessian(ev.hband, ev.coupling)
     if dg is not None:
         b = dg if dg.size else np.zeros(hi - lo)
     elif isinstance(loaded, FamilyParameter):
@@ -42,9 +44,13 @@ def branch_state(rod: Rod, lam: float, loaded, pins: np.ndarray, dg: np.ndarray 
     return g, H, b, lo, hi
 
 
-def _pin_band(H: np.ndarray, pins: np.ndarray) -> np.ndarray:
-    """Upper band of H with the rows and columns ``pins`` replaced by those of the identity."""
-    out = np.array(H)
+def _pin_band(H: Hessian, pins: np.ndarray) -> Hessian:
+    """H with the rows and columns ``pins`` replaced by those of the identity."""
+    cp = H.coupling
+    if cp is not None:
+        keep = ~(np.isin(cp.rows, pins) | np.isin(cp.cols, pins))
+        cp = Coupling(cp.rows[keep], cp.cols[keep], cp.vals[keep])
+    out = np.array(H.band)
     ku = out.shape[0] - 1
     n = out.shape[1]
     for i in pins:
@@ -52,7 +58,7 @@ def _pin_band(H: np.ndarray, pins: np.ndarray) -> np.ndarray:
         for c in range(i + 1, min(n, i + ku + 1)):  # row i: H[i, c], c in (i, i + ku]
             out[ku + i - c, c] = 0.0
         out[ku, i] = 1.0
-    return out
+    return Hessian(out, cp)
 
 
 def phase_pins(sp) -> np.ndarray:
@@ -66,7 +72,7 @@ def phase_pins(sp) -> np.ndarray:
 
 
 def branch_tangent(H, b, prev=None):
-    z = lu_solve(H, -b)
+    z = H.lu_solve(-b)
     if z is None:
         return None
     t = np.concatenate([z, [1.0]])
@@ -135,14 +141,14 @@ def _newton_corrector(rod: Rod, lam: float, tau: np.ndarray, step: np.ndarray, l
         history.append(gmax)
         if len(history) >= 3 and history[-1] > history[-2] > history[-3]:
             return None  # diverging: a smaller step will do better than more iterations
-        y1 = lu_solve(H, -g)
+        y1 = H.lu_solve(-g)
         if fixed_lam and y1 is not None:
             q = r.q
             q[lo:hi] += y1
             r.set_q(q)
             loaded.apply(r, lam_c)
             continue
-        y2 = lu_solve(H, -b)
+        y2 = H.lu_solve(-b)
         if y1 is None or y2 is None:
             return None
         denom = float(tau[:-1] @ y2 + tau[-1])

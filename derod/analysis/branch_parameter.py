@@ -17,6 +17,7 @@ import numpy as np
 
 from derod.energy.rod_energy import COMPENSATING_LOAD, RodEnergy
 from derod.kernels.assemble import band_matvec
+from derod.kernels.layout import node_dof, node_slice, theta_dof
 from derod.model.boundary import (
     Boundary,
     End,
@@ -99,26 +100,26 @@ class LoadParameter:
         n = rod.n_edges
         out = np.zeros(hi - lo)
         if self.param == "end_rotation":
-            c = 4 * n - 1  # column of θ^{N-1}: H[r, c] for r in [c − 10, c]
+            c = theta_dof(n - 1)  # column of θ^{N-1}: H[r, c] for r in [c − 10, c]
             ku = hband_full.shape[0] - 1
             for r in range(max(lo, c - ku), min(hi, c)):
                 out[r - lo] = hband_full[ku + r - c, c]
         elif self.param == "end_force":
-            node = 4 * n
+            node = node_dof(n)
             for k in range(3):
                 if lo <= node + k < hi:
                     out[node + k - lo] = -self.direction[k]
         else:
             v = np.zeros(rod.n_dofs)
             if self.param == "end_displacement":
-                v[4 * n - 4 : 4 * n - 1] = self.direction
-                v[4 * n : 4 * n + 3] = self.direction
+                v[node_slice(n - 1)] = self.direction
+                v[node_slice(n)] = self.direction
             else:
                 point = 0.5 * (rod.nodes[n - 1] + rod.nodes[n])
-                v[4 * n - 4 : 4 * n - 1] = np.cross(self.direction, rod.nodes[n - 1] - point)
-                v[4 * n : 4 * n + 3] = np.cross(self.direction, rod.nodes[n] - point)
+                v[node_slice(n - 1)] = np.cross(self.direction, rod.nodes[n - 1] - point)
+                v[node_slice(n)] = np.cross(self.direction, rod.nodes[n] - point)
                 t = rod.nodes[n] - rod.nodes[n - 1]
-                v[4 * n - 1] = float(self.direction @ t) / float(np.linalg.norm(t))
+                v[theta_dof(n - 1)] = float(self.direction @ t) / float(np.linalg.norm(t))
             out[:] = band_matvec(hband_full, v, np.empty_like(v))[lo:hi]
         return out
 

@@ -338,8 +338,7 @@ def _switch(rod: Rod, lam: float, sp, j: int, loaded, tol: float):
     amp = 1e-3 * float(np.ptp(rod.nodes, axis=0).max()) / max(
         float(np.max(np.linalg.norm(dx, axis=1))), 1e-300)
     start = rod.copy()
-    dq = np.zeros(rod.n_dofs)
-    dq[sp.lo : sp.hi] = amp * sp.modes[:, j]
+    dq = sp.free.expand(amp * sp.modes[:, j])
     start.set_q(rod.q + dq)
     res = relax(start, b, "minimize", tol=tol, max_iter=300)
     if not (res.success or res.residual <= 10.0 * tol):  # an equilibrium, stable or not

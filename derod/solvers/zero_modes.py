@@ -14,25 +14,32 @@ from __future__ import annotations
 
 import numpy as np
 
-from derod.kernels.assemble import band_matvec
+from derod.energy.free_dofs import FreeDofs
+from derod.energy.linalg import Hessian
 from derod.model.rod import Rod
 
 #: a generator z is a zero mode of H when ‖H z‖ ≤ ZERO_MODE_RTOL · max|H| · ‖z‖
 ZERO_MODE_RTOL = 1e-9
 
 
-def admitted_generators(rod: Rod, lo: int, hi: int) -> np.ndarray:
-    """An orthonormal basis (hi − lo, k), k ≤ 7, on the free unknowns of the rigid motions and
-    uniform twist (:meth:`Rod.symmetry_generators`) that move no unknown outside ``[lo, hi)``."""
+def admitted_generators(rod: Rod, free: FreeDofs) -> np.ndarray:
+    """An orthonormal basis (n_free, k), k ≤ 7, in the free unknowns ``free`` of the rigid
+    motions and uniform twist (:meth:`Rod.symmetry_generators`) that move no held unknown
+    (and move a tied one as the unknown it follows)."""
     G = rod.symmetry_generators()
     size = float(np.linalg.norm(G, axis=0).max())  # the generators' scale (nodes move O(1))
-    fixed = np.r_[G[:lo], G[hi:]]
-    if fixed.size:
+    held = np.ones(G.shape[0], dtype=bool)
+    held[free.index] = False
+    tied = [j for _, j in free.ties]
+    held[tied] = False
+    rows = [G[held]] + [G[[j]] - G[[i]] for i, j in free.ties]
+    fixed = np.concatenate(rows) if rows else np.zeros((0, G.shape[1]))
+    if fixed.shape[0]:
         _, sv, vt = np.linalg.svd(fixed, full_matrices=True)
         rank = int(np.sum(sv > 1e-10 * size))
-        Z = G[lo:hi] @ vt[rank:].T  # combinations that leave the fixed unknowns where they are
+        Z = G[free.index] @ vt[rank:].T  # combinations that leave the held unknowns be
     else:
-        Z = G[lo:hi]
+        Z = G[free.index]
     if Z.shape[1] == 0:
         return Z
     # an orthonormal basis of the motions that move the free unknowns at all (a rotation of
@@ -41,23 +48,18 @@ def admitted_generators(rod: Rod, lo: int, hi: int) -> np.ndarray:
     return u[:, sz > 1e-8 * size]
 
 
-def off_zero_modes(rod: Rod, H: np.ndarray, lo: int, hi: int, d: np.ndarray) -> np.ndarray:
-    """``d`` (hi − lo,) minus its least-squares fit by the admitted generators that the
-    reduced Hessian ``H`` (upper band of the free unknowns) annihilates; ``d`` itself when
-    there are none."""
-    Z = admitted_generators(rod, lo, hi)
-    if Z.shape[1] == 0 or not np.isfinite(d).all():
+def off_zero_modes(rod: Rod, H: Hessian, free: FreeDofs, d: np.ndarray) -> np.ndarray:
+    """``d`` (n_free,) minus its least-squares fit by the admitted generators that the
+    Hessian ``H`` of the free unknowns annihilates; ``d`` itself when there are none."""
+    if not np.isfinite(d).all():
         return d
-    scale = float(np.max(np.abs(H)))
-    hz = np.empty(Z.shape[0])
-    keep = []
-    for k in range(Z.shape[1]):
-        z = np.ascontiguousarray(Z[:, k])
-        band_matvec(H, z, hz)
-        if np.linalg.norm(hz) <= ZERO_MODE_RTOL * scale * np.linalg.norm(z):
-            keep.append(k)
+    Z = admitted_generators(rod, free)
+    if Z.shape[1] == 0:
+        return d
+    scale = H.diagonal_max()
+    keep = [k for k in range(Z.shape[1])
+            if np.linalg.norm(H.matvec(Z[:, k])) <= ZERO_MODE_RTOL * scale]
     if not keep:
         return d
     Zk = Z[:, keep]
-    coef, *_ = np.linalg.lstsq(Zk, d, rcond=None)
-    return d - Zk @ coef
+    return d - Zk @ (Zk.T @ d)  # Z orthonormal: the least-squares fit is the projection
