@@ -2,9 +2,10 @@
 gradient and COO Hessian of the candidate pairs) on an ideal plectoneme of N edges.
 
 The rod runs up one strand of a two-strand ply (radius R = 1.05 a, pitch angle 20°: the
-strands' axes 2R apart) and back down the other, edges of length a (seeded jitter of 1 % of a on the nodes), so the candidate
-pairs per edge do not depend on N. Median of repeats; the exponent is the least-squares
-slope of log t against log N. Last line: ``contact broad_phase exponent=E ...``.
+strands' axes 2R apart) and back down the other, edges of length a (seeded jitter of 1 % of
+a on the nodes), so the candidate pairs per edge do not depend on N. Median of repeats; the
+exponent is the least-squares slope of log t against log N. Last line:
+``contact broad_phase exponent=E ...``.
 """
 
 from __future__ import annotations

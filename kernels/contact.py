@@ -48,7 +48,10 @@ SUM_MIN_GAP = 1
 """Smallest gap d − 2a over the pairs given (+∞ if none)."""
 SUM_N_TRIPLETS = 2
 """Number of COO triplets written."""
-N_SUMMARY = 3
+SUM_FORCE = 3
+"""Total contact force: Σ over the active pairs of the magnitude w |b'(g)| of the equal and
+opposite forces of a pair (want ≥ 1)."""
+N_SUMMARY = 4
 
 LOCAL_SIZE = 12
 """Unknowns of one pair: the 4 nodes (p₁, q₁, p₂, q₂) × 3 coordinates."""
@@ -324,8 +327,8 @@ def contact_assemble(q, n_edges, closed, pair_a, pair_b, rest_len, radius, ghat,
     (added into grad (n_dofs,)) and edge_force (N, 3) (the contact force −∇E on each edge,
     accumulated), 2 also the Hessian as COO triplets (rows, cols, vals), each of length
     ≥ 144·n_pairs, written for the active pairs only. summary (N_SUMMARY,): active pairs,
-    smallest gap, number of triplets. Returns the energy (+∞ if any pair is at or past
-    contact).
+    smallest gap, number of triplets, total contact force (the SUM_* indices). Returns the
+    energy (+∞ if any pair is at or past contact).
     """
     x = np.empty(LOCAL_SIZE)
     g12 = np.empty(LOCAL_SIZE)
@@ -335,6 +338,7 @@ def contact_assemble(q, n_edges, closed, pair_a, pair_b, rest_len, radius, ghat,
     active = 0
     min_gap = np.inf
     nt = 0
+    force = 0.0
     for k in range(pair_a.shape[0]):
         ea = pair_a[k]
         eb = pair_b[k]
@@ -353,6 +357,8 @@ def contact_assemble(q, n_edges, closed, pair_a, pair_b, rest_len, radius, ghat,
         active += 1
         if want == 0 or not g > 0.0:
             continue
+        _, db, _ = barrier_derivatives(g, ghat)
+        force -= w * db
         for n in range(4):
             for j in range(3):
                 grad[offs[n] + j] += g12[3 * n + j]
@@ -371,6 +377,7 @@ def contact_assemble(q, n_edges, closed, pair_a, pair_b, rest_len, radius, ghat,
     summary[SUM_ACTIVE] = active
     summary[SUM_MIN_GAP] = min_gap
     summary[SUM_N_TRIPLETS] = nt
+    summary[SUM_FORCE] = force
     return energy
 
 

@@ -116,6 +116,6 @@ def test_rod_step_through_itself_is_capped_before_contact():
 
     assert min_gap(x + tau * dx) > 0
     # the first time of impact, by dense sampling of the path: the cap is before it
-    taus = np.linspace(0, 1, 2001)
+    taus = np.linspace(0, 1, 401)
     first = next(t for t in taus if min_gap(x + t * dx) <= 0)
-    assert tau < first
+    assert tau < first - (taus[1] - taus[0])

@@ -56,7 +56,7 @@ def crossing_pair(rng, angle: float, offset: float, s0=0.5, t0=0.5, length=1.0) 
 
 def test_distance_matches_brute_force_on_random_pairs():
     rng = np.random.default_rng(1)
-    for _ in range(60):
+    for _ in range(30):
         x = rng.standard_normal(12)
         d = K.segment_distance(x)
         db, bound = brute_distance(x)

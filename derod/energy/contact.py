@@ -1,5 +1,9 @@
-"""Self-contact of a rod: broad phase, exclusions and the step guard (docs/physics.md,
-"Self-contact"); the per-pair kernels are :mod:`derod.kernels.contact`.
+"""Self-contact of a rod: the energy term, broad phase, exclusions and the step guard
+(docs/physics.md, "Self-contact"); the per-pair kernels are :mod:`derod.kernels.contact`.
+
+The term applies to a rod whose ``meta["contact"]`` holds its parameters
+(:func:`contact_parameters`: ``radius`` a, barrier ``width`` ĝ, ``stiffness`` κ), so copies of
+the rod carry them.
 
 Nodes are (n_nodes, 3) arrays in node order; an edge j joins nodes j and j+1 (mod N for a
 closed rod). Pair lists are two int64 arrays (pair_a, pair_b) with pair_a < pair_b.
@@ -7,10 +11,14 @@ closed rod). Pair lists are two int64 arrays (pair_a, pair_b) with pair_a < pair
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from scipy.spatial import cKDTree
 
+from derod.energy.term import Coupling, Term
 from derod.kernels import contact as kc
+from derod.kernels.layout import pack_q, unpack_q
 
 CCD_SAFETY = 0.1
 """σ of the conservative advancement: a step stops where a pair's gap has fallen to σ of its
@@ -19,6 +27,10 @@ CCD_MAX_ITER = 200
 """Advancement steps per pair (the τ reached is returned, still before contact)."""
 EXCLUSION_ARC = np.pi
 """Pairs of edges closer than EXCLUSION_ARC · a along the rod are excluded."""
+DEFAULT_WIDTH = 0.1
+"""Default barrier width ĝ as a fraction of the radius a."""
+REPORT_REACH = 10.0
+"""``min_gap`` of the report is looked for among pairs within this many a of contact."""
 
 
 def edge_endpoints(nodes: np.ndarray, closed: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -107,7 +119,155 @@ def max_step_fraction(x: np.ndarray, dx: np.ndarray, pairs: tuple[np.ndarray, np
 
 def _as_layout(nodes: np.ndarray, closed: bool) -> np.ndarray:
     """Nodes (n_nodes, 3) in an unknown vector of the layout (angles zero)."""
-    from derod.kernels.layout import pack_q
-
     n_edges = nodes.shape[0] if closed else nodes.shape[0] - 1
     return pack_q(nodes, np.zeros(n_edges), closed)
+
+
+@dataclass(frozen=True)
+class ContactParameters:
+    """a (length), ĝ (length), κ (energy per length²)."""
+
+    radius: float
+    width: float
+    stiffness: float
+
+
+def contact_parameters(rod, radius: float | None = None, width: float | None = None,
+                       stiffness: float | None = None) -> ContactParameters:
+    """The contact parameters of ``rod``: a (default ``rod.radius``), ĝ (default
+    DEFAULT_WIDTH · a) and κ (default B̄ ĝ/a⁴, B̄ the mean bending stiffness: a contact force
+    per length of the bending scale B/a³ then sits where b′ ~ 1/ĝ, inside the barrier)."""
+    a = float(rod.radius if radius is None else radius)
+    if not (np.isfinite(a) and a > 0):
+        raise ValueError(f"contact.radius must be positive, got {radius!r}")
+    w = DEFAULT_WIDTH * a if width is None else float(width)
+    if not (np.isfinite(w) and w > 0):
+        raise ValueError(f"contact.width must be positive, got {width!r}")
+    if stiffness is None:
+        b = float(np.mean(np.sqrt(np.prod(rod.bending_pair(), axis=0))))
+        k = b * w / a**4
+    else:
+        k = float(stiffness)
+    if not (np.isfinite(k) and k > 0):
+        raise ValueError(f"contact.stiffness must be positive, got {stiffness!r}")
+    return ContactParameters(a, w, k)
+
+
+def enable_contact(rod, radius: float | None = None, width: float | None = None,
+                   stiffness: float | None = None) -> ContactParameters:
+    """Turn self-contact on for ``rod`` (its ``meta["contact"]``); returns the parameters."""
+    par = contact_parameters(rod, radius, width, stiffness)
+    rod.meta["contact"] = {"radius": par.radius, "width": par.width,
+                           "stiffness": par.stiffness}
+    return par
+
+
+def nodes_of(rod, q: np.ndarray) -> np.ndarray:
+    """Nodes (n_nodes, 3) of unknowns q of ``rod`` (a copy)."""
+    return np.array(unpack_q(q, rod.closed)[0], dtype=float)
+
+
+class ContactTerm(Term):
+    """Frictionless self-contact: Σ over non-excluded edge pairs of κ l̄_a l̄_b b(d − 2a).
+
+    The pairs are found at every evaluation (:func:`candidate_pairs` within reach ĝ); the
+    Hessian is all in :meth:`coupling` (COO over the node unknowns). ``last`` holds the
+    summary of the last evaluation (the SUM_* entries of :mod:`derod.kernels.contact`).
+    """
+
+    name = "contact"
+    parts = ("contact",)
+
+    def __init__(self, rod, params: ContactParameters):
+        self.params = params
+        self.last = np.zeros(kc.N_SUMMARY)
+        self._coupling: Coupling | None = None
+        self._coupling_q: np.ndarray | None = None
+
+    def pairs(self, rod, q: np.ndarray, reach: float | None = None):
+        """The candidate pairs at q within gap ``reach`` (default ĝ)."""
+        p = self.params
+        return candidate_pairs(nodes_of(rod, q), rod.rest_lengths, p.radius,
+                               p.width if reach is None else reach, rod.closed)
+
+    def evaluate(self, rod, q: np.ndarray, want: int, grad: np.ndarray):
+        """(energy, rows, cols, vals, edge_force, summary) of the pairs at q; the gradient is
+        added into grad (want ≥ 1)."""
+        p = self.params
+        pa, pb = self.pairs(rod, q)
+        m = kc.TRIPLETS_PER_PAIR * pa.size if want >= 2 else 0
+        rows = np.empty(m, dtype=np.int64)
+        cols = np.empty(m, dtype=np.int64)
+        vals = np.empty(m)
+        force = np.zeros((rod.n_edges, 3))
+        summary = np.empty(kc.N_SUMMARY)
+        e = kc.contact_assemble(np.ascontiguousarray(q, dtype=float), rod.n_edges, rod.closed,
+                                pa, pb, np.ascontiguousarray(rod.rest_lengths, dtype=float),
+                                p.radius, p.width, p.stiffness, want, grad, rows, cols,
+                                vals, force, summary)
+        nt = int(summary[kc.SUM_N_TRIPLETS])
+        return float(e), rows[:nt], cols[:nt], vals[:nt], force, summary
+
+    def add(self, rod, q, want, grad, hband, parts):
+        e, rows, cols, vals, _, summary = self.evaluate(rod, q, want, grad)
+        parts["contact"] = parts.get("contact", 0.0) + e
+        self.last = summary
+        if want >= 2:
+            self._coupling = Coupling(rows, cols, vals)
+            self._coupling_q = q.copy()
+
+    def coupling(self, rod, q):
+        if self._coupling_q is None or not np.array_equal(self._coupling_q, q):
+            _, rows, cols, vals, _, _ = self.evaluate(rod, q, 2, np.zeros(q.size))
+            return Coupling(rows, cols, vals)
+        return self._coupling
+
+    def fields(self, rod, q):
+        """``contact_force`` (n_edges, 3): the contact force on each edge."""
+        return {"contact_force": self.evaluate(rod, q, 1, np.zeros(q.size))[4]}
+
+    def max_step_fraction(self, rod, q: np.ndarray, dq: np.ndarray) -> float:
+        """The largest τ ∈ [0, 1] of the straight step q + τ dq that keeps every non-excluded
+        pair short of contact (:func:`max_step_fraction`)."""
+        x = nodes_of(rod, q)
+        dx = nodes_of(rod, q + dq) - x
+        pairs = candidate_pairs(x, rod.rest_lengths, self.params.radius, 0.0, rod.closed,
+                                motion=dx)
+        return max_step_fraction(x, dx, pairs, self.params.radius, rod.closed)
+
+    def summary(self, rod, q: np.ndarray) -> dict:
+        """The report's ``contact``: active ``pairs``, ``min_gap`` (smallest d − 2a over the
+        non-excluded pairs within REPORT_REACH · a, in units of a; None if none is), total
+        contact ``force``, and the parameters."""
+        p = self.params
+        _, _, _, _, _, s = self.evaluate(rod, q, 1, np.zeros(q.size))
+        pa, pb = self.pairs(rod, q, REPORT_REACH * p.radius)
+        gap = np.inf
+        if pa.size:
+            x = np.empty(kc.LOCAL_SIZE)
+            offs = np.empty(4, dtype=np.int64)
+            qq = np.ascontiguousarray(q, dtype=float)
+            for a_, b_ in zip(pa, pb, strict=True):
+                kc.gather_pair(qq, rod.n_edges, rod.closed, a_, b_, x, offs)
+                gap = min(gap, float(kc.segment_distance(x)) - 2.0 * p.radius)
+        return {"pairs": int(s[kc.SUM_ACTIVE]),
+                "min_gap": float(gap / p.radius) if np.isfinite(gap) else None,
+                "force": float(s[kc.SUM_FORCE]), "radius": p.radius, "width": p.width,
+                "stiffness": p.stiffness}
+
+
+def build(rod, boundary) -> ContactTerm | None:
+    """The contact term of a rod with ``meta["contact"]`` (None without)."""
+    spec = rod.meta.get("contact") if isinstance(rod.meta, dict) else None
+    if not spec:
+        return None
+    return ContactTerm(rod, contact_parameters(rod, spec.get("radius"), spec.get("width"),
+                                               spec.get("stiffness")))
+
+
+def contact_term(energy) -> ContactTerm | None:
+    """The contact term of a :class:`~derod.energy.rod_energy.RodEnergy` (None if off)."""
+    for t in energy.terms:
+        if isinstance(t, ContactTerm):
+            return t
+    return None

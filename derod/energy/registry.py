@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from derod.energy import dead_loads, elastic, end_couples
+from derod.energy import contact, dead_loads, elastic, end_couples
 from derod.energy.term import Term
 
 Factory = Callable[..., "Term | None"]
@@ -18,6 +18,7 @@ TERMS: list[Factory] = [
     elastic.build,
     dead_loads.build,
     end_couples.build,
+    contact.build,
 ]
 
 

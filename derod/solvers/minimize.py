@@ -135,7 +135,7 @@ def minimize(
                     scale = np.sqrt(max(abs(ev.energy), 1e-12) / max(-float(v @ Hv), 1e-300))
                     d = d + np.sign(-(g @ v) or 1.0) * scale * v
                     slope = float(g @ d)
-            alpha = 1.0
+            alpha = p.step_fraction(q, d)  # never reach a first time of impact (contact)
             e_tol = 1e-13 * max(abs(ev.energy), 1.0)  # energy round-off
             for _ in range(max_backtracks):
                 q_try, ev_try = _best_step(p, q, d, alpha)

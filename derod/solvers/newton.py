@@ -305,12 +305,14 @@ class _Run:
                 g = p.free(ev.grad).copy()
                 phi = ref[1]
                 relaxed = 0
+                d = d * p.step_fraction(q, d)  # never reach a first time of impact
                 q_new = _backtrack(p, q, d, g, phi, ev.energy, pd, self.max_backtracks)
                 if q_new is None:
                     return Status.LINE_SEARCH, ev, pd
                 p.rod.set_q(q_new)
                 self.it += 1
                 continue
+            d = d * p.step_fraction(q, d)  # never reach a first time of impact
             q_full, ev_full = _full_step(p, q, d)
             if finite(ev_full) and _accept(p, ev_full, phi, ev.energy, float(g @ d), pd, 1.0):
                 p.rod.set_q(q_full)

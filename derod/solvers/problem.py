@@ -14,6 +14,7 @@ from derod.model.placement import fit_to
 from derod.model.rod import Rod
 from derod.model.writhe import link
 from derod.solvers.contact import self_contact
+from derod.solvers.coupled import band_plus_coupling, solve_coupled
 from derod.solvers.passage import PassageWatch
 from derod.solvers.result import (
     ACCEPT_FRACTION,
@@ -163,8 +164,12 @@ class Problem:
         the uniform twist of an isotropic, naturally straight ring; docs/physics.md §9) are
         removed: H is singular there, so they are round-off amplified by the solve and would
         move the ring rigidly, far enough to lose digits in the coordinates."""
-        H = self.reduced_hessian(ev)
         g = self.free(ev.grad)
+        if ev.coupling is not None:  # a term couples unknowns outside the band (contact)
+            A = band_plus_coupling(ev.hband, ev.coupling, self.lo, self.hi)
+            d, pd = solve_coupled(A, -g)
+            return (None if d is None else self.off_zero_modes(d)), bool(pd)
+        H = self.reduced_hessian(ev)
         d = cholesky_solve(H, -g)
         if d is not None:
             return self.off_zero_modes(d), True
@@ -187,6 +192,22 @@ class Problem:
             G = G[:, :6]  # the uniform twist is a symmetry only of isotropic, straight rings
         coef, *_ = np.linalg.lstsq(G, d, rcond=None)
         return d - G @ coef
+
+    def step_fraction(self, q: np.ndarray, d: np.ndarray) -> float:
+        """The largest fraction τ ∈ [0, 1] of the step q + τ d (d on the free unknowns) that
+        every term's guard allows: for self-contact a lower bound of the first time of impact
+        (docs/physics.md, "Self-contact"); 1 when no term has a guard."""
+        tau = 1.0
+        dq = None
+        for term in self.energy.terms:
+            guard = getattr(term, "max_step_fraction", None)
+            if guard is None:
+                continue
+            if dq is None:
+                dq = np.zeros_like(q)
+                dq[self.lo : self.hi] = d
+            tau = min(tau, float(guard(self.rod, q, dq)))
+        return tau
 
     def step(self, q: np.ndarray, d: np.ndarray, alpha: float) -> np.ndarray:
         out = q.copy()
