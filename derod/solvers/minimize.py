@@ -17,6 +17,7 @@ from derod.energy.banded import cholesky_solve, shift_band
 from derod.model.boundary import Boundary
 from derod.model.rod import Rod
 from derod.solvers.callback import Callback, Iterate, StopRequested, notify
+from derod.solvers.coupled import band_plus_coupling, shifted_direction
 from derod.solvers.problem import DEFAULT_RTOL, Problem, finite
 from derod.solvers.result import RelaxResult, Status
 
@@ -113,7 +114,12 @@ def minimize(
             notify(callback, Iterate("minimize", it, res, float(ev.energy), p.rod, tol=tol))
             H = p.reduced_hessian(ev)
             g = p.free(ev.grad).copy()
-            d, mu, Hs = _shifted_cholesky_direction(H, g)
+            if ev.coupling is not None:  # a term couples unknowns outside the band (contact)
+                d, mu = shifted_direction(band_plus_coupling(ev.hband, ev.coupling, p.lo, p.hi),
+                                          g)
+                Hs = None
+            else:
+                d, mu, Hs = _shifted_cholesky_direction(H, g)
             if d is None:
                 return p.result("minimize", Status.SINGULAR, residuals, ev, it, False)
             d = p.off_zero_modes(d)  # a closed rod's rigid drift (docs/physics.md §9)
@@ -127,7 +133,7 @@ def minimize(
             if it >= max_iter:
                 return p.result("minimize", Status.MAX_ITER, residuals, ev, it, pd)
             slope = float(g @ d)
-            if res <= 10 * tol or slope > -1e-14 * abs(ev.energy):
+            if Hs is not None and (res <= 10 * tol or slope > -1e-14 * abs(ev.energy)):
                 # at (or near) a saddle: add negative curvature, oriented downhill
                 v = p.off_zero_modes(_negative_curvature(H, Hs, seed=it))
                 Hv = p.energy.hess_matvec(H, v)
