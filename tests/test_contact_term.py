@@ -100,3 +100,59 @@ def test_step_fraction_caps_a_step_through_the_other_strand(closed):
     d = (moved.q - q)[p.lo:p.hi]
     tau = p.step_fraction(q, d)
     assert 0 < tau < 0.5
+
+
+RING_SCENE = """title = "twisted ring, contact"
+[rod]
+length = 1.0
+edges = {edges}
+bending = 1.0
+twisting = 1.0
+closed = true
+twist = 3.0
+radius = 0.01
+[start]
+perturbation = 0.02
+seed = 3
+[solver]
+method = "minimize"
+max_iter = {max_iter}
+[contact]
+{contact}
+"""
+
+
+def test_scene_contact_table_defaults_and_errors(tmp_path):
+    from derod.errors import SceneError
+    from derod.scene import load_scene
+
+    path = tmp_path / "ring.toml"
+    path.write_text(RING_SCENE.format(edges=40, max_iter=5, contact=""))
+    scene = load_scene(str(path))
+    assert scene.contact.radius == 0.01 and scene.contact.width == pytest.approx(0.001)
+    assert scene.contact.stiffness is None
+    path.write_text(RING_SCENE.format(edges=40, max_iter=5,
+                                      contact="radius = -1\nstiffness = 'x'"))
+    with pytest.raises(SceneError) as exc:
+        load_scene(str(path))
+    assert "contact.radius" in str(exc.value) and "contact.stiffness" in str(exc.value)
+
+
+def test_relax_writes_the_contact_report_and_vtk_field(tmp_path, capsys):
+    import json
+
+    import meshio
+
+    from derod.cli.main import main
+
+    path = tmp_path / "ring.toml"
+    path.write_text(RING_SCENE.format(edges=40, max_iter=3, contact="width = 0.002"))
+    out = tmp_path / "out"
+    main(["relax", str(path), "--out", str(out), "--quiet"])
+    report = json.loads((out / "report.json").read_text())
+    c = report["contact"]
+    assert set(c) >= {"pairs", "min_gap", "force"}
+    assert c["width"] == 0.002 and c["radius"] == 0.01
+    cells = meshio.read(out / "rod.vtu").cell_data
+    assert cells["contact_force"][0].shape == (40, 3)
+    assert report["provenance"]["scene"]["contact"] == {"radius": 0.01, "width": 0.002}

@@ -271,3 +271,19 @@ def contact_term(energy) -> ContactTerm | None:
         if isinstance(t, ContactTerm):
             return t
     return None
+
+
+def _term_of(rod) -> ContactTerm | None:
+    return build(rod, None)
+
+
+def contact_summary(rod) -> dict | None:
+    """:meth:`ContactTerm.summary` at the rod's own state (None without contact)."""
+    term = _term_of(rod)
+    return None if term is None else term.summary(rod, rod.q)
+
+
+def contact_forces(rod) -> np.ndarray | None:
+    """The contact force on each edge (n_edges, 3) at the rod's state (None without)."""
+    term = _term_of(rod)
+    return None if term is None else term.fields(rod, rod.q)["contact_force"]

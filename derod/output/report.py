@@ -13,6 +13,7 @@ import numpy as np
 import derod
 from derod.analysis.compare import Comparison
 from derod.analysis.writhe import total_twist, writhe
+from derod.energy.contact import contact_summary
 from derod.energy.rod_energy import end_reactions
 from derod.model.boundary import Boundary
 from derod.model.lancret import LancretHelix
@@ -101,6 +102,8 @@ def build_report(result: RelaxResult, comparison: Comparison | None, scene_raw: 
         "closed_form_moment": cf_moment,
         "clamp_moment_error": None if comparison is None else comparison.errors["clamp_moment"],
         "closed": _closed_fields(rod),
+        # self-contact (None without [contact]): active pairs, min_gap/a, total force
+        "contact": contact_summary(rod) if rod.is_finite() else None,
         "provenance": provenance(scene_raw, argv, seed),
     }
 

@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 import derod
+from derod.energy.contact import contact_forces
 from derod.energy.resultants import internal_resultants
 from derod.model.boundary import Boundary
 from derod.model.lancret import LancretHelix
@@ -97,6 +98,16 @@ def _closed_fields(rod: Rod) -> tuple[dict, dict]:
 def rod_fields(rod: Rod, helix: LancretHelix | None = None,
                boundary: Boundary | None = None) -> tuple[dict, dict]:
     """(point data, cell data) of ``rod.vtu`` (see the module docstring)."""
+    pd, cd = _rod_fields(rod, helix, boundary)
+    if rod.is_finite():
+        f = contact_forces(rod)
+        if f is not None:
+            cd["contact_force"] = f
+    return pd, cd
+
+
+def _rod_fields(rod: Rod, helix: LancretHelix | None = None,
+                boundary: Boundary | None = None) -> tuple[dict, dict]:
     if rod.closed:
         return _closed_fields(rod)
     n = rod.n_edges

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from derod.energy.contact import DEFAULT_WIDTH
 from derod.errors import ExpressionError, SceneError
 from derod.model.boundary import Boundary, End
 from derod.scene.checker import Checker, num, show
@@ -34,6 +35,7 @@ from derod.scene.schema import (
 )
 from derod.scene.spec import (
     BoundarySpec,
+    ContactSpec,
     LancretSpec,
     LoadSpec,
     OutputSpec,
@@ -82,6 +84,7 @@ def build(data: Mapping[str, Any], source: str, checker: Checker) -> Scene:
             (problem := frames_problem(rod["edges"], solver.max_iter, solver.frame_every)):
         checker.add(problem)
     output = _output(data, checker, name, rod["radius"])
+    contact = _contact(data, checker, rod["radius"]) if "contact" in data else None
     if checker.problems:
         raise SceneError("\n".join(checker.problems))
 
@@ -122,8 +125,11 @@ def build(data: Mapping[str, Any], source: str, checker: Checker) -> Scene:
         raw["start"]["state"] = str(start.state)
     raw["solver"] = {k: v for k, v in vars(solver).items() if v is not None}  # TOML: no null
     raw["output"] = {"dir": str(output.dir), "tube_radius": output.tube_radius}
+    if contact is not None:
+        raw["contact"] = {k: v for k, v in vars(contact).items() if v is not None}
     return Scene(title=title, source=source, rod=rod_spec, lancret=lancret, boundary=boundary,
-                 start=start, solver=solver, output=output, raw=raw, load=load)
+                 start=start, solver=solver, output=output, raw=raw, load=load,
+                 contact=contact)
 
 
 def _rod(data: Mapping[str, Any], checker: Checker, has_lancret: bool) -> dict[str, Any]:
@@ -615,6 +621,28 @@ def _scaled(checker: Checker, name: str, value: float | None) -> float | None:
         checker.add(f"{name}: must be between {SCALE_MIN:g} and {SCALE_MAX:g}, got {show(value)}")
         return None
     return value
+
+
+def _contact(data: Mapping[str, Any], checker: Checker,
+             rod_radius: float | None) -> ContactSpec | None:
+    """[contact]: a (default rod.radius), ĝ (default DEFAULT_WIDTH · a), κ (None: default)."""
+    ct = table(data, "contact") or {}
+    radius = checker.real(ct, "contact", "radius", rod_radius, positive=True)
+    radius = _scaled(checker, "contact.radius", radius)
+    width = None
+    if "width" in ct or radius is not None:  # every problem reported, not the first only
+        width = checker.real(ct, "contact", "width",
+                             None if radius is None else DEFAULT_WIDTH * radius, positive=True)
+        width = _scaled(checker, "contact.width", width)
+    stiffness = None
+    if ct.get("stiffness") is not None:
+        stiffness = checker.real(ct, "contact", "stiffness", None, positive=True)
+        if stiffness is not None and stiffness > STIFFNESS_MAX:
+            checker.add(f"contact.stiffness: must be at most {STIFFNESS_MAX:g}, got "
+                        f"{show(stiffness)}")
+    if radius is None or width is None:
+        return None
+    return ContactSpec(radius=radius, width=width, stiffness=stiffness)
 
 
 def _output(data: Mapping[str, Any], checker: Checker, name: str,

@@ -160,6 +160,18 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "frame_every": Key("the frame interval", 0,
                            "dynamics: record every k-th step (0: none)"),
     },
+    "contact": {
+        "radius": Key("the contact radius a", None,
+                      "> 0: strands touch at centreline distance 2a; default rod.radius. The "
+                      "table turns frictionless self-contact on (docs/physics.md, "
+                      "\"Self-contact\")"),
+        "width": Key("the barrier width", None,
+                     "> 0: the barrier acts where the gap d − 2a is below it; default "
+                     "0.1 · contact.radius"),
+        "stiffness": Key("the barrier stiffness κ", None,
+                         "> 0 (energy/length²): a pair of edges costs κ l_a l_b b(gap); default "
+                         "B ĝ/a⁴ (B the mean bending stiffness, ĝ the width)"),
+    },
     "output": {
         "dir": Key("the output directory", None, 'default "results/<scene name>"'),
         "tube_radius": Key("the radius of tube.vtu", None,

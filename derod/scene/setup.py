@@ -7,6 +7,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from derod.energy.contact import enable_contact
 from derod.energy.rod_energy import couple_tangents
 from derod.errors import DerodError
 from derod.model.boundary import Boundary, End, EndError, LineLoad, axis_angle, clamp_frame
@@ -120,8 +121,17 @@ def _setup_closed(scene: Scene) -> Setup:
         rod.set_rest_from(Rod.ring(spec.length, spec.edges, B, C, EA, twist=0.0,
                                    radius=spec.radius, nodes=nodes))
     boundary = Boundary()
+    _contact_on(rod, scene)
     start = perturb(rod, scene.start.perturbation, scene.start.seed, spec.length)
+    _contact_on(start, scene)
     return Setup(rod=rod, start=start, boundary=boundary, helix=None, length_scale=spec.length)
+
+
+def _contact_on(rod: Rod, scene: Scene) -> None:
+    """Self-contact on ``rod`` as the scene's [contact] asks (nothing without one)."""
+    c = scene.contact
+    if c is not None:
+        enable_contact(rod, c.radius, c.width, c.stiffness)
 
 
 def length_independent_closed_form(scene: Scene) -> bool:
@@ -166,8 +176,10 @@ def setup(scene: Scene, helix: LancretHelix | None = None) -> Setup:
     couple_tangents(rod, boundary)  # the couples' axes from the scene's rod, not the start
     fixed = (2 if boundary.start.kind == "clamp" else 1 if boundary.start.kind == "pin" else 0,
              2 if boundary.end.kind == "clamp" else 1 if boundary.end.kind == "pin" else 0)
+    _contact_on(rod, scene)
     start = perturb(rod, scene.start.perturbation, scene.start.seed, scale,
                     fixed=(max(fixed[0], 1), max(fixed[1], 1)), held=fixed)
+    _contact_on(start, scene)
     return Setup(rod=rod, start=start, boundary=boundary, helix=helix, length_scale=scale)
 
 

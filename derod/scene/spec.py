@@ -115,6 +115,16 @@ class SolverSpec:
 
 
 @dataclass(frozen=True)
+class ContactSpec:
+    """[contact]: frictionless self-contact; None entries take the defaults of
+    :func:`derod.energy.contact.contact_parameters`."""
+
+    radius: float
+    width: float
+    stiffness: float | None
+
+
+@dataclass(frozen=True)
 class OutputSpec:
     dir: Path
     tube_radius: float  # tube.vtu radius at B(0); the scene's rod.radius unless set
@@ -135,6 +145,7 @@ class Scene:
     output: OutputSpec
     raw: dict
     load: LoadSpec | None = None  # None: no distributed load
+    contact: ContactSpec | None = None  # None: no self-contact
 
     def __repr__(self) -> str:
         return (f"Scene({self.name!r}, edges={self.rod.edges}, length={self.rod.length:.6g}, "
