@@ -311,3 +311,40 @@ def test_assembly_reports_contact_as_infinite_energy():
     e, _, _, _, summary = assemble(q, n_edges, False, pa, pb, rest, 0.2, 0.01, 1.0, 1)
     assert e == np.inf
     assert summary[K.SUM_MIN_GAP] < 0
+
+
+def test_line_contact_energy_converges_as_h_goes_to_zero():
+    """Two parallel straight strands of length ℓ at distance D (gap inside the barrier): the
+    pair sum κ Σ l_i l_j b(d_ij − 2a) tends to the double integral
+    κ ∫∫ b(√(D² + (s − s′)²) − 2a) ds ds′ (computed here by quadrature) at first order in h."""
+    from scipy import integrate
+
+    ell, D, radius, ghat, kappa = 1.0, 0.25, 0.1, 0.1, 1.0
+
+    def b(g):
+        return K.barrier(g, ghat)
+
+    # the integrand depends on u = s − s′ only: ∫∫ f(s − s′) = ∫ (ℓ − |u|) f(u) du
+    umax = np.sqrt((2 * radius + ghat) ** 2 - D**2)
+    exact = kappa * 2 * integrate.quad(
+        lambda u: (ell - u) * b(np.sqrt(D * D + u * u) - 2 * radius), 0, umax,
+        epsabs=1e-13, epsrel=1e-12, limit=200)[0]
+    errors = []
+    for n in (50, 100, 200, 400):
+        s = np.linspace(0, ell, n + 1)
+        nodes = np.concatenate([np.stack([s, 0 * s, 0 * s], 1), np.stack([s, 0 * s + D, 0 * s], 1)])
+        q = np.zeros(4 * (2 * n + 1) + 3)
+        for i in range(nodes.shape[0]):
+            q[node_dof(i):node_dof(i) + 3] = nodes[i]
+        # edges 0..n−1 on strand 1, n+1..2n on strand 2 (edge n would join the strands)
+        pa, pb = np.meshgrid(np.arange(n), np.arange(n + 1, 2 * n + 1), indexing="ij")
+        pa = pa.ravel().astype(np.int64)
+        pb = pb.ravel().astype(np.int64)
+        rest = np.full(2 * n + 1, ell / n)
+        e = assemble(q, 2 * n + 1, False, pa, pb, rest, radius, ghat, kappa, 0)[0]
+        errors.append((e - exact) / exact)
+    errors = np.array(errors)
+    rates = np.log2(errors[:-1] / errors[1:])
+    assert np.all((rates > 0.9) & (rates < 1.1)), (errors, rates)  # first order in h
+    # the first-order term removed (Richardson): the limit is the double integral
+    assert abs(2 * errors[-1] - errors[-2]) < 1e-3, errors
