@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 import derod
+from derod.energy.contact import contact_forces
 from derod.energy.resultants import internal_resultants
 from derod.energy.rod_energy import RodEnergy
 from derod.model.boundary import Boundary
@@ -104,6 +105,17 @@ def rod_fields(rod: Rod, helix: LancretHelix | None = None,
     """(point data, cell data) of ``rod.vtu`` (see the module docstring). ``resultants``:
     the internal (force, moment) if computed already (:attr:`derod.analysis.equilibrium.
     Equilibrium.resultants`, under the same ``boundary``)."""
+    pd, cd = _rod_fields(rod, helix, boundary, resultants)
+    if rod.is_finite():
+        f = contact_forces(rod)
+        if f is not None:
+            cd["contact_force"] = f
+    return pd, cd
+
+
+def _rod_fields(rod: Rod, helix: LancretHelix | None = None,
+                boundary: Boundary | None = None,
+                resultants: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[dict, dict]:
     if rod.closed:
         return _closed_fields(rod)
     n = rod.n_edges

@@ -223,6 +223,21 @@ class Problem:
         coef, *_ = np.linalg.lstsq(G, d, rcond=None)
         return d - G @ coef
 
+    def step_fraction(self, q: np.ndarray, d: np.ndarray) -> float:
+        """The largest fraction τ ∈ [0, 1] of the step q + τ d (d on the free unknowns) that
+        every term's guard allows: for self-contact a lower bound of the first time of impact
+        (docs/physics.md, "Self-contact"); 1 when no term has a guard."""
+        tau = 1.0
+        dq = None
+        for term in self.energy.terms:
+            guard = getattr(term, "max_step_fraction", None)
+            if guard is None:
+                continue
+            if dq is None:
+                dq = self.step(np.zeros_like(q), d, 1.0)  # T d on all unknowns
+            tau = min(tau, float(guard(self.rod, q, dq)))
+        return tau
+
     def step(self, q: np.ndarray, d: np.ndarray, alpha: float) -> np.ndarray:
         """q + α T d (a new array)."""
         return self.free_dofs.step(q, d, alpha)
