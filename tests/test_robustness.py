@@ -173,7 +173,7 @@ def test_dynamics_defaults_converge(name):
     sc, su = scene_setup(name, 100)
     sv = sc.solver
     res = relax(su.start, su.boundary, "dynamics", dt=sv.dt, damping=sv.damping,
-                density=sv.density, max_iter=sv.max_iter_for("dynamics"))
+                density=sv.density, max_iter=sv.max_iter)  # None: the method's default
     assert res.success, res.message
     ref = relax(su.start, su.boundary, "newton")
     dist = np.max(np.abs(res.rod.nodes - ref.rod.nodes)) / su.length_scale

@@ -37,6 +37,8 @@ def relax(rod: Rod, boundary: Boundary, method: str = "newton", **options) -> Re
     a note in the message.
     """
     _check_arguments(rod, boundary, method, options)
+    # a count given as None is the method's own default (a scene's unset solver.max_iter)
+    options = {k: v for k, v in options.items() if not (k in _COUNTS and v is None)}
     fn = METHODS[method]
     log.info("relax: %s, %d edges%s", method, rod.n_edges, " (closed)" if rod.closed else "")
     result = fn(rod, boundary, **options)
