@@ -208,12 +208,33 @@ def test_the_same_study_through_the_cli_and_a_sweep_gives_the_same_values_and_ke
     rec = run_sweep(load_sweep(path), workers=0, progress=False).records[0]
     st = rec["stability"]
     assert rec["status"] == "converged", rec["message"]
-    assert st["sweep"] == cli["sweep"]
-    assert st["crossings"] == cli["critical"] and len(cli["critical"]) == 1
+    # the same keys and words; numbers to round-off (the kernels' fastmath and parallel
+    # assembly make repeated solves agree to about 1e-12, not to the bit)
+    assert_same(st["sweep"], cli["sweep"])
+    assert_same(st["crossings"], cli["critical"]) and len(cli["critical"]) == 1
     (c,) = cli["critical"]
     assert c["resolved"] and 26.0 < c["value"] < 30.0
-    assert st["critical"] == c["value"] and st["critical_kind"] == c["kind"]
+    assert st["critical"] == pytest.approx(c["value"], rel=1e-9, abs=1e-12)
+    assert st["critical_kind"] == c["kind"]
     assert st["critical_method"] == cli["method"] == "helix"
+
+
+def assert_same(a, b, where: str = "") -> bool:
+    """``a`` and ``b`` (JSON values) alike: the same keys, lengths, strings and flags, and
+    numbers within 1e-9 relative (1e-12 absolute)."""
+    if isinstance(a, dict):
+        assert isinstance(b, dict) and a.keys() == b.keys(), where
+        for k in a:
+            assert_same(a[k], b[k], f"{where}.{k}")
+    elif isinstance(a, list):
+        assert isinstance(b, list) and len(a) == len(b), where
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            assert_same(x, y, f"{where}[{i}]")
+    elif isinstance(a, float) and not isinstance(a, bool):
+        assert b == pytest.approx(a, rel=1e-9, abs=1e-12, nan_ok=True), where
+    else:
+        assert a == b, where
+    return True
 
 
 # --------------------------------------------------------------------------------------------

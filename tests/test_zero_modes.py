@@ -94,9 +94,10 @@ def test_buckled_column_is_stable_with_its_rotation_about_the_load_axis_as_only_
 
 
 @pytest.mark.parametrize("K0", (pytest.param(0.0, marks=pytest.mark.xfail(
-    strict=True, reason="Newton stalls at a residual of 1.3e-7 (floor 1.4e-10) when the rest "
-    "lengths are exactly the sampled chords of this pinned helix (rest lengths 1e-13 away, or "
-    "uniform, converge in 6 iterations): an exact degeneracy not yet found")), 1.5))
+    strict=False, reason="known defect, round-off dependent: Newton can stall at a residual "
+    "of 1.3e-7 (floor 1.4e-10) when the rest lengths are exactly the sampled chords of this "
+    "pinned helix (rest lengths 1e-13 away, or uniform, converge in 6 iterations); whether it "
+    "does changed with the Numba cache's state and with the linear-algebra layer")), 1.5))
 def test_pinned_helix_keeps_the_rotation_about_the_pin_axis_and_twist_only_if_isotropic(K0):
     """Pinned ends at the helix's end points: the rotation about the line through them is a
     symmetry; the uniform twist only without intrinsic curvature (K0 = 0)."""
