@@ -44,9 +44,10 @@ extensions = [
 ]
 source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
 root_doc = "index"
-# paper_values.md, the benchmark list and validation.md (written by the classical-checks
-# script, when present) are included into other pages
+# paper_values.md, the benchmark and module lists and validation.md (written by the
+# classical-checks script, when present) are included into other pages
 exclude_patterns = ["_build", "_generated/gallery_src", "_generated/benchmarks_list.md",
+                    "_generated/module_list.md",
                     "paper_values.md", "validation.md", "Thumbs.db", ".DS_Store",
                     "**.ipynb_checkpoints"]
 myst_enable_extensions = ["dollarmath", "deflist"]

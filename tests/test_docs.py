@@ -160,7 +160,8 @@ def test_readme_and_docs_hold_no_dates_or_history():
 
 
 def test_generated_pages_hold_no_dates_or_history(gen):
-    for text in (gen.scene_reference(), gen.cli_reference(), gen.benchmarks_list()):
+    for text in (gen.scene_reference(), gen.cli_reference(), gen.benchmarks_list(),
+                 gen.module_list()):
         assert not DATE.search(text)
         assert not any(p in text.lower() for p in HISTORY)
 

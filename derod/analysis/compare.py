@@ -1,4 +1,4 @@
-"""Comparison of a discrete rod with the closed form (PHYSICS.md §5), and convergence orders.
+"""Comparison of a discrete rod with the closed form (docs/physics.md §5), and convergence orders.
 
 The closed form is sampled at the placement's arclengths (:meth:`Boundary.node_arclengths`:
 with centred clamps the interior vertices sit at s = h/2, 3h/2, …, L − h/2), the material

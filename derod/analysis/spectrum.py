@@ -1,4 +1,4 @@
-"""Stability of an equilibrium: spectrum of the exact Hessian, Morse index (PHYSICS.md §6).
+"""Stability of an equilibrium: spectrum of the exact Hessian, Morse index (docs/physics.md §6).
 
 At an equilibrium with conservative boundary conditions the rod is stable iff the Hessian on
 the free unknowns is positive definite. The Morse index (number of negative eigenvalues) comes

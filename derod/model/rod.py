@@ -2,7 +2,7 @@
 
 A rod with ``N = n_edges`` edges has nodes ``x`` (N+1, 3) and one twist angle ``θ^j`` per
 edge, measured from a reference director ``a_j`` that is carried along by parallel transport
-(PHYSICS.md §3). Per-edge stiffness ``B`` (bending), ``C`` (twisting), ``EA`` (stretching), and
+(docs/physics.md §3). Per-edge stiffness ``B`` (bending), ``C`` (twisting), ``EA`` (stretching), and
 for an anisotropic section ``B2``: then ``B`` is B1, resisting the curvature k1 (bending about
 d1), and ``B2`` resists k2 (bending about d2) (docs/physics.md §3, "Anisotropic bending");
 rest strains at the interior vertices: material curvatures ``rest_kappa`` (N-1, 4) in the two
@@ -419,7 +419,7 @@ class Rod:
         return twist / self.voronoi_lengths
 
     def torsion(self) -> np.ndarray:
-        """Binormal torsion on the interior edges 1..N-2 (N-2,) (PHYSICS.md §5)."""
+        """Binormal torsion on the interior edges 1..N-2 (N-2,) (docs/physics.md §5)."""
         if self.closed:  # every edge j: binormals at vertices j and j+1 (rows j+1 … of x)
             x = np.vstack([self.nodes[-1:], self.nodes, self.nodes[:2]])
             out = np.empty(self.n_edges + 1)

@@ -1,5 +1,5 @@
-"""Self-intersection check of a rod (derod has no contact model: a rod passing through itself
-is not physical, so every result says whether it does).
+"""Self-intersection check of a rod (without a ``[contact]`` term nothing keeps a rod from
+passing through itself, which is not physical, so every result says whether it does).
 
 The rod is a tube of radius r around its centerline. Two pieces of it interpenetrate when
 their centerlines come closer than 2r. Pieces close *along* the rod are always that close, so

@@ -1,4 +1,5 @@
-"""Did the rod pass through itself between two states? (derod has no contact model.)
+"""Did the rod pass through itself between two states? (Without a ``[contact]`` term nothing
+prevents it.)
 
 A solver moves the rod in discrete steps. Between two states x⁰ → x¹ take the straight path
 x(t) = x⁰ + t (x¹ − x⁰), t ∈ [0, 1]. Two edges A = a₀a₁ and B = b₀b₁ (not neighbours) pass

@@ -353,6 +353,38 @@ def benchmarks_list() -> str:
     return "\n".join(lines) + "\n"
 
 
+# ---------------------------------------------------------------------------- module list
+
+#: the layers of derod, lowest first, as tests/test_packaging.py ranks them (kernels/ is
+#: installed as derod.kernels and sits below all of them)
+LAYERS = ("kernels", "model", "energy", "solvers", "analysis", "scene", "output", "studies",
+          "sweep", "cli")
+
+
+def _plain(text: str) -> str:
+    """reST roles and literals of a docstring as Markdown code."""
+    text = re.sub(r":\w+:`~?([^`]+)`", r"`\1`", text)
+    return text.replace("``", "`")
+
+
+def module_list() -> str:
+    """One table row per module of each layer: its path and the first paragraph of its
+    docstring (read with ast, nothing imported)."""
+    import ast
+
+    lines = ["| module | what it holds |", "|---|---|"]
+    for layer in LAYERS:
+        folder = ROOT / ("kernels" if layer == "kernels" else f"derod/{layer}")
+        for path in sorted(folder.glob("*.py")):
+            if path.name == "__init__.py":
+                continue
+            doc = ast.get_docstring(ast.parse(path.read_text(encoding="utf-8"))) or ""
+            first = _plain(" ".join(doc.split("\n\n")[0].split()))
+            rel = path.relative_to(ROOT).as_posix()
+            lines.append(f"| `{rel}` | {_cell(first)} |")
+    return "\n".join(lines) + "\n"
+
+
 # ------------------------------------------------------------------------------- validation
 
 VALIDATION_MISSING = """# Validation
@@ -404,6 +436,7 @@ def write_generated() -> None:
         "cli_reference.md": _in_subprocess("cli"),
         "api_reference.md": api_reference(),
         "benchmarks_list.md": benchmarks_list(),
+        "module_list.md": module_list(),
     }
     # beside docs/validation.md, which it includes, so that the links of that file resolve
     pages[f"../{VALIDATION_PAGE}.md"] = validation_page()
