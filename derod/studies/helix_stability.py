@@ -79,14 +79,7 @@ def helix_study(scene: Scene, param: str, values: Sequence[float], k: int = 4,
         out.append(d)
     return {
         "method": "helix",
-        "sweep": {"param": param, "values": [p.value for p in pts],
-                  "edges": [p.edges for p in pts],
-                  "lowest_eigenvalue": [float(p.eigenvalues[0]) for p in pts],
-                  "eigenvalues": [p.eigenvalues for p in pts],
-                  "morse_index": [p.morse_index for p in pts],
-                  "nullity": [p.nullity for p in pts],
-                  "residual": [p.residual for p in pts],
-                  "converged": [p.converged for p in pts]},
+        "sweep": sweep_table(param, pts),
         "critical": out,
         "points": pts,
         "crossings": crit,
@@ -106,3 +99,17 @@ def first_critical(study: dict) -> dict | None:
 
 def finite(x) -> bool:
     return x is not None and bool(np.isfinite(x))
+
+
+def sweep_table(param: str, pts) -> dict[str, Any]:
+    """The ``sweep`` table of stability.json and of a sweep record: per sample of ``param``,
+    its value, edges, lowest and kept eigenvalues, Morse index, nullity, residual and whether
+    it converged (the points of a helix or a branch study alike)."""
+    return {"param": param, "values": [p.value for p in pts],
+            "edges": [p.edges for p in pts],
+            "lowest_eigenvalue": [float(p.eigenvalues[0]) for p in pts],
+            "eigenvalues": [p.eigenvalues for p in pts],
+            "morse_index": [p.morse_index for p in pts],
+            "nullity": [p.nullity for p in pts],
+            "residual": [p.residual for p in pts],
+            "converged": [p.converged for p in pts]}

@@ -34,7 +34,7 @@ from derod.solvers.callback import Callback
 from derod.solvers.relax import relax
 from derod.solvers.result import RelaxResult
 from derod.studies.extrapolation import extrapolate_crossing
-from derod.studies.helix_stability import helix_study, on_helix
+from derod.studies.helix_stability import helix_study, on_helix, sweep_table
 
 #: the keys of the table of a sweep along the parameter ("sweep" in stability.json and in a
 #: sweep record's "stability"), one list entry per sample
@@ -155,14 +155,7 @@ def stability_sweep(scene: Scene, param: str, values: Sequence[float], k: int = 
         critical.append(d)
     return {
         "method": "branch",
-        "sweep": {"param": param, "values": [p.value for p in pts],
-                  "edges": [p.edges for p in pts],
-                  "lowest_eigenvalue": [float(p.eigenvalues[0]) for p in pts],
-                  "eigenvalues": [p.eigenvalues for p in pts],
-                  "morse_index": [p.morse_index for p in pts],
-                  "nullity": [p.nullity for p in pts],
-                  "residual": [p.residual for p in pts],
-                  "converged": [p.converged for p in pts]},
+        "sweep": sweep_table(param, pts),
         "critical": critical,
         "points": pts,
         "crossings": crossings,
