@@ -4,6 +4,6 @@ analysis-layer name."""
 
 from __future__ import annotations
 
-from derod.model.writhe import total_twist, writhe, writhe_of_polygon
+from derod.model.writhe import closed_far, held_link, total_twist, writhe, writhe_of_polygon
 
-__all__ = ["total_twist", "writhe", "writhe_of_polygon"]
+__all__ = ["closed_far", "held_link", "total_twist", "writhe", "writhe_of_polygon"]

@@ -92,3 +92,58 @@ def link(rod: Rod) -> float | None:
     if rod.n_edges > LINK_MAX_EDGES or not rod.is_finite():
         return None
     return total_twist(rod) + writhe(rod)
+
+
+CLOSURE_FAR = 1.0e4
+"""An open rod is closed this many times its extent away (:func:`closed_far`)."""
+
+
+def closed_far(nodes: np.ndarray, far: float = CLOSURE_FAR) -> np.ndarray:
+    """The closed polygon (M, 3) of an open centerline (N+1, 3) held at both ends: straight
+    lines along the end tangents out to ``far`` × the rod's extent D, joined by a return
+    through three far corners (docs/physics.md, "Self-contact").
+
+    With the end tangents t0 (at the start, along the rod) and t1, the points
+    P0 = x_0 − far·D t0 and P1 = x_N + far·D t1 are joined by P1 + far·D u, P0 + far·D u,
+    u a unit vector normal to P1 − P0 (the one closest to normal to t0 and t1 as well).
+    A straight rod closes into a planar rectangle (Wr = 0). The closure's own effect on the
+    writhe falls like 1/far (a two-turn helix: 9e-5 from far = 100 to 1000, 1e-5 from 1000 to
+    10⁴, 2e-11 from 10⁴ to 10⁵; tests/test_contact_link.py).
+    """
+    x = np.asarray(nodes, dtype=float)
+    if x.ndim != 2 or x.shape[1] != 3 or x.shape[0] < 3:
+        raise ValueError(f"an open centerline needs (N+1 >= 3, 3) nodes, got {x.shape}")
+    if not (np.isfinite(far) and far > 1):
+        raise ValueError(f"far must be a number > 1, got {far!r}")
+    t0 = x[1] - x[0]
+    t1 = x[-1] - x[-2]
+    t0 = t0 / np.linalg.norm(t0)
+    t1 = t1 / np.linalg.norm(t1)
+    centre = 0.5 * (x.min(axis=0) + x.max(axis=0))
+    d = max(float(np.max(np.linalg.norm(x - centre, axis=1))), 1e-300)
+    r = far * 2.0 * d
+    p0 = x[0] - r * t0
+    p1 = x[-1] + r * t1
+    e = p1 - p0
+    e = e / np.linalg.norm(e)
+    # u ⟂ e, as normal to t0 and t1 as can be: the least-used direction of (e, t0, t1)
+    w, v = np.linalg.eigh(np.outer(e, e) * 1e6 + np.outer(t0, t0) + np.outer(t1, t1))
+    u = v[:, 0] - np.dot(v[:, 0], e) * e
+    u = u / np.linalg.norm(u)
+    return np.vstack([p0, x, p1, p1 + r * u, p0 + r * u])
+
+
+def held_link(rod: Rod, far: float = CLOSURE_FAR) -> dict | None:
+    """For an open rod held at both ends: ``twist_turns`` Tw = Σ m_i/2π, ``writhe`` Wr of the
+    centerline closed far along its end tangents (:func:`closed_far`) and ``link_turns``
+    Tw + Wr, all in turns. Tw + Wr changes only when the rod passes through itself (or an end
+    turns). None for a non-finite rod or above LINK_MAX_EDGES edges."""
+    if rod.closed:
+        raise ValueError("held_link: the rod is closed (use link)")
+    if rod.n_edges > LINK_MAX_EDGES or not rod.is_finite():
+        return None
+    r = rod.copy()
+    r.refresh_frames()
+    tw = float(np.sum(r.strains()[1])) / (2.0 * np.pi)
+    wr = writhe_of_polygon(closed_far(rod.nodes, far))
+    return {"twist_turns": tw, "writhe": wr, "link_turns": tw + wr}

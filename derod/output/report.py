@@ -13,9 +13,9 @@ import numpy as np
 import derod
 from derod.analysis.compare import Comparison
 from derod.analysis.equilibrium import Equilibrium
-from derod.analysis.writhe import total_twist, writhe
+from derod.analysis.writhe import held_link, total_twist, writhe
 from derod.energy.contact import contact_summary
-from derod.model.boundary import Boundary
+from derod.model.boundary import FRAME_HELD, Boundary
 from derod.model.lancret import LancretHelix
 from derod.output.files import atomic_write_json
 from derod.output.rod_vtk import FrameWriter, write_frames, write_vtk
@@ -105,10 +105,24 @@ def build_report(result: RelaxResult, comparison: Comparison | None, scene_raw: 
         "closed_form_moment": cf_moment,
         "clamp_moment_error": None if comparison is None else comparison.errors["clamp_moment"],
         "closed": _closed_fields(rod),
+        # a rod held at both ends (clamp or slide): Tw, Wr of it closed far along its end
+        # tangents, and link_turns = Tw + Wr (None otherwise)
+        "held": _held_fields(rod, boundary),
         # self-contact (None without [contact]): active pairs, min_gap/a, total force
         "contact": contact_summary(rod) if rod.is_finite() else None,
         "provenance": provenance(scene_raw, argv, seed),
     }
+
+
+def _held_fields(rod, boundary: Boundary | None) -> dict | None:
+    """For an open rod whose two ends are held (clamp or slide): Tw, the writhe of the rod
+    closed far along its end tangents and link_turns = Tw + Wr, in turns
+    (:func:`derod.analysis.writhe.held_link`; the writhe is O(N²): None above
+    WRITHE_MAX_EDGES edges)."""
+    if (rod.closed or boundary is None or boundary.start.kind not in FRAME_HELD
+            or boundary.end.kind not in FRAME_HELD or rod.n_edges > WRITHE_MAX_EDGES):
+        return None
+    return held_link(rod)
 
 
 def _closed_fields(rod) -> dict | None:
