@@ -2,7 +2,9 @@
 state on the free unknowns (g, the banded H, ∂g/∂λ), the phase condition that holds one unknown
 per symmetry zero mode, the unit tangent τ of the branch in (q, λ), and the corrector: Newton
 on the bordered system [H, ∂g/∂λ; τ_qᵀ, τ_λ] (δq, δλ) = −(g, τ·(y − y_pred)) by two banded
-solves (Keller's block elimination), so folds in λ do not stop the branch.
+solves (Keller's block elimination), so folds in λ do not stop the branch. With self-contact
+on, the predictor and every corrector update are capped by the contact term's time-of-impact
+guard (:func:`guarded_fraction`), so no step of a branch passes the rod through itself.
 """
 
 from __future__ import annotations
@@ -11,6 +13,8 @@ import numpy as np
 import scipy.linalg as sla
 
 from derod.analysis.branch_parameter import FamilyParameter
+from derod.energy.contact import ContactTerm
+from derod.energy.contact import build as build_contact
 from derod.energy.free_dofs import free_dofs
 from derod.energy.linalg import Hessian
 from derod.energy.rod_energy import RodEnergy
@@ -34,7 +38,7 @@ def branch_state(rod: Rod, lam: float, loaded, pins: np.ndarray, dg: np.ndarray 
     elif isinstance(loaded, FamilyParameter):
         b = loaded.dg_dlam(rod, ev.hband, lo, hi, lam, ev.grad[lo:hi])
     else:
-        b = loaded.dg_dlam(rod, ev.hband, lo, hi)
+        b = loaded.dg_dlam(rod, ev.hband, lo, hi, ev.coupling)
     g = ev.grad[lo:hi].copy()
     if pins.size:
         H = _pin_band(H, pins)
@@ -71,6 +75,25 @@ def phase_pins(sp) -> np.ndarray:
     return np.sort(piv[: Z.shape[1]])
 
 
+def guarded_fraction(term: ContactTerm | None, rod: Rod, q_to: np.ndarray) -> float:
+    """The largest τ ∈ [0, 1] of the straight move from ``rod.q`` to ``q_to`` (all unknowns)
+    that keeps every non-excluded pair of edges short of contact (the contact term's
+    time-of-impact guard, docs/physics.md "Self-contact"); 1 without contact."""
+    if term is None:
+        return 1.0
+    return float(term.max_step_fraction(rod, rod.q, np.asarray(q_to, dtype=float) - rod.q))
+
+
+def _moved(rod: Rod, lo: int, hi: int, dq: np.ndarray, lam: float, loaded) -> Rod:
+    """A copy of ``rod`` with dq added to its free unknowns [lo, hi) and the load at λ."""
+    r = rod.copy()
+    q = r.q
+    q[lo:hi] += dq
+    r.set_q(q)
+    loaded.apply(r, lam)
+    return r
+
+
 def branch_tangent(H, b, prev=None):
     z = H.lu_solve(-b)
     if z is None:
@@ -99,6 +122,16 @@ def corrector(rod: Rod, lam: float, tau: np.ndarray, ds: float, loaded, tol_at,
     branch)."""
     step = ds * tau if along is None else along * (ds / float(tau @ along))
     try:
+        contact = build_contact(rod, None)
+        if contact is not None:
+            # the predictor may not pass the rod through itself: shorten it to the guard's τ
+            lo, hi = loaded.boundary(lam).free_range(rod.n_edges, rod.closed)
+            cap = guarded_fraction(contact, rod, _moved(rod, lo, hi, step[:-1],
+                                                        lam + step[-1], loaded).q)
+            if cap <= 0.0:
+                return None
+            step = cap * step
+            ds = cap * ds
         got = _newton_corrector(rod, lam, tau, step, loaded, tol_at, pins, max_iter)
         if got is None:
             return None
@@ -126,6 +159,7 @@ def _newton_corrector(rod: Rod, lam: float, tau: np.ndarray, step: np.ndarray, l
     loaded.apply(r, lam_c)
     tol_c = tol_at(r, lam_c)
     family = isinstance(loaded, FamilyParameter)
+    contact = build_contact(r, None)
     fixed_lam = False
     history: list[float] = []
     for it in range(1, max_iter + 1):
@@ -143,6 +177,8 @@ def _newton_corrector(rod: Rod, lam: float, tau: np.ndarray, step: np.ndarray, l
             return None  # diverging: a smaller step will do better than more iterations
         y1 = H.lu_solve(-g)
         if fixed_lam and y1 is not None:
+            if contact is not None:  # a Newton update never passes the rod through itself
+                y1 = y1 * guarded_fraction(contact, r, _moved(r, lo, hi, y1, lam_c, loaded).q)
             q = r.q
             q[lo:hi] += y1
             r.set_q(q)
@@ -162,6 +198,9 @@ def _newton_corrector(rod: Rod, lam: float, tau: np.ndarray, step: np.ndarray, l
             fixed_lam = True
             dlam = 0.0
         dq = y1 + dlam * y2
+        if contact is not None:  # a Newton update never passes the rod through itself
+            cap = guarded_fraction(contact, r, _moved(r, lo, hi, dq, lam_c + dlam, loaded).q)
+            dq, dlam = cap * dq, cap * dlam
         q = r.q
         q[lo:hi] += dq
         r.set_q(q)

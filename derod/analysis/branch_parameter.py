@@ -96,32 +96,49 @@ class LoadParameter:
             rotated = np.column_stack([c * d1 + sn * d2, -sn * d1 + c * d2, frame[:, 2]])
             place_clamp(rod, "end", pos, rotated, ramp=False)
 
-    def dg_dlam(self, rod: Rod, hband_full: np.ndarray, lo: int, hi: int) -> np.ndarray:
+    def dg_dlam(self, rod: Rod, hband_full: np.ndarray, lo: int, hi: int,
+                coupling=None) -> np.ndarray:
+        """∂g/∂λ on the free unknowns [lo, hi): H v, v = ∂q/∂λ of the held end's unknowns
+        (−direction for an end force); ``coupling`` (a :class:`~derod.energy.term.Coupling`
+        off the band, e.g. self-contact between an end edge and the rest) adds its C v."""
         n = rod.n_edges
         out = np.zeros(hi - lo)
+        if coupling is not None and coupling.vals.size and self.param != "end_force":
+            v = self._dq_dlam(rod)
+            cv = np.zeros(rod.n_dofs)
+            np.add.at(cv, coupling.rows, coupling.vals * v[coupling.cols])
+            out += cv[lo:hi]
         if self.param == "end_rotation":
             c = theta_dof(n - 1)  # column of θ^{N-1}: H[r, c] for r in [c − 10, c]
             ku = hband_full.shape[0] - 1
             for r in range(max(lo, c - ku), min(hi, c)):
-                out[r - lo] = hband_full[ku + r - c, c]
+                out[r - lo] += hband_full[ku + r - c, c]
         elif self.param == "end_force":
             node = node_dof(n)
             for k in range(3):
                 if lo <= node + k < hi:
                     out[node + k - lo] = -self.direction[k]
         else:
-            v = np.zeros(rod.n_dofs)
-            if self.param == "end_displacement":
-                v[node_slice(n - 1)] = self.direction
-                v[node_slice(n)] = self.direction
-            else:
-                point = 0.5 * (rod.nodes[n - 1] + rod.nodes[n])
-                v[node_slice(n - 1)] = np.cross(self.direction, rod.nodes[n - 1] - point)
-                v[node_slice(n)] = np.cross(self.direction, rod.nodes[n] - point)
-                t = rod.nodes[n] - rod.nodes[n - 1]
-                v[theta_dof(n - 1)] = float(self.direction @ t) / float(np.linalg.norm(t))
-            out[:] = band_matvec(hband_full, v, np.empty_like(v))[lo:hi]
+            v = self._dq_dlam(rod)
+            out += band_matvec(hband_full, v, np.empty_like(v))[lo:hi]
         return out
+
+    def _dq_dlam(self, rod: Rod) -> np.ndarray:
+        """∂q/∂λ (n_dofs,) of the held end's unknowns (end rotation, displacement or turn)."""
+        n = rod.n_edges
+        v = np.zeros(rod.n_dofs)
+        if self.param == "end_rotation":
+            v[theta_dof(n - 1)] = 1.0
+        elif self.param == "end_displacement":
+            v[node_slice(n - 1)] = self.direction
+            v[node_slice(n)] = self.direction
+        else:
+            point = 0.5 * (rod.nodes[n - 1] + rod.nodes[n])
+            v[node_slice(n - 1)] = np.cross(self.direction, rod.nodes[n - 1] - point)
+            v[node_slice(n)] = np.cross(self.direction, rod.nodes[n] - point)
+            t = rod.nodes[n] - rod.nodes[n - 1]
+            v[theta_dof(n - 1)] = float(self.direction @ t) / float(np.linalg.norm(t))
+        return v
 
 
 def _unit(d, what: str) -> np.ndarray:
