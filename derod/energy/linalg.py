@@ -25,6 +25,12 @@ measures it against the dense inertia). SciPy has no sparse symmetric-indefinite
 factorization that reports inertia (``splu``'s pivots do not give it), so the additivity is
 the exact route. When A − σI itself is exactly singular (a zero pivot), the count falls back
 to the dense eigenvalues (small problems) or a shift by a few ulps of the band.
+
+*A large coupling* (more than MAX_COUPLED unknowns, e.g. a plectoneme's strands in contact
+along their length): H is reordered by reverse Cuthill–McKee into a band of half-width
+ku′ ≤ REORDERED_MAX_KU, P H Pᵀ, and goes through the band path (no coupling) in that order.
+P H Pᵀ is congruent to H, so by Sylvester's law of inertia its banded LDLᵀ count is H's,
+exactly. A coupling whose reordered band is wider is refused with a message (never a guess).
 """
 
 from __future__ import annotations
@@ -33,7 +39,9 @@ from collections.abc import Callable
 
 import numpy as np
 import scipy.linalg as sla
+import scipy.sparse as sp
 from scipy.linalg import lapack
+from scipy.sparse.csgraph import reverse_cuthill_mckee
 
 from derod.energy.banded import cholesky_solve, lu_solve, shift_band
 from derod.energy.term import Coupling
@@ -45,6 +53,9 @@ from derod.kernels.ldlt import band_ldlt_inertia
 RANK_RTOL = 1e-14
 #: a coupling on more unknowns than this is refused (the dense k × k block would dominate)
 MAX_COUPLED = 2000
+#: a coupling on more than MAX_COUPLED unknowns is reordered into a band (module docstring);
+#: refused if that band's half-width is above this
+REORDERED_MAX_KU = 400
 #: dense fallback of the inertia when A − σI has an exact zero pivot, up to this size
 DENSE_MAX = 3000
 
@@ -56,9 +67,48 @@ class Hessian:
     0..n−1 of this matrix, or None.
     """
 
+    def _reordered(self) -> tuple[np.ndarray, Hessian] | None:
+        """(perm, P H Pᵀ as a band Hessian) for a coupling on more than MAX_COUPLED
+        unknowns; None for a small coupling (or none). DerodError if the reordered band is
+        wider than REORDERED_MAX_KU."""
+        cp = self.coupling
+        if cp is None or not cp.vals.size:
+            return None
+        if self._perm is not None:
+            return self._perm
+        if np.unique(np.concatenate([cp.rows, cp.cols])).size <= MAX_COUPLED:
+            return None
+        ku, n = self.ku, self.n
+        r, c, v = [cp.rows], [cp.cols], [cp.vals]
+        for d in range(ku + 1):  # the band's upper entries (and their mirror off the diagonal)
+            j = np.arange(d, n)
+            r.append(j - d)
+            c.append(j)
+            v.append(self.band[ku - d, d:])
+            if d:
+                r.append(j)
+                c.append(j - d)
+                v.append(self.band[ku - d, d:])
+        M = sp.coo_matrix((np.concatenate(v), (np.concatenate(r), np.concatenate(c))),
+                          shape=(n, n)).tocsr()
+        M.sum_duplicates()
+        perm = np.asarray(reverse_cuthill_mckee(M, symmetric_mode=True), dtype=np.int64)
+        Mp = M[perm][:, perm].tocoo()
+        kp = int(np.max(np.abs(Mp.row - Mp.col))) if Mp.nnz else 0
+        if kp > REORDERED_MAX_KU:
+            raise DerodError(f"coupling: band + coupling on {n} unknowns reorders into a band "
+                             f"of half-width {kp} > {REORDERED_MAX_KU} (REORDERED_MAX_KU): no "
+                             f"exact inertia or solve is attempted for it")
+        up = Mp.row <= Mp.col
+        band = np.zeros((kp + 1, n))
+        band[kp + Mp.row[up] - Mp.col[up], Mp.col[up]] = Mp.data[up]
+        self._perm = (perm, Hessian(band))
+        return self._perm
+
     def __init__(self, band: np.ndarray, coupling: Coupling | None = None):
         self.band = band
         self.coupling = coupling if coupling is not None and coupling.vals.size else None
+        self._perm: tuple[np.ndarray, Hessian] | None = None
         self._low: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     @property
@@ -180,6 +230,19 @@ class Hessian:
     def factor(self, sigma: float = 0.0) -> Callable[[np.ndarray], np.ndarray] | None:
         """A solver x ↦ (H − σI)⁻¹ x (x (n,) or (n, m)) from one banded LU of A − σI and, with
         a coupling, the Woodbury correction; None if A − σI or the capacitance is singular."""
+        big = self._reordered()
+        if big is not None:
+            perm, hp = big
+            fp = hp.factor(sigma)
+            if fp is None:
+                return None
+
+            def solve_reordered(x: np.ndarray) -> np.ndarray:
+                out = np.empty_like(x, dtype=float)
+                out[perm] = fp(np.ascontiguousarray(x[perm]))
+                return out
+
+            return solve_reordered
         band_solve = self.band_factor(sigma)
         if band_solve is None or self.coupling is None:
             return band_solve
@@ -204,6 +267,9 @@ class Hessian:
         """(number of eigenvalues of H below ``shift``, number equal to it), exactly: the
         banded LDLᵀ count, plus the Schur complement of the bordered system with a
         coupling (module docstring)."""
+        big = self._reordered()
+        if big is not None:  # P H Pᵀ: the same inertia (Sylvester)
+            return big[1].inertia(shift)
         d = np.empty(self.n)
         neg, zero = band_ldlt_inertia(np.ascontiguousarray(self.band), float(shift), d)
         neg, zero = int(neg), int(zero)
