@@ -4,8 +4,13 @@ gradient and COO Hessian of the candidate pairs) on an ideal plectoneme of N edg
 The rod runs up one strand of a two-strand ply (radius R = 1.05 a, pitch angle 20°: the
 strands' axes 2R apart) and back down the other, edges of length a (seeded jitter of 1 % of
 a on the nodes), so the candidate pairs per edge do not depend on N. Median of repeats; the
-exponent is the least-squares slope of log t against log N. Last line:
-``contact broad_phase exponent=E ...``.
+exponent is the least-squares slope of log t against log N.
+
+Then one Newton iteration (evaluate energy, gradient and Hessian; restrict to the free
+unknowns; solve H d = −g as Newton does, Cholesky or else LU) on a clamped rod through a ply in
+contact (R = 1.03 a: the strands' gap 0.06 a inside the barrier width 0.1 a) of NEWTON_EDGES
+edges, with the contact term and without, alternated in one process (median of repeats). Last
+line: ``contact newton_ratio=T_with/T_without ... broad_phase_exponent=E ...``.
 """
 
 from __future__ import annotations
@@ -14,9 +19,13 @@ import time
 
 import numpy as np
 
-from derod.energy.contact import candidate_pairs
+from derod.energy.contact import candidate_pairs, contact_term, enable_contact
+from derod.energy.free_dofs import free_dofs
+from derod.energy.rod_energy import RodEnergy
 from derod.kernels import contact as kc
 from derod.kernels.layout import pack_q
+from derod.model.boundary import Boundary
+from derod.model.rod import Rod
 
 SEED = 20240601
 A = 0.01
@@ -24,10 +33,15 @@ GHAT = 0.1 * A
 ALPHA = np.deg2rad(20.0)
 
 
-def plectoneme_nodes(n_edges: int, rng: np.random.Generator) -> np.ndarray:
-    """Nodes (n_edges + 1, 3): up one strand of the ply, down the other, edge length ≈ a."""
+NEWTON_EDGES = 20000
+
+
+def plectoneme_nodes(n_edges: int, rng: np.random.Generator, ply: float = 1.05
+                     ) -> np.ndarray:
+    """Nodes (n_edges + 1, 3): up one strand of the ply (radius ``ply`` · a), down the other,
+    edge length ≈ a."""
     n_half = n_edges // 2
-    R = 1.05 * A
+    R = ply * A
     s = A * np.arange(n_half + 1)  # arclength along a strand
     phi = s * np.sin(ALPHA) / R  # a helix of radius R at pitch angle α
     z = s * np.cos(ALPHA)
@@ -80,8 +94,53 @@ def main() -> None:
     eb = np.polyfit(ln, np.log([r[2] for r in rows]), 1)[0]
     en = np.polyfit(ln, np.log([r[3] for r in rows]), 1)[0]
     last = rows[-1]
-    print(f"contact broad_phase exponent={eb:.3f} narrow_exponent={en:.3f} N_max={last[0]} "
+    print(f"broad_phase exponent={eb:.3f} narrow_exponent={en:.3f} N_max={last[0]} "
           f"pairs={last[1]} broad_s={last[2]:.4f} narrow_s={last[3]:.4f}")
+    nw = newton_iteration_times(rng)
+    print(f"contact newton_ratio={nw['with'] / nw['without']:.3f} with_s={nw['with']:.4f} "
+          f"without_s={nw['without']:.4f} edges={NEWTON_EDGES} active={nw['active']} "
+          f"coupled={nw['coupled']} reordered_ku={nw['ku']} broad_phase_exponent={eb:.3f}")
+
+
+def newton_iteration_times(rng: np.random.Generator, repeats: int = 5) -> dict:
+    """Median seconds of one Newton iteration with and without contact (alternated)."""
+    x = plectoneme_nodes(NEWTON_EDGES, rng, ply=1.03)
+    rods = {}
+    for key in ("with", "without"):
+        rod = Rod.from_nodes(x, 1.0, 1.0, d1_first=(1.0, 0.0, 0.0), radius=A)
+        if key == "with":
+            enable_contact(rod, radius=A, width=GHAT)
+        rods[key] = rod
+    boundary = Boundary.clamped()
+    fd = free_dofs(boundary, NEWTON_EDGES)
+    lo, hi = boundary.free_range(NEWTON_EDGES)
+    info = {}
+
+    def iteration(rod):
+        energy = RodEnergy(rod, boundary)
+        ev = energy.evaluate(rod.q, 2)
+        H = fd.hessian(ev.hband, ev.coupling)
+        d, _ = H.solve(-ev.grad[lo:hi])
+        if d is None or not np.isfinite(d).all():
+            raise RuntimeError("the Newton solve failed")
+        return energy, H
+
+    for key, rod in rods.items():  # warm-up (JIT)
+        energy, H = iteration(rod)
+        if key == "with":
+            term = contact_term(energy)
+            info["active"] = int(term.last[kc.SUM_ACTIVE])
+            cp = H.coupling
+            info["coupled"] = int(np.unique(cp.rows).size) if cp is not None else 0
+            big = H._reordered()
+            info["ku"] = big[1].ku if big is not None else None
+    ts = {"with": [], "without": []}
+    for _ in range(repeats):
+        for key, rod in rods.items():
+            t0 = time.perf_counter()
+            iteration(rod)
+            ts[key].append(time.perf_counter() - t0)
+    return {k: float(np.median(v)) for k, v in ts.items()} | info
 
 
 if __name__ == "__main__":

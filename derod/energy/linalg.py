@@ -76,7 +76,9 @@ class Hessian:
             return None
         if self._perm is not None:
             return self._perm
-        if np.unique(np.concatenate([cp.rows, cp.cols])).size <= MAX_COUPLED:
+        touched = np.zeros(self.n, dtype=bool)
+        touched[cp.rows] = True  # (symmetric: the columns are the same set)
+        if int(np.count_nonzero(touched)) <= MAX_COUPLED:
             return None
         ku, n = self.ku, self.n
         r, c, v = [cp.rows], [cp.cols], [cp.vals]
@@ -93,15 +95,18 @@ class Hessian:
                           shape=(n, n)).tocsr()
         M.sum_duplicates()
         perm = np.asarray(reverse_cuthill_mckee(M, symmetric_mode=True), dtype=np.int64)
-        Mp = M[perm][:, perm].tocoo()
-        kp = int(np.max(np.abs(Mp.row - Mp.col))) if Mp.nnz else 0
+        inv = np.empty(n, dtype=np.int64)
+        inv[perm] = np.arange(n)
+        Mc = M.tocoo()
+        prow, pcol = inv[Mc.row], inv[Mc.col]  # (P M Pᵀ)[inv i, inv j] = M[i, j]
+        kp = int(np.max(np.abs(prow - pcol))) if Mc.nnz else 0
         if kp > REORDERED_MAX_KU:
             raise DerodError(f"coupling: band + coupling on {n} unknowns reorders into a band "
                              f"of half-width {kp} > {REORDERED_MAX_KU} (REORDERED_MAX_KU): no "
                              f"exact inertia or solve is attempted for it")
-        up = Mp.row <= Mp.col
+        up = prow <= pcol
         band = np.zeros((kp + 1, n))
-        band[kp + Mp.row[up] - Mp.col[up], Mp.col[up]] = Mp.data[up]
+        band[kp + prow[up] - pcol[up], pcol[up]] = Mc.data[up]
         self._perm = (perm, Hessian(band))
         return self._perm
 
@@ -191,6 +196,15 @@ class Hessian:
         """H x = rhs when H is positive definite; None otherwise."""
         if self.coupling is None:
             return cholesky_solve(self.band, rhs)
+        big = self._reordered()
+        if big is not None:  # P H Pᵀ is positive definite exactly when H is
+            perm, hp = big
+            y = hp.cholesky_solve(np.ascontiguousarray(rhs[perm]))
+            if y is None:
+                return None
+            out = np.empty_like(y)
+            out[perm] = y
+            return out
         neg, zero = self.inertia()
         if neg or zero:
             return None
