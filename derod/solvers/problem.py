@@ -115,7 +115,7 @@ class Problem:
         else:
             unpack_q(w)[0][:] = 1.0 / h
         self.weights = self.free_dofs.values(w)
-        # passages of the rod through itself along the solver's states (no contact model)
+        # passages of the rod through itself along the solver's states
         self.passages = PassageWatch(self.rod.edge_nodes(), self.rod.closed)
         # a ring's link Tw + Wr: changed (by an integer) only if the rod passed through itself
         self.link0 = link(self.rod) if self.rod.closed else None
@@ -367,12 +367,16 @@ class Problem:
                     "accepted: resume from it, or use fewer edges"))
         message += _passage_note(self.passages, self.rod.closed, crossed,
                                  None if link1 is None else (self.link0, link1))
-        contact = self_contact(self.rod)
+        # with a contact term ([contact]), its radius is the section's and the barrier keeps
+        # edges apart; without, the rod's radius and the warning that nothing keeps them apart
+        spec = self.rod.meta.get("contact") if isinstance(self.rod.meta, dict) else None
+        contact = self_contact(self.rod, spec.get("radius") if spec else None)
         if contact.self_intersecting:
             message += (f"; warning: the rod passes through itself (edges {contact.pair[0]} "
                         f"and {contact.pair[1]} are {contact.min_distance:.2e} apart, less "
-                        f"than the section diameter {contact.contact_radius:.2e}; derod has "
-                        "no contact model)")
+                        f"than the section diameter {contact.contact_radius:.2e}" + (
+                            ")" if spec else "; no contact term keeps edges apart: add "
+                            "[contact] to the scene)"))
         return RelaxResult(
             rod=self.rod, method=method, status=status, message=message,
             residual_floor=floor,

@@ -162,7 +162,7 @@ class RelaxResult:
     limited_by: str | None = None  # "round-off": converged at the round-off floor, not at tol
     min_distance: float = float("nan")  # smallest distance between non-neighbouring edges
     contact_radius: float = float("nan")  # threshold of self_intersecting (2 × section radius)
-    self_intersecting: bool | None = None  # min_distance < contact_radius (no contact model)
+    self_intersecting: bool | None = None  # min_distance < contact_radius
     self_passages: int = 0  # times two edges passed through each other along the solve
     self_passages_net: int = 0  # their signed sum (≠ 0: status SELF_PASSAGE if it converged)
     start_equilibrium: dict | None = None  # dynamics: the equilibrium Newton finds at the start
