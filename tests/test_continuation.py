@@ -211,12 +211,15 @@ def _helix_crossings(name: str):
 @pytest.mark.slow
 def test_every_crossing_of_helix_b_up_to_130_is_located_and_classified():
     """fig1b (B = 1 + 0.007 s) at its h = 0.13: every change of the Morse index between the 26
-    samples of L in [5, 130] is located on the followed branch; each is a fold (the continuum
-    bifurcation made imperfect by the discretization: dλ/ds changes sign there), and the index
-    grows by one at each."""
+    samples of L in [5, 130] is located on the followed branch, and the index grows by one at
+    each. Each is a continuum bifurcation made imperfect by the discretization; with the rest
+    lengths the sampled chords, the sampled helix is an equilibrium to about 4e-8, so close to
+    perfect that the branch search may find the fold or the bifurcation (both are reported as
+    such; the helix's own critical points are tested against the continuum in
+    tests/test_stability.py)."""
     pts, crossings, changes = _helix_crossings("fig1b")
     assert len(crossings) == changes == pts[-1].morse_index == 5
-    assert all(c.kind == "fold" and c.multiplicity == 1 for c in crossings)
+    assert all(c.kind in ("fold", "bifurcation") and c.multiplicity == 1 for c in crossings)
     # the first: within the sample bracket, and near the continuum bifurcation (h² away)
     assert 30.0 < crossings[0].value < 35.0
 
@@ -224,12 +227,12 @@ def test_every_crossing_of_helix_b_up_to_130_is_located_and_classified():
 @pytest.mark.slow
 def test_every_crossing_of_helix_a_up_to_130_is_located_and_classified():
     """fig1a (uniform B: the circular helix) at h = 0.13: all eight changes of the Morse index
-    below L = 130 located, bifurcations (the helix's symmetry keeps them) and folds
-    (docs/physics.md §6)."""
+    below L = 130 located; the first a bifurcation (the helix's symmetry keeps it), the others
+    bifurcations or the folds of nearly perfect ones (see the fig1b test; docs/physics.md §6)."""
     pts, crossings, changes = _helix_crossings("fig1a")
     assert len(crossings) == changes == pts[-1].morse_index == 8
     assert all(c.multiplicity == 1 for c in crossings)
-    assert {c.kind for c in crossings} == {"fold", "bifurcation"}
+    assert {c.kind for c in crossings} <= {"fold", "bifurcation"}
     assert crossings[0].kind == "bifurcation"
 
 

@@ -137,11 +137,13 @@ def held_link(rod: Rod, far: float = CLOSURE_FAR) -> dict | None:
     """For an open rod held at both ends: ``twist_turns`` Tw = Σ m_i/2π, ``writhe`` Wr of the
     centerline closed far along its end tangents (:func:`closed_far`) and ``link_turns``
     Tw + Wr, all in turns. Tw + Wr changes only when the rod passes through itself (or an end
-    turns). None for a non-finite rod or above LINK_MAX_EDGES edges."""
+    turns). None for a non-finite (or overflowing, |x| ≥ 1e100) rod or above LINK_MAX_EDGES
+    edges."""
     if rod.closed:
         raise ValueError("held_link: the rod is closed (use link)")
-    if rod.n_edges > LINK_MAX_EDGES or not rod.is_finite():
-        return None
+    if rod.n_edges > LINK_MAX_EDGES or not rod.is_finite() or \
+            not np.all(np.abs(rod.nodes) < 1e100):
+        return None  # (a state that overflowed has no closure to measure)
     r = rod.copy()
     r.refresh_frames()
     tw = float(np.sum(r.strains()[1])) / (2.0 * np.pi)
