@@ -724,31 +724,28 @@ def test_a_signal_during_derod_stability_writes_an_interrupted_report(mode, tmp_
 
 
 @pytest.mark.slow
-def test_a_signal_while_the_crossings_are_located_stops_their_continuation(tmp_path,
-                                                                         monkeypatch, capsys):
+def test_a_signal_while_the_crossings_are_located_stops_the_study(tmp_path, monkeypatch,
+                                                                 capsys):
     """Locating the crossings of a sweep can take minutes (along M3 a 10-point fig1b sweep ran
-    for 15 minutes, and a SIGTERM took 10 of them to act): the continuations check for a
-    signal at every point. SIGTERM is sent as the first crossing's continuation starts."""
-    import derod.analysis.continuation as continuation
+    for 15 minutes, and a SIGTERM took 10 of them to act): the study checks for a signal after
+    every sample and every located crossing. SIGTERM is sent as the first crossing of fig1a's
+    helix (derod.analysis.helix_critical) starts to be located."""
+    import derod.analysis.helix_critical as helix_critical
 
-    original = continuation.continue_branch
+    original = helix_critical._root_at_own_edges
     seen: list[int] = []
 
     def signalled(*args, **kwargs):
-        cb = kwargs.get("callback")
+        seen.append(1)
+        if len(seen) == 1:
+            os.kill(os.getpid(), signal.SIGTERM)
+        return original(*args, **kwargs)
 
-        def count(p):
-            seen.append(1)
-            return cb(p) if cb is not None else None
-
-        os.kill(os.getpid(), signal.SIGTERM)
-        return original(*args, **{**kwargs, "callback": count})
-
-    monkeypatch.setattr(continuation, "continue_branch", signalled)
-    rc = main(["stability", "fig1a", "--edges", "40", "--sweep", "rod.length=25:30:2",
+    monkeypatch.setattr(helix_critical, "_root_at_own_edges", signalled)
+    rc = main(["stability", "fig1a", "--edges", "200", "--sweep", "rod.length=25:30:2",
                "--quiet", "--out", str(tmp_path / "s")])
     assert rc == 143, capsys.readouterr().err
-    assert len(seen) == 1  # stopped at the continuation's first point
+    assert len(seen) == 1  # stopped after the crossing in progress
     report = json.loads((tmp_path / "s" / "stability.json").read_text())
     assert report["status"] == "interrupted" and report["sweep"]["values"] == [25.0, 30.0]
 

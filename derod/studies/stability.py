@@ -137,9 +137,15 @@ def stability_sweep(scene: Scene, param: str, values: Sequence[float], k: int = 
     on a signal). ``helix``: the scene's closed form if integrated already."""
     values = [float(v) for v in values]
     if on_helix(scene):
+        def each(p) -> None:  # a sample (p), or a crossing located (None)
+            if callback is not None and p is not None:
+                callback(p)
+            if check is not None:
+                check(p)  # a signal stops the helix study too
+
         return helix_study(scene, param, values, k=k, mass_weighted=mass_weighted,
                            extrapolate=extrapolate, fold=fold, first_only=first_only,
-                           helix=helix, callback=callback)
+                           helix=helix, callback=each)
     spectrum_opts = {"mass_weighted": mass_weighted, "density": scene.solver.density}
     newton = scene.solver.options("newton")
     family = scene_family(scene, param, max_value=max(values), helix=helix)
