@@ -410,7 +410,7 @@ def test_the_branch_bifurcating_from_helix_b_folds_where_the_rod_jumps(tmp_path)
     from derod.cli.main import main
     from derod.scene import load_scene
     from derod.studies.helix_stability import helix_study
-    from derod.sweep.case import _critical
+    from derod.studies.stability import first_critical, stability_sweep
 
     over = {"start.perturbation": 0.0, "rod.length": 32.0, "rod.edges": 246}
     sc = load_scene("fig1b", over)
@@ -427,7 +427,8 @@ def test_the_branch_bifurcating_from_helix_b_folds_where_the_rod_jumps(tmp_path)
     assert main(args) == 0
     (cli,) = json.loads((out / "stability.json").read_text())["critical"]
     assert cli["value"] == c["value"] and cli["fold"]["value"] == f["value"]
-    rec = _critical(sc, {"param": "rod.length", "values": [30.0, 31.5]}, 4, True)
+    rec, _ = first_critical(stability_sweep(sc, "rod.length", [30.0, 31.5], k=4,
+                                            first_only=True), [30.0, 31.5])  # a sweep's
     assert rec["critical"] == c["value"] and rec["critical_fold"]["value"] == f["value"]
     # the single-point report at the critical edges gives the helix's own eigenvalue there
     from derod.analysis.helix_critical import helix_point
