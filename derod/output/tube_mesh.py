@@ -64,6 +64,14 @@ def node_frames(x: ArrayLike, d1: ArrayLike) -> tuple[FloatArray, FloatArray, Fl
     return t, e1, e2
 
 
+def _tube_input(x, radius, n_sides) -> tuple[int, np.ndarray, np.ndarray]:
+    """(n_sides, nodes (n, 3), radii (n,)) of a tube's arguments, checked."""
+    if int(n_sides) != n_sides or n_sides < 3:
+        raise ValueError(f"n_sides must be an integer >= 3, got {n_sides}")
+    pts = as_nodes(x)
+    return int(n_sides), pts, _radii(radius, pts.shape[0])
+
+
 def _radii(radius: float | ArrayLike, n_nodes: int) -> FloatArray:
     """``radius`` as a positive, finite ``(n_nodes,)`` array."""
     r = np.asarray(radius, dtype=np.float64)
@@ -95,12 +103,8 @@ def tube_geometry(
     outside (normals point away from the axis, ``-t`` on the first cap, ``+t`` on the last), so
     the surface is closed and consistently oriented. ``radius`` is a float or ``(N+1,)``.
     """
-    if int(n_sides) != n_sides or n_sides < 3:
-        raise ValueError(f"n_sides must be an integer >= 3, got {n_sides}")
-    n_sides = int(n_sides)
-    pts = as_nodes(x)
+    n_sides, pts, r = _tube_input(x, radius, n_sides)
     n_nodes = pts.shape[0]
-    r = _radii(radius, n_nodes)
     _, e1, e2 = node_frames(pts, d1)
 
     theta = 2.0 * np.pi * np.arange(n_sides) / n_sides
@@ -244,12 +248,8 @@ def closed_tube_mesh(x: ArrayLike, d1: ArrayLike, radius: float | ArrayLike,
     :func:`tube_mesh`) and ``Normals`` are added; where Φ is not a whole turn the stripe jumps
     at the seam, as the painted line of a twisted ring does. ``radius`` a float or ``(N,)``;
     ``point_data`` fields ``(N,)``/``(N, k)``."""
-    if int(n_sides) != n_sides or n_sides < 3:
-        raise ValueError(f"n_sides must be an integer >= 3, got {n_sides}")
-    n_sides = int(n_sides)
-    pts = as_nodes(x)
+    n_sides, pts, r = _tube_input(x, radius, n_sides)
     n = pts.shape[0]
-    r = _radii(radius, n)
     _, e1, e2 = closed_node_frames(pts, d1, closure)
     theta = 2.0 * np.pi * np.arange(n_sides) / n_sides
     offsets = (np.cos(theta)[None, :, None] * e1[:, None, :]
