@@ -36,7 +36,7 @@ def branch_state(rod: Rod, lam: float, loaded, pins: np.ndarray, dg: np.ndarray 
     if dg is not None:
         b = dg if dg.size else np.zeros(hi - lo)
     elif isinstance(loaded, FamilyParameter):
-        b = loaded.dg_dlam(rod, ev.hband, lo, hi, lam, ev.grad[lo:hi])
+        b = loaded.dg_dlam(rod, ev.hband, lo, hi, lam, ev.grad[lo:hi], ev.coupling)
     else:
         b = loaded.dg_dlam(rod, ev.hband, lo, hi, ev.coupling)
     g = ev.grad[lo:hi].copy()

@@ -6,7 +6,8 @@ rod and its boundary, and ∂g/∂λ, the derivative of the free generalized for
 translated by λ·d̂) and ``end_turn`` (that clamp turned by λ about an axis through its end
 point); for the moving clamps ∂g/∂λ = H_free,fixed · ∂q_fixed/∂λ exactly.
 :class:`FamilyParameter`: the value of a family ``value, edges -> (rod, boundary)``
-(:mod:`derod.analysis.critical`) at a frozen number of edges, ∂g/∂λ by a central difference.
+(:mod:`derod.analysis.critical`) at a frozen number of edges, ∂g/∂λ by a central difference
+(with self-contact, the contact part through its exact coupling to the held unknowns).
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from derod.energy.contact import build as build_contact
 from derod.energy.rod_energy import COMPENSATING_LOAD, RodEnergy
 from derod.kernels.assemble import band_matvec
 from derod.kernels.layout import node_dof, node_slice, theta_dof
@@ -196,18 +198,66 @@ class FamilyParameter:
                 rod.nodes[k] = src.nodes[k]
                 rod.refresh_frames()
 
-    def _grad_at(self, rod: Rod, lam: float, lo: int, hi: int) -> np.ndarray:
+    def _member_state(self, rod: Rod, lam: float, lo: int, hi: int, contact: bool) -> Rod:
+        """A copy of ``rod`` with the member at ``lam`` applied and the free unknowns of
+        ``rod``; without its self-contact unless ``contact``."""
         r = rod.copy()
+        if not contact:
+            r.meta.pop("contact", None)
         self.apply(r, lam)
         q = r.q
         q[lo:hi] = rod.q[lo:hi]
         r.set_q(q)
+        return r
+
+    def _grad_at(self, rod: Rod, lam: float, lo: int, hi: int,
+                 contact: bool = True) -> np.ndarray:
+        r = self._member_state(rod, lam, lo, hi, contact)
         return RodEnergy(r, self.boundary(lam)).evaluate(r.q, 1).grad[lo:hi]
 
     def dg_dlam(self, rod: Rod, hband_full: np.ndarray, lo: int, hi: int,
-                lam: float | None = None, g: np.ndarray | None = None) -> np.ndarray:
+                lam: float | None = None, g: np.ndarray | None = None,
+                coupling=None) -> np.ndarray:
         """(g(λ + d) − g(λ − d))/(2d) at the free unknowns of ``rod``: two members more per
         call. Central, because near a bifurcation the bordered system is ill conditioned and
-        an O(d) error in this column stalls Newton (measured on fig1a, N = 50)."""
+        an O(d) error in this column stalls Newton (measured on fig1a, N = 50).
+
+        With self-contact the difference is taken of the rod without it, and the contact
+        part is added exactly: λ enters the contact energy through the held unknowns (the
+        clamps the member places), C_free,held · ∂q_held/∂λ with C the contact coupling at
+        ``rod`` (``coupling``, else evaluated) and ∂q_held/∂λ the difference of the
+        members' smooth clamp poses, and through the rest lengths (the pair weights), by the
+        difference at fixed positions. The difference of the whole gradient would move the
+        clamp nodes by d |∂x/∂λ|, which near contact can carry a pair into the barrier
+        (width ĝ) at λ ± d but not at λ: on fig1b's bifurcating branch at L = 8.19, N = 119,
+        that tilted the branch tangent from dλ/ds = −0.128 to −0.009 one step before
+        contact, and every corrector from it failed."""
         d = self.rel_step * max(abs(lam), 1.0)
-        return (self._grad_at(rod, lam + d, lo, hi) - self._grad_at(rod, lam - d, lo, hi)) / (2 * d)
+        term = build_contact(rod, None)
+        if term is None:
+            return (self._grad_at(rod, lam + d, lo, hi)
+                    - self._grad_at(rod, lam - d, lo, hi)) / (2 * d)
+        out = (self._grad_at(rod, lam + d, lo, hi, contact=False)
+               - self._grad_at(rod, lam - d, lo, hi, contact=False)) / (2 * d)
+        plus = self._member_state(rod, lam + d, lo, hi, False)
+        minus = self._member_state(rod, lam - d, lo, hi, False)
+        v = (plus.q - minus.q) / (2 * d)  # ∂q/∂λ of the held unknowns (0 on the free ones)
+        v[lo:hi] = 0.0
+        if coupling is None:
+            r = rod.copy()
+            r.refresh_frames()
+            coupling = RodEnergy(r, self.boundary(lam)).evaluate(r.q, 2).coupling
+        if coupling is not None and coupling.vals.size:
+            cv = np.zeros(rod.n_dofs)
+            np.add.at(cv, coupling.rows, coupling.vals * v[coupling.cols])
+            out += cv[lo:hi]
+        q = np.ascontiguousarray(rod.q, dtype=float)
+        weights = []
+        for src in (plus, minus):  # the contact gradient with the member's rest lengths
+            r = rod.copy()
+            r.rest_lengths = np.array(src.rest_lengths)
+            grad = np.zeros(rod.n_dofs)
+            build_contact(r, None).evaluate(r, q, 1, grad)
+            weights.append(grad[lo:hi])
+        out += (weights[0] - weights[1]) / (2 * d)
+        return out
