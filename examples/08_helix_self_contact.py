@@ -191,6 +191,11 @@ ax.legend(fontsize=7)
 save_and_show(fig, out_dir("helix_self_contact") / "path.png")
 
 # %% [markdown]
+# `min_gap` is over every pair of edges not excluded (closer than πa along the rod), so far
+# from contact it is set by neighbours a few edges apart, whose distance shrinks with the edge
+# length L/N: each tooth is the nearest such pair entering the exclusion. In contact it sits
+# just below the barrier width and never reaches 0.
+#
 # ## The files for ParaView
 
 # %%

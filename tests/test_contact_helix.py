@@ -35,7 +35,7 @@ from derod.scene.family import scene_family
 
 H = 0.26  # edge length of the scene at L = 130 (500 edges)
 R0 = 3.99334  # the helix radius (fig1b.toml)
-L_END = 7.6  # followed into contact down to this length
+L_END = 7.9  # followed into contact down to this length (contact begins at 8.19)
 EPS_REL_H2 = 6.9e-5 * (H / 0.13) ** 2  # O(h²) error of the critical length (h = 0.13: 6.9e-5)
 
 
@@ -118,7 +118,7 @@ def path():
     # ... and from past the fold down on its unstable half, until and into contact
     last = up.points[-1]
     down = continue_branch(last.rod, cf(last.param, n)[1], "rod.length", last.param, L_END,
-                           family=cf, switch=False, locate=False, k=3, steps=40,
+                           family=cf, switch=False, locate=False, k=3, steps=20,
                            max_points=300)
     return dict(Lh=Lh, starts=starts, amp=amp, up=up, down=down, family=cf, n=n)
 
