@@ -24,7 +24,8 @@
 # `rod.vtu` by `contact_force` (a per-edge vector, Glyph filter for arrows): only the few
 # edges where the loop's two strands press on each other carry it, equal and opposite.
 # `path.pvd` is the whole path (time = point number; field `rod_length`): press play to see
-# the helix unwind through the fold and the loop close onto itself.
+# the helix unwind through the fold and the loop close onto itself. `path.json` holds the
+# table printed below (L, energy, Morse index, contact pairs, min_gap, force, link).
 #
 # Run as a script for the full size (h = 0.13); the documentation runs it at h = 0.52.
 
@@ -43,6 +44,7 @@ from derod.analysis.spectrum import spectrum
 from derod.energy.contact import contact_forces, contact_summary, enable_contact
 from derod.energy.rod_energy import RodEnergy
 from derod.model.writhe import held_link
+from derod.output.files import atomic_write_json
 from derod.output.rod_vtk import write_vtk
 from derod.output.vtk import write_collection
 from derod.scene import load_scene
@@ -209,3 +211,6 @@ for k, p in enumerate(points):
               tube_radius=0.05, field_data={"rod_length": p.param})
     entries.append((float(k), f"path/point_{k:04d}/tube.vtu"))
 print("wrote", write_collection(out / "path.pvd", entries))
+print("wrote", atomic_write_json(out / "path.json", {
+    "critical_length": L_star, "fold": fold["value"], "edges": N, "contact_radius": 0.05,
+    "points": rows}))

@@ -176,3 +176,16 @@ def test_without_contact_the_same_path_runs_the_rod_into_itself(path):
     assert free.points[-1].param <= 6.8 + 1e-9, free.message
     gaps = [_gap(p.rod)["min_gap"] for p in free.points]
     assert min(g for g in gaps if g is not None) < -1.0
+
+
+def test_the_open_writhe_jumps_by_two_when_a_strand_passes_another():
+    """The instrument of the path test: a strand along x and a strand crossing it along y,
+    just above and just below (the rest of the polygon joining them unchanged): the writhe of
+    the open polygon differs by 2 (to the solid angle the far parts subtend, small here)."""
+    def polygon(z: float) -> np.ndarray:
+        return np.array([(-50.0, 0, 0), (50.0, 0, 0), (50.0, 50.0, 0), (0.0, 50.0, z),
+                         (0.0, -50.0, z)])
+
+    wr = [_segment_solid_angles_upper(x[:-1], x[1:]) / (2 * np.pi)
+          for x in (polygon(1e-3), polygon(-1e-3))]
+    assert abs(abs(wr[0] - wr[1]) - 2.0) < 1e-3
