@@ -206,7 +206,9 @@ for path in write_vtk(touching, out / "touching", boundary=family(points[-1].par
                       tube_radius=0.05, field_data={"rod_length": points[-1].param}):
     print("wrote", path)
 entries = []
-for k, p in enumerate(points):
+stride = -(-len(points) // 60)  # at most about 60 frames
+for k in sorted({*range(0, len(points), stride), len(points) - 1}):
+    p = points[k]
     write_vtk(p.rod, out / "path" / f"point_{k:04d}", boundary=family(p.param, N)[1],
               tube_radius=0.05, field_data={"rod_length": p.param})
     entries.append((float(k), f"path/point_{k:04d}/tube.vtu"))
