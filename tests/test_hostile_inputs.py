@@ -417,7 +417,7 @@ def test_dynamics_frames_past_the_disk_limit_are_refused_up_front(tmp_path, monk
     # within the limit, but not within the room in the folder (1 MB free)
     import shutil
 
-    monkeypatch.setattr("derod.cli.relax.shutil.disk_usage",
+    monkeypatch.setattr("derod.studies.relax_job.shutil.disk_usage",
                         lambda p: shutil._ntuple_diskusage(10**12, 10**12 - 10**6, 10**6))
     small = ["--set", 'solver.method="dynamics"', "--set", "solver.frame_every=1",
              "--set", "solver.max_iter=100", "--set", "rod.edges=20"]

@@ -33,7 +33,7 @@ import meshio
 import numpy as np
 import pytest
 
-import derod.cli.relax as cli_relax
+import derod.studies.relax_job as relax_job
 import derod.studies.relax_run as relax_run
 from derod.cli.main import build_parser, main
 from derod.output.files import MANIFEST_NAME
@@ -99,7 +99,7 @@ def no_compute(monkeypatch):
     def forbidden(*args, **kwargs):
         raise AssertionError("computation started before the input was checked")
 
-    monkeypatch.setattr(cli_relax, "setup", forbidden)
+    monkeypatch.setattr(relax_job, "setup", forbidden)
     monkeypatch.setattr(relax_run, "relax", forbidden)
 
 
@@ -191,7 +191,7 @@ def test_an_internal_error_exits_1_and_says_how_to_report_it(debug, tmp_path, mo
     def broken(scene):
         raise RuntimeError("boom\nsecond line")
 
-    monkeypatch.setattr(cli_relax, "setup", broken)
+    monkeypatch.setattr(relax_job, "setup", broken)
     rc, _, err = run_cli(capsys, *(["--debug"] if debug else []), "relax", "cantilever")
     assert rc == 1
     last = err.splitlines()[-1]
@@ -280,11 +280,9 @@ def test_a_start_that_overflows(tmp_path, monkeypatch, capsys):
 
 
 def no_warm_up(monkeypatch) -> None:
-    """Leave out the CLI's small warm-up solve (derod.cli.relax._warm_up), which would take the
-    calls a test counts to fail the run's own solve."""
-    import derod.cli.relax as cli_relax
-
-    monkeypatch.setattr(cli_relax, "_warm_up", lambda *args, **kwargs: None)
+    """Leave out the relax job's small warm-up solve (derod.studies.relax_job.warm_up), which
+    would take the calls a test counts to fail the run's own solve."""
+    monkeypatch.setattr(relax_job, "warm_up", lambda *args, **kwargs: None)
 
 
 @pytest.mark.parametrize("method", ["newton", "dynamics"])
@@ -667,8 +665,8 @@ def test_a_signal_during_the_warm_up_is_not_lost(tmp_path, monkeypatch, capsys):
                 time.sleep(5)  # the handler raises here
         return real(scene, *a, **k)
 
-    monkeypatch.setattr(cli_relax, "relax_scene", warm_up_hit_by_sigterm)
-    monkeypatch.setattr(cli_relax, "signals_exit_at_once", contextlib.nullcontext)
+    monkeypatch.setattr(relax_job, "relax_scene", warm_up_hit_by_sigterm)
+    monkeypatch.setattr(relax_job, "signals_exit_at_once", contextlib.nullcontext)
     monkeypatch.chdir(tmp_path)
     t0 = time.monotonic()
     assert main(["relax", "cantilever", "--edges", "20", "--out", "o", "--no-meshes"]) == 143

@@ -15,40 +15,24 @@ angles and frames only: stiffness and rest shape are the scene's (with ``--set``
 from __future__ import annotations
 
 import argparse
-import shutil
 import signal
 import sys
-import time
 from pathlib import Path
-
-import numpy as np
 
 from derod.analysis.compare import ERROR_KEYS
 from derod.cli.arguments import positive_float
 from derod.cli.progress import COMPILE_NOTICE, kernels_cached, progress_callback
 from derod.errors import DerodError
 from derod.output.files import atomic_write_json, prepare_output_dir
-from derod.output.report import write_run
-from derod.output.rod_vtk import FrameWriter
-from derod.output.state import StateFile, load_start, read_state
+from derod.output.state import StateFile, read_state
 from derod.scene import load_scene, parse_override
-from derod.scene.resources import disk_size, frames_estimate, frames_problem
-from derod.scene.setup import setup
 from derod.solvers.defaults import MAX_ITER, RTOL
-from derod.solvers.interrupt import (
-    Interrupted,
-    SolverInterrupt,
-    deferred_sigint,
-    signals_exit_at_once,
-    signals_raise,
-)
-from derod.solvers.result import CONVERGED, INTERRUPTED, RelaxResult, Status
+from derod.solvers.interrupt import Interrupted
+from derod.solvers.result import CONVERGED, INTERRUPTED
 from derod.studies.convergence import check_convergence_scene, convergence_study
-from derod.studies.relax_run import relax_scene
+from derod.studies.relax_job import JobOptions, relax_job
 
 DEFAULT_SCENE = "fig1b"
-WARM_EDGES = 12  # the warm-up run: compiles (or loads from the cache) what the solve will call
-EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports a Ctrl-C (143 SIGTERM, 129 SIGHUP)
 
 
 def add_args(p: argparse.ArgumentParser) -> None:
@@ -113,28 +97,34 @@ def _load_start(path: Path, edges: int) -> StateFile:
 
 
 def run(args) -> int:
-    scene = load_scene(args.scene, _overrides(args))
+    # the walk: scene (every input checked) → output (the folder) → studies (the job);
+    # cli.main releases the folder at the end
+    overrides = _overrides(args)
+    scene = load_scene(args.scene, overrides)
+    if args.convergence:
+        check_convergence_scene(scene)
     state_path = args.start if args.start is not None else scene.start.state
     resumed = None if state_path is None else _load_start(Path(state_path), scene.rod.edges)
     out = args.out if args.out is not None else Path(scene.output.dir)
-    if args.convergence:
-        check_convergence_scene(scene)
     # before any computation; a start state inside the folder is an input, never removed
     out = prepare_output_dir(out, force=args.force, inputs=(state_path,))
-    frames = _check_frames(args, scene, out)
-    _warm_up(args, quiet=args.quiet)
-    su = setup(scene)
-    # a state is a start, not a scene: stiffness and rest shape are the scene's
-    start = su.start if resumed is None else load_start(resumed, su.rod)
+    job = JobOptions(source=args.scene, overrides=overrides,
+                     argv=getattr(args, "_argv", None) or ["derod", *sys.argv[1:]],
+                     meshes=not args.no_meshes, quiet=args.quiet,
+                     compiling=kernels_cached() is False)
+
+    def progress(label: str, max_iter: int, tol: float | None):
+        return progress_callback(label, max_iter, tol, disable=args.quiet)
+
     # signals: while solving, stop at the next iteration; from then on, finish the writing
     try:
-        report, result, interrupted_status = _solve_and_write(args, scene, su, start, out,
-                                                               frames)
-    except Interrupted as exc:  # a signal while the results were written
+        done = relax_job(scene, job, out, progress, COMPILE_NOTICE, resumed)
+    except Interrupted as exc:  # a signal during the warm-up or while the results were written
         if exc.signum == signal.SIGINT:
             raise  # derod.cli.main: "derod: interrupted", 130
         print(f"derod: interrupted ({signal.Signals(exc.signum).name})", file=sys.stderr)
         return exc.exit_status
+    report = done.report
     if not args.quiet:
         _print_summary(scene, report, out)
     if report["status"] == INTERRUPTED:
@@ -142,81 +132,11 @@ def run(args) -> int:
         print(f"derod: interrupted after {report['iterations']} iterations; the last state is "
               f"in {state} (resume with --start {state}, and --force or another --out)",
               file=sys.stderr)
-        return interrupted_status
-    ok = result.accepted
+        return done.interrupted_status
+    ok = done.accepted
     if args.convergence:
         ok = _convergence(scene, out, args.quiet) and ok
     return 0 if ok else 1
-
-
-def _warm_up(args, quiet: bool) -> None:
-    """Run the scene at WARM_EDGES edges for two iterations, so that the Numba kernels are
-    compiled (first run) or loaded from the cache before the solver's clock starts: the
-    solver time reported is the solve's, not the compiler's. Says so when compiling."""
-    compiling = kernels_cached() is False
-    if compiling and not quiet:
-        print(COMPILE_NOTICE, file=sys.stderr, flush=True)
-    t0 = time.perf_counter()
-    # a signal during the compilation acts at once (exit 128 + the signal; nothing is written
-    # yet): a Python handler waits for LLVM to return, up to a minute and more, and raises
-    # where the solver catches it as an interrupted warm-up (a SIGTERM 25 s into a first run
-    # was lost); `received` covers a signal that comes as the block ends
-    with signals_raise() as received, signals_exit_at_once():
-        try:
-            small = load_scene(args.scene, {**_overrides(args), "rod.edges": WARM_EDGES,
-                                            "solver.max_iter": 2, "solver.frame_every": 0})
-            relax_scene(small)
-        except (DerodError, ValueError, ArithmeticError):
-            pass  # a scene that exists only at its own size (per-edge data): the solve compiles
-    if received:
-        raise Interrupted(received[0])
-    if compiling and not quiet:
-        print(f"derod: kernels compiled in {time.perf_counter() - t0:.0f} s", file=sys.stderr,
-              flush=True)
-
-
-def _check_frames(args, scene, out: Path) -> bool:
-    """Whether the run streams dynamics frames to ``out``, after checking (before any
-    computation) that their estimated size fits on its disk, and saying how much it is."""
-    sv = scene.solver
-    if sv.method != "dynamics" or not sv.frame_every or args.no_meshes:
-        return False
-    problem = frames_problem(scene.rod.edges, sv.max_iter_for(), sv.frame_every,
-                             free=shutil.disk_usage(out).free, where=str(out))
-    if problem:
-        raise DerodError(problem)
-    if not args.quiet:
-        frames, size = frames_estimate(scene.rod.edges, sv.max_iter_for(), sv.frame_every)
-        print(f"derod: dynamics frames: up to {frames} (solver.frame_every = {sv.frame_every}, "
-              f"solver.max_iter = {sv.max_iter_for()}), {2 * frames} files, about "
-              f"{disk_size(size)}, written to {out} as they come", file=sys.stderr, flush=True)
-    return True
-
-
-def _solve_and_write(args, scene, su, start, out: Path, frames: bool = False
-                     ) -> tuple[dict, RelaxResult, int]:
-    """Relax under :class:`SolverInterrupt` and write the results with signals deferred;
-    (report, result, the exit status if the run was interrupted: 128 + the signal).
-    ``frames``: stream the dynamics frames to ``out`` as they come."""
-    opts = scene.solver.options()
-    writer = FrameWriter(out, su.boundary, scene.output.tube_radius) if frames else None
-    with deferred_sigint():
-        with SolverInterrupt() as stop, progress_callback(
-                f"{scene.name} {scene.solver.method}", opts["max_iter"], opts["tol"],
-                disable=args.quiet) as cb:
-            run_ = relax_scene(scene, start, callback=stop.wrap(cb), su=su, frame_sink=writer)
-        result = run_.result
-        argv = getattr(args, "_argv", None) or ["derod", *sys.argv[1:]]
-        # a NaN/overflowing rod: no meshes (they need finite geometry), no floating-point noise
-        sane = bool(np.isfinite(result.energy)) and result.status != Status.NOT_FINITE
-        with np.errstate(**({} if sane else {"all": "ignore"})):
-            report = write_run(out, result, su.boundary, su.helix, run_.comparison, scene.raw,
-                               argv, scene.start.seed, meshes=sane and not args.no_meshes,
-                               tube_radius=scene.output.tube_radius,
-                               morse_index=run_.morse_index, nullity=run_.nullity,
-                               symmetries=run_.symmetries, frames=True,
-                               equilibrium=run_.equilibrium, frame_writer=writer)
-    return report, result, stop.exit_status()
 
 
 def _print_summary(scene, report: dict, out: Path) -> None:
