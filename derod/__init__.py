@@ -37,6 +37,7 @@ _LAZY = {
     "internal_resultants": "derod.energy.resultants",
     "Boundary": "derod.model.boundary",
     "End": "derod.model.boundary",
+    "Fixed": "derod.model.constraints",
     "LineLoad": "derod.model.boundary",
     "perturb": "derod.model.discretize",
     "rod_on_helix": "derod.model.discretize",
@@ -81,7 +82,8 @@ def __dir__() -> list[str]:
 
 
 __all__ = [
-    "Boundary", "DerodError", "DerodWarning", "End", "ExpressionError", "Iterate", "LancretHelix",
+    "Boundary", "DerodError", "DerodWarning", "End", "ExpressionError", "Fixed", "Iterate",
+    "LancretHelix",
     "LineLoad",
     "RelaxResult", "Rod", "SceneError", "Status", "__version__", "buckled_ring_branch", "compare",
     "continue_branch", "internal_resultants", "load_scene", "load_state", "locate_crossings",
