@@ -207,7 +207,7 @@ class Rod:
 
     @classmethod
     def ring(cls, length: float, n_edges: int, B, C, EA=None, *, twist: float = 0.0,
-             radius: float = DEFAULT_RADIUS, nodes=None) -> Rod:
+             radius: float = DEFAULT_RADIUS, nodes=None, B2=None) -> Rod:
         """A closed, naturally straight rod of rest length L: a regular N-gon of side L/N in
         the xy-plane (circumradius L/(2N sin(π/N)) → L/2π), or the closed polygon ``nodes``
         (N, 3) (rest lengths: L/N each, the polygon's own shape is the start only).
@@ -218,7 +218,13 @@ class Rod:
         frame; 0 for a planar polygon), and the angles θ^j make the twist uniform, m_i =
         2π·twist/N. The link Lk = Tw + Wr (Călugăreanu) is then fixed: twist for a planar
         start.
-        ``B``, ``C``, ``EA`` may be callables of s, sampled at the edge midpoints.
+        ``B``, ``C``, ``EA`` (and ``B2``) may be callables of s, sampled at the edge midpoints.
+
+        ``B2``: an anisotropic section (``B`` is B1, against k1; B2 against k2; default EA
+        4 √(B1 B2)/radius²). Its material frame is a physical object, so it must close up to
+        the section's half-turn symmetry: Φ a multiple of π, i.e. twist a multiple of ½ turn
+        for a planar start (docs/physics.md §9, "Anisotropic rings"); anything else is a
+        ValueError naming the nearest admissible twist.
         """
         if not (np.isfinite(length) and length > 0):
             raise ValueError(f"length must be positive, got {length!r}")
@@ -229,7 +235,7 @@ class Rod:
         n = int(n_edges)
         h = float(length) / n
         sm = (np.arange(n) + 0.5) * h
-        B, C, EA = (v(sm) if callable(v) else v for v in (B, C, EA))
+        B, C, EA, B2 = (v(sm) if callable(v) else v for v in (B, C, EA, B2))
         if nodes is None:
             phi = 2.0 * np.pi * np.arange(n) / n
             rc = h / (2.0 * np.sin(np.pi / n))
@@ -240,8 +246,10 @@ class Rod:
                 raise ValueError(f"nodes of a closed rod must have shape ({n}, 3), got {x.shape}")
         x = _check_nodes(np.vstack([x, x[:1]]))[:-1].copy()
         Bv = _per_edge("B", B, n)
+        B2v = None if B2 is None else _per_edge("B2", B2, n)
         Cv = _per_edge("C", C, n)
-        EAv = default_stretching(Bv, radius) if EA is None else _per_edge("EA", EA, n)
+        Bmean = Bv if B2v is None else np.sqrt(Bv * B2v)
+        EAv = default_stretching(Bmean, radius) if EA is None else _per_edge("EA", EA, n)
         if not (np.isfinite(radius) and radius > 0):
             raise ValueError(f"radius must be positive, got {radius!r}")
         xe = np.vstack([x, x[:1]])
@@ -252,11 +260,14 @@ class Rod:
         ref = _closed_ref_twists(t, a, np.zeros(n))
         per_vertex = 2.0 * np.pi * float(twist) / n
         theta = np.concatenate([[0.0], np.cumsum(per_vertex - ref[1:])])  # m_i = per_vertex
+        closure = 2.0 * np.pi * float(twist) - float(np.sum(ref))
+        if B2v is not None:
+            _check_half_turn_closure(closure, float(twist), float(np.sum(ref)))
         return cls(
             nodes=x, theta=theta, B=Bv, C=Cv, EA=EAv,
             rest_lengths=np.full(n, h), rest_kappa=np.zeros((n, 4)), rest_twist=np.zeros(n),
             ref_tangents=t, ref_directors=a, ref_twist=ref, radius=float(radius),
-            closed=True, closure=2.0 * np.pi * float(twist) - float(np.sum(ref)),
+            closed=True, closure=closure, B2=B2v,
         )
 
     def set_rest_from(self, rest: Rod) -> None:
@@ -448,6 +459,24 @@ class Rod:
         """Rest arclength of the edge midpoints (N,)."""
         s = self.arclength_nodes()
         return 0.5 * (s[:-1] + s[1:])
+
+
+#: how far (rad) the closure Φ of an anisotropic ring may be from a multiple of π (round-off
+#: of the reference holonomy Σ m_ref)
+HALF_TURN_ATOL = 1e-9
+
+
+def _check_half_turn_closure(closure: float, twist: float, holonomy: float) -> None:
+    """ValueError unless Φ = ``closure`` is a multiple of π: the frame of an anisotropic ring
+    closes on itself (whole turns) or on its half-turn image (d1 → −d1, the section's
+    symmetry); any other Φ gives edge 0 two different sections (docs/physics.md §9)."""
+    k = round(closure / np.pi)
+    if abs(closure - k * np.pi) > HALF_TURN_ATOL:
+        nearest = (k * np.pi + holonomy) / (2.0 * np.pi)
+        raise ValueError(
+            f"twist = {twist!r} turns: an anisotropic ring (B2 given) closes its material "
+            f"frame only up to a half turn, so 2π·twist − Σ m_ref = {closure!r} rad must be a "
+            f"multiple of π (nearest admissible twist {nearest!r} turns)")
 
 
 def _closed_ref_twists(t: np.ndarray, a: np.ndarray, old: np.ndarray) -> np.ndarray:

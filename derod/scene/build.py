@@ -68,7 +68,7 @@ def build(data: Mapping[str, Any], source: str, checker: Checker) -> Scene:
     has_lancret = "lancret" in data
     rod = _rod(data, checker, has_lancret)
     if rod["closed"]:
-        _refuse_for_closed(data, checker, has_lancret)
+        _refuse_for_closed(data, checker, has_lancret, rod)
     lancret = _lancret(data, checker, rod) if has_lancret and not rod["closed"] else None
     boundary = _boundary(data, checker, has_lancret, rod.get("edges"))
     if boundary is not None or rod["closed"]:
@@ -286,11 +286,14 @@ def _shape(rod: Mapping, checker: Checker, edges: int | None, out: dict[str, Any
             out["raw"]["shape"] = str(path)
 
 
-def _refuse_for_closed(data: Mapping[str, Any], checker: Checker, has_lancret: bool) -> None:
+def _refuse_for_closed(data: Mapping[str, Any], checker: Checker, has_lancret: bool,
+                       spec: Mapping[str, Any]) -> None:
     """A closed rod has no ends: [lancret] and every boundary key are refused; so are, for
-    now, [load] (a free ring under a net load has no equilibrium), rod.director (the ring's
-    start frame has d1 along the plane normal) and rod.bending1/bending2 (anisotropic rings
-    are not validated; the kernels take B2)."""
+    now, [load] (a free ring under a net load has no equilibrium) and rod.director (the
+    ring's start frame has d1 along the plane normal). An anisotropic ring
+    (rod.bending1/bending2) starts from the regular polygon (no rod.shape) with a link of
+    whole or half turns: its material frame closes up to the section's half-turn symmetry
+    only (docs/physics.md §9, "Anisotropic rings")."""
     if has_lancret:
         checker.add("[lancret] conflicts with rod.closed = true (the Lancret closed form is an "
                     "open helix clamped at its ends): remove one of them")
@@ -302,10 +305,19 @@ def _refuse_for_closed(data: Mapping[str, Any], checker: Checker, has_lancret: b
         checker.add("[load] conflicts with rod.closed = true (a free ring under a distributed "
                     "load is not supported): remove one of them")
     rod = table(data, "rod") or {}
-    for key in ("director", "bending1", "bending2"):
-        if key in rod:
-            checker.add(f"rod.{key} = {show(rod[key])} conflicts with rod.closed = true (closed "
-                        "rods are isotropic, with d1 along the normal of the start's plane)")
+    if "director" in rod:
+        checker.add(f"rod.director = {show(rod['director'])} conflicts with rod.closed = true "
+                    "(a ring's start frame has d1 along the normal of the start's plane)")
+    if "bending1" in rod or "bending2" in rod:
+        if "shape" in rod:
+            checker.add(f"rod.shape = {show(rod['shape'])} conflicts with rod.bending1/bending2 "
+                        "on a closed rod (an anisotropic ring starts from the regular polygon)")
+        twist = spec.get("twist")
+        if twist is not None and abs(2.0 * twist - round(2.0 * twist)) > 1e-12:
+            checker.add(f"rod.twist = {show(twist)}: an anisotropic ring (rod.bending1/"
+                        "bending2) closes its material frame only up to a half turn, so its "
+                        "link must be a multiple of 0.5 turns (nearest "
+                        f"{num(round(2.0 * twist) / 2.0)})")
 
 
 def _lancret(data: Mapping[str, Any], checker: Checker, rod: dict[str, Any]

@@ -66,7 +66,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
                        "rod.bending1 and rod.bending2 are given instead"),
         "bending1": Key("B1(s), the stiffness against the curvature k1 (bending about d1)", None,
                         "profile, > 0 (at every sample); with rod.bending2 for an anisotropic "
-                        "section, instead of rod.bending; not with [lancret] (docs/physics.md §3)"),
+                        "section, instead of rod.bending; not with [lancret] (docs/physics.md §3); "
+                        "on a closed rod: d1 along the plane normal, so B1 resists the ring's "
+                        "own (in-plane) curvature; rod.twist a multiple of 0.5, no rod.shape"),
         "bending2": Key("B2(s), the stiffness against the curvature k2 (bending about d2)", None,
                         "as bending1: a force along d1 bends the rod about d2, against B2"),
         "twisting": Key("C(s), the twisting stiffness", MISSING,
@@ -102,7 +104,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
                       "[boundary]"),
         "twist": Key("the link of a closed rod", 0.0,
                      "turns, finite; closed rods only: the material frame closes up to a "
-                     "rotation 2π·twist (docs/physics.md §9)"),
+                     "rotation 2π·twist (docs/physics.md §9); a multiple of 0.5 for an "
+                     "anisotropic ring"),
     },
     "lancret": {
         "M3": Key("the torsional moment", MISSING, "!= 0"),

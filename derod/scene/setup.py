@@ -110,12 +110,19 @@ def _setup_closed(scene: Scene) -> Setup:
     sm = midpoints(spec.length, spec.edges)
     B = np.array(spec.bending) if spec.bending_fn is None else np.asarray(spec.bending_fn(sm))
     C = np.array(spec.twisting) if spec.twisting_fn is None else np.asarray(spec.twisting_fn(sm))
+    B2 = None
+    if spec.bending2 is not None:
+        B2 = (np.array(spec.bending2) if spec.bending2_fn is None
+              else np.asarray(spec.bending2_fn(sm)))
     EA = np.array(spec.stretching)
-    if np.allclose(EA, 4.0 * np.asarray(spec.bending) / spec.radius**2, rtol=1e-14, atol=0.0):
-        EA = 4.0 * B / spec.radius**2
+    bmean = (np.asarray(spec.bending) if spec.bending2 is None
+             else np.sqrt(np.asarray(spec.bending) * np.asarray(spec.bending2)))
+    if np.allclose(EA, 4.0 * bmean / spec.radius**2, rtol=1e-14, atol=0.0):
+        # the derived default follows the resampled B (√(B1 B2) for an anisotropic section)
+        EA = 4.0 * (B if B2 is None else np.sqrt(B * B2)) / spec.radius**2
     nodes = None if spec.shape is None else np.array(spec.shape)
     rod = Rod.ring(spec.length, spec.edges, B, C, EA, twist=spec.twist, radius=spec.radius,
-                   nodes=nodes)
+                   nodes=nodes, B2=B2)
     if nodes is not None and spec.rest == "initial":
         # the initial polygon without twist is stress free (rod.twist = 0 is the rest state)
         rod.set_rest_from(Rod.ring(spec.length, spec.edges, B, C, EA, twist=0.0,
