@@ -443,4 +443,7 @@ def checks() -> list[Check]:
         "P L²/B = 1, |tip − exact|",
         "solve_bvp of the extensible elastica", lambda: 0.0, api_cantilever_error,
         (100, 200, 400)))
+    import ring_checks  # (it imports Check from here)
+
+    out.extend(ring_checks.checks(Check))
     return out
