@@ -245,3 +245,18 @@ def test_an_anisotropic_ring_scene_relaxes_to_a_stable_half_twisted_ring(tmp_pat
     assert c["link_turns"] == pytest.approx(0.5, abs=1e-10)
     assert c["twist_turns"] + c["writhe"] == pytest.approx(0.5, abs=1e-10)
     assert c["writhe"] > 1e-2  # non-planar
+
+
+def test_an_anisotropic_ring_scene_through_a_stability_sweep(tmp_path):
+    """`derod stability --sweep` rebuilds the scene from its raw keys (rod.shape "straight"
+    among them, which is the polygon, not a file): accepted, and the uniform twist is not
+    counted as a zero mode."""
+    import json
+
+    (tmp_path / "s.toml").write_text(RING.format(twist=1.0))
+    out = tmp_path / "out"
+    assert main(["stability", str(tmp_path / "s.toml"), "--sweep", "rod.length=6.0:6.5:2",
+                 "--out", str(out), "--quiet", "--modes", "2"]) == 0
+    rep = json.loads((out / "stability.json").read_text())
+    assert all(rep["sweep"]["converged"])
+    assert all(n == 6 for n in rep["sweep"]["nullity"]), rep["sweep"]

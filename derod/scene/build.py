@@ -309,7 +309,7 @@ def _refuse_for_closed(data: Mapping[str, Any], checker: Checker, has_lancret: b
         checker.add(f"rod.director = {show(rod['director'])} conflicts with rod.closed = true "
                     "(a ring's start frame has d1 along the normal of the start's plane)")
     if "bending1" in rod or "bending2" in rod:
-        if "shape" in rod:
+        if spec.get("shape") is not None:  # a file of nodes ("straight": the polygon)
             checker.add(f"rod.shape = {show(rod['shape'])} conflicts with rod.bending1/bending2 "
                         "on a closed rod (an anisotropic ring starts from the regular polygon)")
         twist = spec.get("twist")
