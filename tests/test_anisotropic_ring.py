@@ -59,11 +59,12 @@ def test_continuum_threshold_reduces_to_michell_and_is_the_mode_2_closed_form():
 
 
 # ----------------------------------------------------------------------------- derod
-@pytest.mark.parametrize("B1, B2, C", [(1.0, 3.0, 1.0), (1.0, 2.0, 0.7)])
+@pytest.mark.parametrize("B1, B2, C", [(1.0, 3.0, 1.0), (1.0, 2.0, 0.7), (1.0, 1.0, 1.0)])
 def test_anisotropic_ring_threshold_converges_at_second_order(B1, B2, C):
-    """The zero of the lowest eigenvalue of derod's relaxed ring (on the complement of its 6
-    rigid zero modes) at N, 2N, 4N: errors against the continuum threshold fall by ≥ 2^1.8
-    per doubling, and the Richardson limit is within a tenth of the finest error."""
+    """The zero of the lowest eigenvalue of derod's relaxed ring (on the complement of its
+    zero modes) at N, 2N, 4N: errors against the continuum threshold fall by ≥ 2^1.8 per
+    doubling, and the Richardson limit is within a tenth of the finest error. B2 = B1 given
+    as an array (the anisotropic path): Michell's √3 B/C of the rest-twisted ring."""
     tc = continuum_threshold(B1, B2, C)
     roots = np.array([derod_threshold(n, B1, B2, C, tc) for n in (32, 64, 128)])
     err = roots - tc
