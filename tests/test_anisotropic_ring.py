@@ -261,3 +261,31 @@ def test_an_anisotropic_ring_scene_through_a_stability_sweep(tmp_path):
     rep = json.loads((out / "stability.json").read_text())
     assert all(rep["sweep"]["converged"])
     assert all(n == 6 for n in rep["sweep"]["nullity"]), rep["sweep"]
+
+
+def test_the_slide_of_a_non_circular_uniform_ring_is_a_zero_mode():
+    """The relaxed anisotropic ring of link 1 is not a circle, so sliding its material along
+    the curve is a seventh continuum symmetry: derod counts it ("slide"), and the 7 modes lie
+    in the 7-dimensional near-null space of the dense Hessian (numpy eigh). A ring whose
+    stiffness differs on one edge has no such symmetry."""
+    from derod.analysis.spectrum import spectrum
+
+    rod = Rod.ring(L, 40, 1.0, 1.0, EA, twist=1.0, B2=3.0)
+    res = relax(rod, Boundary())
+    assert res.success
+    sp = spectrum(res.rod, Boundary(), k=2, mass_weighted=False, warn=False)
+    assert sp.nullity == 7 and sp.symmetries[-1] == "slide" and not sp.singular
+    r = res.rod.copy()
+    r.refresh_frames()
+    H = dense_from_band(RodEnergy(r, Boundary()).evaluate(r.q, 2).hband.copy())
+    w, V = np.linalg.eigh(H)
+    assert np.sum(np.abs(w) < 1e-6) == 7 and np.sort(np.abs(w))[7] > 1e-2
+    null = V[:, np.abs(w) < 1e-6]
+    Z = sp.zero_modes
+    assert np.linalg.norm(Z - null @ (null.T @ Z)) < 1e-6 * np.linalg.norm(Z)
+    bumped = res.rod.copy()
+    bumped.B = bumped.B.copy()
+    bumped.B[3] *= 1.01
+    from derod.analysis.symmetry import uniform_ring
+
+    assert uniform_ring(res.rod) and not uniform_ring(bumped)

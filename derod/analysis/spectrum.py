@@ -184,7 +184,8 @@ class Index:
 def morse_index(rod: Rod, boundary: Boundary, mass_weighted: bool = True,
                 density: float = 1.0, rot_inertia: float | None = None) -> Index:
     """The Morse index, nullity and symmetries at ``rod`` without eigenpairs: O(N) (a few
-    banded LDLᵀ inertia counts and products with at most 7 symmetry generators)."""
+    banded LDLᵀ inertia counts and products with at most 7 symmetry generators; one banded LU
+    more for the slide of a uniform ring, :mod:`derod.analysis.symmetry`)."""
     hb, _, free = free_hessian(rod, boundary)
     if rot_inertia is None:
         rot_inertia = 0.5 * density * rod.radius**2

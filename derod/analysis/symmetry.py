@@ -11,7 +11,11 @@ candidates are built from the actual state (``generators``):
   the spin of the material frame about the tangent that the time-parallel-transported
   reference frame does not carry (the same rule as the moving clamps of
   :mod:`derod.analysis.continuation`);
-* 1 uniform twist: δθ^j = 1.
+* 1 uniform twist: δθ^j = 1;
+* for a uniform closed ring (every per-edge and per-vertex parameter the same), the slide of
+  the material along the curve, a symmetry of the continuum ring that the discrete ring keeps
+  only approximately (:func:`slide_mode`): recognised when the chord of the discrete slide,
+  refined by one inverse iteration, is a null vector within the same test.
 
 A combination is *admissible* when it vanishes on every fixed unknown (the boundary conditions
 hold it), and a *symmetry* when, in addition, H v ≈ 0 relative to the elastic eigenvalue scale
@@ -115,9 +119,74 @@ def find_symmetries(rod: Rod, A, free, w: np.ndarray, scale: float) -> Symmetrie
         return Symmetries(np.zeros((n_free, 0)), (), 0.0, scale)
     Z = Q @ vr[keep].T
     Z, _ = np.linalg.qr(Z)
+    names = _names(Gf / w[:, None], Z, rod)
+    slide = slide_mode(rod, A, free, w, Z, scale) if not fixed.shape[0] else None
+    if slide is not None:
+        Z = np.column_stack([Z, slide])
+        names = names + ("slide",)
     AZ = np.column_stack([A.matvec(Z[:, j]) for j in range(Z.shape[1])])
     resid = float(np.linalg.norm(AZ, 2))
-    return Symmetries(Z, _names(Gf / w[:, None], Z, rod), resid, scale)
+    return Symmetries(Z, names, resid, scale)
+
+
+#: the slide chord must point along its refinement to within this (1 − cos)
+SLIDE_ALIGN_TOL = 1e-3
+
+
+def uniform_ring(rod: Rod) -> bool:
+    """A closed rod whose stiffness, rest lengths and rest strains are the same at every edge
+    and vertex: its continuum limit is invariant under sliding the material along itself."""
+    if not rod.closed:
+        return False
+    per_edge = [rod.B, rod.C, rod.EA, rod.rest_lengths] + ([] if rod.B2 is None else [rod.B2])
+    return (all(float(np.ptp(a)) == 0.0 for a in per_edge)
+            and float(np.ptp(rod.rest_twist)) == 0.0
+            and bool(np.all(np.ptp(rod.rest_kappa, axis=0) == 0.0)))
+
+
+def slide_chord(rod: Rod) -> np.ndarray:
+    """(n_dofs,) the central chord of the discrete slide by one edge: δx_i = (x_{i+1} −
+    x_{i−1})/2, δθ^j = (m_j + m_{j+1})/2 (edge j takes its neighbours' frames; the twists
+    m measure them against the transported frame), in the folded layout."""
+    from derod.kernels.layout import pack_q
+
+    x = rod.nodes
+    _, m, _ = rod.strains()
+    return pack_q(0.5 * (np.roll(x, -1, axis=0) - np.roll(x, 1, axis=0)),
+                  0.5 * (m + np.roll(m, -1)), closed=True)
+
+
+def slide_mode(rod: Rod, A, free, w: np.ndarray, Z: np.ndarray, scale: float
+               ) -> np.ndarray | None:
+    """The slide of a uniform ring as a unit vector in the scaled unknowns, orthogonal to
+    ``Z``, when it is a null vector of ``A`` within the symmetry test; None otherwise (not a
+    uniform ring, the slide is a rigid motion as on a circle, or no near-null vector lies along
+    it). One inverse iteration with A + σI (σ = the test's bound) removes the chord's O(h²)
+    error, which the stiff modes of A amplify; the chord must already point along the result
+    (1 − cos ≤ SLIDE_ALIGN_TOL), so the refinement cannot turn it into another mode."""
+    if not uniform_ring(rod):
+        return None
+    y0 = free.values(slide_chord(rod)[:, None])[:, 0] / w
+    size = float(np.linalg.norm(y0))
+    y0 = y0 - Z @ (Z.T @ y0)
+    if size == 0.0 or np.linalg.norm(y0) <= 1e-6 * size:
+        return None
+    y0 /= np.linalg.norm(y0)
+    bound = max(SYMMETRY_RTOL * scale, 10.0 * roundoff_eigenvalue(A.band))
+    solve = A.factor(-bound)
+    if solve is None:
+        return None
+    y = solve(y0)
+    y = y - Z @ (Z.T @ y)
+    ny = float(np.linalg.norm(y))
+    if not np.isfinite(ny) or ny == 0.0:
+        return None
+    y /= ny
+    if 1.0 - abs(float(y @ y0)) > SLIDE_ALIGN_TOL:
+        return None
+    if np.linalg.norm(A.matvec(y)) > bound:
+        return None
+    return y
 
 
 def roundoff_eigenvalue(A: np.ndarray) -> float:
