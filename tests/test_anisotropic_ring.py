@@ -250,8 +250,9 @@ def test_an_anisotropic_ring_scene_relaxes_to_a_stable_half_twisted_ring(tmp_pat
 
 def test_an_anisotropic_ring_scene_through_a_stability_sweep(tmp_path):
     """`derod stability --sweep` rebuilds the scene from its raw keys (rod.shape "straight"
-    among them, which is the polygon, not a file): accepted, and the uniform twist is not
-    counted as a zero mode."""
+    among them, which is the polygon, not a file): accepted; the relaxed ring of link 1 is
+    not a circle, so its zero modes are the six rigid motions and the slide, not the uniform
+    twist."""
     import json
 
     (tmp_path / "s.toml").write_text(RING.format(twist=1.0))
@@ -260,7 +261,7 @@ def test_an_anisotropic_ring_scene_through_a_stability_sweep(tmp_path):
                  "--out", str(out), "--quiet", "--modes", "2"]) == 0
     rep = json.loads((out / "stability.json").read_text())
     assert all(rep["sweep"]["converged"])
-    assert all(n == 6 for n in rep["sweep"]["nullity"]), rep["sweep"]
+    assert all(n == 7 for n in rep["sweep"]["nullity"]), rep["sweep"]
 
 
 def test_the_slide_of_a_non_circular_uniform_ring_is_a_zero_mode():
