@@ -116,15 +116,41 @@ def test_bar_moves_in_a_terminal(tmp_path):
     assert "| ," not in out
 
 
-@pytest.mark.slow  # compiles every kernel into an empty cache: one to three minutes
+_CACHE_DIR_OF_ASSEMBLE = """
+from derod.kernels.assemble import assemble
+print(assemble._cache._cache_path)  # numba's own placement of it under NUMBA_CACHE_DIR
+"""
+
+
+def _cache_without_the_assembly_kernel(cache: Path) -> None:
+    """A Numba cache (for NUMBA_CACHE_DIR = ``cache``) holding every kernel of the warm default
+    cache but the assembly kernel (whose entry tells a first run: derod.cli.progress
+    .kernels_cached): a first run that compiles one kernel, not all of them (minutes on a
+    loaded machine). With no warm default cache it is empty: everything compiles."""
+    from derod.kernels.assemble import assemble
+
+    target = Path(subprocess.run([sys.executable, "-c", _CACHE_DIR_OF_ASSEMBLE], check=True,
+                                 capture_output=True, text=True,
+                                 env={**os.environ, "NUMBA_CACHE_DIR": str(cache)}
+                                 ).stdout.strip())
+    target.mkdir(parents=True, exist_ok=True)
+    warm = Path(assemble._cache._cache_path)  # the default (warm) cache of this process
+    for f in warm.glob("*.nb[ic]") if warm.is_dir() else ():
+        if not f.name.startswith("assemble.assemble-"):
+            (target / f.name).write_bytes(f.read_bytes())
+
+
+@pytest.mark.slow  # compiles the assembly kernel into a cache that lacks it
 def test_first_run_notice_and_solver_time_without_compilation(tmp_path):
-    """An empty Numba cache (a first run), in a terminal: the compile notice, then a progress
-    bar that moves (distinct percentages, from 0 %), and the solver time in report.json is the
-    solve's (the compilation, a minute or more, is not in it)."""
+    """A first run (the assembly kernel not in the Numba cache), in a terminal: the compile
+    notice, then a progress bar that moves (distinct percentages, from 0 %), and the solver
+    time in report.json is the solve's (the compilation is not in it)."""
+    cache = tmp_path / "cache"
+    _cache_without_the_assembly_kernel(cache)
     t0 = time.perf_counter()
     status, out = _run_in_pty([*DEROD, "relax", "--edges", "100", "--out", "o",
                                "--no-meshes"], tmp_path,
-                              env={"NUMBA_CACHE_DIR": str(tmp_path / "cache")})
+                              env={"NUMBA_CACHE_DIR": str(cache)})
     total = time.perf_counter() - t0
     assert status == 0, out
     assert COMPILE_NOTICE in out
