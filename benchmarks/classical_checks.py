@@ -55,7 +55,8 @@ def table(results) -> str:
     for check, ref, edges, errors, order, _ in results:
         # a reference of 0: the measure is itself a distance to the exact solution
         ref_text = check.reference_text + ("" if ref == 0.0 else f": {ref:.10g}")
-        value = "—" if ref == 0.0 else f"{ref + errors[-1]:.10g}"
+        # 8 digits: the 9th moves with round-off (fastmath, parallel assembly)
+        value = "—" if ref == 0.0 else f"{ref + errors[-1]:.8g}"
         name, ref_text = (t.replace("|", "\\|") for t in (check.name, ref_text))  # in a cell
         lines.append(f"| {name} | {ref_text} | {value} | "
                      f"{errors[-1]:.2e} | {edges[-1]} | {order:.2f} |\n")
