@@ -290,3 +290,16 @@ def test_the_slide_of_a_non_circular_uniform_ring_is_a_zero_mode():
     from derod.analysis.symmetry import uniform_ring
 
     assert uniform_ring(res.rod) and not uniform_ring(bumped)
+
+
+def test_a_twist_sweep_of_an_anisotropic_ring_is_refused_up_front(tmp_path, capsys):
+    """Its link takes whole and half turns only: a crossing cannot be located between samples
+    (the refinement tried 1.500015 turns and the run exited 2 midway); now refused at once,
+    one line naming rod.twist and the way out, nothing written."""
+    (tmp_path / "s.toml").write_text(RING.format(twist=1.0))
+    out = tmp_path / "out"
+    assert main(["stability", str(tmp_path / "s.toml"), "--sweep", "rod.twist=0.5:2.5:5",
+                 "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "rod.twist" in err and "half turns" in err, err
+    assert not (out / "stability.json").exists()

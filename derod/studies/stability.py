@@ -26,6 +26,7 @@ from derod.analysis.continuation import Continuation
 from derod.analysis.critical import locate_crossings, sweep
 from derod.analysis.equilibrium import Equilibrium
 from derod.analysis.spectrum import Spectrum
+from derod.errors import DerodError
 from derod.model.rod import Rod
 from derod.scene.family import scene_family
 from derod.scene.setup import Setup
@@ -136,6 +137,13 @@ def stability_sweep(scene: Scene, param: str, values: Sequence[float], k: int = 
     called with every sample; ``check``: with every point of the continuations (e.g. to stop
     on a signal). ``helix``: the scene's closed form if integrated already."""
     values = [float(v) for v in values]
+    rod = scene.rod
+    if param == "rod.twist" and rod.closed and rod.bending2 is not None:
+        raise DerodError(
+            f"--sweep rod.twist on an anisotropic ring ({scene.name}): its link takes only "
+            "whole and half turns (docs/physics.md §9), so a change of the Morse index cannot "
+            "be located between samples; run `derod stability` at each admissible value "
+            "(--set rod.twist=1.5) or sweep them with `derod sweep`")
     if on_helix(scene):
         def each(p) -> None:  # a sample (p), or a crossing located (None)
             if callback is not None and p is not None:
