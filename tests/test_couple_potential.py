@@ -239,3 +239,38 @@ def test_bent_end_energy_gradient_and_hessian_taylor_slopes(refreshed):
         r1.append(abs(Eh - E0 - h * g0 @ v))
         r2.append(abs(Eh - E0 - h * g0 @ v - 0.5 * h * h * v @ H @ v))
     assert _slope(r1) > 1.9 and _slope(r2) > 2.9, (r1, r2)
+
+
+def test_the_clamp_of_an_obliquely_loaded_cantilever_takes_the_couples_moment():
+    """Under an end couple alone the rod's total moment balances: the clamp's reaction moment
+    is −m, m = |M⊥| (p1 t × v − p2 t × u)/(p1² + p2²) (the azimuth φ = atan2(p2, p1) of t in
+    the plane (u, v) normal to ê, turned by ω: δp = ω·(t × ·)) plus the axial part's
+    (M·t₀)(t₀ + t)/(1 + t₀·t). The oblique couple turns the end by 48°, where the bisector
+    differs from t₀ and from t."""
+    from derod.energy.rod_energy import end_reactions
+    from derod.scene.load import scene_from_dict
+    from derod.scene.setup import setup
+    from derod.solvers.relax import relax
+
+    M = np.array([0.6, -0.4, 1.2])
+    data = {"rod": {"length": 1.0, "edges": 25, "bending": 1.0, "twisting": 1.0,
+                    "shape": "straight", "rest": "straight"},
+            "boundary": {"start": "clamp", "end": "free", "end_couple": M.tolist()},
+            "start": {"perturbation": 0.02, "seed": 1}}
+    su = setup(scene_from_dict(data))
+    res = relax(su.start, su.boundary, "newton", tol=1e-11, max_iter=200)
+    assert res.success, res.message
+    rod = res.rod
+    t0 = np.array(rod.meta["couple_tangents"]["end"])
+    t = rod.tangents()[-1]
+    assert np.degrees(np.arccos(t @ t0)) > 40.0
+    axial = M @ t0
+    e_hat = _unit(M - axial * t0)
+    u = _unit(t0 - (t0 @ e_hat) * e_hat)
+    v = np.cross(e_hat, u)
+    p1, p2 = t @ u, t @ v
+    m = (np.linalg.norm(M - axial * t0) * (p1 * np.cross(t, v) - p2 * np.cross(t, u))
+         / (p1 * p1 + p2 * p2) + axial * (t0 + t) / (1.0 + t0 @ t))
+    r = end_reactions(rod, su.boundary)
+    assert np.max(np.abs(r["start_moment"] + m)) < 1e-10, (r["start_moment"], -m)
+    assert np.max(np.abs(r["start_force"])) < 1e-10
