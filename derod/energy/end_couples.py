@@ -1,4 +1,4 @@
-"""Conservative end couples on non-clamped ends (docs/physics.md §7).
+"""Conservative end couples on non-clamped ends (docs/physics.md §4, End loads).
 
 :class:`EndCouple` is the potential of one couple; :class:`EndCouples` the term that adds
 them (their bending part couples the two nodes of the end edge, inside the band).
