@@ -10,6 +10,7 @@ from derod.analysis.branch_parameter import LoadParameter
 from derod.analysis.continuation import continue_branch
 from derod.analysis.writhe import held_link
 from derod.energy.contact import build, contact_summary, enable_contact
+from derod.energy.free_dofs import free_dofs
 from derod.model.boundary import Boundary
 from derod.model.rod import Rod
 
@@ -45,25 +46,25 @@ def _setup(contact: bool):
     rod = _crossing_rod(contact)
     boundary = Boundary.clamped()
     loaded = LoadParameter(rod, boundary, "end_displacement", direction=(0.0, 0.0, -1.0))
-    lo, hi = boundary.free_range(rod.n_edges, rod.closed)
-    tau = np.zeros(hi - lo + 1)
+    free = free_dofs(boundary, rod.n_edges, rod.closed)
+    tau = np.zeros(free.size + 1)
     tau[-1] = 1.0  # the predictor moves the end clamp only: down by ds
-    return rod, boundary, loaded, lo, hi, tau
+    return rod, boundary, loaded, free, tau
 
 
 def test_the_uncapped_predictor_would_pass_the_end_through_strand_a():
-    rod, _, loaded, lo, hi, tau = _setup(contact=False)
+    rod, _, loaded, free, tau = _setup(contact=False)
     ds = 4.0 * A
     assert rod.nodes[-1, 2] > 0
-    pred = _moved(rod, lo, hi, ds * tau[:-1], ds, loaded)
+    pred = _moved(rod, free, ds * tau[:-1], ds, loaded)
     assert _end_edge_below_strand_a(pred)
     assert guarded_fraction(None, rod, pred.q) == 1.0
 
 
 def test_with_contact_the_guard_caps_the_predictor_before_contact():
-    rod, _, loaded, lo, hi, tau = _setup(contact=True)
+    rod, _, loaded, free, tau = _setup(contact=True)
     ds = 4.0 * A
-    pred = _moved(rod, lo, hi, ds * tau[:-1], ds, loaded)
+    pred = _moved(rod, free, ds * tau[:-1], ds, loaded)
     cap = guarded_fraction(build(rod, None), rod, pred.q)
     # straight down from gap 0.5 a: contact at a drop of 0.5 a, i.e. τ = 0.125 of the step
     assert 0.0 < cap < 0.5 * A / ds
@@ -74,7 +75,7 @@ def test_a_continuation_pushing_the_end_into_strand_a_never_passes_through():
     way. At every accepted point the link of the rod closed far along its end tangents
     (Tw + Wr, which a passage changes by ±2) is the start's within 0.05, and min_gap ≥ −0.02.
     (Before ∂g/∂λ carried the contact coupling, this branch stopped at first contact.)"""
-    rod, boundary, _, _, _, _ = _setup(contact=True)
+    rod, boundary, _, _, _ = _setup(contact=True)
     lk0 = held_link(rod)["link_turns"]
     c = continue_branch(rod, boundary, "end_displacement", 0.0, 3.5 * A, ds=4.0 * A,
                         direction=(0.0, 0.0, -1.0), locate=False, switch=False,

@@ -15,7 +15,7 @@ import scipy.linalg as sla
 from derod.analysis.branch_parameter import FamilyParameter
 from derod.energy.contact import ContactTerm
 from derod.energy.contact import build as build_contact
-from derod.energy.free_dofs import free_dofs
+from derod.energy.free_dofs import FreeDofs, free_dofs
 from derod.energy.linalg import Hessian
 from derod.energy.rod_energy import RodEnergy
 from derod.energy.term import Coupling
@@ -24,28 +24,29 @@ from derod.model.rod import Rod
 
 
 def branch_state(rod: Rod, lam: float, loaded, pins: np.ndarray, dg: np.ndarray | None = None):
-    """(g, H, ∂g/∂λ, lo, hi) on the free unknowns at (rod, λ); the unknowns ``pins`` (indices
-    into the free range: the phase condition) are held, their rows and columns replaced by
+    """(g, H, ∂g/∂λ, free) on the free unknowns ``free`` (a
+    :class:`~derod.energy.free_dofs.FreeDofs`) at (rod, λ); the unknowns ``pins`` (indices
+    among the free ones: the phase condition) are held, their rows and columns replaced by
     the identity and their entries of g and ∂g/∂λ set to 0. ``dg``: a ∂g/∂λ to use instead
     (a family's difference quotient, frozen inside one corrector)."""
     rod.refresh_frames()
     boundary = loaded.boundary(lam)
-    lo, hi = boundary.free_range(rod.n_edges, rod.closed)
+    free = free_dofs(boundary, rod.n_edges, rod.closed)
     ev = RodEnergy(rod, boundary).evaluate(rod.q, 2)
-    H = free_dofs(boundary, rod.n_edges, rod.closed).hessian(ev.hband, ev.coupling)
+    H = free.hessian(ev.hband, ev.coupling)
     if dg is not None:
-        b = dg if dg.size else np.zeros(hi - lo)
+        b = dg if dg.size else np.zeros(free.size)
     elif isinstance(loaded, FamilyParameter):
-        b = loaded.dg_dlam(rod, ev.hband, lo, hi, lam, ev.grad[lo:hi])
+        b = loaded.dg_dlam(rod, ev.hband, free, lam)
     else:
-        b = loaded.dg_dlam(rod, ev.hband, lo, hi, ev.coupling)
-    g = ev.grad[lo:hi].copy()
+        b = loaded.dg_dlam(rod, ev.hband, free, ev.coupling)
+    g = free.take(ev.grad).copy()
     if pins.size:
         H = _pin_band(H, pins)
         g[pins] = 0.0
         b = np.array(b)
         b[pins] = 0.0
-    return g, H, b, lo, hi
+    return g, H, b, free
 
 
 def _pin_band(H: Hessian, pins: np.ndarray) -> Hessian:
@@ -84,12 +85,10 @@ def guarded_fraction(term: ContactTerm | None, rod: Rod, q_to: np.ndarray) -> fl
     return float(term.max_step_fraction(rod, rod.q, np.asarray(q_to, dtype=float) - rod.q))
 
 
-def _moved(rod: Rod, lo: int, hi: int, dq: np.ndarray, lam: float, loaded) -> Rod:
-    """A copy of ``rod`` with dq added to its free unknowns [lo, hi) and the load at λ."""
+def _moved(rod: Rod, free: FreeDofs, dq: np.ndarray, lam: float, loaded) -> Rod:
+    """A copy of ``rod`` with dq (n_free,) added to its free unknowns and the load at λ."""
     r = rod.copy()
-    q = r.q
-    q[lo:hi] += dq
-    r.set_q(q)
+    r.set_q(free.step(r.q, dq))
     loaded.apply(r, lam)
     return r
 
@@ -125,8 +124,8 @@ def corrector(rod: Rod, lam: float, tau: np.ndarray, ds: float, loaded, tol_at,
         contact = build_contact(rod, None)
         if contact is not None:
             # the predictor may not pass the rod through itself: shorten it to the guard's τ
-            lo, hi = loaded.boundary(lam).free_range(rod.n_edges, rod.closed)
-            cap = guarded_fraction(contact, rod, _moved(rod, lo, hi, step[:-1],
+            free = free_dofs(loaded.boundary(lam), rod.n_edges, rod.closed)
+            cap = guarded_fraction(contact, rod, _moved(rod, free, step[:-1],
                                                         lam + step[-1], loaded).q)
             if cap <= 0.0:
                 return None
@@ -135,8 +134,9 @@ def corrector(rod: Rod, lam: float, tau: np.ndarray, ds: float, loaded, tol_at,
         got = _newton_corrector(rod, lam, tau, step, loaded, tol_at, pins, max_iter)
         if got is None:
             return None
-        lo, hi = loaded.boundary(lam).free_range(rod.n_edges, rod.closed)
-        move = np.concatenate([got[0].q[lo:hi] - rod.q[lo:hi], [got[1] - lam]]) - step
+        free = free_dofs(loaded.boundary(lam), rod.n_edges, rod.closed)
+        move = np.concatenate([free.values(got[0].q) - free.values(rod.q),
+                               [got[1] - lam]]) - step
         return got if float(np.linalg.norm(move)) <= max_move * abs(ds) else None
     except (DerodError, ValueError, FloatingPointError, np.linalg.LinAlgError):
         return None
@@ -147,14 +147,12 @@ def _newton_corrector(rod: Rod, lam: float, tau: np.ndarray, step: np.ndarray, l
     """The corrector from the predictor (q, λ) + ``step`` on the hyperplane through it normal
     to τ."""
     r = rod.copy()
-    lo, hi = loaded.boundary(lam).free_range(r.n_edges, r.closed)
+    free = free_dofs(loaded.boundary(lam), r.n_edges, r.closed)
     q0 = r.q
-    y_pred_q = q0[lo:hi] + step[:-1]
+    y_pred_q = free.values(q0) + step[:-1]
     lam_pred = lam + step[-1]
     ds = float(np.linalg.norm(step))
-    q = q0.copy()
-    q[lo:hi] = y_pred_q
-    r.set_q(q)
+    r.set_q(free.step(q0, step[:-1]))
     lam_c = lam_pred
     loaded.apply(r, lam_c)
     tol_c = tol_at(r, lam_c)
@@ -164,10 +162,10 @@ def _newton_corrector(rod: Rod, lam: float, tau: np.ndarray, step: np.ndarray, l
     history: list[float] = []
     for it in range(1, max_iter + 1):
         # fixed λ: no ∂g/∂λ needed (for a family it costs two more members)
-        g, H, b, lo, hi = branch_state(r, lam_c, loaded, pins, np.zeros(0) if fixed_lam else None)
+        g, H, b, free = branch_state(r, lam_c, loaded, pins, np.zeros(0) if fixed_lam else None)
         if not np.isfinite(g).all():
             return None
-        qf = r.q[lo:hi]
+        qf = free.values(r.q)
         resid = float(tau[:-1] @ (qf - y_pred_q) + tau[-1] * (lam_c - lam_pred))
         gmax = float(np.max(np.abs(g))) if g.size else 0.0
         if gmax <= tol_c and (fixed_lam or abs(resid) <= 1e-10 * max(1.0, abs(ds))):
@@ -178,10 +176,8 @@ def _newton_corrector(rod: Rod, lam: float, tau: np.ndarray, step: np.ndarray, l
         y1 = H.lu_solve(-g)
         if fixed_lam and y1 is not None:
             if contact is not None:  # a Newton update never passes the rod through itself
-                y1 = y1 * guarded_fraction(contact, r, _moved(r, lo, hi, y1, lam_c, loaded).q)
-            q = r.q
-            q[lo:hi] += y1
-            r.set_q(q)
+                y1 = y1 * guarded_fraction(contact, r, _moved(r, free, y1, lam_c, loaded).q)
+            r.set_q(free.step(r.q, y1))
             loaded.apply(r, lam_c)
             continue
         y2 = H.lu_solve(-b)
@@ -199,11 +195,9 @@ def _newton_corrector(rod: Rod, lam: float, tau: np.ndarray, step: np.ndarray, l
             dlam = 0.0
         dq = y1 + dlam * y2
         if contact is not None:  # a Newton update never passes the rod through itself
-            cap = guarded_fraction(contact, r, _moved(r, lo, hi, dq, lam_c + dlam, loaded).q)
+            cap = guarded_fraction(contact, r, _moved(r, free, dq, lam_c + dlam, loaded).q)
             dq, dlam = cap * dq, cap * dlam
-        q = r.q
-        q[lo:hi] += dq
-        r.set_q(q)
+        r.set_q(free.step(r.q, dq))
         lam_c += dlam
         loaded.apply(r, lam_c)
         tol_c = tol_at(r, lam_c)

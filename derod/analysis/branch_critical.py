@@ -11,6 +11,7 @@ import numpy as np
 
 from derod.analysis.branch_corrector import MAX_MOVE, branch_state, branch_tangent, corrector
 from derod.analysis.spectrum import spectrum
+from derod.energy.free_dofs import free_dofs
 
 if TYPE_CHECKING:
     from derod.analysis.continuation import BranchPoint
@@ -99,7 +100,7 @@ class _StepSearch:
         """The corrector from the known point at ``sc`` by ``step`` along τ0."""
         rc, lc = self.cache[sc][0], self.cache[sc][1]
         if sc not in self.tangents:  # the branch's own tangent there: the predictor's direction
-            _, H, b, _, _ = branch_state(rc, lc, self.loaded, self.pins)
+            _, H, b, _ = branch_state(rc, lc, self.loaded, self.pins)
             self.tangents[sc] = branch_tangent(H, b, self.tau0)
         along = self.tangents[sc]
         if along is not None and float(self.tau0 @ along) < 0.5:
@@ -169,10 +170,10 @@ class _StepSearch:
         ya, yb = self.cache.get(ends[0]), self.cache.get(ends[1])
         if ya is None or yb is None:
             return None
-        lo, hi = self.loaded.boundary(ll).free_range(rr.n_edges, rr.closed)
+        free = free_dofs(self.loaded.boundary(ll), rr.n_edges, rr.closed)
 
         def dist(u, v) -> float:
-            return float(np.linalg.norm(np.concatenate([u[0].q[lo:hi] - v[0].q[lo:hi],
+            return float(np.linalg.norm(np.concatenate([free.values(u[0].q) - free.values(v[0].q),
                                                         [u[1] - v[1]]])))
 
         dy, chord = dist(ya, yb), dist(self.cache[0.0], self.cache[self.s1])

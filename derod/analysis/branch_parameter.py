@@ -1,8 +1,9 @@
 """The parameter λ of a continuation (:mod:`derod.analysis.continuation`): how it enters the
 rod and its boundary, and ∂g/∂λ, the derivative of the free generalized forces.
 
-:class:`LoadParameter`: ``end_rotation`` (the fixed angle θ^{N-1} = θ₀ + λ of a clamped end),
-``end_force`` (a dead force λ·f̂ on the last node), ``end_displacement`` (the clamp at s = L
+:class:`LoadParameter`: ``end_rotation`` (the held angle θ^{N-1} = θ₀ + λ of a clamped or
+sliding end), ``end_force`` (a dead force λ·f̂ at the end point), ``end_displacement`` (the
+clamp at s = L
 translated by λ·d̂) and ``end_turn`` (that clamp turned by λ about an axis through its end
 point); for the moving clamps ∂g/∂λ = H_free,fixed · ∂q_fixed/∂λ exactly.
 :class:`FamilyParameter`: the value of a family ``value, edges -> (rod, boundary)``
@@ -15,10 +16,12 @@ from dataclasses import replace
 
 import numpy as np
 
+from derod.energy.free_dofs import FreeDofs
 from derod.energy.rod_energy import COMPENSATING_LOAD, RodEnergy
 from derod.kernels.assemble import band_matvec
-from derod.kernels.layout import node_dof, node_slice, theta_dof
+from derod.kernels.layout import node_slice, theta_dof
 from derod.model.boundary import (
+    FRAME_HELD,
     Boundary,
     End,
     axis_angle,
@@ -49,8 +52,9 @@ class LoadParameter:
             t = t / np.linalg.norm(t)
             direction = tuple(t if param == "end_turn" else -t)
         if param == "end_rotation":
-            if boundary.end.kind != "clamp":
-                raise ValueError("end_rotation continuation needs a clamped end")
+            if boundary.end.kind not in FRAME_HELD:
+                raise ValueError(f"end_rotation continuation needs a clamped or sliding end "
+                                 f"(its frame held), got {boundary.end.kind!r}")
             self.theta_end = float(rod.theta[n - 1])
         elif param in ("end_displacement", "end_turn"):
             e = boundary.end
@@ -78,8 +82,7 @@ class LoadParameter:
     def boundary(self, lam: float) -> Boundary:
         e = self.base_boundary.end
         if self.param == "end_force":
-            return replace(self.base_boundary,
-                           end=End(e.kind, e.rotation, tuple(lam * self.direction), e.couple))
+            return replace(self.base_boundary, end=replace(e, force=tuple(lam * self.direction)))
         if self.param in ("end_displacement", "end_turn"):
             pos, frame = self._clamp(lam)
             return replace(self.base_boundary,
@@ -96,32 +99,45 @@ class LoadParameter:
             rotated = np.column_stack([c * d1 + sn * d2, -sn * d1 + c * d2, frame[:, 2]])
             place_clamp(rod, "end", pos, rotated, ramp=False)
 
-    def dg_dlam(self, rod: Rod, hband_full: np.ndarray, lo: int, hi: int,
+    def dg_dlam(self, rod: Rod, hband_full: np.ndarray, free: FreeDofs,
                 coupling=None) -> np.ndarray:
-        """∂g/∂λ on the free unknowns [lo, hi): H v, v = ∂q/∂λ of the held end's unknowns
-        (−direction for an end force); ``coupling`` (a :class:`~derod.energy.term.Coupling`
-        off the band, e.g. self-contact between an end edge and the rest) adds its C v."""
+        """∂g/∂λ (n_free,) on the free unknowns ``free``: Tᵀ H v, v = ∂q/∂λ of the held end's
+        unknowns (−Tᵀ ∂f/∂λ for an end force); ``coupling`` (a
+        :class:`~derod.energy.term.Coupling` off the band, e.g. self-contact between an end
+        edge and the rest) adds its Tᵀ C v."""
         n = rod.n_edges
-        out = np.zeros(hi - lo)
+        out = np.zeros(rod.n_dofs)
         if coupling is not None and coupling.vals.size and self.param != "end_force":
             v = self._dq_dlam(rod)
-            cv = np.zeros(rod.n_dofs)
-            np.add.at(cv, coupling.rows, coupling.vals * v[coupling.cols])
-            out += cv[lo:hi]
+            np.add.at(out, coupling.rows, coupling.vals * v[coupling.cols])
         if self.param == "end_rotation":
-            c = theta_dof(n - 1)  # column of θ^{N-1}: H[r, c] for r in [c − 10, c]
+            # column c of θ^{N-1}: H[r, c] = band[ku + r − c, c] above the diagonal, and
+            # H[c, r] = band[ku + c − r, r] below it (the nodes after it: a slider's x_N)
+            c = theta_dof(n - 1)
             ku = hband_full.shape[0] - 1
-            for r in range(max(lo, c - ku), min(hi, c)):
-                out[r - lo] += hband_full[ku + r - c, c]
+            for r in range(max(0, c - ku), c):
+                out[r] += hband_full[ku + r - c, c]
+            for r in range(c + 1, min(rod.n_dofs, c + ku + 1)):
+                out[r] += hband_full[ku + c - r, r]
         elif self.param == "end_force":
-            node = node_dof(n)
-            for k in range(3):
-                if lo <= node + k < hi:
-                    out[node + k - lo] = -self.direction[k]
+            out -= self._force_weights(rod)
         else:
             v = self._dq_dlam(rod)
-            out += band_matvec(hband_full, v, np.empty_like(v))[lo:hi]
-        return out
+            out += band_matvec(hband_full, v, np.empty_like(v))
+        return free.take(out)
+
+    def _force_weights(self, rod: Rod) -> np.ndarray:
+        """∂f/∂λ (n_dofs,) of the end force λ·f̂: on the end node, or half on each node of a
+        centred end edge (a sliding clamp, a free end with a couple: the force acts at the end
+        point, the edge midpoint)."""
+        n = rod.n_edges
+        w = np.zeros(rod.n_dofs)
+        if self.base_boundary.centred[1]:
+            w[node_slice(n - 1)] = 0.5 * self.direction
+            w[node_slice(n)] = 0.5 * self.direction
+        else:
+            w[node_slice(n)] = self.direction
+        return w
 
     def _dq_dlam(self, rod: Rod) -> np.ndarray:
         """∂q/∂λ (n_dofs,) of the held end's unknowns (end rotation, displacement or turn)."""
@@ -196,18 +212,20 @@ class FamilyParameter:
                 rod.nodes[k] = src.nodes[k]
                 rod.refresh_frames()
 
-    def _grad_at(self, rod: Rod, lam: float, lo: int, hi: int) -> np.ndarray:
+    def _grad_at(self, rod: Rod, lam: float, free: FreeDofs) -> np.ndarray:
         r = rod.copy()
         self.apply(r, lam)
+        moving = free.positions() >= 0  # the free unknowns and those tied to them
         q = r.q
-        q[lo:hi] = rod.q[lo:hi]
+        q[moving] = rod.q[moving]
         r.set_q(q)
-        return RodEnergy(r, self.boundary(lam)).evaluate(r.q, 1).grad[lo:hi]
+        return free.take(RodEnergy(r, self.boundary(lam)).evaluate(r.q, 1).grad)
 
-    def dg_dlam(self, rod: Rod, hband_full: np.ndarray, lo: int, hi: int,
-                lam: float | None = None, g: np.ndarray | None = None) -> np.ndarray:
-        """(g(λ + d) − g(λ − d))/(2d) at the free unknowns of ``rod``: two members more per
-        call. Central, because near a bifurcation the bordered system is ill conditioned and
-        an O(d) error in this column stalls Newton (measured on fig1a, N = 50)."""
+    def dg_dlam(self, rod: Rod, hband_full: np.ndarray, free: FreeDofs,
+                lam: float | None = None) -> np.ndarray:
+        """(g(λ + d) − g(λ − d))/(2d) (n_free,) at the free unknowns ``free`` of ``rod``: two
+        members more per call. Central, because near a bifurcation the bordered system is ill
+        conditioned and an O(d) error in this column stalls Newton (measured on fig1a,
+        N = 50)."""
         d = self.rel_step * max(abs(lam), 1.0)
-        return (self._grad_at(rod, lam + d, lo, hi) - self._grad_at(rod, lam - d, lo, hi)) / (2 * d)
+        return (self._grad_at(rod, lam + d, free) - self._grad_at(rod, lam - d, free)) / (2 * d)

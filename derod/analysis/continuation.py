@@ -181,7 +181,7 @@ class _Walk:
         branch_state(self.r, start, loaded, self.pins)  # the frames refreshed at the start
         sp = spectrum(self.r, loaded.boundary(start), k=self.kk, vectors=True, warn=False)
         self.pins = phase_pins(sp)
-        _, H, b, _, _ = branch_state(self.r, start, loaded, self.pins)
+        _, H, b, _ = branch_state(self.r, start, loaded, self.pins)
         tau = branch_tangent(H, b)
         if tau is None:
             return (f"singular Hessian at the start ({self.param} = {start:.6g}): the start "
@@ -238,7 +238,7 @@ class _Walk:
         loaded = self.loaded
         r_new, lam_new, iters = new
         prev_sp, prev_pt = self.sp, self.points[-1]
-        g, H, b, _, _ = branch_state(r_new, lam_new, loaded, self.pins)
+        g, H, b, _ = branch_state(r_new, lam_new, loaded, self.pins)
         t_new = branch_tangent(H, b, self.tau)
         if t_new is None:
             return self._end(FAILED, f"singular Hessian at {self.param} = {lam_new:.6g}")
@@ -302,7 +302,7 @@ class _Walk:
         self.branch = 1
         sp = spectrum(jumped, loaded.boundary(lam_new), k=self.kk, vectors=True, warn=False)
         self.pins = phase_pins(sp)
-        g, H, b, _, _ = branch_state(jumped, lam_new, loaded, self.pins)
+        g, H, b, _ = branch_state(jumped, lam_new, loaded, self.pins)
         t_new = branch_tangent(H, b)
         if t_new is None:
             self._end(FAILED, f"singular Hessian on the new branch at {self.param} = "
@@ -318,7 +318,7 @@ class _Walk:
         new_pins = phase_pins(self.sp)
         if not np.array_equal(new_pins, self.pins):
             self.pins = new_pins
-            _, H, b, _, _ = branch_state(r_new, lam_new, self.loaded, self.pins)
+            _, H, b, _ = branch_state(r_new, lam_new, self.loaded, self.pins)
             t2 = branch_tangent(H, b, t_new)
             t_new = t2 if t2 is not None else t_new
         self.tau = t_new

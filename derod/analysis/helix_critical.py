@@ -32,6 +32,7 @@ from scipy.optimize import brentq
 
 from derod.analysis.spectrum import spectrum
 from derod.energy.banded import lu_solve, reduce_band
+from derod.energy.free_dofs import free_dofs
 from derod.energy.rod_energy import COMPENSATING_LOAD, RodEnergy
 from derod.kernels.assemble import band_matvec
 from derod.model.boundary import Boundary
@@ -402,6 +403,7 @@ def off_helix_start(family: Family, value: float, edges: int, phi: np.ndarray, a
     loaded = FamilyParameter(family, edges, "p")
     rod0, b0 = loaded.member(value)
     lo, hi = b0.free_range(rod0.n_edges, rod0.closed)
+    free = free_dofs(b0, rod0.n_edges, rod0.closed)
     pf = phi[lo:hi] / float(phi[lo:hi] @ phi[lo:hi])
     q0 = rod0.q
     r = rod0.copy()
@@ -428,7 +430,7 @@ def off_helix_start(family: Family, value: float, edges: int, phi: np.ndarray, a
             best = (gmax, r.copy(), p)
         if still >= STALL_STEPS and best is not None:
             return best[1], best[2]
-        dg = loaded.dg_dlam(r, ev.hband, lo, hi, p)
+        dg = loaded.dg_dlam(r, ev.hband, free, p)
         y1, y2 = lu_solve(H, -g), lu_solve(H, -dg)
         if y1 is None or y2 is None:
             return None
