@@ -84,6 +84,7 @@ def continue_branch(
     locate: bool = True,
     first_only: bool = False,
     steps: int = 40,
+    ds_max: float | None = None,
 ) -> Continuation:
     """Follow equilibria of ``rod`` from λ = ``start`` towards ``stop``.
 
@@ -96,7 +97,8 @@ def continue_branch(
     (``rtol`` · force scale at that λ, never below the round-off floor). ``rod`` should be an
     equilibrium at λ = start (it is relaxed by Newton first). ``ds`` is the initial arclength
     step in (q, λ) (default: the step that moves λ by (stop − start)/``steps`` along the
-    initial tangent); it adapts to the corrector, up to 4 times the initial step. Every change of
+    initial tangent); it adapts to the corrector, up to ``ds_max`` (default 4 times the initial
+step). Every change of
     the Morse index is located (``locate``) on the branch and classified (fold or
     bifurcation); ``first_only`` stops after the first. A phase condition (one held unknown
     per symmetry zero mode) removes neutral modes from the corrector.
@@ -107,7 +109,7 @@ def continue_branch(
         loaded = LoadParameter(rod, boundary, param, direction)
     walk = _Walk(loaded, param, start, stop, tol, rtol, k, max_points, callback, locate,
                  first_only, switch)
-    failure = walk.begin(rod, ds, steps)
+    failure = walk.begin(rod, ds, steps, ds_max)
     if failure is not None:
         return Continuation(param, walk.points, walk.critical, FAILED, failure)
     while not walk.finished():
@@ -166,7 +168,8 @@ class _Walk:
             self.callback(p)
         return sp
 
-    def begin(self, rod: Rod, ds: float | None, steps: int) -> str | None:
+    def begin(self, rod: Rod, ds: float | None, steps: int,
+              ds_max: float | None = None) -> str | None:
         """The first point: ``rod`` relaxed by Newton at λ = start, its phase pins, tangent
         (towards stop) and initial step; None, or why there is none."""
         loaded, start = self.loaded, self.start
@@ -189,7 +192,7 @@ class _Walk:
         self.tau = -tau if tau[-1] * self.sign < 0 else tau
         self.ds = abs(ds) if ds else abs(self.stop - start) / (
             steps * max(abs(self.tau[-1]), 1e-6))
-        self.ds_max = 4.0 * self.ds
+        self.ds_max = abs(ds_max) if ds_max else 4.0 * self.ds
         self.sp = self.record(self.r, start, res.residual, self.tau[-1])
         return None
 
@@ -334,6 +337,8 @@ def _switch(rod: Rod, lam: float, sp, j: int, loaded, tol: float):
     """Push along the critical mode j and descend the energy at fixed λ; the new equilibrium
     if it differs from the trivial one (else None)."""
     b = loaded.boundary(lam)
+    if sp.modes is None or j >= sp.modes.shape[1]:  # several modes crossed in one step
+        sp = spectrum(rod, b, k=j + 2, vectors=True, warn=False)
     dx = sp.mode_displacement(rod, j)
     amp = 1e-3 * float(np.ptp(rod.nodes, axis=0).max()) / max(
         float(np.max(np.linalg.norm(dx, axis=1))), 1e-300)

@@ -1,0 +1,66 @@
+"""Continuation with a sliding clamp: the free unknowns an index set (not one range; ties for
+the lateral slider). A rod clamped at s = 0, its end at s = L a sliding clamp along z under
+the dead tension T, is turned by continuation in the end rotation Φ.
+
+Closed forms, derived here (as in tests/test_sliding_clamp.py): on the straight branch the
+twisting moment is M = C Φ / L. Linearized about the straight rod under tension T and moment
+M, with w = x + i y, i B w''' + M w'' − i T w' + i N = 0, modes w' ∝ e^{iks} with
+B k² − M k + T = 0, k± = (M ± √(M² − 4BT)) / 2B.
+* lateral slider (w'(L) = 0, no lateral force): (k₊ − k₋) L = 2π, M² = 4BT + (2πB/L)².
+* axial slider (w(L) = w'(L) = 0): the first root above 2√(BT) of
+  f(M) = −2 (Δ/L) sin(θ₊/2) sin(θ₋/2) + (L T/B) sin(Δ/2), θ± = k± L, Δ = θ₊ − θ₋.
+The continuation must locate the first critical point at Φ_c = M_c L / C.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from derod import Boundary, End, Rod
+from derod.analysis.continuation import continue_branch
+from derod.energy.free_dofs import free_dofs
+from derod.energy.rod_energy import end_reactions
+
+L, B, C, EA, T = 1.0, 1.0, 0.77, 1e5, 10.0
+
+
+def _critical_moment(lateral: bool) -> float:
+    if lateral:
+        return float(np.sqrt(4 * B * T + (2 * np.pi * B / L) ** 2))
+
+    def f(M):
+        disc = np.sqrt(M * M - 4 * B * T)
+        tp, tm = (M + disc) / (2 * B) * L, (M - disc) / (2 * B) * L
+        d = tp - tm
+        return -2 * (d / L) * np.sin(tp / 2) * np.sin(tm / 2) + (L * T / B) * np.sin(d / 2)
+
+    Ms = np.linspace(2 * np.sqrt(B * T) * (1 + 1e-9), 2 * np.sqrt(B * T) + 40 * B / L, 40001)
+    v = f(Ms)
+    i = int(np.flatnonzero(np.sign(v[1:]) != np.sign(v[:-1]))[0])
+    return float(brentq(f, Ms[i], Ms[i + 1]))
+
+
+@pytest.mark.parametrize("lateral", (False, True))
+def test_continuation_of_a_twisted_rod_with_a_sliding_clamp(lateral):
+    n = 60
+    b = Boundary(End("clamp"), End("slide", axis="z", force=(0.0, 0.0, T), lateral=lateral))
+    rod = Rod.straight(L, n, B, C, EA, boundary=b)
+    free = free_dofs(b, n)
+    assert free.range is None and bool(free.ties) == lateral  # not one range q[lo:hi]
+    phi_c = _critical_moment(lateral) * L / C
+    res = continue_branch(rod, b, "end_rotation", 0.0, 1.2 * phi_c, steps=30, first_only=True)
+    assert res.critical, res.message
+    cr = res.critical[0]
+    assert cr["resolved"] and cr["kind"] == "bifurcation"
+    # O(h²) discretization: within 0.5 % at 60 edges
+    print(f"lateral={lateral}: Phi_c {cr['value']:.6f} closed form {phi_c:.6f}")
+    assert cr["value"] == pytest.approx(phi_c, rel=5e-3)
+    straight = [p for p in res.points if p.morse_index == 0]
+    assert len(straight) >= 5
+    for p in straight:
+        x = p.rod.nodes
+        assert np.max(np.abs(x[:, :2])) < 1e-9
+        m = end_reactions(p.rod, b)["start_moment"]
+        assert abs(m[2]) == pytest.approx(C * p.param / L, rel=1e-8, abs=1e-10)
