@@ -78,7 +78,7 @@ def continue_branch(
     k: int = 3,
     direction: tuple[float, float, float] | None = None,
     switch: bool = True,
-    callback: Callable[[BranchPoint], None] | None = None,
+    callback: Callable[[BranchPoint], object] | None = None,
     rtol: float = RTOL,
     family=None,
     locate: bool = True,
@@ -98,10 +98,10 @@ def continue_branch(
     equilibrium at λ = start (it is relaxed by Newton first). ``ds`` is the initial arclength
     step in (q, λ) (default: the step that moves λ by (stop − start)/``steps`` along the
     initial tangent); it adapts to the corrector, up to ``ds_max`` (default 4 times the initial
-step). Every change of
-    the Morse index is located (``locate``) on the branch and classified (fold or
-    bifurcation); ``first_only`` stops after the first. A phase condition (one held unknown
-    per symmetry zero mode) removes neutral modes from the corrector.
+    step). Every change of the Morse index is located (``locate``) on the branch and classified
+    (fold or bifurcation); ``first_only`` stops after the first. A phase condition (one held
+    unknown per symmetry zero mode) removes neutral modes from the corrector. ``callback(p)``
+    sees every accepted point; a true return value stops the walk there (status STOPPED).
     """
     if family is not None:
         loaded = FamilyParameter(family, rod.n_edges, param)
@@ -142,6 +142,7 @@ class _Walk:
         self.switched = False
         self.probe: dict | None = None  # a step being redone shorter: step, retries, gave_up
         self.status, self.message = DONE, ""  # every way out of the walk says why
+        self.stop_asked = False
 
     def tol_at(self, rr: Rod, ll: float) -> float:
         """The residual tolerance of a branch point at λ = ``ll``."""
@@ -165,7 +166,7 @@ class _Walk:
                         self.branch, sp.nullity, float(tau_l))
         self.points.append(p)
         if notify and self.callback is not None:
-            self.callback(p)
+            self.notify(p)
         return sp
 
     def begin(self, rod: Rod, ds: float | None, steps: int,
@@ -196,8 +197,16 @@ class _Walk:
         self.sp = self.record(self.r, start, res.residual, self.tau[-1])
         return None
 
+    def notify(self, p: BranchPoint) -> None:
+        """The callback on a new point; a true return value stops the walk after it."""
+        if self.callback(p):
+            self.stop_asked = True
+
     def finished(self) -> bool:
-        """Past stop, or at the point limit."""
+        """Past stop, at the point limit, or stopped by the callback."""
+        if self.stop_asked:
+            return self._end(STOPPED, f"stopped by the callback at {self.param} = "
+                                      f"{self.lam:.6g}")
         if (self.lam - self.stop) * self.sign >= 0:
             # the last step is aimed slightly past stop, so that it is reached
             self.message = (f"reached {self.param} = {self.lam:.8g}, past the end of the "
@@ -257,7 +266,7 @@ class _Walk:
                 self.ds = step / 4
                 return False
         if self.callback is not None:
-            self.callback(self.points[-1])
+            self.notify(self.points[-1])
         if changed:
             if self.first_only:
                 return self._end(DONE, f"located the first critical point ({cr['kind']})")
