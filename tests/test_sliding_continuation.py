@@ -64,3 +64,39 @@ def test_continuation_of_a_twisted_rod_with_a_sliding_clamp(lateral):
         assert np.max(np.abs(x[:, :2])) < 1e-9
         m = end_reactions(p.rod, b)["start_moment"]
         assert abs(m[2]) == pytest.approx(C * p.param / L, rel=1e-8, abs=1e-10)
+
+
+@pytest.mark.parametrize("param", ("end_rotation", "end_force"))
+@pytest.mark.parametrize("lateral", (False, True))
+def test_dg_dlam_of_a_sliding_end_against_a_central_difference(param, lateral):
+    """∂g/∂λ on the free unknowns (an index set) against (g(λ + d) − g(λ − d))/2d at a bent,
+    twisted state: the end angle's column and the end force at the centred end's midpoint."""
+    from derod.analysis.branch_parameter import LoadParameter
+    from derod.energy.rod_energy import RodEnergy
+
+    n = 16
+    b = Boundary(End("clamp"), End("slide", axis="z", force=(0.0, 0.0, T), rotation=0.0,
+                                   lateral=lateral))
+    rod = Rod.straight(L, n, B, C, EA, boundary=b)
+    rng = np.random.default_rng(3)
+    free = free_dofs(b, n)
+    rod.set_q(free.step(rod.q, rng.standard_normal(free.size), 0.01))
+    rod.refresh_frames()
+    loaded = LoadParameter(rod, b, param, None if param == "end_rotation" else (0, 0, 1.0))
+    lam = 0.7
+
+    def g(at: float) -> np.ndarray:
+        r = rod.copy()
+        loaded.apply(r, at)
+        r.refresh_frames()
+        return free.take(RodEnergy(r, loaded.boundary(at)).evaluate(r.q, 1).grad)
+
+    r = rod.copy()
+    loaded.apply(r, lam)
+    r.refresh_frames()
+    ev = RodEnergy(r, loaded.boundary(lam)).evaluate(r.q, 2)
+    exact = loaded.dg_dlam(r, ev.hband, free, ev.coupling)
+    d = 1e-5
+    fd = (g(lam + d) - g(lam - d)) / (2 * d)
+    assert np.max(np.abs(fd)) > 1e-3
+    assert np.max(np.abs(exact - fd)) <= 1e-6 * max(np.max(np.abs(fd)), 1.0)
