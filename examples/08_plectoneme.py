@@ -27,6 +27,7 @@ from scipy.spatial import cKDTree
 
 from derod import Boundary, End, Rod, relax
 from derod.analysis.continuation import continue_branch
+from derod.analysis.spectrum import spectrum
 from derod.energy.contact import contact_summary, enable_contact
 from derod.energy.rod_energy import end_reactions
 from derod.model.writhe import held_link
@@ -94,12 +95,23 @@ def run(rod, lam0: float, stop_when, **kw):
 
 
 def snap(rod, lam: float):
-    """The stable state at λ + SNAP by energy descent from ``rod`` (at λ)."""
+    """The stable state at λ + SNAP by energy descent from ``rod`` (at λ): the descent stops
+    near an equilibrium (residual 1e-6), Newton finishes it; one that is unstable (a saddle
+    the descent slid into along the end of the branch) is pushed along its unstable mode and
+    descended again."""
     r = rod.copy()
     r.theta[-1] += SNAP
-    res = relax(r, b, "minimize", max_iter=3000)
-    print("snap:", res.message)
-    record(lam + SNAP, res.rod, True)
+    for _ in range(4):
+        res = relax(r, b, "minimize", max_iter=3000, callback=lambda it: it.residual < 1e-6)
+        res = relax(res.rod, b, "newton")
+        sp = spectrum(res.rod, b, k=2, warn=False)
+        print("snap:", res.message, "Morse index", sp.morse_index, flush=True)
+        if sp.morse_index == 0:
+            break
+        dx = sp.mode_displacement(res.rod, 0)
+        r = res.rod.copy()
+        r.set_q(r.q + sp.free.expand(0.2 * A / np.abs(dx).max() * sp.modes[:, 0]))
+    record(lam + SNAP, res.rod, sp.morse_index == 0)
     return res.rod, lam + SNAP
 
 
