@@ -1,6 +1,8 @@
 # %% [markdown]
 # # A plectoneme: a twisted rod under tension, turned through many turns
 #
+# Not in the gallery (it runs for tens of minutes): `cd examples && python plectoneme.py`.
+#
 # A rod of length L = 300 a (units B = a = 1, C = 3 B), clamped at s = 0, its end at s = L a
 # sliding clamp along z under the dead tension F = 0.0247 B/a², with self-contact of radius
 # a, is turned by continuation in the end rotation Φ, under rotation control: the walk
@@ -20,7 +22,7 @@
 import csv
 
 import numpy as np
-from _common import out_dir, save_and_show, size
+from _common import out_dir, save_and_show
 from matplotlib.figure import Figure
 from scipy.optimize import brentq
 from scipy.spatial import cKDTree
@@ -34,8 +36,8 @@ from derod.model.writhe import held_link
 
 A, B, C, F, EA = 1.0, 1.0, 3.0, 0.0247, 1e3
 L = 300.0
-N = size(300, 300)
-TURNS = size(7, 4)
+N = 300
+TURNS = 7
 SNAP = 0.3  # rad: how far past the end of a stable branch the rod is relaxed
 
 
@@ -126,7 +128,7 @@ res = run(rod, phi0, lambda p, row: row["pairs"] > 0, steps=260,
 print(res.message, [(c["kind"], c["value"] * C / L) for c in res.critical])
 last = res.points[-1]
 state, lam = snap(last.rod, last.param)
-for _ in range(size(12, 4)):
+for _ in range(12):
     if lam >= 2 * np.pi * TURNS:
         break
     res = run(state, lam, lambda p, row: not row["stable"], ds_max=5.0, switch=False)
