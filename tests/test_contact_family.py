@@ -10,6 +10,7 @@ import numpy as np
 
 from derod.analysis.branch_parameter import FamilyParameter
 from derod.energy.contact import contact_parameters, enable_contact
+from derod.energy.free_dofs import free_dofs
 from derod.energy.rod_energy import RodEnergy
 from derod.model.boundary import Boundary
 from derod.model.rod import Rod
@@ -46,19 +47,18 @@ def _state(lam: float) -> Rod:
 
 def _column(loaded: FamilyParameter, rod: Rod, lam: float) -> np.ndarray:
     b = loaded.boundary(lam)
-    lo, hi = b.free_range(rod.n_edges, rod.closed)
+    free = free_dofs(b, rod.n_edges, rod.closed)
     r = rod.copy()
     r.refresh_frames()
     ev = RodEnergy(r, b).evaluate(r.q, 2)
-    return loaded.dg_dlam(r, ev.hband, lo, hi, lam, ev.grad[lo:hi], ev.coupling)
+    return loaded.dg_dlam(r, ev.hband, free, lam, coupling=ev.coupling)
 
 
 def _fine_difference(loaded: FamilyParameter, rod: Rod, lam: float, eps: float) -> np.ndarray:
     """(g(λ + ε) − g(λ − ε))/(2ε) of the whole gradient (contact included) at fixed free
     unknowns: the definition, with a step far inside the barrier's scale."""
-    b = loaded.boundary(lam)
-    lo, hi = b.free_range(rod.n_edges, rod.closed)
-    return (loaded._grad_at(rod, lam + eps, lo, hi) - loaded._grad_at(rod, lam - eps, lo, hi)) \
+    free = free_dofs(loaded.boundary(lam), rod.n_edges, rod.closed)
+    return (loaded._grad_at(rod, lam + eps, free) - loaded._grad_at(rod, lam - eps, free)) \
         / (2 * eps)
 
 

@@ -78,12 +78,13 @@ def continue_branch(
     k: int = 3,
     direction: tuple[float, float, float] | None = None,
     switch: bool = True,
-    callback: Callable[[BranchPoint], None] | None = None,
+    callback: Callable[[BranchPoint], object] | None = None,
     rtol: float = RTOL,
     family=None,
     locate: bool = True,
     first_only: bool = False,
     steps: int = 40,
+    ds_max: float | None = None,
 ) -> Continuation:
     """Follow equilibria of ``rod`` from λ = ``start`` towards ``stop``.
 
@@ -96,10 +97,11 @@ def continue_branch(
     (``rtol`` · force scale at that λ, never below the round-off floor). ``rod`` should be an
     equilibrium at λ = start (it is relaxed by Newton first). ``ds`` is the initial arclength
     step in (q, λ) (default: the step that moves λ by (stop − start)/``steps`` along the
-    initial tangent); it adapts to the corrector, up to 4 times the initial step. Every change of
-    the Morse index is located (``locate``) on the branch and classified (fold or
-    bifurcation); ``first_only`` stops after the first. A phase condition (one held unknown
-    per symmetry zero mode) removes neutral modes from the corrector.
+    initial tangent); it adapts to the corrector, up to ``ds_max`` (default 4 times the initial
+    step). Every change of the Morse index is located (``locate``) on the branch and classified
+    (fold or bifurcation); ``first_only`` stops after the first. A phase condition (one held
+    unknown per symmetry zero mode) removes neutral modes from the corrector. ``callback(p)``
+    sees every accepted point; a true return value stops the walk there (status STOPPED).
     """
     if family is not None:
         loaded = FamilyParameter(family, rod.n_edges, param)
@@ -107,7 +109,7 @@ def continue_branch(
         loaded = LoadParameter(rod, boundary, param, direction)
     walk = _Walk(loaded, param, start, stop, tol, rtol, k, max_points, callback, locate,
                  first_only, switch)
-    failure = walk.begin(rod, ds, steps)
+    failure = walk.begin(rod, ds, steps, ds_max)
     if failure is not None:
         return Continuation(param, walk.points, walk.critical, FAILED, failure)
     while not walk.finished():
@@ -140,6 +142,7 @@ class _Walk:
         self.switched = False
         self.probe: dict | None = None  # a step being redone shorter: step, retries, gave_up
         self.status, self.message = DONE, ""  # every way out of the walk says why
+        self.stop_asked = False
 
     def tol_at(self, rr: Rod, ll: float) -> float:
         """The residual tolerance of a branch point at λ = ``ll``."""
@@ -163,10 +166,11 @@ class _Walk:
                         self.branch, sp.nullity, float(tau_l))
         self.points.append(p)
         if notify and self.callback is not None:
-            self.callback(p)
+            self.notify(p)
         return sp
 
-    def begin(self, rod: Rod, ds: float | None, steps: int) -> str | None:
+    def begin(self, rod: Rod, ds: float | None, steps: int,
+              ds_max: float | None = None) -> str | None:
         """The first point: ``rod`` relaxed by Newton at λ = start, its phase pins, tangent
         (towards stop) and initial step; None, or why there is none."""
         loaded, start = self.loaded, self.start
@@ -181,7 +185,7 @@ class _Walk:
         branch_state(self.r, start, loaded, self.pins)  # the frames refreshed at the start
         sp = spectrum(self.r, loaded.boundary(start), k=self.kk, vectors=True, warn=False)
         self.pins = phase_pins(sp)
-        _, H, b, _, _ = branch_state(self.r, start, loaded, self.pins)
+        _, H, b, _ = branch_state(self.r, start, loaded, self.pins)
         tau = branch_tangent(H, b)
         if tau is None:
             return (f"singular Hessian at the start ({self.param} = {start:.6g}): the start "
@@ -189,12 +193,20 @@ class _Walk:
         self.tau = -tau if tau[-1] * self.sign < 0 else tau
         self.ds = abs(ds) if ds else abs(self.stop - start) / (
             steps * max(abs(self.tau[-1]), 1e-6))
-        self.ds_max = 4.0 * self.ds
+        self.ds_max = abs(ds_max) if ds_max else 4.0 * self.ds
         self.sp = self.record(self.r, start, res.residual, self.tau[-1])
         return None
 
+    def notify(self, p: BranchPoint) -> None:
+        """The callback on a new point; a true return value stops the walk after it."""
+        if self.callback(p):
+            self.stop_asked = True
+
     def finished(self) -> bool:
-        """Past stop, or at the point limit."""
+        """Past stop, at the point limit, or stopped by the callback."""
+        if self.stop_asked:
+            return self._end(STOPPED, f"stopped by the callback at {self.param} = "
+                                      f"{self.lam:.6g}")
         if (self.lam - self.stop) * self.sign >= 0:
             # the last step is aimed slightly past stop, so that it is reached
             self.message = (f"reached {self.param} = {self.lam:.8g}, past the end of the "
@@ -238,7 +250,7 @@ class _Walk:
         loaded = self.loaded
         r_new, lam_new, iters = new
         prev_sp, prev_pt = self.sp, self.points[-1]
-        g, H, b, _, _ = branch_state(r_new, lam_new, loaded, self.pins)
+        g, H, b, _ = branch_state(r_new, lam_new, loaded, self.pins)
         t_new = branch_tangent(H, b, self.tau)
         if t_new is None:
             return self._end(FAILED, f"singular Hessian at {self.param} = {lam_new:.6g}")
@@ -254,7 +266,7 @@ class _Walk:
                 self.ds = step / 4
                 return False
         if self.callback is not None:
-            self.callback(self.points[-1])
+            self.notify(self.points[-1])
         if changed:
             if self.first_only:
                 return self._end(DONE, f"located the first critical point ({cr['kind']})")
@@ -302,7 +314,7 @@ class _Walk:
         self.branch = 1
         sp = spectrum(jumped, loaded.boundary(lam_new), k=self.kk, vectors=True, warn=False)
         self.pins = phase_pins(sp)
-        g, H, b, _, _ = branch_state(jumped, lam_new, loaded, self.pins)
+        g, H, b, _ = branch_state(jumped, lam_new, loaded, self.pins)
         t_new = branch_tangent(H, b)
         if t_new is None:
             self._end(FAILED, f"singular Hessian on the new branch at {self.param} = "
@@ -318,7 +330,7 @@ class _Walk:
         new_pins = phase_pins(self.sp)
         if not np.array_equal(new_pins, self.pins):
             self.pins = new_pins
-            _, H, b, _, _ = branch_state(r_new, lam_new, self.loaded, self.pins)
+            _, H, b, _ = branch_state(r_new, lam_new, self.loaded, self.pins)
             t2 = branch_tangent(H, b, t_new)
             t_new = t2 if t2 is not None else t_new
         self.tau = t_new
@@ -334,6 +346,8 @@ def _switch(rod: Rod, lam: float, sp, j: int, loaded, tol: float):
     """Push along the critical mode j and descend the energy at fixed λ; the new equilibrium
     if it differs from the trivial one (else None)."""
     b = loaded.boundary(lam)
+    if sp.modes is None or j >= sp.modes.shape[1]:  # several modes crossed in one step
+        sp = spectrum(rod, b, k=j + 2, vectors=True, warn=False)
     dx = sp.mode_displacement(rod, j)
     amp = 1e-3 * float(np.ptp(rod.nodes, axis=0).max()) / max(
         float(np.max(np.linalg.norm(dx, axis=1))), 1e-300)
