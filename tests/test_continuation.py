@@ -180,17 +180,22 @@ def test_cli_continue_honours_tol_and_exits_0_when_the_range_is_covered(tmp_path
     assert rep2["status"] == "failed" and "tol" in rep2["message"]
 
 
-@pytest.mark.slow
+#: the crossing tests at h = 0.26, twice the paper's h (the scenes' 1000 edges over L = 130):
+#: which crossings there are and their kinds do not depend on h (the values move by O(h²),
+#: ~0.1 % at L* ≈ 31, where the samples are 5 apart); half the cost of the paper's h
+CROSSING_EDGES = 500
+
+
 def _length_family(name: str):
     from derod.scene import load_scene
     from derod.scene.family import scene_family
 
-    return scene_family(load_scene(name, {"start.perturbation": 0.0}), "rod.length",
-                        max_value=130.0)
+    return scene_family(load_scene(name, {"start.perturbation": 0.0, "rod.edges": CROSSING_EDGES}),
+                        "rod.length", max_value=130.0)
 
 
 def _helix_crossings(name: str):
-    """The 26 samples of L in [5, 130] of a paper helix at its own h, every change of their
+    """The 26 samples of L in [5, 130] of a paper helix at h = 0.26, every change of their
     Morse index located on the followed branch, and the number of changes."""
     from derod.analysis.critical import locate_crossings, sweep
 
@@ -210,7 +215,7 @@ def _helix_crossings(name: str):
 
 @pytest.mark.slow
 def test_every_crossing_of_helix_b_up_to_130_is_located_and_classified():
-    """fig1b (B = 1 + 0.007 s) at its h = 0.13: every change of the Morse index between the 26
+    """fig1b (B = 1 + 0.007 s) at h = 0.26: every change of the Morse index between the 26
     samples of L in [5, 130] is located on the followed branch, and the index grows by one at
     each. Each is a continuum bifurcation made imperfect by the discretization; with the rest
     lengths the sampled chords, the sampled helix is an equilibrium to about 4e-8, so close to
@@ -226,7 +231,7 @@ def test_every_crossing_of_helix_b_up_to_130_is_located_and_classified():
 
 @pytest.mark.slow
 def test_every_crossing_of_helix_a_up_to_130_is_located_and_classified():
-    """fig1a (uniform B: the circular helix) at h = 0.13: all eight changes of the Morse index
+    """fig1a (uniform B: the circular helix) at h = 0.26: all eight changes of the Morse index
     below L = 130 located; the first a bifurcation (the helix's symmetry keeps it), the others
     bifurcations or the folds of nearly perfect ones (see the fig1b test; docs/physics.md §6)."""
     pts, crossings, changes = _helix_crossings("fig1a")
@@ -238,7 +243,7 @@ def test_every_crossing_of_helix_a_up_to_130_is_located_and_classified():
 
 @pytest.mark.slow
 def test_every_crossing_of_helix_c_up_to_130_is_located_and_classified():
-    """fig1c (oscillating B) at its own h: every change of the Morse index between the 26
+    """fig1c (oscillating B) at h = 0.26: every change of the Morse index between the 26
     samples of L in [5, 130] is located and classified, the index growing by one each time."""
     _, crossings, changes = _helix_crossings("fig1c")
     assert len(crossings) == changes >= 5

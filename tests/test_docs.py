@@ -198,3 +198,19 @@ def test_link_checker_finds_a_broken_link_and_a_missing_anchor(tmp_path):
         "a.html: #there (no anchor)", "a.html: b.html (no file)"]
     (tmp_path / "b.html").write_text('<p id="there"></p>', encoding="utf-8")
     assert check.broken_links(tmp_path) == ["a.html: #there (no anchor)"]
+
+
+def test_the_readme_table_of_classical_checks_is_the_validation_table():
+    """README's table of classical checks is made from docs/validation.md by the script that
+    writes both (benchmarks/classical_checks.py), row for row: never edited by hand."""
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "classical_checks.py"
+    spec = importlib.util.spec_from_file_location("classical_checks_script", path)
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    validation = script.OUT.read_text()
+    readme = script.README.read_text()
+    assert script.with_readme_block(readme, script.readme_block(validation)) == readme
+    rows = [ln for ln in validation.splitlines() if ln.startswith("| ") and " | " in ln]
+    assert readme.count("\n| ") >= len(rows) - 1  # every check (header row included)
