@@ -413,13 +413,9 @@ def test_a_rod_built_for_other_supports_is_re_placed_or_refused():
 COUPLE_KINDS = {
     "axial": {"end_couple": [0.0, 0.0, 1.0]},
     "bending": {"end_couple": [0.0, 1.5, 0.0]},
-    "oblique": pytest.param(
-        {"end_couple": [0.6, -0.4, 1.2]},
-        marks=pytest.mark.xfail(strict=True, reason=(
-            "the axial part −(M·t₀)θ is not a potential once the end tangent leaves t₀ (θ "
-            "is measured from a reference frame transported in time): descent fails, and "
-            "Newton reaches one rod from three starts with energies −1.278, −1.258, −1.261 "
-            "and fails from two (docs/physics.md §4, End loads)"))),
+    # the axial part is −(M·t₀)ψ, a potential of the end frame (its holonomy term): with
+    # −(M·t₀)θ alone descent failed here and Newton reached one rod at three energies
+    "oblique": {"end_couple": [0.6, -0.4, 1.2]},
     "oblique at the start": {"start": "free", "end": "clamp", "start_couple": [0.5, 0.3, -1.0]},
     "wrench": {"end_couple": [0.3, 0.0, 1.0], "end_force": [0.0, 0.8, -0.5]},
 }
