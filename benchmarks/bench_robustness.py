@@ -10,12 +10,16 @@ default). A run counts as
   reference: max |x − x_ref| / ℓ ≤ band, with ℓ the scene's length scale (r0, or L) and
   band = max((h/ℓ)², centerline error of the reference against the closed form).
 
-Loaded saddles (``--scenes`` names ``column_past_euler``, ``twisted_past_threshold``): a
-clamped–free column under 1.5 × its Euler load π²B/(4L²) and the straight rod of
-``twisted_straight`` with uniform C = B twisted to M3 L/B = 10 > 8.9868, both straight saddles
-of Morse index 2 (the two bending planes). Their perturbations are 0.1 %, 1 % and 5 %; a run
-counts as ``saddle`` if it is ``to_start_equilibrium`` and its Morse index is the reference's
-(the straight state's), not another equilibrium's.
+Loaded saddles (``--scenes`` names ``helix_wrench``, ``column_past_euler``,
+``twisted_past_threshold``): a clamped–free circular helix (κ = 1, τ = 0.5, B = 1, C = 1.25,
+L = 2, material frame = Frenet frame, so twist density τ) held at its free end by the
+Kirchhoff wrench of the closed form, F = ω(Cτ − Bτ) â and M = Bκ b + Cτ t at s = L (ω² =
+κ² + τ², â the axis), an equilibrium of Morse index 1 (:func:`helix_wrench`); a clamped–free
+column under 1.5 × its Euler load π²B/(4L²) and the straight rod of ``twisted_straight`` with
+uniform C = B twisted to M3 L/B = 10 > 8.9868, both straight saddles of Morse index 2 (the two
+bending planes). Their perturbations are 0.1 %, 1 % and 5 % (of r = κ/ω² for the helix, of L
+for the others); a run counts as ``saddle`` if it is ``to_start_equilibrium`` and its Morse
+index is the reference's, not another equilibrium's.
 
 Usage::
 
@@ -46,7 +50,7 @@ SCENES = ("fig1a", "fig1b", "fig1c", "cantilever", "intrinsic", "twisted_straigh
 HELICES = ("fig1a", "fig1b", "fig1c")
 EDGES = (50, 100, 200, 400, 1000, 2000, 4000)
 SEEDS = (1, 2, 3, 4, 5)
-LOADED = ("column_past_euler", "twisted_past_threshold")
+LOADED = ("helix_wrench", "column_past_euler", "twisted_past_threshold")
 LOADED_PERTURBATIONS = (0.001, 0.01, 0.05)
 
 
@@ -66,6 +70,65 @@ def loaded_scene(name: str, n: int, seed: int, p: float):
             "rod.edges": n, "start.seed": seed, "start.perturbation": p, "lancret.M3": 1.0,
             "rod.twisting": 1.0})
     raise ValueError(f"unknown loaded saddle {name!r}")
+
+
+HELIX = {"kappa": 1.0, "tau": 0.5, "B": 1.0, "C": 1.25, "L": 2.0}
+
+
+def _helix_frames(s: np.ndarray):
+    """Centerline, tangent, normal, binormal (each (len(s), 3)) of the circular helix HELIX at
+    arclengths s: radius κ/ω², pitch τ/ω² per radian, axis +z."""
+    k, t = HELIX["kappa"], HELIX["tau"]
+    w = np.hypot(k, t)
+    r, c, ph = k / w**2, t / w**2, w * s
+    x = np.column_stack([r * np.cos(ph), r * np.sin(ph), c * ph])
+    tt = np.column_stack([-r * w * np.sin(ph), r * w * np.cos(ph), np.full_like(s, c * w)])
+    nn = np.column_stack([-np.cos(ph), -np.sin(ph), np.zeros_like(s)])
+    return x, tt, nn, np.cross(tt, nn)
+
+
+def helix_wrench(n: int):
+    """(rod, boundary, closed-form nodes) of the helix saddle (module docstring) at N edges:
+    the nodes on the helix at the boundary's node arclengths, the material frame the Frenet
+    frame (twist density τ), the end wrench the closed form's internal force and moment at
+    s = L (n' = 0, m' + t × n = 0 with m = Bκ b + Cτ t give n = ω(Cτ − Bτ) â)."""
+    from derod.energy.rod_energy import couple_tangents
+    from derod.model.boundary import Boundary, End
+    from derod.model.rod import Rod
+
+    k, t, B, C, L = (HELIX[key] for key in ("kappa", "tau", "B", "C", "L"))
+    w = np.hypot(k, t)
+    _, tL, _, bL = _helix_frames(np.array([L]))
+    axis = (t * tL[0] + k * bL[0]) / w
+    force = w * (C * t - B * t) * axis
+    couple = B * k * bL[0] + C * t * tL[0]
+    bnd = Boundary(End("clamp"), End("free", force=tuple(force), couple=tuple(couple)))
+    s = bnd.node_arclengths(L, n)
+    x = _helix_frames(s)[0]
+    d1 = _helix_frames(0.5 * (s[:-1] + s[1:]))[2]
+    rod = Rod.from_nodes(x, B, C, d1=d1, rest="straight")
+    couple_tangents(rod, bnd)  # the couple's axis from the model, not the perturbed start
+    return rod, bnd, x
+
+
+class _Loaded:
+    """The Setup fields bench_robustness reads, for a loaded saddle built without a scene."""
+
+    def __init__(self, rod, start, boundary, scale, exact):
+        self.rod, self.start, self.boundary = rod, start, boundary
+        self.length_scale, self.exact, self.helix = scale, exact, None
+
+
+def _setup(name: str, n: int, seed: int, p: float):
+    if name == "helix_wrench":
+        from derod.model.discretize import perturb
+
+        rod, bnd, exact = helix_wrench(n)
+        k, t = HELIX["kappa"], HELIX["tau"]
+        r = k / (k * k + t * t)
+        start = perturb(rod, p, seed, r, fixed=(2, 1), held=(2, 0))
+        return _Loaded(rod, start, bnd, r, exact)
+    return setup(_scene(name, n, seed, p))
 
 
 def _scene(name: str, n: int, seed: int, p: float):
@@ -102,7 +165,7 @@ def run_case(name: str, n: int, seeds, amps, method: str, max_iter: int | None) 
     from derod.analysis.compare import compare
 
     opts = {} if max_iter is None else {"max_iter": max_iter}
-    su = setup(_scene(name, n, 0, 0.0))
+    su = _setup(name, n, 0, 0.0)
     ref = relax(su.rod, su.boundary, method, **opts)
     loaded = name in LOADED
     ref_morse = _morse(ref.rod, su.boundary) if loaded else None
@@ -111,11 +174,13 @@ def run_case(name: str, n: int, seeds, amps, method: str, max_iter: int | None) 
     cf = 0.0
     if su.helix is not None:
         cf = float(compare(ref.rod, su.helix, su.boundary).errors["centerline"])
+    elif getattr(su, "exact", None) is not None:
+        cf = float(np.max(np.linalg.norm(ref.rod.nodes - su.exact, axis=1)) / ell)
     band = max((h / ell) ** 2, cf)
     rows = []
     for p in amps:
         for k in seeds:
-            s = setup(_scene(name, n, k, p))
+            s = _setup(name, n, k, p)
             res = relax(s.start, s.boundary, method, **opts)
             err = float(np.max(np.linalg.norm(res.rod.nodes - ref.rod.nodes, axis=1)) / ell)
             morse = _morse(res.rod, s.boundary) if loaded and res.success else None

@@ -261,6 +261,86 @@ def test_a_rod_made_to_cross_itself_is_reported():
 
 
 # ----------------------------------------------------------------------------- loaded saddles
+def _bench():
+    """benchmarks/bench_robustness.py as a module (its loaded saddles)."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_robustness.py"
+    spec = importlib.util.spec_from_file_location("bench_robustness", path)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    return bench
+
+
+def _kirchhoff_helix(s: np.ndarray, kappa: float, tau: float):
+    """The circular helix of curvature κ and torsion τ through (r, 0, 0) at s = 0, axis +z:
+    centerline, unit tangent and binormal at arclengths s."""
+    om = np.sqrt(kappa**2 + tau**2)
+    r, pitch = kappa / om**2, tau / om**2
+    x = np.column_stack([r * np.cos(om * s), r * np.sin(om * s), pitch * om * s])
+    t = np.column_stack([-r * om * np.sin(om * s), r * om * np.cos(om * s),
+                         np.full_like(s, pitch * om)])
+    n = np.column_stack([-np.cos(om * s), -np.sin(om * s), np.zeros_like(s)])
+    return x, t, np.cross(t, n)
+
+
+def test_the_helix_under_its_end_wrench_is_found_as_the_saddle():
+    """The clamped helix κ = 1, τ = 0.5 (B = 1, C = 1.25, L = 2, twist density τ) under the
+    Kirchhoff wrench of its closed form at s = L: the Kirchhoff equations n' = 0,
+    m' + t × n = 0 with m = Bκ b + Cτ t (m' = κ(Cτ − Bτ) n̂) need n = ω(Cτ − Bτ) â, â the
+    axis (τ t + κ b)/ω. From 5 % starts (of the radius κ/ω²), seeds 1 and 2, Newton converges
+    in ≤ 12 iterations to that helix, second order in h at N = 25, 50, 100, with Morse index 1
+    (the equilibrium the start perturbs, not a stable neighbour)."""
+    from derod.analysis.spectrum import spectrum
+
+    bench = _bench()
+    kappa, tau, B, C, L = 1.0, 0.5, 1.0, 1.25, 2.0
+    om = np.hypot(kappa, tau)
+    _, tL, bL = _kirchhoff_helix(np.array([L]), kappa, tau)
+    force = om * (C * tau - B * tau) * (tau * tL[0] + kappa * bL[0]) / om
+    couple = B * kappa * bL[0] + C * tau * tL[0]
+    errors = []
+    for edges in (25, 50, 100):
+        rod, bnd, _ = bench.helix_wrench(edges)
+        assert np.allclose(bnd.end.force, force, atol=1e-14)
+        assert np.allclose(bnd.end.couple, couple, atol=1e-14)
+        exact = _kirchhoff_helix(bnd.node_arclengths(L, edges), kappa, tau)[0]
+        worst = 0.0
+        for seed in (1, 2):
+            su = bench._setup("helix_wrench", edges, seed, 0.05)
+            assert np.abs(su.start.nodes - rod.nodes).max() > 0.01  # really perturbed
+            res = relax(su.start, su.boundary)
+            assert res.success and res.strategy == "newton", res.message
+            assert res.iterations <= 12, res.iterations
+            worst = max(worst, float(np.abs(res.rod.nodes - exact).max()))
+            sp = spectrum(res.rod, su.boundary, k=4, vectors=False, warn=False)
+            assert sp.morse_index == 1, sp.eigenvalues
+        errors.append(worst)
+    orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+    assert errors[-1] < 1e-3 and orders.min() >= 1.8, (errors, orders)
+
+
+def test_the_twisted_rod_past_its_threshold_is_found_as_the_saddle_from_small_starts():
+    """The straight rod of twisted_straight (C = B = 1, L = 10, clamped at both ends) twisted to
+    M3 L/B = 10 > 8.9868: from 0.1 % starts Newton converges to the straight rod with its
+    uniform twist M3/C per length (the exact equilibrium, written here), Morse index 2. Its
+    buckled neighbours lie 0.3 % of L away (they exist by the rod's extensibility), so larger
+    starts reach them (benchmarks/README.md)."""
+    from derod.analysis.spectrum import spectrum
+
+    bench = _bench()
+    for seed in (1, 2):
+        su = setup(bench.loaded_scene("twisted_past_threshold", 100, seed, 0.001))
+        res = relax(su.start, su.boundary)
+        assert res.success, res.message
+        x = res.rod.nodes
+        assert np.abs(x[:, :2]).max() < 1e-8 and np.all(np.diff(x[:, 2]) > 0)
+        k3 = res.rod.twist_density()
+        assert np.allclose(k3, 1.0 / 1.0, rtol=1e-6), k3[:3]  # M3 / C
+        assert spectrum(res.rod, su.boundary, k=4, vectors=False, warn=False).morse_index == 2
+
+
 @pytest.mark.parametrize("edges", [50, 400])
 def test_a_compressed_column_past_euler_is_found_as_the_saddle(edges):
     """The column of bench_robustness (clamped–free, end force 1.5 π²B/(4L²) along −t, where
