@@ -15,11 +15,23 @@ Loaded saddles (``--scenes`` names ``helix_wrench``, ``column_past_euler``,
 L = 2, material frame = Frenet frame, so twist density τ) held at its free end by the
 Kirchhoff wrench of the closed form, F = ω(Cτ − Bτ) â and M = Bκ b + Cτ t at s = L (ω² =
 κ² + τ², â the axis), an equilibrium of Morse index 1 (:func:`helix_wrench`); a clamped–free
-column under 1.5 × its Euler load π²B/(4L²) and the straight rod of ``twisted_straight`` with
-uniform C = B twisted to M3 L/B = 10 > 8.9868, both straight saddles of Morse index 2 (the two
-bending planes). Their perturbations are 0.1 %, 1 % and 5 % (of r = κ/ω² for the helix, of L
-for the others); a run counts as ``saddle`` if it is ``to_start_equilibrium`` and its Morse
-index is the reference's, not another equilibrium's.
+column under 1.5 × its Euler load π²B/(4L²); and the straight rod of ``twisted_straight``
+(L = 10) with uniform C = B twisted to M3 L/B = 10 > 8.9868, its start clamped and its end a
+sliding clamp along z under no axial force: the Greenhill setting of the clamped–clamped
+threshold 8.9868. Both straight rods are saddles of Morse index 2 (the two bending planes).
+Their perturbations are 0.1 %, 1 % and 5 % (of r = κ/ω² for the helix, of L for the others);
+a run counts as ``saddle`` if it is ``to_start_equilibrium`` and its Morse index is the
+reference's, not another equilibrium's.
+
+Also measured, and reported apart (``fixed_end_twist=P/Q``, not in ``loaded_saddles``):
+``twisted_fixed_ends``, the same rod with both ends clamped at a fixed distance. Its linear
+threshold is the same 8.9868, but an inextensible rod held at distance L from end to end can
+only be straight: its buckled neighbours exist by the rod's extensibility alone, a
+post-buckling amplitude set by EA, 0.3 % of L at M3 L/B = 10 (benchmarks/README.md). A 1 %
+or 5 % start (which a rod held at both ends cannot take on its rest lengths, so it is also
+stretched) lies 3–17× farther from the saddle than they do; Newton with the exact Hessian
+and the residual as merit reaches them as well (the pitchfork g(a) = −μa + ca³: Newton from
+|a| ≫ a* = √(μ/c) converges to ±a*).
 
 Usage::
 
@@ -28,8 +40,8 @@ Usage::
     python benchmarks/bench_robustness.py --scenes fig1a,cantilever --edges 400,1000
 
 Last line: ``robustness runs=… converged=… to_start_equilibrium=… median_iterations=…
-loaded_saddles=P/Q loaded_median_iterations=…`` (``median_iterations`` over the converged runs
-at 5 %; P of the Q loaded-saddle runs at 5 % reached the saddle).
+loaded_saddles=P/Q loaded_median_iterations=… [fixed_end_twist=P/Q]`` (``median_iterations``
+over the converged runs at 5 %; P of the Q loaded-saddle runs at 5 % reached the saddle).
 """
 
 from __future__ import annotations
@@ -51,6 +63,8 @@ HELICES = ("fig1a", "fig1b", "fig1c")
 EDGES = (50, 100, 200, 400, 1000, 2000, 4000)
 SEEDS = (1, 2, 3, 4, 5)
 LOADED = ("helix_wrench", "column_past_euler", "twisted_past_threshold")
+#: measured and reported apart (module docstring)
+EXTRA = ("twisted_fixed_ends",)
 LOADED_PERTURBATIONS = (0.001, 0.01, 0.05)
 
 
@@ -65,7 +79,7 @@ def loaded_scene(name: str, n: int, seed: int, p: float):
             "boundary": {"start": "clamp", "end": "free",
                          "end_force": [0.0, 0.0, -1.5 * np.pi**2 / 4]},
             "start": {"perturbation": p, "seed": seed}})
-    if name == "twisted_past_threshold":
+    if name in ("twisted_past_threshold", "twisted_fixed_ends"):
         return load_scene("twisted_straight", overrides={
             "rod.edges": n, "start.seed": seed, "start.perturbation": p, "lancret.M3": 1.0,
             "rod.twisting": 1.0})
@@ -128,11 +142,21 @@ def _setup(name: str, n: int, seed: int, p: float):
         r = k / (k * k + t * t)
         start = perturb(rod, p, seed, r, fixed=(2, 1), held=(2, 0))
         return _Loaded(rod, start, bnd, r, exact)
+    if name == "twisted_past_threshold":
+        from dataclasses import replace
+
+        from derod.model.boundary import End
+
+        # the same starts as twisted_fixed_ends (the perturbation vanishes on the last two
+        # nodes, so the end edge is along z), the end a sliding clamp along z
+        su = setup(_scene(name, n, seed, p))
+        bnd = replace(su.boundary, end=End("slide", axis="z"))
+        return _Loaded(su.rod, su.start, bnd, su.length_scale, None)
     return setup(_scene(name, n, seed, p))
 
 
 def _scene(name: str, n: int, seed: int, p: float):
-    if name in LOADED:
+    if name in LOADED + EXTRA:
         return loaded_scene(name, n, seed, p)
     return load_scene(name, overrides={"rod.edges": n, "start.seed": seed,
                                        "start.perturbation": p})
@@ -155,7 +179,7 @@ def _floats(text: str) -> tuple[float, ...]:
 def perturbations(scene: str, chosen: tuple[float, ...] | None) -> tuple[float, ...]:
     if chosen is not None:
         return chosen
-    if scene in LOADED:
+    if scene in LOADED + EXTRA:
         return LOADED_PERTURBATIONS
     return (0.05, 0.10, 0.20) if scene in HELICES else (0.05,)
 
@@ -167,7 +191,7 @@ def run_case(name: str, n: int, seeds, amps, method: str, max_iter: int | None) 
     opts = {} if max_iter is None else {"max_iter": max_iter}
     su = _setup(name, n, 0, 0.0)
     ref = relax(su.rod, su.boundary, method, **opts)
-    loaded = name in LOADED
+    loaded = name in LOADED + EXTRA
     ref_morse = _morse(ref.rod, su.boundary) if loaded else None
     ell = su.length_scale
     h = float(np.mean(su.rod.rest_lengths))
@@ -204,7 +228,7 @@ def run_case(name: str, n: int, seeds, amps, method: str, max_iter: int | None) 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="N = 50, 100 and seeds 1, 2 only")
-    ap.add_argument("--scenes", type=lambda t: tuple(t.split(",")), default=SCENES + LOADED)
+    ap.add_argument("--scenes", type=lambda t: tuple(t.split(",")), default=SCENES + LOADED + EXTRA)
     ap.add_argument("--edges", type=_ints, default=None, help="comma-separated N")
     ap.add_argument("--seeds", type=_ints, default=None, help="comma-separated seeds")
     ap.add_argument("--perturbations", type=_floats, default=None,
@@ -238,13 +262,16 @@ def main(argv: list[str] | None = None) -> int:
     _table(rows)
     five = [r for r in rows if r["perturbation"] == 0.05 and r["converged"] and not r["loaded"]]
     med = float(np.median([r["iterations"] for r in five])) if five else float("nan")
-    lfive = [r for r in rows if r["perturbation"] == 0.05 and r["loaded"]]
+    lfive = [r for r in rows if r["perturbation"] == 0.05 and r["scene"] in LOADED]
     lits = [r["iterations"] for r in lfive if r["saddle"]]
     lmed = float(np.median(lits)) if lits else float("nan")
+    xfive = [r for r in rows if r["perturbation"] == 0.05 and r["scene"] in EXTRA]
+    extra = (f" fixed_end_twist={sum(r['saddle'] for r in xfive)}/{len(xfive)}"
+             if xfive else "")
     print(f"robustness runs={len(rows)} converged={sum(r['converged'] for r in rows)} "
           f"to_start_equilibrium={sum(r['to_start'] for r in rows)} median_iterations={med:g} "
           f"loaded_saddles={sum(r['saddle'] for r in lfive)}/{len(lfive)} "
-          f"loaded_median_iterations={lmed:g}")
+          f"loaded_median_iterations={lmed:g}{extra}")
     return 0
 
 
@@ -252,8 +279,8 @@ def _table(rows: list[dict]) -> None:
     print(f"{'scene':22s} {'pert':>5s} {'runs':>5s} {'conv':>5s} {'to_start':>8s} "
           f"{'med_it':>6s} {'max_it':>6s} {'round-off':>9s} {'self-int':>8s}")
     keys = sorted({(r["scene"], r["perturbation"]) for r in rows},
-                  key=lambda k: ((SCENES + LOADED).index(k[0]) if k[0] in SCENES + LOADED
-                                 else 99, k[1]))
+                  key=lambda k: ((SCENES + LOADED + EXTRA).index(k[0])
+                                 if k[0] in SCENES + LOADED + EXTRA else 99, k[1]))
     for scene, p in keys:
         sel = [r for r in rows if r["scene"] == scene and r["perturbation"] == p]
         its = [r["iterations"] for r in sel if r["converged"]]

@@ -321,23 +321,47 @@ def test_the_helix_under_its_end_wrench_is_found_as_the_saddle():
     assert errors[-1] < 1e-3 and orders.min() >= 1.8, (errors, orders)
 
 
-def test_the_twisted_rod_past_its_threshold_is_found_as_the_saddle_from_small_starts():
-    """The straight rod of twisted_straight (C = B = 1, L = 10, clamped at both ends) twisted to
-    M3 L/B = 10 > 8.9868: from 0.1 % starts Newton converges to the straight rod with its
-    uniform twist M3/C per length (the exact equilibrium, written here), Morse index 2. Its
-    buckled neighbours lie 0.3 % of L away (they exist by the rod's extensibility), so larger
-    starts reach them (benchmarks/README.md)."""
+def _straight_twisted(res, twist: float) -> None:
+    """The rod of ``res`` is straight along +z with the uniform twist density ``twist``."""
+    x = res.rod.nodes
+    assert np.abs(x[:, :2]).max() < 1e-8 and np.all(np.diff(x[:, 2]) > 0)
+    assert np.allclose(res.rod.twist_density(), twist, rtol=1e-6)
+
+
+@pytest.mark.parametrize("edges", [50, 200])
+def test_the_twisted_rod_past_its_threshold_is_found_as_the_saddle(edges):
+    """The straight rod of twisted_straight (C = B = 1, L = 10) twisted to M3 L/B = 10, past
+    the Greenhill threshold 8.9868 of a rod clamped at both ends under no axial force (its
+    end a sliding clamp along z): from 5 % starts, seeds 1 and 2, Newton converges to the
+    straight rod with its uniform twist M3/C (the exact equilibrium, written here), Morse index
+    2 (the two bending planes), in ≤ 12
+    iterations."""
     from derod.analysis.spectrum import spectrum
 
     bench = _bench()
     for seed in (1, 2):
-        su = setup(bench.loaded_scene("twisted_past_threshold", 100, seed, 0.001))
+        su = bench._setup("twisted_past_threshold", edges, seed, 0.05)
+        assert su.boundary.end.kind == "slide"
+        assert np.abs(su.start.nodes - su.rod.nodes).max() > 0.1  # really perturbed
+        res = relax(su.start, su.boundary)
+        assert res.success and res.iterations <= 12, (res.message, res.iterations)
+        _straight_twisted(res, 1.0 / 1.0)  # M3 / C
+        assert spectrum(res.rod, su.boundary, k=4, vectors=False, warn=False).morse_index == 2
+
+
+def test_the_twisted_rod_held_at_both_ends_is_found_as_the_saddle_from_small_starts():
+    """The same rod with both ends clamped at a fixed distance: from 0.1 % starts Newton
+    converges to the straight rod, Morse index 2. Its buckled neighbours lie 0.3 % of L away
+    (an inextensible rod held at distance L can only be straight: they exist by EA), so larger
+    starts reach them (benchmarks/bench_robustness.py, ``fixed_end_twist``)."""
+    from derod.analysis.spectrum import spectrum
+
+    bench = _bench()
+    for seed in (1, 2):
+        su = setup(bench.loaded_scene("twisted_fixed_ends", 100, seed, 0.001))
         res = relax(su.start, su.boundary)
         assert res.success, res.message
-        x = res.rod.nodes
-        assert np.abs(x[:, :2]).max() < 1e-8 and np.all(np.diff(x[:, 2]) > 0)
-        k3 = res.rod.twist_density()
-        assert np.allclose(k3, 1.0 / 1.0, rtol=1e-6), k3[:3]  # M3 / C
+        _straight_twisted(res, 1.0 / 1.0)
         assert spectrum(res.rod, su.boundary, k=4, vectors=False, warn=False).morse_index == 2
 
 
