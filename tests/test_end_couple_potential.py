@@ -6,6 +6,7 @@ is computed by Rodrigues rotations, and the gradient and Hessian by Taylor remai
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from derod.energy.rod_energy import RodEnergy, couple_tangents
 from derod.model.boundary import Boundary, End
@@ -29,9 +30,12 @@ def _psi(rod: Rod, t0: np.ndarray, u0: np.ndarray) -> float:
     return float(np.arctan2(np.cross(w, d1) @ t, w @ d1))
 
 
-def _cantilever(n: int = 12):
+def _cantilever(n: int = 12, side: str = "end"):
     couple = (0.6, -0.4, 1.2)
-    bnd = Boundary(End("clamp"), End("free", couple=couple))
+    if side == "end":
+        bnd = Boundary(End("clamp"), End("free", couple=couple))
+    else:
+        bnd = Boundary(End("free", couple=(0.5, 0.3, -1.0)), End("clamp"))
     rod = Rod.straight(1.0, n, 1.0, 0.8, boundary=bnd)
     couple_tangents(rod, bnd)
     return rod, bnd, np.asarray(couple)
@@ -76,12 +80,23 @@ def test_the_axial_couple_is_the_potential_of_the_end_frame_along_a_loop():
     assert worst < 1e-12, worst
 
 
-def test_end_couple_gradient_and_hessian_taylor_slopes():
-    """Taylor remainders of the full energy with an oblique end couple at a bent, twisted state
-    whose end tangent is off t₀: slope 2 for the gradient, 3 for the Hessian."""
+@pytest.mark.parametrize("side", ["end", "start"])
+def test_end_couple_gradient_and_hessian_taylor_slopes(side):
+    """Taylor remainders of the full energy with an oblique couple on a free end (or start) at a
+    bent, twisted state whose end tangent is off t₀: slope 2 for the gradient, 3 for the
+    Hessian."""
     rng = np.random.default_rng(7)
-    rod, bnd, _ = _cantilever()
-    state = _moved(_moved(rod, rng, 0.1), rng, 0.1)
+    rod, bnd, _ = _cantilever(side=side)
+    state = rod.copy()
+    z = state.nodes[:, 2].copy()
+    state.nodes[:, 0] += 0.3 * (z - 0.5) ** 2  # a smooth bend that tilts both end edges
+    state.nodes[:, 1] -= 0.2 * (z - 0.4) ** 3
+    for _ in range(2):  # two charts away from the model: the reference tangent off t₀
+        state.nodes += 0.01 * rng.standard_normal(state.nodes.shape)
+        state.theta += 0.2 * rng.standard_normal(state.theta.shape)
+        state.refresh_frames()
+    t_ref = state.ref_tangents[0 if side == "start" else -1]
+    assert np.linalg.norm(t_ref - np.asarray(couple_tangents(rod, bnd)[side])) > 0.05
     en = RodEnergy(state, bnd)
     q = state.q
     ev = en.evaluate(q, 2)
@@ -90,8 +105,7 @@ def test_end_couple_gradient_and_hessian_taylor_slopes():
 
     H = dense_from_band(ev.hband)
     d = rng.standard_normal(q.size)
-    d[:8] = 0.0  # keep the clamp
-    eps = np.array([2e-3, 1e-3, 5e-4, 2.5e-4])
+    eps = np.array([2e-4, 1e-4, 5e-5, 2.5e-5])
     r1, r2 = [], []
     for h in eps:
         ev_h = en.evaluate(q + h * d, 1)
@@ -106,3 +120,26 @@ def test_end_couple_gradient_and_hessian_taylor_slopes():
                       - 0.5 * h * h * d @ H @ d))
     s3 = np.polyfit(np.log(eps), np.log(r3), 1)[0]
     assert s3 > 2.9, s3
+
+
+def test_the_holonomy_term_alone_taylor_slopes():
+    """The holonomy term −(M·t₀)Ω(t₀, t_ref, ê) of :meth:`EndCouple.axial` on its own, as a
+    function of the edge vector e: Taylor remainders of slope 2 (gradient) and 3 (Hessian)."""
+    from derod.energy.end_couples import EndCouple
+
+    rng = np.random.default_rng(11)
+    t0 = np.array([0.0, 0.0, 1.0])
+    c = EndCouple(np.array([0.2, -0.1, 1.4]), t0, 1.0)
+    t_ref = np.array([0.3, -0.2, 0.93])
+    t_ref /= np.linalg.norm(t_ref)
+    e = 0.1 * (t_ref + np.array([0.1, 0.15, -0.05]))
+    V0, g0, H0 = c.axial(e, t_ref, 2)
+    d = rng.standard_normal(3) * 0.1
+    eps = np.array([1e-2, 5e-3, 2.5e-3, 1.25e-3])
+    r2 = [abs(c.axial(e + h * d, t_ref, 0)[0] - V0 - h * g0 @ d - 0.5 * h * h * d @ H0 @ d)
+          for h in eps]
+    rg = [np.linalg.norm(c.axial(e + h * d, t_ref, 1)[1] - g0 - h * H0 @ d) for h in eps]
+    r1 = [abs(c.axial(e + h * d, t_ref, 0)[0] - V0 - h * g0 @ d) for h in eps]
+    slope = [np.polyfit(np.log(eps), np.log(r), 1)[0] for r in (r1, rg, r2)]
+    assert slope[0] > 1.9 and slope[1] > 1.9 and slope[2] > 2.9, slope
+    assert abs(c.axial(t_ref * 0.1, t_ref, 0)[0]) < 1e-15  # zero at the reference tangent
