@@ -321,6 +321,19 @@ def test_the_helix_under_its_end_wrench_is_found_as_the_saddle():
     assert errors[-1] < 1e-3 and orders.min() >= 1.8, (errors, orders)
 
 
+def test_the_helix_at_4000_edges_converges_from_its_closed_form():
+    """At 4000 edges the rotation of the clamped helix about its clamp edge with a counter-twist
+    (no symmetry under the wrench: ‖H z‖ = 26) passed the zero-mode test ‖H z‖ ≤ 1e-9 max|H|
+    (max|H| ∝ B/h³), was cut from every Newton step, and Newton stalled at half the residual
+    of the sampled closed form (100 iterations). With the gradient bound of
+    derod.solvers.zero_modes it is kept: plain Newton converges in a few iterations."""
+    bench = _bench()
+    rod, bnd, exact = bench.helix_wrench(4000)
+    res = relax(rod, bnd, homotopy=False, descent=False)
+    assert res.success and res.iterations <= 4, (res.message, res.iterations)
+    assert np.abs(res.rod.nodes - exact).max() < 1e-4
+
+
 def _straight_twisted(res, twist: float) -> None:
     """The rod of ``res`` is straight along +z with the uniform twist density ``twist``."""
     x = res.rod.nodes

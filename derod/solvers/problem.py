@@ -194,6 +194,7 @@ class Problem:
         move the ring rigidly, far enough to lose digits in the coordinates."""
         H = self._H = self.reduced_hessian(ev)
         g = self.free(ev.grad)
+        self._g = np.array(g)  # the gradient of the last Newton direction (zero-mode test)
         d = H.cholesky_solve(-g)
         if d is not None:
             return self.off_zero_modes(d), True
@@ -213,7 +214,7 @@ class Problem:
             H = getattr(self, "_H", None)  # the Hessian of the last Newton direction
             if H is None or H.n != d.size:
                 return d
-            return off_open_zero_modes(rod, H, self.free_dofs, d)
+            return off_open_zero_modes(rod, H, self.free_dofs, d, getattr(self, "_g", None))
         if not np.isfinite(d).all():
             return d
         G = rod.symmetry_generators()

@@ -20,6 +20,9 @@ from derod.model.rod import Rod
 
 #: a generator z is a zero mode of H when ‖H z‖ ≤ ZERO_MODE_RTOL · max|H| · ‖z‖
 ZERO_MODE_RTOL = 1e-9
+#: and ‖H z‖ ≤ ZERO_MODE_GRAD · ‖g‖ + ZERO_MODE_ROUNDOFF · max|H| (see :func:`off_zero_modes`)
+ZERO_MODE_GRAD = 10.0
+ZERO_MODE_ROUNDOFF = 1e4 * float(np.finfo(float).eps)
 
 
 def admitted_generators(rod: Rod, free: FreeDofs) -> np.ndarray:
@@ -48,17 +51,30 @@ def admitted_generators(rod: Rod, free: FreeDofs) -> np.ndarray:
     return u[:, sz > 1e-8 * size]
 
 
-def off_zero_modes(rod: Rod, H: Hessian, free: FreeDofs, d: np.ndarray) -> np.ndarray:
+def off_zero_modes(rod: Rod, H: Hessian, free: FreeDofs, d: np.ndarray,
+                   g: np.ndarray | None = None) -> np.ndarray:
     """``d`` (n_free,) minus its least-squares fit by the admitted generators that the
-    Hessian ``H`` of the free unknowns annihilates; ``d`` itself when there are none."""
+    Hessian ``H`` of the free unknowns annihilates; ``d`` itself when there are none.
+
+    With the gradient ``g`` (n_free,) of the state, a generator z counts as annihilated only
+    if also ‖H z‖ ≤ ZERO_MODE_GRAD · ‖g‖ + ZERO_MODE_ROUNDOFF · max|H|: differentiating
+    g(q)·z(q) = 0 (the energy is invariant along an exact symmetry) gives H z = −(∂z)ᵀ g, so a
+    true zero mode is annihilated up to the gradient and round-off. The test against max|H|
+    alone grows with N (max|H| ∝ B/h³): at 4000 edges it took the rotation of a clamped
+    helix about its clamp edge with a counter-twist (‖H z‖ = 26, 5e-10 of max|H|; no
+    symmetry under the loads) for a zero mode, and Newton, its steps cut along it, stalled at
+    half the residual of the closed form."""
     if not np.isfinite(d).all():
         return d
     Z = admitted_generators(rod, free)
     if Z.shape[1] == 0:
         return d
     scale = H.diagonal_max()
-    keep = [k for k in range(Z.shape[1])
-            if np.linalg.norm(H.matvec(Z[:, k])) <= ZERO_MODE_RTOL * scale]
+    bound = ZERO_MODE_RTOL * scale
+    if g is not None:
+        bound = min(bound, ZERO_MODE_GRAD * float(np.linalg.norm(g))
+                    + ZERO_MODE_ROUNDOFF * scale)
+    keep = [k for k in range(Z.shape[1]) if np.linalg.norm(H.matvec(Z[:, k])) <= bound]
     if not keep:
         return d
     Zk = Z[:, keep]
