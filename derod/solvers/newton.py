@@ -34,6 +34,17 @@ Marquardt trust region on φ (step −Re[(H + iσ)⁻¹ g], ratio test) in 0 of 
 (stalled at residuals ~1e-5, 2–19 % off the start's equilibrium); the plain watchdog in 3 of
 9; watchdog + length-keeping steps in 7 of 9, + rest-length start, homotopy and descent in 8.
 
+Loaded saddles (issue 25; benchmarks/bench_robustness.py): the full steps use the exact,
+indefinite Hessian, and the merit is φ wherever it is indefinite, so the chain already searches
+for the equilibrium near the start whatever its index; no separate saddle mode is offered. What
+kept a clamped helix under its end wrench (index 1) from converging was not the globalization
+but the Hessian: the axial couple's holonomy term (derod.energy.end_couples) and a zero-mode
+test that cut a real mode at 4000 edges (derod.solvers.zero_modes). A variant that accepts
+steps on φ only, never on the energy, reached the same equilibria: on the rod twisted past
+8.9868 between clamps at a fixed distance, 8 of 8 runs from 1 % and 5 % starts went, as the
+default ones do, to a buckled neighbour 0.3 % of L from the straight saddle (on the pitchfork
+g(a) = −μa + ca³ Newton from |a| ≫ √(μ/c) converges to ±√(μ/c), whatever its merit).
+
 Stopping (see :func:`derod.solvers.problem.resolve_tol`): SUCCESS at res ≤ tol; at the round-off
 floor with a vanishing step, SUCCESS with ``limited_by = "round-off"`` when ``tol`` was not
 given, STAGNATED with the round-off message when an explicit ``tol`` is below the floor;
