@@ -33,6 +33,9 @@ from derod.solvers.zero_modes import off_zero_modes as off_open_zero_modes
 DEFAULT_RTOL = 1e-9
 """Default relative tolerance: max |free force| ≤ rtol · force_scale (see :func:`resolve_tol`)."""
 PLATEAU_FACTOR = 1e3
+#: an open rod's Newton step is taken off its zero modes only within this factor of tol (the
+#: round-off amplified along them stalls the last steps: derod.solvers.zero_modes)
+ZERO_MODE_GATE = 1e3
 """A residual within this multiple of the floor that stops decreasing is at round-off."""
 #: a failed run whose tolerance floor (ROUNDOFF_FACTOR × round-off floor) is at least this
 #: fraction of the force scale is said to be unresolved: the floor grows as B/h³ (N³ at fixed
@@ -212,9 +215,17 @@ class Problem:
         rod = self.rod
         if not rod.closed:
             H = getattr(self, "_H", None)  # the Hessian of the last Newton direction
+            g = getattr(self, "_g", None)
             if H is None or H.n != d.size:
                 return d
-            return off_open_zero_modes(rod, H, self.free_dofs, d, getattr(self, "_g", None))
+            if g is not None and g.size and float(np.max(np.abs(g))) > ZERO_MODE_GATE * self.tol:
+                # far from convergence a step along an exact zero mode is a harmless rigid
+                # move, and the test cannot tell one from a soft real mode: a compressed
+                # column past its Euler load at 2000 and 4000 edges had the rotation about
+                # its clamp axis (with a counter-twist; ‖H z‖ ≈ 9) cut from its early steps
+                # and went to a buckled minimum, or failed, instead of the straight saddle
+                return d
+            return off_open_zero_modes(rod, H, self.free_dofs, d, g)
         if not np.isfinite(d).all():
             return d
         G = rod.symmetry_generators()
