@@ -447,3 +447,24 @@ def checks() -> list[Check]:
 
     out.extend(ring_checks.checks(Check))
     return out
+
+
+def twisted_rod_under_tension_threshold(T: float, lateral: bool, B: float = 1.0,
+                                        L: float = 1.0) -> float:
+    """The critical twisting moment M of a straight rod under tension T, clamped at s = 0,
+    its end at s = L a sliding clamp (derivation: tests/test_sliding_clamp.py's docstring).
+    ``lateral``: the end free across the axis too, M² = 4BT + (2πB/L)²; else the first root
+    above 2√(BT) of f(M) = −2 (Δ/L) sin(θ₊/2) sin(θ₋/2) + (L T/B) sin(Δ/2)."""
+    if lateral:
+        return float(np.sqrt(4 * B * T + (2 * np.pi * B / L) ** 2))
+
+    def f(M):
+        disc = np.sqrt(M * M - 4 * B * T)
+        tp, tm = (M + disc) / (2 * B) * L, (M - disc) / (2 * B) * L
+        d = tp - tm
+        return -2 * (d / L) * np.sin(tp / 2) * np.sin(tm / 2) + (L * T / B) * np.sin(d / 2)
+
+    Ms = np.linspace(2 * np.sqrt(B * T) * (1 + 1e-9), 2 * np.sqrt(B * T) + 40 * B / L, 40001)
+    v = f(Ms)
+    i = int(np.flatnonzero(np.sign(v[1:]) != np.sign(v[:-1]))[0])
+    return float(brentq(f, Ms[i], Ms[i + 1]))

@@ -4,6 +4,7 @@ the predictor and the corrector updates are capped by the time-of-impact guard."
 from __future__ import annotations
 
 import numpy as np
+from polylines import resample
 
 from derod.analysis.branch_corrector import _moved, guarded_fraction
 from derod.analysis.branch_parameter import LoadParameter
@@ -18,19 +19,10 @@ A = 0.02  # contact radius
 H0 = 2.5 * A  # height of the end edge above strand A at the start (gap 0.5 a)
 
 
-def _resample(points: list[tuple[float, float, float]], h: float) -> np.ndarray:
-    out = [np.array(points[0], dtype=float)]
-    for p, q in zip(points[:-1], points[1:], strict=True):
-        p, q = np.array(p, dtype=float), np.array(q, dtype=float)
-        n = max(1, int(np.ceil(np.linalg.norm(q - p) / h)))
-        out.extend(p + (q - p) * k / n for k in range(1, n + 1))
-    return np.array(out)
-
-
 def _crossing_rod(contact: bool) -> Rod:
     """Strand A along x at z = 0; the rod comes back over it and ends, clamped, with its last
     edge across A at height H0 (x = 0, y ∈ ±0.005)."""
-    x = _resample([(-1, 0, 0), (1, 0, 0), (1, -1, H0), (0, -1, H0), (0, 0.005, H0)], 0.01)
+    x = resample([(-1, 0, 0), (1, 0, 0), (1, -1, H0), (0, -1, H0), (0, 0.005, H0)], 0.01)
     rod = Rod.from_nodes(x, 1.0, 1.0, d1_first=(0.0, 0.0, 1.0), radius=A)
     if contact:
         enable_contact(rod, radius=A)

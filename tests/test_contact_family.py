@@ -7,6 +7,7 @@ contact and the continuation stopped there)."""
 from __future__ import annotations
 
 import numpy as np
+from polylines import resample
 
 from derod.analysis.branch_parameter import FamilyParameter
 from derod.energy.contact import contact_parameters, enable_contact
@@ -19,16 +20,7 @@ A = 0.02  # contact radius
 H0 = 2.5 * A  # height of the end edge above strand A at λ = 0 (gap 0.5 a)
 
 
-def _resample(points, h: float) -> np.ndarray:
-    out = [np.array(points[0], dtype=float)]
-    for p, q in zip(points[:-1], points[1:], strict=True):
-        p, q = np.array(p, dtype=float), np.array(q, dtype=float)
-        n = max(1, int(np.ceil(np.linalg.norm(q - p) / h)))
-        out.extend(p + (q - p) * k / n for k in range(1, n + 1))
-    return np.array(out)
-
-
-BASE = _resample([(-1, 0, 0), (1, 0, 0), (1, -1, H0), (0, -1, H0), (0, 0.005, H0)], 0.01)
+BASE = resample([(-1, 0, 0), (1, 0, 0), (1, -1, H0), (0, -1, H0), (0, 0.005, H0)], 0.01)
 
 
 def family(value: float, edges: int | None = None) -> tuple[Rod, Boundary]:

@@ -25,9 +25,9 @@ The prescribed end rotation makes M = C Φ / L on the straight state.
 
 from __future__ import annotations
 
+import classical_checks as cc
 import numpy as np
 import pytest
-from scipy.optimize import brentq
 
 from derod import Boundary, End, Rod, relax
 from derod.analysis.spectrum import spectrum
@@ -43,26 +43,10 @@ def _setup(n, F, phi, lateral):
     return Rod.straight(L, n, B, C, EA, boundary=b), b
 
 
-def _threshold(T: float, lateral: bool) -> float:
-    """The critical twisting moment M of the straight rod under tension T (module doc)."""
-    if lateral:
-        return float(np.sqrt(4 * B * T + (2 * np.pi * B / L) ** 2))
-
-    def f(M):
-        disc = np.sqrt(M * M - 4 * B * T)
-        tp, tm = (M + disc) / (2 * B) * L, (M - disc) / (2 * B) * L
-        d = tp - tm
-        return -2 * (d / L) * np.sin(tp / 2) * np.sin(tm / 2) + (L * T / B) * np.sin(d / 2)
-
-    Ms = np.linspace(2 * np.sqrt(B * T) * (1 + 1e-9), 2 * np.sqrt(B * T) + 40 * B / L, 40001)
-    v = f(Ms)
-    i = int(np.flatnonzero(np.sign(v[1:]) != np.sign(v[:-1]))[0])
-    return float(brentq(f, Ms[i], Ms[i + 1]))
-
-
 def test_thresholds_reduce_to_greenhill_without_tension():
-    assert _threshold(0.0, True) == pytest.approx(2 * np.pi)
-    assert _threshold(1e-4, False) == pytest.approx(8.9868, abs=1e-3)
+    assert cc.twisted_rod_under_tension_threshold(0.0, True) == pytest.approx(2 * np.pi)
+    threshold = cc.twisted_rod_under_tension_threshold
+    assert threshold(1e-4, False) == pytest.approx(8.9868, abs=1e-3)
 
 
 @pytest.mark.parametrize("lateral", (False, True))
@@ -114,7 +98,7 @@ def test_twisted_rod_under_tension_stays_straight_and_stretches_by_FL_over_EA(la
 @pytest.mark.parametrize("lateral", (False, True))
 def test_twisted_rod_under_tension_buckles_at_the_classical_threshold(lateral):
     n, T = 60, 10.0
-    phi_c = _threshold(T, lateral) * L / C
+    phi_c = cc.twisted_rod_under_tension_threshold(T, lateral) * L / C
     index = {}
     for factor in (0.99, 1.01):
         rod, b = _setup(n, T, factor * phi_c, lateral)

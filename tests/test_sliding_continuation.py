@@ -14,9 +14,9 @@ The continuation must locate the first critical point at Φ_c = M_c L / C.
 
 from __future__ import annotations
 
+import classical_checks as cc
 import numpy as np
 import pytest
-from scipy.optimize import brentq
 
 from derod import Boundary, End, Rod
 from derod.analysis.continuation import continue_branch
@@ -26,22 +26,6 @@ from derod.energy.rod_energy import end_reactions
 L, B, C, EA, T = 1.0, 1.0, 0.77, 1e5, 10.0
 
 
-def _critical_moment(lateral: bool) -> float:
-    if lateral:
-        return float(np.sqrt(4 * B * T + (2 * np.pi * B / L) ** 2))
-
-    def f(M):
-        disc = np.sqrt(M * M - 4 * B * T)
-        tp, tm = (M + disc) / (2 * B) * L, (M - disc) / (2 * B) * L
-        d = tp - tm
-        return -2 * (d / L) * np.sin(tp / 2) * np.sin(tm / 2) + (L * T / B) * np.sin(d / 2)
-
-    Ms = np.linspace(2 * np.sqrt(B * T) * (1 + 1e-9), 2 * np.sqrt(B * T) + 40 * B / L, 40001)
-    v = f(Ms)
-    i = int(np.flatnonzero(np.sign(v[1:]) != np.sign(v[:-1]))[0])
-    return float(brentq(f, Ms[i], Ms[i + 1]))
-
-
 @pytest.mark.parametrize("lateral", (False, True))
 def test_continuation_of_a_twisted_rod_with_a_sliding_clamp(lateral):
     n = 60
@@ -49,7 +33,7 @@ def test_continuation_of_a_twisted_rod_with_a_sliding_clamp(lateral):
     rod = Rod.straight(L, n, B, C, EA, boundary=b)
     free = free_dofs(b, n)
     assert free.range is None and bool(free.ties) == lateral  # not one range q[lo:hi]
-    phi_c = _critical_moment(lateral) * L / C
+    phi_c = cc.twisted_rod_under_tension_threshold(T, lateral) * L / C
     res = continue_branch(rod, b, "end_rotation", 0.0, 1.2 * phi_c, steps=30, first_only=True)
     assert res.critical, res.message
     cr = res.critical[0]
