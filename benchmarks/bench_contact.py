@@ -1,5 +1,6 @@
 """Self-contact: the broad phase (KD-tree on edge midpoints) and the narrow phase (energy,
-gradient and COO Hessian of the candidate pairs) on an ideal plectoneme of N edges.
+gradient, Hessian: band part and node-pair blocks) of the candidate pairs on an ideal
+plectoneme of N edges.
 
 The rod runs up one strand of a two-strand ply (radius R = 1.05 a, pitch angle 20°: the
 strands' axes 2R apart) and back down the other, edges of length a (seeded jitter of 1 % of
@@ -51,6 +52,15 @@ def plectoneme_nodes(n_edges: int, rng: np.random.Generator, ply: float = 1.05
     return x + 0.01 * A * rng.standard_normal(x.shape)
 
 
+def narrow_buffers(q: np.ndarray, pa: np.ndarray) -> tuple:
+    """The output and scratch arrays of ``contact_assemble`` after ``want`` (open rod)."""
+    n_edges = (q.size - 3) // 4
+    nb = kc.CROSS_BLOCKS_PER_PAIR * pa.size
+    table = np.full(1 << (kc.TABLE_PER_PAIR * max(pa.size, 1) - 1).bit_length(), -1, np.int64)
+    return (np.zeros(q.size), np.zeros((11, q.size)), table, np.empty(nb, np.int64),
+            np.empty((nb, 9)), np.zeros((n_edges, 3)), np.empty(kc.N_SUMMARY))
+
+
 def median_time(fn, repeats: int) -> float:
     ts = []
     for _ in range(repeats):
@@ -68,9 +78,7 @@ def main() -> None:
     rest = np.linalg.norm(np.diff(x, axis=0), axis=1)
     pa, pb = candidate_pairs(x, rest, A, GHAT)
     q = pack_q(x, np.zeros(200))
-    buf = (np.zeros(q.size), np.empty(144 * pa.size, np.int64), np.empty(144 * pa.size, np.int64),
-           np.empty(144 * pa.size), np.zeros((200, 3)), np.empty(kc.N_SUMMARY))
-    kc.contact_assemble(q, 200, False, pa, pb, rest, A, GHAT, 1.0, 2, *buf)
+    kc.contact_assemble(q, 200, False, pa, pb, rest, A, GHAT, 1.0, 2, *narrow_buffers(q, pa))
     rows = []
     print(f"{'N':>8} {'pairs':>8} {'broad_s':>10} {'narrow_s':>10} {'active':>8}")
     for n in sizes:
@@ -80,15 +88,13 @@ def main() -> None:
         tb = median_time(lambda x=x, rest=rest: candidate_pairs(x, rest, A, GHAT), repeats)
         pa, pb = candidate_pairs(x, rest, A, GHAT)
         q = pack_q(x, np.zeros(n))
-        m = 144 * pa.size
-        buf = (np.zeros(q.size), np.empty(m, np.int64), np.empty(m, np.int64), np.empty(m),
-               np.zeros((n, 3)), np.empty(kc.N_SUMMARY))
+        buf = narrow_buffers(q, pa)
 
         def narrow(q=q, n=n, pa=pa, pb=pb, rest=rest, buf=buf):
             kc.contact_assemble(q, n, False, pa, pb, rest, A, GHAT, 1.0, 2, *buf)
 
         tn = median_time(narrow, repeats)
-        rows.append((n, pa.size, tb, tn, int(buf[5][kc.SUM_ACTIVE])))
+        rows.append((n, pa.size, tb, tn, int(buf[-1][kc.SUM_ACTIVE])))
         print(f"{n:>8} {pa.size:>8} {tb:>10.4f} {tn:>10.4f} {rows[-1][4]:>8}")
     ln = np.log([r[0] for r in rows])
     eb = np.polyfit(ln, np.log([r[2] for r in rows]), 1)[0]

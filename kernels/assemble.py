@@ -142,8 +142,8 @@ def band_upper_to_general(hband, out):
     """
     n = hband.shape[1]
     ku = hband.shape[0] - 1
-    for r in range(out.shape[0]):
-        for c in range(n):
+    for c in range(n):  # column by column: ``out`` is a slice of a Fortran-ordered array
+        for r in range(out.shape[0]):
             out[r, c] = 0.0
     for c in range(n):
         for d in range(ku + 1):

@@ -46,8 +46,8 @@ SUM_ACTIVE = 0
 """Number of pairs with gap below the barrier width (the active pairs)."""
 SUM_MIN_GAP = 1
 """Smallest gap d − 2a over the pairs given (+∞ if none)."""
-SUM_N_TRIPLETS = 2
-"""Number of COO triplets written."""
+SUM_N_BLOCKS = 2
+"""Number of node-pair blocks outside the band (want = 2), summed over the pairs."""
 SUM_FORCE = 3
 """Total contact force: Σ over the active pairs of the magnitude w |b'(g)| of the equal and
 opposite forces of a pair (want ≥ 1)."""
@@ -55,7 +55,12 @@ N_SUMMARY = 4
 
 LOCAL_SIZE = 12
 """Unknowns of one pair: the 4 nodes (p₁, q₁, p₂, q₂) × 3 coordinates."""
-TRIPLETS_PER_PAIR = LOCAL_SIZE * LOCAL_SIZE
+CROSS_BLOCKS_PER_PAIR = 6
+"""Node pairs of one pair of edges (4 nodes) that can lie outside the band."""
+TRIPLETS_PER_BLOCK = 18
+"""COO triplets of one node-pair block: 3 × 3 entries and their transposes."""
+TABLE_PER_PAIR = 2 * CROSS_BLOCKS_PER_PAIR
+"""Slots per pair of the node-pair table of :func:`contact_assemble` (at most half full)."""
 
 
 @jit(inline="always")
@@ -161,6 +166,12 @@ def distance_grad_hess_local(x, grad, hess, want_hess):
     into grad and hess (hess only if want_hess). Returns d; at d = 0 the derivatives are
     undefined and grad/hess are set to nan."""
     D, s, t, fs, ft = segment_closest(x)
+    return _distance_derivatives(x, D, s, t, fs, ft, grad, hess, want_hess)
+
+
+@jit
+def _distance_derivatives(x, D, s, t, fs, ft, grad, hess, want_hess):
+    """:func:`distance_grad_hess_local` from the closest points (D, s, t, fs, ft) of x."""
     d = np.sqrt(D)
     c0 = 1.0 - s
     c1 = s
@@ -281,14 +292,16 @@ def contact_grad_hess_local(x, radius, ghat, weight, grad, hess, want_hess):
     ∇E = w b'(g) ∇d,  ∇²E = w (b''(g) ∇d ∇dᵀ + b'(g) ∇²d). Returns (energy, gap); outside
     the barrier (g ≥ ĝ) grad and hess are zero, at or below contact the energy is +∞.
     """
-    d = distance_grad_hess_local(x, grad, hess, want_hess)
-    g = d - 2.0 * radius
-    b, db, d2b = barrier_derivatives(g, ghat)
-    if g >= ghat:
+    D, s, t, fs, ft = segment_closest(x)
+    g = np.sqrt(D) - 2.0 * radius
+    if g >= ghat:  # outside the barrier: no derivatives needed
         grad[:] = 0.0
         if want_hess:
             hess[:, :] = 0.0
         return 0.0, g
+    d = _distance_derivatives(x, D, s, t, fs, ft, grad, hess, want_hess)
+    g = d - 2.0 * radius
+    b, db, d2b = barrier_derivatives(g, ghat)
     for p in range(LOCAL_SIZE):
         if want_hess:
             for q in range(LOCAL_SIZE):
@@ -317,27 +330,55 @@ def gather_pair(q, n_edges, closed, ea, eb, x, offs):
             x[3 * n + k] = q[offs[n] + k]
 
 
+@jit(inline="always")
+def _slot(key, bits):
+    """Home slot of ``key`` ≥ 0 in a table of 2**bits entries (Fibonacci hashing)."""
+    return np.int64((np.uint64(key) * np.uint64(11400714819323198485)) >> np.uint64(64 - bits))
+
+
 @jit
 def contact_assemble(q, n_edges, closed, pair_a, pair_b, rest_len, radius, ghat, kappa,
-                     want, grad, rows, cols, vals, edge_force, summary):
+                     want, grad, hband, table, block_key, block_val, edge_force, summary):
     """Self-contact energy of the pairs (pair_a[k], pair_b[k]) of edges.
 
     q: unknowns (kernels/layout.py; closed rods in the folded layout); rest_len (N,);
     energy of pair k = κ l̄_a l̄_b b(d − 2a). want: 0 energy only, 1 also the gradient
     (added into grad (n_dofs,)) and edge_force (N, 3) (the contact force −∇E on each edge,
-    accumulated), 2 also the Hessian as COO triplets (rows, cols, vals), each of length
-    ≥ 144·n_pairs, written for the active pairs only. summary (N_SUMMARY,): active pairs,
-    smallest gap, number of triplets, total contact force (the SUM_* indices). Returns the
-    energy (+∞ if any pair is at or past contact).
+    accumulated), 2 also the Hessian of the active pairs, split by node pairs (3 × 3 blocks):
+
+    - a block whose entries all lie within the band of ``hband`` (upper band storage
+      (ku + 1, n_dofs), ku = hband.shape[0] − 1; every node with itself, the two nodes of an
+      edge) is *added* into hband;
+    - the others (nodes of the two edges of a pair, farther apart than the band) are summed
+      per node pair (u, v), u < v their first unknowns, over the pairs: block b has key
+      ``block_key[b] = u · n_dofs + v`` and entries ``block_val[b, 3j + i] = H[u + j, v + i]``
+      (:func:`block_triplets` lists them as COO); ``block_key`` (CROSS_BLOCKS_PER_PAIR ·
+      n_pairs,) int64, ``block_val`` (same, 9).
+
+    ``table`` (T,) int64: scratch of the node-pair sums, all −1 on entry and left so on
+    return, T a power of two ≥ :data:`TABLE_PER_PAIR` · n_pairs. summary (N_SUMMARY,): active
+    pairs, smallest gap, number of node-pair blocks, total contact force (the SUM_* indices).
+    Returns the energy (+∞ if any pair is at or past contact).
     """
     x = np.empty(LOCAL_SIZE)
     g12 = np.empty(LOCAL_SIZE)
     H12 = np.empty((LOCAL_SIZE, LOCAL_SIZE))
     offs = np.empty(4, dtype=np.int64)
+    ku = hband.shape[0] - 1
+    n_dofs = q.shape[0]
+    n_slots = table.shape[0]
+    mask = np.int64(n_slots - 1)
+    bits = 0
+    while (1 << bits) < n_slots:
+        bits += 1
+    if want >= 2 and ((1 << bits) != n_slots
+                      or n_slots < TABLE_PER_PAIR * pair_a.shape[0]
+                      or block_key.shape[0] < CROSS_BLOCKS_PER_PAIR * pair_a.shape[0]):
+        raise ValueError("contact_assemble: node-pair scratch too small for the pairs")
+    n_blocks = 0
     energy = 0.0
     active = 0
     min_gap = np.inf
-    nt = 0
     force = 0.0
     for k in range(pair_a.shape[0]):
         ea = pair_a[k]
@@ -365,20 +406,67 @@ def contact_assemble(q, n_edges, closed, pair_a, pair_b, rest_len, radius, ghat,
         for j in range(3):
             edge_force[ea, j] -= g12[j] + g12[3 + j]
             edge_force[eb, j] -= g12[6 + j] + g12[9 + j]
-        if want >= 2:
-            for n in range(4):
-                for j in range(3):
-                    for m in range(4):
+        if want < 2:
+            continue
+        for n in range(4):
+            for m in range(4):
+                on = offs[n]
+                om = offs[m]
+                if abs(on - om) + 2 <= ku:  # within the band: its upper entries
+                    for j in range(3):
                         for i in range(3):
-                            rows[nt] = offs[n] + j
-                            cols[nt] = offs[m] + i
-                            vals[nt] = H12[3 * n + j, 3 * m + i]
-                            nt += 1
+                            r = on + j
+                            c = om + i
+                            if r <= c:
+                                hband[ku + r - c, c] += H12[3 * n + j, 3 * m + i]
+                    continue
+                if on > om:  # (m, n) adds this block's transpose as (u, v) = (om, on)
+                    continue
+                key = on * n_dofs + om
+                h = _slot(key, bits)
+                while table[h] >= 0 and block_key[table[h]] != key:
+                    h = (h + np.int64(1)) & mask
+                b = table[h]
+                if b < 0:
+                    b = n_blocks
+                    n_blocks += 1
+                    table[h] = b
+                    block_key[b] = key
+                    for t in range(9):
+                        block_val[b, t] = 0.0
+                for j in range(3):
+                    for i in range(3):
+                        block_val[b, 3 * j + i] += H12[3 * n + j, 3 * m + i]
+    for b in range(n_blocks):  # leave the table empty (a probe passes cleared slots)
+        h = _slot(block_key[b], bits)
+        while table[h] != b:
+            h = (h + np.int64(1)) & mask
+        table[h] = -1
     summary[SUM_ACTIVE] = active
     summary[SUM_MIN_GAP] = min_gap
-    summary[SUM_N_TRIPLETS] = nt
+    summary[SUM_N_BLOCKS] = n_blocks
     summary[SUM_FORCE] = force
     return energy
+
+
+@jit
+def block_triplets(block_key, block_val, n_blocks, n_dofs, rows, cols, vals):
+    """COO triplets (rows, cols, vals), each (18 · n_blocks,), of the first n_blocks node-pair
+    blocks of :func:`contact_assemble`, both triangles."""
+    nt = 0
+    for b in range(n_blocks):
+        u = block_key[b] // n_dofs
+        v = block_key[b] - u * n_dofs
+        for j in range(3):
+            for i in range(3):
+                h = block_val[b, 3 * j + i]
+                rows[nt] = u + j
+                cols[nt] = v + i
+                vals[nt] = h
+                rows[nt + 1] = v + i
+                cols[nt + 1] = u + j
+                vals[nt + 1] = h
+                nt += 2
 
 
 @jit

@@ -258,18 +258,76 @@ def rod_fixture(closed: bool):
 
 
 def assemble(q, n_edges, closed, pa, pb, rest, radius, ghat, kappa, want):
+    """(energy, gradient, dense Hessian: the band part plus the node-pair triplets, force,
+    summary) of contact_assemble."""
     grad = np.zeros_like(q)
-    m = K.TRIPLETS_PER_PAIR * pa.shape[0]
-    rows = np.empty(m, dtype=np.int64)
-    cols = np.empty(m, dtype=np.int64)
-    vals = np.empty(m)
+    ku = 19 if closed else 10
+    hband = np.zeros((ku + 1, q.size))
+    nb = K.CROSS_BLOCKS_PER_PAIR * pa.shape[0]
+    table = np.full(1 << (K.TABLE_PER_PAIR * pa.shape[0] - 1).bit_length(), -1, np.int64)
+    block_key = np.empty(nb, dtype=np.int64)
+    block_val = np.empty((nb, 9))
     force = np.zeros((n_edges, 3))
     summary = np.empty(K.N_SUMMARY)
     e = K.contact_assemble(q, n_edges, closed, pa, pb, rest, radius, ghat, kappa, want, grad,
-                           rows, cols, vals, force, summary)
-    nt = int(summary[K.SUM_N_TRIPLETS])
-    H = sp.coo_matrix((vals[:nt], (rows[:nt], cols[:nt])), shape=(q.size, q.size)).toarray()
+                           hband, table, block_key, block_val, force, summary)
+    assert np.all(table == -1)  # the scratch is left empty for the next call
+    n_blocks = int(summary[K.SUM_N_BLOCKS])
+    m = K.TRIPLETS_PER_BLOCK * n_blocks
+    rows = np.empty(m, dtype=np.int64)
+    cols = np.empty(m, dtype=np.int64)
+    vals = np.empty(m)
+    K.block_triplets(block_key, block_val, n_blocks, q.size, rows, cols, vals)
+    if m:  # each node pair once (summed over the edge pairs), and not all within the band
+        keys = block_key[:n_blocks]
+        assert np.unique(keys).size == n_blocks
+        u, v = keys // q.size, keys % q.size
+        assert np.all(u < v) and np.all(v - u + 2 > ku)
+    H = sp.coo_matrix((vals, (rows, cols)), shape=(q.size, q.size)).toarray()
+    for d in range(ku + 1):  # the band: hband[ku + r − c, c] = H[r, c], r ≤ c
+        c = np.arange(d, q.size)
+        H[c - d, c] += hband[ku - d, d:]
+        if d:
+            H[c, c - d] += hband[ku - d, d:]
     return e, grad, H, force, summary
+
+
+def pairwise_hessian(q, n_edges, closed, pa, pb, rest, radius, ghat, kappa):
+    """The contact Hessian summed here pair by pair from each pair's 12 × 12 local block."""
+    H = np.zeros((q.size, q.size))
+    x = np.empty(12)
+    offs = np.empty(4, dtype=np.int64)
+    g12 = np.empty(12)
+    H12 = np.empty((12, 12))
+    for a_, b_ in zip(pa, pb, strict=True):
+        K.gather_pair(q, n_edges, closed, a_, b_, x, offs)
+        _, g = K.contact_grad_hess_local(x, radius, ghat, kappa * rest[a_] * rest[b_], g12,
+                                         H12, True)
+        if g < ghat:
+            idx = (offs[:, None] + np.arange(3)).ravel()
+            H[np.ix_(idx, idx)] += H12
+    return H
+
+
+@pytest.mark.parametrize("closed", [False, True])
+def test_assembly_splits_band_and_node_pairs_as_the_pairwise_sum(closed):
+    """Band part plus node-pair blocks (summed over many pairs sharing nodes) equal the sum of
+    the pairs' 12 × 12 blocks."""
+    q, n_edges, pa, pb, rest = rod_fixture(closed)
+    x = np.empty(12)
+    offs = np.empty(4, dtype=np.int64)
+    ds = []
+    for a_, b_ in zip(pa, pb, strict=True):
+        K.gather_pair(q, n_edges, closed, a_, b_, x, offs)
+        ds.append(K.segment_distance(x))
+    ds = np.sort(ds)
+    radius = 0.45 * ds[0]
+    ghat = ds[min(40, ds.size - 1)] - 2 * radius  # dozens of active pairs sharing nodes
+    e, grad, H, force, summary = assemble(q, n_edges, closed, pa, pb, rest, radius, ghat, 2.0,
+                                          2)
+    assert summary[K.SUM_ACTIVE] >= 20 and summary[K.SUM_N_BLOCKS] >= 20
+    ref = pairwise_hessian(q, n_edges, closed, pa, pb, rest, radius, ghat, 2.0)
+    np.testing.assert_allclose(H, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
 
 
 @pytest.mark.parametrize("closed", [False, True])

@@ -62,8 +62,11 @@ def test_michell_ring_past_sqrt3_touches_itself_and_is_stable():
     zero = 1e-8 * np.abs(w).max()
     assert np.sum(np.abs(w) <= zero) == 7
     assert np.sum(w < -zero) == 0
-    # the band alone (no contact Hessian) is not stable: the contact holds the shape
-    assert np.linalg.eigvalsh(dense_from_band(ev.hband))[0] < -zero
+    # the elastic Hessian alone (no contact term) is not stable: the contact holds the shape
+    bare = r.copy()
+    del bare.meta["contact"]
+    elastic = dense_from_band(RodEnergy(bare, Boundary()).evaluate(bare.q, 2).hband)
+    assert np.linalg.eigvalsh(elastic)[0] < -zero
 
 
 def test_without_contact_the_ring_passes_through_itself():

@@ -18,7 +18,7 @@ from scipy.spatial import cKDTree
 
 from derod.energy.term import Coupling, Term
 from derod.kernels import contact as kc
-from derod.kernels.layout import pack_q, unpack_q
+from derod.kernels.layout import CLOSED_HALF_BANDWIDTH, HALF_BANDWIDTH, pack_q, unpack_q
 
 CCD_SAFETY = 0.1
 """σ of the conservative advancement: a step stops where a pair's gap has fallen to σ of its
@@ -170,9 +170,11 @@ def nodes_of(rod, q: np.ndarray) -> np.ndarray:
 class ContactTerm(Term):
     """Frictionless self-contact: Σ over non-excluded edge pairs of κ l̄_a l̄_b b(d − 2a).
 
-    The pairs are found at every evaluation (:func:`candidate_pairs` within reach ĝ); the
-    Hessian is all in :meth:`coupling` (COO over the node unknowns). ``last`` holds the
-    summary of the last evaluation (the SUM_* entries of :mod:`derod.kernels.contact`).
+    The pairs are found at every evaluation (:func:`candidate_pairs` within reach ĝ). The
+    Hessian's node blocks within the band go into the band; those of nodes farther apart
+    (the two edges of a pair) are summed per node pair into :meth:`coupling` (COO over the
+    node unknowns). ``last`` holds the summary of the last evaluation (the SUM_* entries of
+    :mod:`derod.kernels.contact`).
     """
 
     name = "contact"
@@ -183,6 +185,7 @@ class ContactTerm(Term):
         self.last = np.zeros(kc.N_SUMMARY)
         self._coupling: Coupling | None = None
         self._coupling_q: np.ndarray | None = None
+        self._table = np.full(0, -1, dtype=np.int64)  # node-pair scratch, kept all −1
 
     def pairs(self, rod, q: np.ndarray, reach: float | None = None):
         """The candidate pairs at q within gap ``reach`` (default ĝ)."""
@@ -190,26 +193,46 @@ class ContactTerm(Term):
         return candidate_pairs(nodes_of(rod, q), rod.rest_lengths, p.radius,
                                p.width if reach is None else reach, rod.closed)
 
-    def evaluate(self, rod, q: np.ndarray, want: int, grad: np.ndarray):
+    def _scratch(self, n_pairs: int) -> np.ndarray:
+        """The node-pair table for n_pairs pairs (grown to a power of two when needed)."""
+        need = kc.TABLE_PER_PAIR * max(n_pairs, 1)
+        if self._table.size < need:
+            self._table = np.full(1 << (need - 1).bit_length(), -1, dtype=np.int64)
+        return self._table
+
+    def evaluate(self, rod, q: np.ndarray, want: int, grad: np.ndarray,
+                 hband: np.ndarray | None = None):
         """(energy, rows, cols, vals, edge_force, summary) of the pairs at q; the gradient is
-        added into grad (want ≥ 1)."""
+        added into grad (want ≥ 1), the Hessian's blocks within the band into ``hband``
+        (want == 2; a scratch band if None) and the rest returned as COO triplets."""
         p = self.params
         pa, pb = self.pairs(rod, q)
-        m = kc.TRIPLETS_PER_PAIR * pa.size if want >= 2 else 0
-        rows = np.empty(m, dtype=np.int64)
-        cols = np.empty(m, dtype=np.int64)
-        vals = np.empty(m)
+        two = want >= 2
+        nb = kc.CROSS_BLOCKS_PER_PAIR * pa.size if two else 0
+        if hband is None:
+            ku = CLOSED_HALF_BANDWIDTH if rod.closed else HALF_BANDWIDTH
+            hband = np.zeros((ku + 1, q.size if two else 0))
+        table = self._scratch(pa.size) if two else self._table
+        block_key = np.empty(nb, dtype=np.int64)
+        block_val = np.empty((nb, 9))
         force = np.zeros((rod.n_edges, 3))
         summary = np.empty(kc.N_SUMMARY)
         e = kc.contact_assemble(np.ascontiguousarray(q, dtype=float), rod.n_edges, rod.closed,
                                 pa, pb, np.ascontiguousarray(rod.rest_lengths, dtype=float),
-                                p.radius, p.width, p.stiffness, want, grad, rows, cols,
-                                vals, force, summary)
-        nt = int(summary[kc.SUM_N_TRIPLETS])
-        return float(e), rows[:nt], cols[:nt], vals[:nt], force, summary
+                                p.radius, p.width, p.stiffness, want, grad, hband, table,
+                                block_key, block_val, force, summary)
+        m = kc.TRIPLETS_PER_BLOCK * int(summary[kc.SUM_N_BLOCKS])
+        rows = np.empty(m, dtype=np.int64)
+        cols = np.empty(m, dtype=np.int64)
+        vals = np.empty(m)
+        if m:
+            kc.block_triplets(block_key, block_val, int(summary[kc.SUM_N_BLOCKS]), q.size,
+                              rows, cols, vals)
+        return float(e), rows, cols, vals, force, summary
 
     def add(self, rod, q, want, grad, hband, parts):
-        e, rows, cols, vals, _, summary = self.evaluate(rod, q, want, grad)
+        e, rows, cols, vals, _, summary = self.evaluate(rod, q, want, grad,
+                                                        hband if want >= 2 else None)
         parts["contact"] = parts.get("contact", 0.0) + e
         self.last = summary
         if want >= 2:
@@ -217,6 +240,8 @@ class ContactTerm(Term):
             self._coupling_q = q.copy()
 
     def coupling(self, rod, q):
+        """The Hessian's node blocks outside the band at q (those within it went into the
+        band by :meth:`add` at the same q)."""
         if self._coupling_q is None or not np.array_equal(self._coupling_q, q):
             _, rows, cols, vals, _, _ = self.evaluate(rod, q, 2, np.zeros(q.size))
             return Coupling(rows, cols, vals)

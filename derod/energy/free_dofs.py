@@ -15,7 +15,7 @@ from derod.energy.banded import reduce_band
 from derod.energy.linalg import Hessian
 from derod.energy.term import Coupling
 from derod.errors import DerodError
-from derod.kernels.layout import dofs_of, node_dof
+from derod.kernels.layout import DOFS_PER_NODE, dofs_of, node_dof
 
 
 def free_dofs(boundary, n_edges: int, closed: bool = False) -> FreeDofs:
@@ -129,14 +129,27 @@ class FreeDofs:
             band = reduce_band(hband, *self.range)
         else:
             band = _reduce_band_index(hband, self.index)
-        return Hessian(band, self._restrict(coupling))
+        return Hessian(band, self._restrict(coupling), self.groups())
+
+    def groups(self) -> np.ndarray:
+        """(n_free,) the layout block (node and the angle after it) of each free unknown:
+        the groups that a reordering of the Hessian keeps together."""
+        return self.index // DOFS_PER_NODE
 
     def _restrict(self, coupling: Coupling | None) -> Coupling | None:
         if coupling is None:
             return None
-        pos = self.positions()
-        r, c = pos[coupling.rows], pos[coupling.cols]
-        keep = (r >= 0) & (c >= 0)
+        if self.range is not None:  # positions are a shift
+            lo, hi = self.range
+            r, c = coupling.rows - lo, coupling.cols - lo
+            keep = (coupling.rows >= lo) & (coupling.rows < hi)
+            keep &= (coupling.cols >= lo) & (coupling.cols < hi)
+            if keep.all():
+                return Coupling(r, c, coupling.vals)
+        else:
+            pos = self.positions()
+            r, c = pos[coupling.rows], pos[coupling.cols]
+            keep = (r >= 0) & (c >= 0)
         if not np.any(keep):
             return None
         return Coupling(r[keep], c[keep], coupling.vals[keep])
@@ -162,7 +175,7 @@ class FreeDofs:
             r, c = pos[cp.rows], pos[cp.cols]
             keep = (r >= 0) & (c >= 0)
             cp = Coupling(r[keep], c[keep], cp.vals[keep]) if np.any(keep) else None
-        return Hessian(band, cp)
+        return Hessian(band, cp, self.groups())
 
 
 def _reduce_band_index(hband: np.ndarray, index: np.ndarray) -> np.ndarray:

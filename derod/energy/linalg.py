@@ -47,7 +47,8 @@ from derod.energy.banded import cholesky_solve, lu_solve, shift_band
 from derod.energy.term import Coupling
 from derod.errors import DerodError
 from derod.kernels.assemble import band_matvec, band_upper_to_general
-from derod.kernels.ldlt import band_ldlt_inertia
+from derod.kernels.ldlt import band_ldlt_factor, band_ldlt_inertia, band_ldlt_solve
+from derod.kernels.reorder import group_graph, permuted_band, permuted_half_width
 
 #: relative size below which an eigenvalue of S_KK is dropped from its low-rank form
 RANK_RTOL = 1e-14
@@ -56,6 +57,9 @@ MAX_COUPLED = 2000
 #: a coupling on more than MAX_COUPLED unknowns is reordered into a band (module docstring);
 #: refused if that band's half-width is above this
 REORDERED_MAX_KU = 400
+#: a solve by the LDLᵀ of a reordered band is accepted when ‖b − Hx‖∞ ≤ this ·
+#: (‖H‖∞ ‖x‖∞ + ‖b‖∞) (a backward-stable solve is near machine precision); else banded LU
+LDLT_BACKWARD_RTOL = 1e-12
 #: dense fallback of the inertia when A − σI has an exact zero pivot, up to this size
 DENSE_MAX = 3000
 
@@ -64,8 +68,19 @@ class Hessian:
     """H = band + coupling on n unknowns (the free ones of a problem, or all).
 
     ``band``: upper band (ku + 1, n); ``coupling``: a :class:`Coupling` on the indices
-    0..n−1 of this matrix, or None.
+    0..n−1 of this matrix, or None; ``groups`` (n,): a non-decreasing group id per unknown
+    (the node blocks of the rod's layout), runs that the reordering of a large coupling
+    keeps together, or None (each unknown its own).
     """
+
+    def __init__(self, band: np.ndarray, coupling: Coupling | None = None,
+                 groups: np.ndarray | None = None):
+        self.band = band
+        self.coupling = coupling if coupling is not None and coupling.vals.size else None
+        self.groups = groups
+        self._perm: tuple[np.ndarray, Hessian] | None = None
+        self._low: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._ldlt: tuple[np.ndarray, int, int] | None = None
 
     def _reordered(self) -> tuple[np.ndarray, Hessian] | None:
         """(perm, P H Pᵀ as a band Hessian) for a coupling on more than MAX_COUPLED
@@ -80,41 +95,40 @@ class Hessian:
         touched[cp.rows] = True  # (symmetric: the columns are the same set)
         if int(np.count_nonzero(touched)) <= MAX_COUPLED:
             return None
-        ku, n = self.ku, self.n
-        r, c, v = [cp.rows], [cp.cols], [cp.vals]
-        for d in range(ku + 1):  # the band's upper entries (and their mirror off the diagonal)
-            j = np.arange(d, n)
-            r.append(j - d)
-            c.append(j)
-            v.append(self.band[ku - d, d:])
-            if d:
-                r.append(j)
-                c.append(j - d)
-                v.append(self.band[ku - d, d:])
-        M = sp.coo_matrix((np.concatenate(v), (np.concatenate(r), np.concatenate(c))),
-                          shape=(n, n)).tocsr()
-        M.sum_duplicates()
-        perm = np.asarray(reverse_cuthill_mckee(M, symmetric_mode=True), dtype=np.int64)
-        inv = np.empty(n, dtype=np.int64)
-        inv[perm] = np.arange(n)
-        Mc = M.tocoo()
-        prow, pcol = inv[Mc.row], inv[Mc.col]  # (P M Pᵀ)[inv i, inv j] = M[i, j]
-        kp = int(np.max(np.abs(prow - pcol))) if Mc.nnz else 0
+        perm = self._ordering()
+        inv = np.empty(self.n, dtype=np.int64)
+        inv[perm] = np.arange(self.n)
+        band = np.ascontiguousarray(self.band)
+        kp = int(permuted_half_width(band, cp.rows, cp.cols, cp.vals, inv))
         if kp > REORDERED_MAX_KU:
-            raise DerodError(f"coupling: band + coupling on {n} unknowns reorders into a band "
-                             f"of half-width {kp} > {REORDERED_MAX_KU} (REORDERED_MAX_KU): no "
-                             f"exact inertia or solve is attempted for it")
-        up = prow <= pcol
-        band = np.zeros((kp + 1, n))
-        band[kp + prow[up] - pcol[up], pcol[up]] = Mc.data[up]
-        self._perm = (perm, Hessian(band))
+            raise DerodError(f"coupling: band + coupling on {self.n} unknowns reorders into a "
+                             f"band of half-width {kp} > {REORDERED_MAX_KU} "
+                             f"(REORDERED_MAX_KU): no exact inertia or solve is attempted for "
+                             f"it")
+        out = permuted_band(band, cp.rows, cp.cols, cp.vals, inv, np.empty((kp + 1, self.n)))
+        self._perm = (perm, Hessian(out))
         return self._perm
 
-    def __init__(self, band: np.ndarray, coupling: Coupling | None = None):
-        self.band = band
-        self.coupling = coupling if coupling is not None and coupling.vals.size else None
-        self._perm: tuple[np.ndarray, Hessian] | None = None
-        self._low: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    def _ordering(self) -> np.ndarray:
+        """perm (n,): reverse Cuthill–McKee on the graph of the groups (each unknown its own
+        without ``groups``), each group's unknowns kept together in their order."""
+        cp, n = self.coupling, self.n
+        groups = (np.arange(n, dtype=np.int64) if self.groups is None
+                  else np.ascontiguousarray(self.groups, dtype=np.int64))
+        if groups.shape != (n,) or np.any(np.diff(groups) < 0):
+            raise DerodError(f"Hessian: groups must be a non-decreasing array of shape ({n},), "
+                             f"got shape {groups.shape}")
+        _, start, size = np.unique(groups, return_index=True, return_counts=True)
+        dense_id = np.repeat(np.arange(start.size, dtype=np.int64), size)  # 0..n_groups−1
+        indptr, indices = group_graph(np.ascontiguousarray(self.band), cp.rows, cp.cols,
+                                      cp.vals, dense_id, start.size)
+        graph = sp.csr_matrix((np.ones(indices.size), indices, indptr),
+                              shape=(start.size, start.size))
+        order = reverse_cuthill_mckee(graph, symmetric_mode=True).astype(np.int64)
+        # the unknowns of group order[0], then of order[1], …
+        size_o = size[order]
+        first = np.repeat(start[order] - np.cumsum(size_o) + size_o, size_o)
+        return first + np.arange(n, dtype=np.int64)
 
     @property
     def n(self) -> int:
@@ -153,11 +167,19 @@ class Hessian:
         return U, c
 
     def shifted(self, shift: float | np.ndarray) -> Hessian:
-        """H + diag(shift)."""
-        return Hessian(shift_band(self.band, shift), self.coupling)
+        """H + diag(shift). The reordering and low-rank form of the coupling, where already
+        computed, carry over (the pattern off the diagonal and S are unchanged)."""
+        out = Hessian(shift_band(self.band, shift), self.coupling, self.groups)
+        out._low = self._low
+        if self._perm is not None:
+            perm, hp = self._perm
+            out._perm = (perm, hp.shifted(shift if np.ndim(shift) == 0
+                                          else np.asarray(shift)[perm]))
+        return out
 
     def scaled(self, w: np.ndarray) -> Hessian:
-        """W H W for W = diag(w) (n,)."""
+        """W H W for W = diag(w) (n,). A reordering already computed carries over (W H W
+        has no nonzero entry outside H's pattern)."""
         ku, n = self.ku, self.n
         out = np.array(self.band)
         for d in range(ku + 1):
@@ -166,7 +188,11 @@ class Hessian:
         cp = self.coupling
         if cp is not None:
             cp = Coupling(cp.rows, cp.cols, cp.vals * w[cp.rows] * w[cp.cols])
-        return Hessian(out, cp)
+        res = Hessian(out, cp, self.groups)
+        if self._perm is not None:
+            perm, hp = self._perm
+            res._perm = (perm, hp.scaled(np.asarray(w)[perm]))
+        return res
 
     def matvec(self, x: np.ndarray) -> np.ndarray:
         """H x for x (n,)."""
@@ -198,9 +224,13 @@ class Hessian:
             return cholesky_solve(self.band, rhs)
         big = self._reordered()
         if big is not None:  # P H Pᵀ is positive definite exactly when H is
-            perm, hp = big
-            y = hp.cholesky_solve(np.ascontiguousarray(rhs[perm]))
-            if y is None:
+            perm, _ = big
+            lb, neg, zero = self._reordered_ldlt(0.0)
+            if neg or zero:
+                return None
+            y = band_ldlt_solve(lb, np.ascontiguousarray(rhs[perm], dtype=float),
+                                np.empty(self.n))
+            if not np.isfinite(y).all():
                 return None
             out = np.empty_like(y)
             out[perm] = y
@@ -216,7 +246,10 @@ class Hessian:
         if self.coupling is None:
             return lu_solve(self.band, rhs)
         f = self.factor()
-        return None if f is None else f(rhs)
+        if f is None:
+            return None
+        x = f(rhs)
+        return x if np.isfinite(x).all() else None
 
     def solve(self, rhs: np.ndarray) -> tuple[np.ndarray | None, bool]:
         """(x, positive definite): Cholesky when H is positive definite, LU otherwise."""
@@ -241,22 +274,69 @@ class Hessian:
 
         return band_solve
 
+    def _reordered_ldlt(self, sigma: float) -> tuple[np.ndarray, int, int]:
+        """(lb, n_negative, n_zero): the banded LDLᵀ (no pivoting) of P (H − σI) Pᵀ
+        (:func:`~derod.kernels.ldlt.band_ldlt_factor`; kept for σ = 0)."""
+        if sigma == 0.0 and self._ldlt is not None:
+            return self._ldlt
+        _, hp = self._reordered()
+        lb = np.empty((hp.n, hp.ku + 1))
+        neg, zero, _ = band_ldlt_factor(np.ascontiguousarray(hp.band), float(sigma), lb)
+        out = (lb, int(neg), int(zero))
+        if sigma == 0.0:
+            self._ldlt = out
+        return out
+
+    def _reordered_factor(self, sigma: float) -> Callable[[np.ndarray], np.ndarray] | None:
+        """:meth:`factor` in the reordered band: the LDLᵀ of P (H − σI) Pᵀ (the one the
+        inertia and Cholesky test use), each solve accepted when its normwise backward error
+        is below LDLT_BACKWARD_RTOL (LDLᵀ without pivoting of an indefinite matrix can grow);
+        otherwise, or after a zero pivot, the banded LU with partial pivoting."""
+        perm, hp = self._reordered()
+        lb, _, zero = self._reordered_ldlt(sigma)
+        lu: list = []  # the LU solver, made when first needed
+
+        def lu_solve_p(y: np.ndarray) -> np.ndarray | None:
+            if not lu:
+                lu.append(hp.factor(sigma))
+            return None if lu[0] is None else lu[0](y)
+
+        if zero:
+            if lu_solve_p(np.zeros(self.n)) is None:
+                return None
+        band = np.ascontiguousarray(hp.band)
+        a_norm = band_inf_norm(band) + abs(sigma)
+
+        def solve_column(b: np.ndarray) -> np.ndarray:
+            if not zero:
+                x = band_ldlt_solve(lb, b, np.empty(b.size))
+                r = band_matvec(band, x, np.empty(b.size)) - sigma * x - b
+                bound = LDLT_BACKWARD_RTOL * (a_norm * np.max(np.abs(x)) + np.max(np.abs(b)))
+                if np.isfinite(x).all() and np.max(np.abs(r)) <= bound:
+                    return x
+            y = lu_solve_p(b)
+            return np.full(b.size, np.nan) if y is None else y
+
+        def solve_reordered(x: np.ndarray) -> np.ndarray:
+            xp = np.ascontiguousarray(x[perm], dtype=float)
+            if xp.ndim == 1:
+                yp = solve_column(xp)
+            else:
+                yp = np.empty_like(xp)
+                for k in range(xp.shape[1]):
+                    yp[:, k] = solve_column(np.ascontiguousarray(xp[:, k]))
+            out = np.empty_like(yp)
+            out[perm] = yp
+            return out
+
+        return solve_reordered
+
     def factor(self, sigma: float = 0.0) -> Callable[[np.ndarray], np.ndarray] | None:
         """A solver x ↦ (H − σI)⁻¹ x (x (n,) or (n, m)) from one banded LU of A − σI and, with
-        a coupling, the Woodbury correction; None if A − σI or the capacitance is singular."""
-        big = self._reordered()
-        if big is not None:
-            perm, hp = big
-            fp = hp.factor(sigma)
-            if fp is None:
-                return None
-
-            def solve_reordered(x: np.ndarray) -> np.ndarray:
-                out = np.empty_like(x, dtype=float)
-                out[perm] = fp(np.ascontiguousarray(x[perm]))
-                return out
-
-            return solve_reordered
+        a coupling, the Woodbury correction; None if A − σI or the capacitance is singular.
+        A large coupling: in the reordered band (:meth:`_reordered_factor`)."""
+        if self._reordered() is not None:
+            return self._reordered_factor(sigma)
         band_solve = self.band_factor(sigma)
         if band_solve is None or self.coupling is None:
             return band_solve
@@ -283,7 +363,8 @@ class Hessian:
         coupling (module docstring)."""
         big = self._reordered()
         if big is not None:  # P H Pᵀ: the same inertia (Sylvester)
-            return big[1].inertia(shift)
+            _, neg, zero = self._reordered_ldlt(float(shift))
+            return neg, zero
         d = np.empty(self.n)
         neg, zero = band_ldlt_inertia(np.ascontiguousarray(self.band), float(shift), d)
         neg, zero = int(neg), int(zero)
@@ -311,6 +392,17 @@ class Hessian:
         w = np.linalg.eigvalsh(self.dense()) - shift
         tiny = 64.0 * np.spacing(1.0) * max(float(np.max(np.abs(w))), 1e-300) * self.n
         return int(np.sum(w < -tiny)), int(np.sum(np.abs(w) <= tiny))
+
+
+def band_inf_norm(band: np.ndarray) -> float:
+    """‖A‖∞ (largest row sum of |A_ij|) of a symmetric matrix in upper band storage."""
+    ku, n = band.shape[0] - 1, band.shape[1]
+    rows = np.abs(band[ku]).copy()
+    for d in range(1, ku + 1):
+        a = np.abs(band[ku - d, d:])  # A[c − d, c] = A[c, c − d], c = d … n−1
+        rows[: n - d] += a
+        rows[d:] += a
+    return float(rows.max()) if n else 0.0
 
 
 def as_hessian(H: Hessian | np.ndarray) -> Hessian:

@@ -1,0 +1,139 @@
+"""Reordering a band plus a sparse coupling into a narrower band (derod/energy/linalg.py).
+
+H = A + S on n unknowns, A in upper band storage ``band[ku + r − c, c] = A[r, c]`` (r ≤ c),
+S as COO triplets (rows, cols, vals) listing both triangles. The unknowns come in
+``groups``: a non-decreasing group id per unknown, each group a run of consecutive unknowns
+(the node blocks of the rod's layout) that a reordering keeps together and in order.
+
+:func:`group_graph` gives the adjacency of the groups (CSR) from the nonzero entries of H,
+for a bandwidth-reducing ordering of the groups (reverse Cuthill–McKee); with the
+unknowns' inverse permutation ``inv`` (P H Pᵀ [inv r, inv c] = H[r, c]),
+:func:`permuted_half_width` and :func:`permuted_band` give the band of P H Pᵀ. Exact zeros
+of H are left out of the pattern (they add nothing), so the permuted band holds every
+nonzero entry of H.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .jit import jit
+
+
+@jit
+def group_graph(band, rows, cols, vals, groups, n_groups):
+    """(indptr (n_groups + 1,), indices): the symmetric adjacency of the groups, without
+    self loops, sorted within each row; g ~ h when some nonzero H[r, c] has r in g, c in h."""
+    ku = band.shape[0] - 1
+    n = band.shape[1]
+    # candidate edges g < h, with the runs of one column of the band or one block of the
+    # coupling emitted once (later duplicates are removed per row below)
+    m_max = n * ku + rows.shape[0]
+    eg = np.empty(m_max, dtype=np.int64)
+    eh = np.empty(m_max, dtype=np.int64)
+    m = 0
+    for c in range(n):
+        gc = groups[c]
+        last = -1
+        for d in range(1, ku + 1):
+            r = c - d
+            if r < 0:
+                break
+            if band[ku - d, c] != 0.0:
+                gr = groups[r]
+                if gr != gc and gr != last:
+                    eg[m] = gr
+                    eh[m] = gc
+                    m += 1
+                    last = gr
+    lg = -1
+    lh = -1
+    for k in range(rows.shape[0]):
+        if vals[k] == 0.0:
+            continue
+        gr = groups[rows[k]]
+        gc = groups[cols[k]]
+        if gr < gc and (gr != lg or gc != lh):
+            eg[m] = gr
+            eh[m] = gc
+            m += 1
+            lg = gr
+            lh = gc
+    # both directions, bucketed by row (counting sort), then duplicates dropped per row
+    deg = np.zeros(n_groups + 1, dtype=np.int64)
+    for k in range(m):
+        deg[eg[k] + 1] += 1
+        deg[eh[k] + 1] += 1
+    for g in range(n_groups):
+        deg[g + 1] += deg[g]
+    fill = deg[:n_groups].copy()
+    raw = np.empty(2 * m, dtype=np.int64)
+    for k in range(m):
+        raw[fill[eg[k]]] = eh[k]
+        fill[eg[k]] += 1
+        raw[fill[eh[k]]] = eg[k]
+        fill[eh[k]] += 1
+    seen = np.full(n_groups, -1, dtype=np.int64)
+    indptr = np.zeros(n_groups + 1, dtype=np.int64)
+    out = np.empty(2 * m, dtype=np.int64)
+    nz = 0
+    for g in range(n_groups):
+        start = nz
+        for k in range(deg[g], deg[g + 1]):
+            h = raw[k]
+            if seen[h] != g:
+                seen[h] = g
+                out[nz] = h
+                nz += 1
+        out[start:nz].sort()
+        indptr[g + 1] = nz
+    return indptr, out[:nz].copy()
+
+
+@jit
+def permuted_half_width(band, rows, cols, vals, inv):
+    """max |inv r − inv c| over the nonzero entries H[r, c] (0 for a diagonal H)."""
+    ku = band.shape[0] - 1
+    n = band.shape[1]
+    kp = 0
+    for c in range(n):
+        for d in range(1, ku + 1):
+            r = c - d
+            if r < 0:
+                break
+            if band[ku - d, c] != 0.0:
+                kp = max(kp, abs(inv[r] - inv[c]))
+    for k in range(rows.shape[0]):
+        if vals[k] != 0.0:
+            kp = max(kp, abs(inv[rows[k]] - inv[cols[k]]))
+    return kp
+
+
+@jit
+def permuted_band(band, rows, cols, vals, inv, out):
+    """The upper band of P H Pᵀ into ``out`` (kp + 1, n), zeroed here; kp at least
+    :func:`permuted_half_width`. Duplicates of the coupling add up."""
+    ku = band.shape[0] - 1
+    n = band.shape[1]
+    kp = out.shape[0] - 1
+    for r in range(kp + 1):
+        for c in range(n):
+            out[r, c] = 0.0
+    for c in range(n):
+        pc = inv[c]
+        for d in range(0, ku + 1):
+            r = c - d
+            if r < 0:
+                break
+            v = band[ku - d, c]
+            if v != 0.0:
+                pr = inv[r]
+                lo = min(pr, pc)
+                hi = max(pr, pc)
+                out[kp + lo - hi, hi] += v
+    for k in range(rows.shape[0]):
+        pr = inv[rows[k]]
+        pc = inv[cols[k]]
+        if pr <= pc:  # the upper triangle of P H Pᵀ: each off-diagonal pair once
+            out[kp + pr - pc, pc] += vals[k]
+    return out
