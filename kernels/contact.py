@@ -55,6 +55,21 @@ N_SUMMARY = 4
 
 LOCAL_SIZE = 12
 """Unknowns of one pair: the 4 nodes (p₁, q₁, p₂, q₂) × 3 coordinates."""
+# rows of the scratch ``work`` (WORK_ROWS, LOCAL_SIZE) of the local derivatives
+WORK_GS = 0
+"""∂_s ∇D / 2 (12,)."""
+WORK_GT = 1
+"""∂_t ∇D / 2 (12,)."""
+WORK_R = 2
+"""r = closest point on A − closest point on B (first 3 entries)."""
+WORK_C = 3
+"""c = (1 − s, s, −(1 − t), −t) (first 4 entries)."""
+WORK_D1 = 4
+"""d₁ = q₁ − p₁ (first 3 entries)."""
+WORK_D2 = 5
+"""d₂ = q₂ − p₂ (first 3 entries)."""
+WORK_ROWS = 6
+
 CROSS_BLOCKS_PER_PAIR = 6
 """Node pairs of one pair of edges (4 nodes) that can lie outside the band."""
 TRIPLETS_PER_BLOCK = 18
@@ -166,18 +181,25 @@ def distance_grad_hess_local(x, grad, hess, want_hess):
     into grad and hess (hess only if want_hess). Returns d; at d = 0 the derivatives are
     undefined and grad/hess are set to nan."""
     D, s, t, fs, ft = segment_closest(x)
-    return _distance_derivatives(x, D, s, t, fs, ft, grad, hess, want_hess)
+    work = np.empty((WORK_ROWS, LOCAL_SIZE))
+    d = _distance_derivatives(x, D, s, t, fs, ft, grad, hess, want_hess, work)
+    if want_hess and d > 0.0:  # ∇²d = ∇²D/(2d) − ∇d ∇dᵀ/d
+        for p in range(LOCAL_SIZE):
+            for q in range(LOCAL_SIZE):
+                hess[p, q] = (hess[p, q] - grad[p] * grad[q]) / d
+    return d
 
 
 @jit
-def _distance_derivatives(x, D, s, t, fs, ft, grad, hess, want_hess):
-    """:func:`distance_grad_hess_local` from the closest points (D, s, t, fs, ft) of x."""
+def _distance_derivatives(x, D, s, t, fs, ft, grad, hess, want_hess, work):
+    """From the closest points (D, s, t, fs, ft) of x: d, ∇d into grad and ∇²D/2 (not yet
+    ∇²d) into hess (want_hess); ``work`` (WORK_ROWS, 12) scratch. nan derivatives at d = 0."""
     d = np.sqrt(D)
     c0 = 1.0 - s
     c1 = s
     c2 = -(1.0 - t)
     c3 = -t
-    r = np.empty(3)
+    r = work[WORK_R]
     for k in range(3):
         r[k] = c0 * x[k] + c1 * x[3 + k] + c2 * x[6 + k] + c3 * x[9 + k]
     if not d > 0.0:
@@ -185,7 +207,7 @@ def _distance_derivatives(x, D, s, t, fs, ft, grad, hess, want_hess):
         if want_hess:
             hess[:, :] = np.nan
         return d
-    cc = np.empty(4)
+    cc = work[WORK_C]
     cc[0] = c0
     cc[1] = c1
     cc[2] = c2
@@ -204,13 +226,13 @@ def _distance_derivatives(x, D, s, t, fs, ft, grad, hess, want_hess):
                     hess[3 * n + k, 3 * m + j] = cnm if k == j else 0.0
     nfree = (1 if fs else 0) + (1 if ft else 0)
     if nfree > 0:
-        d1 = np.empty(3)
-        d2 = np.empty(3)
+        d1 = work[WORK_D1]
+        d2 = work[WORK_D2]
         for k in range(3):
             d1[k] = x[3 + k] - x[k]
             d2[k] = x[9 + k] - x[6 + k]
-        Gs = np.zeros(LOCAL_SIZE)  # ∂_s ∇D / 2
-        Gt = np.zeros(LOCAL_SIZE)  # ∂_t ∇D / 2
+        Gs = work[WORK_GS]  # ∂_s ∇D / 2
+        Gt = work[WORK_GT]  # ∂_t ∇D / 2
         for k in range(3):
             Gs[k] = -r[k] + c0 * d1[k]
             Gs[3 + k] = r[k] + c1 * d1[k]
@@ -235,21 +257,20 @@ def _distance_derivatives(x, D, s, t, fs, ft, grad, hess, want_hess):
             i11 = A / det
             i01 = -Bm / det
             for p in range(LOCAL_SIZE):
+                a_s = i00 * Gs[p] + i01 * Gt[p]
+                a_t = i01 * Gs[p] + i11 * Gt[p]
                 for q in range(LOCAL_SIZE):
-                    hess[p, q] -= (Gs[p] * (i00 * Gs[q] + i01 * Gt[q])
-                                   + Gt[p] * (i01 * Gs[q] + i11 * Gt[q]))
+                    hess[p, q] -= a_s * Gs[q] + a_t * Gt[q]
         elif fs:
             for p in range(LOCAL_SIZE):
+                a_s = Gs[p] / A
                 for q in range(LOCAL_SIZE):
-                    hess[p, q] -= Gs[p] * Gs[q] / A
+                    hess[p, q] -= a_s * Gs[q]
         else:
             for p in range(LOCAL_SIZE):
+                a_t = Gt[p] / E
                 for q in range(LOCAL_SIZE):
-                    hess[p, q] -= Gt[p] * Gt[q] / E
-    # ∇²d = ∇²D/(2d) − ∇d ∇dᵀ/d
-    for p in range(LOCAL_SIZE):
-        for q in range(LOCAL_SIZE):
-            hess[p, q] = (hess[p, q] - grad[p] * grad[q]) / d
+                    hess[p, q] -= a_t * Gt[q]
     return d
 
 
@@ -292,20 +313,34 @@ def contact_grad_hess_local(x, radius, ghat, weight, grad, hess, want_hess):
     ∇E = w b'(g) ∇d,  ∇²E = w (b''(g) ∇d ∇dᵀ + b'(g) ∇²d). Returns (energy, gap); outside
     the barrier (g ≥ ĝ) grad and hess are zero, at or below contact the energy is +∞.
     """
-    D, s, t, fs, ft = segment_closest(x)
-    g = np.sqrt(D) - 2.0 * radius
-    if g >= ghat:  # outside the barrier: no derivatives needed
+    e, g = _contact_grad_hess(x, radius, ghat, weight, grad, hess, want_hess,
+                              np.empty((WORK_ROWS, LOCAL_SIZE)))
+    if g >= ghat:
         grad[:] = 0.0
         if want_hess:
             hess[:, :] = 0.0
+    return e, g
+
+
+@jit
+def _contact_grad_hess(x, radius, ghat, weight, grad, hess, want_hess, work):
+    """:func:`contact_grad_hess_local` with the scratch ``work`` (WORK_ROWS, 12); outside
+    the barrier grad and hess are left as they were."""
+    D, s, t, fs, ft = segment_closest(x)
+    g = np.sqrt(D) - 2.0 * radius
+    if g >= ghat:  # outside the barrier: no derivatives needed
         return 0.0, g
-    d = _distance_derivatives(x, D, s, t, fs, ft, grad, hess, want_hess)
+    d = _distance_derivatives(x, D, s, t, fs, ft, grad, hess, want_hess, work)
     g = d - 2.0 * radius
     b, db, d2b = barrier_derivatives(g, ghat)
-    for p in range(LOCAL_SIZE):
-        if want_hess:
+    if want_hess:
+        # w (b'' ∇d ∇dᵀ + b' ∇²d) with ∇²d = ∇²D/(2d) − ∇d ∇dᵀ/d (hess holds ∇²D/2)
+        a_h = weight * db / d
+        a_g = weight * (d2b - db / d)
+        for p in range(LOCAL_SIZE):
+            gp = a_g * grad[p]
             for q in range(LOCAL_SIZE):
-                hess[p, q] = weight * (d2b * grad[p] * grad[q] + db * hess[p, q])
+                hess[p, q] = a_h * hess[p, q] + gp * grad[q]
     for p in range(LOCAL_SIZE):
         grad[p] = weight * db * grad[p]
     return weight * b, g
@@ -331,9 +366,11 @@ def gather_pair(q, n_edges, closed, ea, eb, x, offs):
 
 
 @jit(inline="always")
-def _slot(key, bits):
-    """Home slot of ``key`` ≥ 0 in a table of 2**bits entries (Fibonacci hashing)."""
-    return np.int64((np.uint64(key) * np.uint64(11400714819323198485)) >> np.uint64(64 - bits))
+def _slot(u, v, mask):
+    """Home slot of the node pair (u, v) (their first unknowns) in a table of mask + 1 slots:
+    8 slots per node row u, spread by v. The pairs come sorted by edge, so consecutive rows
+    fill consecutive slots: the table is swept, not hit at random (cache)."""
+    return (2 * u + ((v >> 2) & 7)) & mask
 
 
 @jit
@@ -363,15 +400,13 @@ def contact_assemble(q, n_edges, closed, pair_a, pair_b, rest_len, radius, ghat,
     x = np.empty(LOCAL_SIZE)
     g12 = np.empty(LOCAL_SIZE)
     H12 = np.empty((LOCAL_SIZE, LOCAL_SIZE))
+    work = np.empty((WORK_ROWS, LOCAL_SIZE))
     offs = np.empty(4, dtype=np.int64)
     ku = hband.shape[0] - 1
     n_dofs = q.shape[0]
     n_slots = table.shape[0]
     mask = np.int64(n_slots - 1)
-    bits = 0
-    while (1 << bits) < n_slots:
-        bits += 1
-    if want >= 2 and ((1 << bits) != n_slots
+    if want >= 2 and ((n_slots & mask) != 0
                       or n_slots < TABLE_PER_PAIR * pair_a.shape[0]
                       or block_key.shape[0] < CROSS_BLOCKS_PER_PAIR * pair_a.shape[0]):
         raise ValueError("contact_assemble: node-pair scratch too small for the pairs")
@@ -390,7 +425,7 @@ def contact_assemble(q, n_edges, closed, pair_a, pair_b, rest_len, radius, ghat,
             g = d - 2.0 * radius
             energy += w * barrier(g, ghat)
         else:
-            e, g = contact_grad_hess_local(x, radius, ghat, w, g12, H12, want >= 2)
+            e, g = _contact_grad_hess(x, radius, ghat, w, g12, H12, want >= 2, work)
             energy += e
         min_gap = min(min_gap, g)
         if g >= ghat:
@@ -423,7 +458,7 @@ def contact_assemble(q, n_edges, closed, pair_a, pair_b, rest_len, radius, ghat,
                 if on > om:  # (m, n) adds this block's transpose as (u, v) = (om, on)
                     continue
                 key = on * n_dofs + om
-                h = _slot(key, bits)
+                h = _slot(on, om, mask)
                 while table[h] >= 0 and block_key[table[h]] != key:
                     h = (h + np.int64(1)) & mask
                 b = table[h]
@@ -438,7 +473,8 @@ def contact_assemble(q, n_edges, closed, pair_a, pair_b, rest_len, radius, ghat,
                     for i in range(3):
                         block_val[b, 3 * j + i] += H12[3 * n + j, 3 * m + i]
     for b in range(n_blocks):  # leave the table empty (a probe passes cleared slots)
-        h = _slot(block_key[b], bits)
+        u = block_key[b] // n_dofs
+        h = _slot(u, block_key[b] - u * n_dofs, mask)
         while table[h] != b:
             h = (h + np.int64(1)) & mask
         table[h] = -1

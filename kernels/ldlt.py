@@ -93,68 +93,70 @@ def band_cholesky(ab, out):
 def band_ldlt_factor(ab, shift, lb):
     """LDLᵀ of A − shift·I without pivoting (A: upper band ``ab`` (ku+1, n)), right-looking.
 
-    ``lb`` (n, ku+1): lb[j, 0] = d_j, lb[j, i] = L[j + i, j] (i ≥ 1), the layout
-    :func:`band_ldlt_solve` reads. Returns (n_negative, n_zero, n_done): as
-    :func:`band_ldlt_inertia` (Sylvester), a zero or non-finite pivot stops the factorization
-    at n_done = its column and counts the rest as zero; n_done = n when it ran through.
-    Entries that fall below FLUSH times the scale are set to 0 (as in :func:`band_cholesky`).
+    ``lb`` (n · (ku+1),) flat, column j at lb[j·(ku+1) :]: d_j, then L[j + i, j] for
+    i = 1 … ku (the layout :func:`band_ldlt_solve` reads). Returns (n_negative, n_zero,
+    n_done): as :func:`band_ldlt_inertia` (Sylvester), a zero or non-finite pivot stops the
+    factorization at n_done = its column and counts the rest as zero; n_done = n when it ran
+    through. Entries that fall below FLUSH times the scale are set to 0 (as in
+    :func:`band_cholesky`).
     """
     ku = ab.shape[0] - 1
     n = ab.shape[1]
+    st = ku + 1  # stride of a column in lb
     dmax = 0.0
     for j in range(n):
         dmax = max(dmax, abs(ab[ku, j] - shift))
     tiny = FLUSH * dmax
     for j in range(n):
         m = min(ku, n - 1 - j)
-        lb[j, 0] = ab[ku, j] - shift
+        lb[j * st] = ab[ku, j] - shift
         for i in range(1, m + 1):
-            lb[j, i] = ab[ku - i, j + i]  # A[j + i, j] = A[j, j + i]
-        for i in range(m + 1, ku + 1):
-            lb[j, i] = 0.0
-    w = np.empty(ku + 1)  # column j of A after the updates: d_j l
+            lb[j * st + i] = ab[ku - i, j + i]  # A[j + i, j] = A[j, j + i]
+        for i in range(m + 1, st):
+            lb[j * st + i] = 0.0
+    w = np.zeros(st)  # column j after the updates: d_j l
     neg = 0
     for j in range(n):
-        dj = lb[j, 0]
+        dj = lb[j * st]
         if dj == 0.0 or not np.isfinite(dj):
             for r in range(j, n):
-                lb[r, 0] = np.nan
+                lb[r * st] = np.nan
             return neg, n - j, j
         if dj < 0.0:
             neg += 1
         m = min(ku, n - 1 - j)
         inv = 1.0 / dj
         for i in range(1, m + 1):
-            v = lb[j, i]
+            v = lb[j * st + i]
             w[i] = v if abs(v) >= tiny else 0.0
         for k in range(1, m + 1):  # A[j+k+t, j+k] −= l_{k+t} d_j l_k
             f = w[k] * inv
-            if f != 0.0:
-                row = lb[j + k]
-                for t in range(0, m - k + 1):
-                    row[t] -= w[k + t] * f
+            base = (j + k) * st
+            for t in range(0, m - k + 1):
+                lb[base + t] -= w[k + t] * f
         for i in range(1, m + 1):
-            lb[j, i] = w[i] * inv
+            lb[j * st + i] = w[i] * inv
     return neg, 0, n
 
 
 @jit
 def band_ldlt_solve(lb, rhs, out):
-    """x = (L D Lᵀ)⁻¹ rhs into ``out`` (n,), from :func:`band_ldlt_factor` run through."""
-    n = lb.shape[0]
-    ku = lb.shape[1] - 1
+    """x = (L D Lᵀ)⁻¹ rhs into ``out`` (n,), from :func:`band_ldlt_factor` run through
+    (lb (n · (ku+1),), n = rhs.size)."""
+    n = rhs.shape[0]
+    st = lb.shape[0] // n
     for j in range(n):
         out[j] = rhs[j]
     for j in range(n):  # L y = rhs
         y = out[j]
         if y != 0.0:
-            for i in range(1, min(ku, n - 1 - j) + 1):
-                out[j + i] -= lb[j, i] * y
+            for i in range(1, min(st - 1, n - 1 - j) + 1):
+                out[j + i] -= lb[j * st + i] * y
     for j in range(n):  # D z = y
-        out[j] /= lb[j, 0]
+        out[j] /= lb[j * st]
     for j in range(n - 1, -1, -1):  # Lᵀ x = z
         s = out[j]
-        for i in range(1, min(ku, n - 1 - j) + 1):
-            s -= lb[j, i] * out[j + i]
+        for i in range(1, min(st - 1, n - 1 - j) + 1):
+            s -= lb[j * st + i] * out[j + i]
         out[j] = s
     return out

@@ -152,7 +152,7 @@ def test_a_reordered_solve_whose_ldlt_grows_falls_back_to_lu(monkeypatch):
     D = H.dense()
     b = rng.standard_normal(n)
     perm, hp = H._reordered()
-    lb = np.empty((n, hp.ku + 1))
+    lb = np.empty(n * (hp.ku + 1))
     band_ldlt_factor(np.ascontiguousarray(hp.band), 0.0, lb)
     y = band_ldlt_solve(lb, b[perm], np.empty(n))
     x_ldlt = np.empty(n)
@@ -176,7 +176,7 @@ def test_band_ldlt_factor_counts_and_solves_as_dense():
     w = np.linalg.eigvalsh(D)
     b = rng.standard_normal(n)
     for shift in (0.0, float(w[40]) + 1e-6, 2.5):
-        lb = np.empty((n, ku + 1))
+        lb = np.empty(n * (ku + 1))
         neg, zero, done = band_ldlt_factor(band, shift, lb)
         assert (neg, zero, done) == (int(np.sum(w < shift)), 0, n)
         assert (neg, zero) == band_ldlt_inertia(band, shift, np.empty(n))
@@ -187,11 +187,11 @@ def test_band_ldlt_factor_counts_and_solves_as_dense():
     band0[:, :] = 0.0
     band0[ku, :] = 1.0
     band0[ku, 10] = 0.0  # an exact zero pivot stops it there
-    assert band_ldlt_factor(band0, 0.0, np.empty((n, ku + 1))) == (0, n - 10, 10)
+    assert band_ldlt_factor(band0, 0.0, np.empty(n * (ku + 1))) == (0, n - 10, 10)
 
 
 def test_group_graph_is_the_pattern_of_the_groups():
-    from derod.kernels.reorder import group_graph
+    from derod.kernels.coupling import group_graph
 
     rng = np.random.default_rng(10)
     n, ku = 60, 5

@@ -12,9 +12,10 @@ import numpy as np
 import scipy.sparse as sp
 
 from derod.energy.banded import reduce_band
-from derod.energy.linalg import Hessian
+from derod.energy.linalg import Hessian, OrderingCache
 from derod.energy.term import Coupling
 from derod.errors import DerodError
+from derod.kernels.coupling import restrict_to_range
 from derod.kernels.layout import DOFS_PER_NODE, dofs_of, node_dof
 
 
@@ -49,6 +50,7 @@ class FreeDofs:
         self.sel = slice(*self.range) if self.range is not None else idx
         self._pos = None
         self._T = None
+        self.ordering = OrderingCache()  # of this problem's large couplings (linalg)
 
     @property
     def size(self) -> int:
@@ -129,7 +131,7 @@ class FreeDofs:
             band = reduce_band(hband, *self.range)
         else:
             band = _reduce_band_index(hband, self.index)
-        return Hessian(band, self._restrict(coupling), self.groups())
+        return Hessian(band, self._restrict(coupling), self.groups(), self.ordering)
 
     def groups(self) -> np.ndarray:
         """(n_free,) the layout block (node and the angle after it) of each free unknown:
@@ -140,10 +142,9 @@ class FreeDofs:
         if coupling is None:
             return None
         if self.range is not None:  # positions are a shift
-            lo, hi = self.range
-            r, c = coupling.rows - lo, coupling.cols - lo
-            keep = (coupling.rows >= lo) & (coupling.rows < hi)
-            keep &= (coupling.cols >= lo) & (coupling.cols < hi)
+            r = np.empty_like(coupling.rows)
+            c = np.empty_like(coupling.cols)
+            keep = restrict_to_range(coupling.rows, coupling.cols, *self.range, r, c)
             if keep.all():
                 return Coupling(r, c, coupling.vals)
         else:
@@ -175,7 +176,7 @@ class FreeDofs:
             r, c = pos[cp.rows], pos[cp.cols]
             keep = (r >= 0) & (c >= 0)
             cp = Coupling(r[keep], c[keep], cp.vals[keep]) if np.any(keep) else None
-        return Hessian(band, cp, self.groups())
+        return Hessian(band, cp, self.groups(), self.ordering)
 
 
 def _reduce_band_index(hband: np.ndarray, index: np.ndarray) -> np.ndarray:

@@ -47,8 +47,8 @@ from derod.energy.banded import cholesky_solve, lu_solve, shift_band
 from derod.energy.term import Coupling
 from derod.errors import DerodError
 from derod.kernels.assemble import band_matvec, band_upper_to_general
+from derod.kernels.coupling import group_graph, permuted_band, permuted_half_width
 from derod.kernels.ldlt import band_ldlt_factor, band_ldlt_inertia, band_ldlt_solve
-from derod.kernels.reorder import group_graph, permuted_band, permuted_half_width
 
 #: relative size below which an eigenvalue of S_KK is dropped from its low-rank form
 RANK_RTOL = 1e-14
@@ -64,20 +64,35 @@ LDLT_BACKWARD_RTOL = 1e-12
 DENSE_MAX = 3000
 
 
+class OrderingCache:
+    """The last reordering of a large coupling, for the Hessians of one problem (a Newton
+    solve's iterations): reused while the number of coupled unknowns is the same and the
+    band it gives is no wider than it was. Any ordering is exact (P H Pᵀ is congruent to
+    H); only the band's half-width, and so the cost, depends on it."""
+
+    def __init__(self):
+        self.perm: np.ndarray | None = None
+        self.inv: np.ndarray | None = None
+        self.half_width = 0
+        self.coupled = 0
+
+
 class Hessian:
     """H = band + coupling on n unknowns (the free ones of a problem, or all).
 
     ``band``: upper band (ku + 1, n); ``coupling``: a :class:`Coupling` on the indices
     0..n−1 of this matrix, or None; ``groups`` (n,): a non-decreasing group id per unknown
     (the node blocks of the rod's layout), runs that the reordering of a large coupling
-    keeps together, or None (each unknown its own).
+    keeps together, or None (each unknown its own); ``reuse``: an :class:`OrderingCache`
+    shared by the Hessians of one problem, or None.
     """
 
     def __init__(self, band: np.ndarray, coupling: Coupling | None = None,
-                 groups: np.ndarray | None = None):
+                 groups: np.ndarray | None = None, reuse: OrderingCache | None = None):
         self.band = band
         self.coupling = coupling if coupling is not None and coupling.vals.size else None
         self.groups = groups
+        self.reuse = reuse
         self._perm: tuple[np.ndarray, Hessian] | None = None
         self._low: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._ldlt: tuple[np.ndarray, int, int] | None = None
@@ -93,13 +108,24 @@ class Hessian:
             return self._perm
         touched = np.zeros(self.n, dtype=bool)
         touched[cp.rows] = True  # (symmetric: the columns are the same set)
-        if int(np.count_nonzero(touched)) <= MAX_COUPLED:
+        k = int(np.count_nonzero(touched))
+        if k <= MAX_COUPLED:
             return None
-        perm = self._ordering()
-        inv = np.empty(self.n, dtype=np.int64)
-        inv[perm] = np.arange(self.n)
         band = np.ascontiguousarray(self.band)
-        kp = int(permuted_half_width(band, cp.rows, cp.cols, cp.vals, inv))
+        perm = kp = None
+        old = self.reuse
+        if old is not None and old.perm is not None and old.perm.size == self.n \
+                and old.coupled == k:  # the last ordering, if it keeps the band as narrow
+            kp = int(permuted_half_width(band, cp.rows, cp.cols, cp.vals, old.inv))
+            if kp <= old.half_width:
+                perm, inv = old.perm, old.inv
+        if perm is None:
+            perm = self._ordering()
+            inv = np.empty(self.n, dtype=np.int64)
+            inv[perm] = np.arange(self.n)
+            kp = int(permuted_half_width(band, cp.rows, cp.cols, cp.vals, inv))
+            if old is not None:
+                old.perm, old.inv, old.half_width, old.coupled = perm, inv, kp, k
         if kp > REORDERED_MAX_KU:
             raise DerodError(f"coupling: band + coupling on {self.n} unknowns reorders into a "
                              f"band of half-width {kp} > {REORDERED_MAX_KU} "
@@ -169,7 +195,7 @@ class Hessian:
     def shifted(self, shift: float | np.ndarray) -> Hessian:
         """H + diag(shift). The reordering and low-rank form of the coupling, where already
         computed, carry over (the pattern off the diagonal and S are unchanged)."""
-        out = Hessian(shift_band(self.band, shift), self.coupling, self.groups)
+        out = Hessian(shift_band(self.band, shift), self.coupling, self.groups, self.reuse)
         out._low = self._low
         if self._perm is not None:
             perm, hp = self._perm
@@ -188,7 +214,7 @@ class Hessian:
         cp = self.coupling
         if cp is not None:
             cp = Coupling(cp.rows, cp.cols, cp.vals * w[cp.rows] * w[cp.cols])
-        res = Hessian(out, cp, self.groups)
+        res = Hessian(out, cp, self.groups, self.reuse)
         if self._perm is not None:
             perm, hp = self._perm
             res._perm = (perm, hp.scaled(np.asarray(w)[perm]))
@@ -280,7 +306,7 @@ class Hessian:
         if sigma == 0.0 and self._ldlt is not None:
             return self._ldlt
         _, hp = self._reordered()
-        lb = np.empty((hp.n, hp.ku + 1))
+        lb = np.empty(hp.n * (hp.ku + 1))
         neg, zero, _ = band_ldlt_factor(np.ascontiguousarray(hp.band), float(sigma), lb)
         out = (lb, int(neg), int(zero))
         if sigma == 0.0:

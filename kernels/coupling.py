@@ -1,4 +1,5 @@
-"""Reordering a band plus a sparse coupling into a narrower band (derod/energy/linalg.py).
+"""Kernels of the band plus sparse coupling linear algebra (derod/energy/linalg.py): the
+restriction of a coupling to free unknowns, and its reordering into a narrower band.
 
 H = A + S on n unknowns, A in upper band storage ``band[ku + r − c, c] = A[r, c]`` (r ≤ c),
 S as COO triplets (rows, cols, vals) listing both triangles. The unknowns come in
@@ -137,3 +138,17 @@ def permuted_band(band, rows, cols, vals, inv, out):
         if pr <= pc:  # the upper triangle of P H Pᵀ: each off-diagonal pair once
             out[kp + pr - pc, pc] += vals[k]
     return out
+
+
+@jit
+def restrict_to_range(rows, cols, lo, hi, out_rows, out_cols):
+    """The entries of a coupling on unknowns lo … hi−1, renumbered from 0, into out_rows,
+    out_cols (each at least rows.size); returns a mask (rows.size,) of the entries kept."""
+    keep = np.empty(rows.shape[0], dtype=np.bool_)
+    for k in range(rows.shape[0]):
+        r = rows[k]
+        c = cols[k]
+        keep[k] = lo <= r < hi and lo <= c < hi
+        out_rows[k] = r - lo
+        out_cols[k] = c - lo
+    return keep
