@@ -8,10 +8,14 @@ a on the nodes), so the candidate pairs per edge do not depend on N. Median of r
 exponent is the least-squares slope of log t against log N.
 
 Then one Newton iteration (evaluate energy, gradient and Hessian; restrict to the free
-unknowns; solve H d = −g as Newton does, Cholesky or else LU) on a clamped rod through a ply in
+unknowns; solve H d = −g as Newton does: Cholesky, or else LU; a reordered band is factored
+once by LDLᵀ for both, LU its fallback) on a clamped rod through a ply in
 contact (R = 1.03 a: the strands' gap 0.06 a inside the barrier width 0.1 a) of NEWTON_EDGES
-edges, with the contact term and without, alternated in one process (median of repeats). Last
-line: ``contact newton_ratio=T_with/T_without ... broad_phase_exponent=E ...``.
+edges, with the contact term and without, alternated in one process (median of repeats; the
+contact iteration also with its ordering computed afresh, as in a solve's first iteration),
+then the parts of each (evaluate, restrict, reorder, factor, solve) and the reordered band's
+half-width. Last line: ``contact newton_ratio=T_with/T_without ...
+fresh_ordering_ratio=... reordered_ku=... broad_phase_exponent=E``.
 """
 
 from __future__ import annotations
@@ -19,12 +23,14 @@ from __future__ import annotations
 import time
 
 import numpy as np
+from scipy.linalg import lapack
 
 from derod.energy.contact import candidate_pairs, contact_term, enable_contact
 from derod.energy.free_dofs import free_dofs
+from derod.energy.linalg import OrderingCache
 from derod.energy.rod_energy import RodEnergy
 from derod.kernels import contact as kc
-from derod.kernels.layout import pack_q
+from derod.kernels.layout import HALF_BANDWIDTH, pack_q
 from derod.model.boundary import Boundary
 from derod.model.rod import Rod
 
@@ -103,13 +109,22 @@ def main() -> None:
     print(f"broad_phase exponent={eb:.3f} narrow_exponent={en:.3f} N_max={last[0]} "
           f"pairs={last[1]} broad_s={last[2]:.4f} narrow_s={last[3]:.4f}")
     nw = newton_iteration_times(rng)
+    print(f"{'part (s)':>10} {'with':>9} {'without':>9} {'ratio':>7}   (factor: within solve)")
+    pw, po = nw["parts"]["with"], nw["parts"]["without"]
+    for k in pw:
+        r = pw[k] / po[k] if po[k] > 1e-5 else float("nan")
+        print(f"{k:>10} {pw[k]:>9.4f} {po[k]:>9.4f} {r:>7.2f}")
+    print(f"half-width: reordered {nw['ku']}, without contact {HALF_BANDWIDTH}")
     print(f"contact newton_ratio={nw['with'] / nw['without']:.3f} with_s={nw['with']:.4f} "
-          f"without_s={nw['without']:.4f} edges={NEWTON_EDGES} active={nw['active']} "
+          f"without_s={nw['without']:.4f} fresh_ordering_ratio="
+          f"{nw['fresh'] / nw['without']:.3f} edges={NEWTON_EDGES} active={nw['active']} "
           f"coupled={nw['coupled']} reordered_ku={nw['ku']} broad_phase_exponent={eb:.3f}")
 
 
 def newton_iteration_times(rng: np.random.Generator, repeats: int = 5) -> dict:
-    """Median seconds of one Newton iteration with and without contact (alternated)."""
+    """Median seconds of one Newton iteration with and without contact (alternated), and
+    with contact computing the ordering afresh (``fresh``: the first iteration of a solve;
+    later ones reuse it, :class:`~derod.energy.linalg.OrderingCache`); then the parts."""
     x = plectoneme_nodes(NEWTON_EDGES, rng, ply=1.03)
     rods = {}
     for key in ("with", "without"):
@@ -117,6 +132,7 @@ def newton_iteration_times(rng: np.random.Generator, repeats: int = 5) -> dict:
         if key == "with":
             enable_contact(rod, radius=A, width=GHAT)
         rods[key] = rod
+    rods["fresh"] = rods["with"]
     boundary = Boundary.clamped()
     fd = free_dofs(boundary, NEWTON_EDGES)
     lo, hi = boundary.free_range(NEWTON_EDGES)
@@ -140,13 +156,49 @@ def newton_iteration_times(rng: np.random.Generator, repeats: int = 5) -> dict:
             info["coupled"] = int(np.unique(cp.rows).size) if cp is not None else 0
             big = H._reordered()
             info["ku"] = big[1].ku if big is not None else None
-    ts = {"with": [], "without": []}
+    ts = {k: [] for k in rods}
     for _ in range(repeats):
         for key, rod in rods.items():
+            if key == "fresh":
+                fd.ordering = OrderingCache()
             t0 = time.perf_counter()
             iteration(rod)
             ts[key].append(time.perf_counter() - t0)
-    return {k: float(np.median(v)) for k, v in ts.items()} | info
+    out = {k: float(np.median(v)) for k, v in ts.items()} | info
+    out["parts"] = {k: iteration_parts(rods[k], boundary, fd, lo, hi, repeats)
+                    for k in ("with", "without")}
+    return out
+
+
+def iteration_parts(rod, boundary, fd, lo: int, hi: int, repeats: int) -> dict:
+    """Median seconds of the parts of one iteration: ``evaluate`` (energy, gradient, band and
+    coupling; contact's broad and narrow phase within), ``restrict`` (to the free unknowns),
+    ``reorder`` (a large coupling: P H Pᵀ, the ordering reused), ``solve`` (the rest of
+    H.solve, factorization included) and, timed apart, ``factor``: the factorization within
+    solve (the band's Cholesky; the reordered band's LDLᵀ)."""
+    energy = RodEnergy(rod, boundary)
+    ts: dict[str, list[float]] = {k: [] for k in ("evaluate", "restrict", "reorder", "solve",
+                                                 "factor")}
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        ev = energy.evaluate(rod.q, 2)
+        t1 = time.perf_counter()
+        H = fd.hessian(ev.hband, ev.coupling)
+        t2 = time.perf_counter()
+        big = H._reordered()
+        t3 = time.perf_counter()
+        H.solve(-ev.grad[lo:hi])
+        t4 = time.perf_counter()
+        if big is not None:
+            H._ldlt = None
+            H._reordered_ldlt(0.0)
+        else:
+            lapack.dpbtrf(np.asfortranarray(H.band).copy(order="F"), lower=0, overwrite_ab=1)
+        t5 = time.perf_counter()
+        for k, a, b in (("evaluate", t0, t1), ("restrict", t1, t2), ("reorder", t2, t3),
+                        ("solve", t3, t4), ("factor", t4, t5)):
+            ts[k].append(b - a)
+    return {k: float(np.median(v)) for k, v in ts.items()}
 
 
 if __name__ == "__main__":

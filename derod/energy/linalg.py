@@ -27,10 +27,15 @@ the exact route. When A − σI itself is exactly singular (a zero pivot), the c
 to the dense eigenvalues (small problems) or a shift by a few ulps of the band.
 
 *A large coupling* (more than MAX_COUPLED unknowns, e.g. a plectoneme's strands in contact
-along their length): H is reordered by reverse Cuthill–McKee into a band of half-width
-ku′ ≤ REORDERED_MAX_KU, P H Pᵀ, and goes through the band path (no coupling) in that order.
-P H Pᵀ is congruent to H, so by Sylvester's law of inertia its banded LDLᵀ count is H's,
-exactly. A coupling whose reordered band is wider is refused with a message (never a guess).
+along their length): H is reordered by reverse Cuthill–McKee on the graph of the unknowns'
+``groups`` (the layout's node blocks, kept together) into a band of half-width
+ku′ ≤ REORDERED_MAX_KU, P H Pᵀ, assembled in a kernel (:mod:`derod.kernels.coupling`); an
+:class:`OrderingCache` keeps the ordering across a problem's Hessians. P H Pᵀ is factored
+once by a banded LDLᵀ without pivoting: congruent to H, so by Sylvester's law of inertia the
+signs of its pivots are H's inertia, exactly, and all positive is the Cholesky test. Its
+solves are accepted when their normwise backward error is below LDLT_BACKWARD_RTOL, else the
+banded LU with partial pivoting solves. A coupling whose reordered band is wider is refused
+with a message (never a guess).
 """
 
 from __future__ import annotations
