@@ -112,14 +112,17 @@ def permuted_half_width(band, rows, cols, vals, inv):
 
 @jit
 def permuted_band(band, rows, cols, vals, inv, out):
-    """The upper band of P H Pᵀ into ``out`` (kp + 1, n), zeroed here; kp at least
-    :func:`permuted_half_width`. Duplicates of the coupling add up."""
+    """The upper band of P H Pᵀ into ``out`` (kp + 1, n), zeroed here. Returns the largest
+    |inv r − inv c| of a nonzero entry: when it exceeds kp, the entries beyond kp were left
+    out (P H Pᵀ does not fit: take kp from :func:`permuted_half_width`). Duplicates of the
+    coupling add up."""
     ku = band.shape[0] - 1
     n = band.shape[1]
     kp = out.shape[0] - 1
     for r in range(kp + 1):
         for c in range(n):
             out[r, c] = 0.0
+    widest = 0
     for c in range(n):
         pc = inv[c]
         for d in range(0, ku + 1):
@@ -131,13 +134,19 @@ def permuted_band(band, rows, cols, vals, inv, out):
                 pr = inv[r]
                 lo = min(pr, pc)
                 hi = max(pr, pc)
-                out[kp + lo - hi, hi] += v
+                widest = max(widest, hi - lo)
+                if hi - lo <= kp:
+                    out[kp + lo - hi, hi] += v
     for k in range(rows.shape[0]):
+        v = vals[k]
+        if v == 0.0:
+            continue
         pr = inv[rows[k]]
         pc = inv[cols[k]]
-        if pr <= pc:  # the upper triangle of P H Pᵀ: each off-diagonal pair once
-            out[kp + pr - pc, pc] += vals[k]
-    return out
+        widest = max(widest, abs(pr - pc))
+        if pr <= pc and pc - pr <= kp:  # the upper triangle: each off-diagonal pair once
+            out[kp + pr - pc, pc] += v
+    return widest
 
 
 @jit

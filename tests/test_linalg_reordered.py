@@ -216,3 +216,31 @@ def test_group_graph_is_the_pattern_of_the_groups():
             G[groups[r], groups[c]] = True
     for g in range(n // 3):
         assert list(indices[indptr[g]:indptr[g + 1]]) == list(np.flatnonzero(G[g]))
+
+
+def test_an_ordering_is_reused_while_it_fits_and_recomputed_when_not(monkeypatch):
+    """An OrderingCache shared by Hessians: the same pattern reuses the ordering; an entry
+    that does not fit its band (the same coupled unknowns) makes a fresh one; both exact."""
+    monkeypatch.setattr(linalg, "MAX_COUPLED", 100)
+    cache = linalg.OrderingCache()
+    H1 = _problem(600, 6, 1, 2)
+    H1 = Hessian(H1.band, H1.coupling, None, cache)
+    perm1, hp1 = H1._reordered()
+    assert cache.perm is perm1 and cache.half_width == hp1.ku
+    H2 = _problem(600, 6, 2, 2)  # other values, the same pattern
+    H2 = Hessian(H2.band, H2.coupling, None, cache)
+    assert H2._reordered()[0] is perm1
+    cp = H2.coupling
+    i, j = int(perm1[0]), int(perm1[-1])  # both coupled already, at the two ends of the band
+    wide = Coupling(np.concatenate([cp.rows, [i, j]]), np.concatenate([cp.cols, [j, i]]),
+                    np.concatenate([cp.vals, [0.3, 0.3]]))
+    H3 = Hessian(H2.band, wide, None, cache)
+    perm3, hp3 = H3._reordered()
+    assert perm3 is not perm1 and cache.perm is perm3
+    for H in (H2, H3):
+        w = np.linalg.eigvalsh(H.dense())
+        assert H.inertia(0.0) == (int(np.sum(w < 0)), 0)
+        b = np.arange(H.n, dtype=float)
+        x = H.lu_solve(b)
+        scale = np.abs(w).max() * np.linalg.norm(x)
+        assert np.linalg.norm(H.dense() @ x - b) <= 1e-10 * scale

@@ -117,26 +117,28 @@ class Hessian:
         if k <= MAX_COUPLED:
             return None
         band = np.ascontiguousarray(self.band)
-        perm = kp = None
+        out = None
         old = self.reuse
         if old is not None and old.perm is not None and old.perm.size == self.n \
                 and old.coupled == k:  # the last ordering, if it keeps the band as narrow
-            kp = int(permuted_half_width(band, cp.rows, cp.cols, cp.vals, old.inv))
-            if kp <= old.half_width:
-                perm, inv = old.perm, old.inv
-        if perm is None:
+            perm, kp = old.perm, old.half_width
+            out = np.empty((kp + 1, self.n))
+            if permuted_band(band, cp.rows, cp.cols, cp.vals, old.inv, out) > kp:
+                out = None
+        if out is None:
             perm = self._ordering()
             inv = np.empty(self.n, dtype=np.int64)
             inv[perm] = np.arange(self.n)
             kp = int(permuted_half_width(band, cp.rows, cp.cols, cp.vals, inv))
+            if kp > REORDERED_MAX_KU:
+                raise DerodError(f"coupling: band + coupling on {self.n} unknowns reorders "
+                                 f"into a band of half-width {kp} > {REORDERED_MAX_KU} "
+                                 f"(REORDERED_MAX_KU): no exact inertia or solve is attempted "
+                                 f"for it")
+            out = np.empty((kp + 1, self.n))
+            permuted_band(band, cp.rows, cp.cols, cp.vals, inv, out)
             if old is not None:
                 old.perm, old.inv, old.half_width, old.coupled = perm, inv, kp, k
-        if kp > REORDERED_MAX_KU:
-            raise DerodError(f"coupling: band + coupling on {self.n} unknowns reorders into a "
-                             f"band of half-width {kp} > {REORDERED_MAX_KU} "
-                             f"(REORDERED_MAX_KU): no exact inertia or solve is attempted for "
-                             f"it")
-        out = permuted_band(band, cp.rows, cp.cols, cp.vals, inv, np.empty((kp + 1, self.n)))
         self._perm = (perm, Hessian(out))
         return self._perm
 
