@@ -70,8 +70,8 @@ WORK_D2 = 5
 """d₂ = q₂ − p₂ (first 3 entries)."""
 WORK_ROWS = 6
 
-CROSS_BLOCKS_PER_PAIR = 6
-"""Node pairs of one pair of edges (4 nodes) that can lie outside the band."""
+CROSS_BLOCKS_PER_PAIR = 10
+"""Node pairs (u ≤ v) of one pair of edges (4 nodes) that can lie outside the band."""
 TRIPLETS_PER_BLOCK = 18
 """COO triplets of one node-pair block: 3 × 3 entries and their transposes."""
 TABLE_PER_PAIR = 2 * CROSS_BLOCKS_PER_PAIR
@@ -487,8 +487,8 @@ def contact_assemble(q, n_edges, closed, pair_a, pair_b, rest_len, radius, ghat,
 
 @jit
 def block_triplets(block_key, block_val, n_blocks, n_dofs, rows, cols, vals):
-    """COO triplets (rows, cols, vals), each (18 · n_blocks,), of the first n_blocks node-pair
-    blocks of :func:`contact_assemble`, both triangles."""
+    """COO triplets (rows, cols, vals), each at least (18 · n_blocks,), of the first n_blocks
+    node-pair blocks of :func:`contact_assemble`, both triangles; returns their number."""
     nt = 0
     for b in range(n_blocks):
         u = block_key[b] // n_dofs
@@ -499,10 +499,13 @@ def block_triplets(block_key, block_val, n_blocks, n_dofs, rows, cols, vals):
                 rows[nt] = u + j
                 cols[nt] = v + i
                 vals[nt] = h
-                rows[nt + 1] = v + i
-                cols[nt + 1] = u + j
-                vals[nt + 1] = h
-                nt += 2
+                nt += 1
+                if u != v:  # the transpose (a node with itself is its own)
+                    rows[nt] = v + i
+                    cols[nt] = u + j
+                    vals[nt] = h
+                    nt += 1
+    return nt
 
 
 @jit

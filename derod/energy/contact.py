@@ -18,7 +18,7 @@ from scipy.spatial import cKDTree
 
 from derod.energy.term import Coupling, Term
 from derod.kernels import contact as kc
-from derod.kernels.layout import CLOSED_HALF_BANDWIDTH, HALF_BANDWIDTH, pack_q, unpack_q
+from derod.kernels.layout import pack_q, unpack_q
 
 CCD_SAFETY = 0.1
 """σ of the conservative advancement: a step stops where a pair's gap has fallen to σ of its
@@ -186,6 +186,7 @@ class ContactTerm(Term):
         self._coupling: Coupling | None = None
         self._coupling_q: np.ndarray | None = None
         self._table = np.full(0, -1, dtype=np.int64)  # node-pair scratch, kept all −1
+        self.band_part = False  # node blocks within the band into the band (else coupling)
 
     def pairs(self, rod, q: np.ndarray, reach: float | None = None):
         """The candidate pairs at q within gap ``reach`` (default ĝ)."""
@@ -209,9 +210,9 @@ class ContactTerm(Term):
         pa, pb = self.pairs(rod, q)
         two = want >= 2
         nb = kc.CROSS_BLOCKS_PER_PAIR * pa.size if two else 0
-        if hband is None:
-            ku = CLOSED_HALF_BANDWIDTH if rod.closed else HALF_BANDWIDTH
-            hband = np.zeros((ku + 1, q.size if two else 0))
+        if hband is None or not self.band_part:
+            # all of the Hessian in the coupling (a band of half-width 0 holds no block)
+            hband = np.zeros((1, 0))
         table = self._scratch(pa.size) if two else self._table
         block_key = np.empty(nb, dtype=np.int64)
         block_val = np.empty((nb, 9))
@@ -226,9 +227,9 @@ class ContactTerm(Term):
         cols = np.empty(m, dtype=np.int64)
         vals = np.empty(m)
         if m:
-            kc.block_triplets(block_key, block_val, int(summary[kc.SUM_N_BLOCKS]), q.size,
-                              rows, cols, vals)
-        return float(e), rows, cols, vals, force, summary
+            m = kc.block_triplets(block_key, block_val, int(summary[kc.SUM_N_BLOCKS]), q.size,
+                                  rows, cols, vals)
+        return float(e), rows[:m], cols[:m], vals[:m], force, summary
 
     def add(self, rod, q, want, grad, hband, parts):
         e, rows, cols, vals, _, summary = self.evaluate(rod, q, want, grad,
