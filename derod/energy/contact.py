@@ -171,9 +171,10 @@ class ContactTerm(Term):
     """Frictionless self-contact: Σ over non-excluded edge pairs of κ l̄_a l̄_b b(d − 2a).
 
     The pairs are found at every evaluation (:func:`candidate_pairs` within reach ĝ). The
-    Hessian's node blocks within the band go into the band; those of nodes farther apart
-    (the two edges of a pair) are summed per node pair into :meth:`coupling` (COO over the
-    node unknowns). ``last`` holds the summary of the last evaluation (the SUM_* entries of
+    Hessian's 3 × 3 node blocks are summed per node pair into :meth:`coupling` (COO over the
+    node unknowns); with ``band_part`` on, those within the band go into the band instead
+    (off: the slow Michell descent of tests/test_contact_michell.py then reached its
+    iteration limit). ``last`` holds the summary of the last evaluation (the SUM_* entries of
     :mod:`derod.kernels.contact`).
     """
 
