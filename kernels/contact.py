@@ -46,8 +46,8 @@ SUM_ACTIVE = 0
 """Number of pairs with gap below the barrier width (the active pairs)."""
 SUM_MIN_GAP = 1
 """Smallest gap d − 2a over the pairs given (+∞ if none)."""
-SUM_N_TRIPLETS = 2
-"""Number of COO triplets written."""
+SUM_N_BLOCKS = 2
+"""Number of node-pair blocks outside the band (want = 2), summed over the pairs."""
 SUM_FORCE = 3
 """Total contact force: Σ over the active pairs of the magnitude w |b'(g)| of the equal and
 opposite forces of a pair (want ≥ 1)."""
@@ -55,7 +55,27 @@ N_SUMMARY = 4
 
 LOCAL_SIZE = 12
 """Unknowns of one pair: the 4 nodes (p₁, q₁, p₂, q₂) × 3 coordinates."""
-TRIPLETS_PER_PAIR = LOCAL_SIZE * LOCAL_SIZE
+# rows of the scratch ``work`` (WORK_ROWS, LOCAL_SIZE) of the local derivatives
+WORK_GS = 0
+"""∂_s ∇D / 2 (12,)."""
+WORK_GT = 1
+"""∂_t ∇D / 2 (12,)."""
+WORK_R = 2
+"""r = closest point on A − closest point on B (first 3 entries)."""
+WORK_C = 3
+"""c = (1 − s, s, −(1 − t), −t) (first 4 entries)."""
+WORK_D1 = 4
+"""d₁ = q₁ − p₁ (first 3 entries)."""
+WORK_D2 = 5
+"""d₂ = q₂ − p₂ (first 3 entries)."""
+WORK_ROWS = 6
+
+CROSS_BLOCKS_PER_PAIR = 10
+"""Node pairs (u ≤ v) of one pair of edges (4 nodes) that can lie outside the band."""
+TRIPLETS_PER_BLOCK = 18
+"""COO triplets of one node-pair block: 3 × 3 entries and their transposes."""
+TABLE_PER_PAIR = 2 * CROSS_BLOCKS_PER_PAIR
+"""Slots per pair of the node-pair table of :func:`contact_assemble` (at most half full)."""
 
 
 @jit(inline="always")
@@ -161,12 +181,25 @@ def distance_grad_hess_local(x, grad, hess, want_hess):
     into grad and hess (hess only if want_hess). Returns d; at d = 0 the derivatives are
     undefined and grad/hess are set to nan."""
     D, s, t, fs, ft = segment_closest(x)
+    work = np.empty((WORK_ROWS, LOCAL_SIZE))
+    d = _distance_derivatives(x, D, s, t, fs, ft, grad, hess, want_hess, work)
+    if want_hess and d > 0.0:  # ∇²d = ∇²D/(2d) − ∇d ∇dᵀ/d
+        for p in range(LOCAL_SIZE):
+            for q in range(LOCAL_SIZE):
+                hess[p, q] = (hess[p, q] - grad[p] * grad[q]) / d
+    return d
+
+
+@jit
+def _distance_derivatives(x, D, s, t, fs, ft, grad, hess, want_hess, work):
+    """From the closest points (D, s, t, fs, ft) of x: d, ∇d into grad and ∇²D/2 (not yet
+    ∇²d) into hess (want_hess); ``work`` (WORK_ROWS, 12) scratch. nan derivatives at d = 0."""
     d = np.sqrt(D)
     c0 = 1.0 - s
     c1 = s
     c2 = -(1.0 - t)
     c3 = -t
-    r = np.empty(3)
+    r = work[WORK_R]
     for k in range(3):
         r[k] = c0 * x[k] + c1 * x[3 + k] + c2 * x[6 + k] + c3 * x[9 + k]
     if not d > 0.0:
@@ -174,7 +207,7 @@ def distance_grad_hess_local(x, grad, hess, want_hess):
         if want_hess:
             hess[:, :] = np.nan
         return d
-    cc = np.empty(4)
+    cc = work[WORK_C]
     cc[0] = c0
     cc[1] = c1
     cc[2] = c2
@@ -193,13 +226,13 @@ def distance_grad_hess_local(x, grad, hess, want_hess):
                     hess[3 * n + k, 3 * m + j] = cnm if k == j else 0.0
     nfree = (1 if fs else 0) + (1 if ft else 0)
     if nfree > 0:
-        d1 = np.empty(3)
-        d2 = np.empty(3)
+        d1 = work[WORK_D1]
+        d2 = work[WORK_D2]
         for k in range(3):
             d1[k] = x[3 + k] - x[k]
             d2[k] = x[9 + k] - x[6 + k]
-        Gs = np.zeros(LOCAL_SIZE)  # ∂_s ∇D / 2
-        Gt = np.zeros(LOCAL_SIZE)  # ∂_t ∇D / 2
+        Gs = work[WORK_GS]  # ∂_s ∇D / 2
+        Gt = work[WORK_GT]  # ∂_t ∇D / 2
         for k in range(3):
             Gs[k] = -r[k] + c0 * d1[k]
             Gs[3 + k] = r[k] + c1 * d1[k]
@@ -224,21 +257,20 @@ def distance_grad_hess_local(x, grad, hess, want_hess):
             i11 = A / det
             i01 = -Bm / det
             for p in range(LOCAL_SIZE):
+                a_s = i00 * Gs[p] + i01 * Gt[p]
+                a_t = i01 * Gs[p] + i11 * Gt[p]
                 for q in range(LOCAL_SIZE):
-                    hess[p, q] -= (Gs[p] * (i00 * Gs[q] + i01 * Gt[q])
-                                   + Gt[p] * (i01 * Gs[q] + i11 * Gt[q]))
+                    hess[p, q] -= a_s * Gs[q] + a_t * Gt[q]
         elif fs:
             for p in range(LOCAL_SIZE):
+                a_s = Gs[p] / A
                 for q in range(LOCAL_SIZE):
-                    hess[p, q] -= Gs[p] * Gs[q] / A
+                    hess[p, q] -= a_s * Gs[q]
         else:
             for p in range(LOCAL_SIZE):
+                a_t = Gt[p] / E
                 for q in range(LOCAL_SIZE):
-                    hess[p, q] -= Gt[p] * Gt[q] / E
-    # ∇²d = ∇²D/(2d) − ∇d ∇dᵀ/d
-    for p in range(LOCAL_SIZE):
-        for q in range(LOCAL_SIZE):
-            hess[p, q] = (hess[p, q] - grad[p] * grad[q]) / d
+                    hess[p, q] -= a_t * Gt[q]
     return d
 
 
@@ -281,18 +313,34 @@ def contact_grad_hess_local(x, radius, ghat, weight, grad, hess, want_hess):
     ∇E = w b'(g) ∇d,  ∇²E = w (b''(g) ∇d ∇dᵀ + b'(g) ∇²d). Returns (energy, gap); outside
     the barrier (g ≥ ĝ) grad and hess are zero, at or below contact the energy is +∞.
     """
-    d = distance_grad_hess_local(x, grad, hess, want_hess)
-    g = d - 2.0 * radius
-    b, db, d2b = barrier_derivatives(g, ghat)
+    e, g = _contact_grad_hess(x, radius, ghat, weight, grad, hess, want_hess,
+                              np.empty((WORK_ROWS, LOCAL_SIZE)))
     if g >= ghat:
         grad[:] = 0.0
         if want_hess:
             hess[:, :] = 0.0
+    return e, g
+
+
+@jit
+def _contact_grad_hess(x, radius, ghat, weight, grad, hess, want_hess, work):
+    """:func:`contact_grad_hess_local` with the scratch ``work`` (WORK_ROWS, 12); outside
+    the barrier grad and hess are left as they were."""
+    D, s, t, fs, ft = segment_closest(x)
+    g = np.sqrt(D) - 2.0 * radius
+    if g >= ghat:  # outside the barrier: no derivatives needed
         return 0.0, g
-    for p in range(LOCAL_SIZE):
-        if want_hess:
+    d = _distance_derivatives(x, D, s, t, fs, ft, grad, hess, want_hess, work)
+    g = d - 2.0 * radius
+    b, db, d2b = barrier_derivatives(g, ghat)
+    if want_hess:
+        # w (b'' ∇d ∇dᵀ + b' ∇²d) with ∇²d = ∇²D/(2d) − ∇d ∇dᵀ/d (hess holds ∇²D/2)
+        a_h = weight * db / d
+        a_g = weight * (d2b - db / d)
+        for p in range(LOCAL_SIZE):
+            gp = a_g * grad[p]
             for q in range(LOCAL_SIZE):
-                hess[p, q] = weight * (d2b * grad[p] * grad[q] + db * hess[p, q])
+                hess[p, q] = a_h * hess[p, q] + gp * grad[q]
     for p in range(LOCAL_SIZE):
         grad[p] = weight * db * grad[p]
     return weight * b, g
@@ -317,27 +365,55 @@ def gather_pair(q, n_edges, closed, ea, eb, x, offs):
             x[3 * n + k] = q[offs[n] + k]
 
 
+@jit(inline="always")
+def _slot(u, v, mask):
+    """Home slot of the node pair (u, v) (their first unknowns) in a table of mask + 1 slots:
+    8 slots per node row u, spread by v. The pairs come sorted by edge, so consecutive rows
+    fill consecutive slots: the table is swept, not hit at random (cache)."""
+    return (2 * u + ((v >> 2) & 7)) & mask
+
+
 @jit
 def contact_assemble(q, n_edges, closed, pair_a, pair_b, rest_len, radius, ghat, kappa,
-                     want, grad, rows, cols, vals, edge_force, summary):
+                     want, grad, hband, table, block_key, block_val, edge_force, summary):
     """Self-contact energy of the pairs (pair_a[k], pair_b[k]) of edges.
 
     q: unknowns (kernels/layout.py; closed rods in the folded layout); rest_len (N,);
     energy of pair k = κ l̄_a l̄_b b(d − 2a). want: 0 energy only, 1 also the gradient
     (added into grad (n_dofs,)) and edge_force (N, 3) (the contact force −∇E on each edge,
-    accumulated), 2 also the Hessian as COO triplets (rows, cols, vals), each of length
-    ≥ 144·n_pairs, written for the active pairs only. summary (N_SUMMARY,): active pairs,
-    smallest gap, number of triplets, total contact force (the SUM_* indices). Returns the
-    energy (+∞ if any pair is at or past contact).
+    accumulated), 2 also the Hessian of the active pairs, split by node pairs (3 × 3 blocks):
+
+    - a block whose entries all lie within the band of ``hband`` (upper band storage
+      (ku + 1, n_dofs), ku = hband.shape[0] − 1; every node with itself, the two nodes of an
+      edge) is *added* into hband;
+    - the others (nodes of the two edges of a pair, farther apart than the band) are summed
+      per node pair (u, v), u < v their first unknowns, over the pairs: block b has key
+      ``block_key[b] = u · n_dofs + v`` and entries ``block_val[b, 3j + i] = H[u + j, v + i]``
+      (:func:`block_triplets` lists them as COO); ``block_key`` (CROSS_BLOCKS_PER_PAIR ·
+      n_pairs,) int64, ``block_val`` (same, 9).
+
+    ``table`` (T,) int64: scratch of the node-pair sums, all −1 on entry and left so on
+    return, T a power of two ≥ :data:`TABLE_PER_PAIR` · n_pairs. summary (N_SUMMARY,): active
+    pairs, smallest gap, number of node-pair blocks, total contact force (the SUM_* indices).
+    Returns the energy (+∞ if any pair is at or past contact).
     """
     x = np.empty(LOCAL_SIZE)
     g12 = np.empty(LOCAL_SIZE)
     H12 = np.empty((LOCAL_SIZE, LOCAL_SIZE))
+    work = np.empty((WORK_ROWS, LOCAL_SIZE))
     offs = np.empty(4, dtype=np.int64)
+    ku = hband.shape[0] - 1
+    n_dofs = q.shape[0]
+    n_slots = table.shape[0]
+    mask = np.int64(n_slots - 1)
+    if want >= 2 and ((n_slots & mask) != 0
+                      or n_slots < TABLE_PER_PAIR * pair_a.shape[0]
+                      or block_key.shape[0] < CROSS_BLOCKS_PER_PAIR * pair_a.shape[0]):
+        raise ValueError("contact_assemble: node-pair scratch too small for the pairs")
+    n_blocks = 0
     energy = 0.0
     active = 0
     min_gap = np.inf
-    nt = 0
     force = 0.0
     for k in range(pair_a.shape[0]):
         ea = pair_a[k]
@@ -349,7 +425,7 @@ def contact_assemble(q, n_edges, closed, pair_a, pair_b, rest_len, radius, ghat,
             g = d - 2.0 * radius
             energy += w * barrier(g, ghat)
         else:
-            e, g = contact_grad_hess_local(x, radius, ghat, w, g12, H12, want >= 2)
+            e, g = _contact_grad_hess(x, radius, ghat, w, g12, H12, want >= 2, work)
             energy += e
         min_gap = min(min_gap, g)
         if g >= ghat:
@@ -365,20 +441,71 @@ def contact_assemble(q, n_edges, closed, pair_a, pair_b, rest_len, radius, ghat,
         for j in range(3):
             edge_force[ea, j] -= g12[j] + g12[3 + j]
             edge_force[eb, j] -= g12[6 + j] + g12[9 + j]
-        if want >= 2:
-            for n in range(4):
-                for j in range(3):
-                    for m in range(4):
+        if want < 2:
+            continue
+        for n in range(4):
+            for m in range(4):
+                on = offs[n]
+                om = offs[m]
+                if abs(on - om) + 2 <= ku:  # within the band: its upper entries
+                    for j in range(3):
                         for i in range(3):
-                            rows[nt] = offs[n] + j
-                            cols[nt] = offs[m] + i
-                            vals[nt] = H12[3 * n + j, 3 * m + i]
-                            nt += 1
+                            r = on + j
+                            c = om + i
+                            if r <= c:
+                                hband[ku + r - c, c] += H12[3 * n + j, 3 * m + i]
+                    continue
+                if on > om:  # (m, n) adds this block's transpose as (u, v) = (om, on)
+                    continue
+                key = on * n_dofs + om
+                h = _slot(on, om, mask)
+                while table[h] >= 0 and block_key[table[h]] != key:
+                    h = (h + np.int64(1)) & mask
+                b = table[h]
+                if b < 0:
+                    b = n_blocks
+                    n_blocks += 1
+                    table[h] = b
+                    block_key[b] = key
+                    for t in range(9):
+                        block_val[b, t] = 0.0
+                for j in range(3):
+                    for i in range(3):
+                        block_val[b, 3 * j + i] += H12[3 * n + j, 3 * m + i]
+    for b in range(n_blocks):  # leave the table empty (a probe passes cleared slots)
+        u = block_key[b] // n_dofs
+        h = _slot(u, block_key[b] - u * n_dofs, mask)
+        while table[h] != b:
+            h = (h + np.int64(1)) & mask
+        table[h] = -1
     summary[SUM_ACTIVE] = active
     summary[SUM_MIN_GAP] = min_gap
-    summary[SUM_N_TRIPLETS] = nt
+    summary[SUM_N_BLOCKS] = n_blocks
     summary[SUM_FORCE] = force
     return energy
+
+
+@jit
+def block_triplets(block_key, block_val, n_blocks, n_dofs, rows, cols, vals):
+    """COO triplets (rows, cols, vals), each at least (18 · n_blocks,), of the first n_blocks
+    node-pair blocks of :func:`contact_assemble`, both triangles; returns their number."""
+    nt = 0
+    for b in range(n_blocks):
+        u = block_key[b] // n_dofs
+        v = block_key[b] - u * n_dofs
+        for j in range(3):
+            for i in range(3):
+                h = block_val[b, 3 * j + i]
+                rows[nt] = u + j
+                cols[nt] = v + i
+                vals[nt] = h
+                nt += 1
+                if u != v:  # the transpose (a node with itself is its own)
+                    rows[nt] = v + i
+                    cols[nt] = u + j
+                    vals[nt] = h
+                    nt += 1
+    return nt
 
 
 @jit
