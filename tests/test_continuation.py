@@ -186,12 +186,13 @@ def test_cli_continue_honours_tol_and_exits_0_when_the_range_is_covered(tmp_path
 CROSSING_EDGES = 500
 
 
-def _length_family(name: str):
+def _length_family(name: str, edges: int | None = None):
+    """The scene's family along rod.length up to 130, at its own 1000 edges or ``edges``."""
     from derod.scene import load_scene
     from derod.scene.family import scene_family
 
-    return scene_family(load_scene(name, {"start.perturbation": 0.0, "rod.edges": CROSSING_EDGES}),
-                        "rod.length", max_value=130.0)
+    over = {"start.perturbation": 0.0} | ({} if edges is None else {"rod.edges": edges})
+    return scene_family(load_scene(name, over), "rod.length", max_value=130.0)
 
 
 def _helix_crossings(name: str):
@@ -199,7 +200,7 @@ def _helix_crossings(name: str):
     Morse index located on the followed branch, and the number of changes."""
     from derod.analysis.critical import locate_crossings, sweep
 
-    fam = _length_family(name)
+    fam = _length_family(name, CROSSING_EDGES)
     pts = sweep(fam, np.linspace(5.0, 130.0, 26), k=4)
     assert all(p.converged for p in pts)
     crossings = locate_crossings(fam, pts, name="rod.length")
