@@ -309,18 +309,23 @@ def pairwise_hessian(q, n_edges, closed, pa, pb, rest, radius, ghat, kappa):
     return H
 
 
-@pytest.mark.parametrize("closed", [False, True])
-def test_assembly_splits_band_and_node_pairs_as_the_pairwise_sum(closed):
-    """Band part plus node-pair blocks (summed over many pairs sharing nodes) equal the sum of
-    the pairs' 12 × 12 blocks."""
-    q, n_edges, pa, pb, rest = rod_fixture(closed)
+def _pair_distances(q, n_edges, closed, pa, pb) -> np.ndarray:
+    """The centreline distances of the candidate pairs (sorted)."""
     x = np.empty(12)
     offs = np.empty(4, dtype=np.int64)
     ds = []
     for a_, b_ in zip(pa, pb, strict=True):
         K.gather_pair(q, n_edges, closed, a_, b_, x, offs)
         ds.append(K.segment_distance(x))
-    ds = np.sort(ds)
+    return np.sort(ds)
+
+
+@pytest.mark.parametrize("closed", [False, True])
+def test_assembly_splits_band_and_node_pairs_as_the_pairwise_sum(closed):
+    """Band part plus node-pair blocks (summed over many pairs sharing nodes) equal the sum of
+    the pairs' 12 × 12 blocks."""
+    q, n_edges, pa, pb, rest = rod_fixture(closed)
+    ds = _pair_distances(q, n_edges, closed, pa, pb)
     radius = 0.45 * ds[0]
     ghat = ds[min(40, ds.size - 1)] - 2 * radius  # dozens of active pairs sharing nodes
     e, grad, H, force, summary = assemble(q, n_edges, closed, pa, pb, rest, radius, ghat, 2.0,
@@ -334,13 +339,7 @@ def test_assembly_splits_band_and_node_pairs_as_the_pairwise_sum(closed):
 def test_assembly_taylor_slopes_and_balance(closed):
     q, n_edges, pa, pb, rest = rod_fixture(closed)
     # gaps of the pairs: pick a, ĝ so a few pairs are active and none is in contact
-    x = np.empty(12)
-    offs = np.empty(4, dtype=np.int64)
-    ds = []
-    for a_, b_ in zip(pa, pb, strict=True):
-        K.gather_pair(q, n_edges, closed, a_, b_, x, offs)
-        ds.append(K.segment_distance(x))
-    dmin = min(ds)
+    dmin = float(_pair_distances(q, n_edges, closed, pa, pb)[0])
     radius = 0.45 * dmin
     ghat = 0.3 * dmin
     kappa = 2.0
