@@ -3,7 +3,7 @@
 #
 # The clamped helix of the paper's case (b) (scene `fig1b`: B = 1 + 0.007 s, C = 0.9 B,
 # M3 = 0.05, kF(0) = 0.24, helix radius r0 = 3.99) loses stability at its first critical
-# length L* ≈ 30.89 ([stability guide](../guide/stability.md)). The branch that bifurcates
+# length L* ≈ 30.89 (the stability guide, docs/guide/stability.md). The branch that bifurcates
 # there is followed in the rod length L, with self-contact on: from the helix, on its stable
 # half, up to its fold (where a slightly imperfect rod jumps), and back down on its unstable
 # half, on which a small loop forms next to the clamp at s = L and closes until the rod
