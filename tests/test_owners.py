@@ -223,13 +223,17 @@ def assert_same(a, b, where: str = "") -> bool:
     """``a`` and ``b`` (JSON values) alike: the same keys, lengths, strings and flags, and
     numbers within 1e-9 relative (1e-12 absolute). A crossing's ``cubic`` coefficient is
     compared within its own ``cubic_noise`` (the zero test it carries): fig1a's is zero by the
-    helix's symmetry, round-off of either sign (2.5e-12 in one run, −3.0e-12 in the other)."""
+    helix's symmetry, round-off of either sign (2.5e-12 in one run, −3.0e-12 in the other);
+    the noise estimate itself to a factor 2 (7.04e-11 and 6.85e-11)."""
     if isinstance(a, dict):
         assert isinstance(b, dict) and a.keys() == b.keys(), where
         for k in a:
             if k == "cubic" and a.get("cubic_noise") is not None and a[k] is not None:
                 noise = max(a["cubic_noise"], b["cubic_noise"])
                 assert abs(a[k] - b[k]) <= noise + 1e-9 * abs(a[k]), (where, a[k], b[k], noise)
+                continue
+            if k == "cubic_noise" and a[k] is not None:  # an estimate of round-off itself
+                assert b[k] is not None and 0.5 <= a[k] / b[k] <= 2.0, (where, a[k], b[k])
                 continue
             assert_same(a[k], b[k], f"{where}.{k}")
     elif isinstance(a, list):
