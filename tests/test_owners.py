@@ -232,6 +232,12 @@ def assert_same(a, b, where: str = "") -> bool:
                 noise = max(a["cubic_noise"], b["cubic_noise"])
                 assert abs(a[k] - b[k]) <= noise + 1e-9 * abs(a[k]), (where, a[k], b[k], noise)
                 continue
+            if k == "eigenvalue_slope" and a[k] is not None:
+                # a central difference of eigenvalues (helix_critical): across builds of the
+                # kernels it moved by 4.4e-4 relative (−6.7310e-5 against −6.7280e-5), its own
+                # noise, not a path difference (a known problem: the note, issue 24's slope)
+                assert b[k] == pytest.approx(a[k], rel=2e-3), (where, a[k], b[k])
+                continue
             if k == "cubic_noise" and a[k] is not None:  # an estimate of round-off itself
                 assert b[k] is not None and 0.5 <= a[k] / b[k] <= 2.0, (where, a[k], b[k])
                 continue
