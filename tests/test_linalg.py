@@ -49,6 +49,27 @@ def test_inertia_and_solves_match_dense(seed):
                                rtol=1e-12, atol=1e-12)
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_inertia_of_a_coupling_whose_eigenvalues_span_many_orders(seed):
+    """A contact barrier's node blocks give S_KK eigenvalues from ~1e-11 to ~1e2: the count
+    must still be exact (it once took negative eigenvalues of the Schur complement for zeros
+    and returned a negative Morse index)."""
+    rng = np.random.default_rng(100 + seed)
+    n, ku, k, rank = 200, 6, 40, 30
+    A = _band(rng, n, ku, 3.0)
+    dofs = rng.choice(n, k, replace=False)
+    V, _ = np.linalg.qr(rng.standard_normal((k, rank)))
+    c = rng.choice([-1.0, 1.0], rank) * np.logspace(-12, 2, rank)
+    H = Hessian(A, Coupling.block(dofs, V @ np.diag(c) @ V.T))
+    w = np.linalg.eigvalsh(H.dense())
+    for shift in np.r_[0.0, 0.5 * (w[:-1] + w[1:])[:: 17]]:
+        assert H.inertia(shift) == (int(np.sum(w < shift)), 0)
+    b = rng.standard_normal(n)
+    x = np.linalg.solve(H.dense(), b)
+    got, _ = H.solve(b)
+    np.testing.assert_allclose(got, x, rtol=0, atol=1e-8 * np.abs(x).max())
+
+
 def test_a_zero_pivot_of_the_band_falls_back_to_an_exact_count():
     """A − σI exactly singular at the count's shift (a zero eigenvalue of the band)."""
     n = 30

@@ -8,7 +8,8 @@ symmetric :class:`~derod.energy.term.Coupling` from terms that couple distant un
 of :mod:`derod.kernels.ldlt`): O(N).
 
 *With coupling*: S touches a set K of k unknowns; its k × k block is S_KK = V diag(c) Vᵀ of
-rank r (c ≠ 0), so H = A + U C Uᵀ with U = P_K V (n × r) and C = diag(c). Solves by the
+rank r (c ≠ 0), so H = A + U C Uᵀ with U = P_K V diag(√|c|) (n × r) and C = diag(sign c) = C⁻¹
+(the scaling keeps T below well scaled when the c span many orders). Solves by the
 Woodbury identity on one banded factorization of A:
 
     H⁻¹ b = y − Y (C⁻¹ + Uᵀ Y)⁻¹ Uᵀ y,   y = A⁻¹ b,  Y = A⁻¹ U.
@@ -193,11 +194,16 @@ class Hessian:
         return self._low
 
     def _U(self) -> tuple[np.ndarray, np.ndarray]:
-        """(U (n, r) dense, c (r,))."""
+        """(U (n, r) dense, s (r,) of ±1) with S = U diag(s) Uᵀ: the columns of P_K V scaled
+        by √|c|, so that C⁻¹ = diag(s) in the capacitance and in T. Unscaled, an S whose
+        eigenvalues span many orders (a contact barrier's blocks: |c| from 1e-11 to 70) puts
+        1/c up to 1e13 beside O(1) entries in T, and the zero test on T's eigenvalues then
+        took negative ones for zeros (a Morse index of −2 for a matrix with 3 negative
+        eigenvalues); the scaling is a congruence, so the inertia is unchanged."""
         K, V, c = self.low_rank()
         U = np.zeros((self.n, c.size))
-        U[K] = V
-        return U, c
+        U[K] = V * np.sqrt(np.abs(c))
+        return U, np.sign(c)
 
     def shifted(self, shift: float | np.ndarray) -> Hessian:
         """H + diag(shift). The reordering and low-rank form of the coupling, where already
