@@ -380,8 +380,10 @@ class Hessian:
         if band_solve is None or self.coupling is None:
             return band_solve
         U, c = self._U()
+        K = self.low_rank()[0]  # U is zero off the rows K: Uᵀ z = U_Kᵀ z_K
+        UK = U[K]
         Y = band_solve(U)
-        cap = np.diag(1.0 / c) + U.T @ Y
+        cap = np.diag(1.0 / c) + UK.T @ Y[K]
         try:
             cap_lu = sla.lu_factor(cap, check_finite=True)
         except (ValueError, sla.LinAlgError):
@@ -391,7 +393,7 @@ class Hessian:
 
         def solve(x: np.ndarray) -> np.ndarray:
             y = band_solve(x)
-            return y - Y @ sla.lu_solve(cap_lu, U.T @ y)
+            return y - Y @ sla.lu_solve(cap_lu, UK.T @ y[K])
 
         return solve
 
@@ -415,7 +417,8 @@ class Hessian:
         f = self.band_factor(shift)
         if f is None:
             return self._dense_inertia(shift)
-        T = -np.diag(1.0 / c) - U.T @ f(U)
+        K = self.low_rank()[0]  # U is zero off the rows K
+        T = -np.diag(1.0 / c) - U[K].T @ f(U)[K]
         t = np.linalg.eigvalsh(0.5 * (T + T.T))
         tiny = 64.0 * np.spacing(1.0) * max(float(np.max(np.abs(t))), 1e-300) * t.size
         n_zero = int(np.sum(np.abs(t) <= tiny))
