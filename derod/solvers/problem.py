@@ -195,27 +195,26 @@ class Problem:
         the uniform twist of an isotropic, naturally straight ring; docs/physics.md §9) are
         removed: H is singular there, so they are round-off amplified by the solve and would
         move the ring rigidly, far enough to lose digits in the coordinates."""
-        H = self._H = self.reduced_hessian(ev)
+        H = self.reduced_hessian(ev)
         g = self.free(ev.grad)
-        self._g = np.array(g)  # the gradient of the last Newton direction (zero-mode test)
         d = H.cholesky_solve(-g)
         if d is not None:
-            return self.off_zero_modes(d), True
+            return self.off_zero_modes(d, H, g), True
         d = H.lu_solve(-g)
         if d is None:
             # exactly singular (e.g. a symmetric zero mode): a tiny Levenberg shift
             scale = max(H.diagonal_max(), 1e-300)
             d = H.shifted(1e-12 * scale).lu_solve(-g)
-        return (None if d is None else self.off_zero_modes(d)), False
+        return (None if d is None else self.off_zero_modes(d, H, g)), False
 
-    def off_zero_modes(self, d: np.ndarray) -> np.ndarray:
+    def off_zero_modes(self, d: np.ndarray, H: Hessian | None = None,
+                       g: np.ndarray | None = None) -> np.ndarray:
         """d minus its least-squares fit by the zero-mode generators of a closed rod; of an
-        open rod, by those its supports admit and the Hessian annihilates
-        (:mod:`derod.solvers.zero_modes`)."""
+        open rod, by those its supports admit and the Hessian H (on the free unknowns, at the
+        gradient g of d's state) annihilates (:mod:`derod.solvers.zero_modes`); an open
+        rod's d is returned as it is without H."""
         rod = self.rod
         if not rod.closed:
-            H = getattr(self, "_H", None)  # the Hessian of the last Newton direction
-            g = getattr(self, "_g", None)
             if H is None or H.n != d.size:
                 return d
             if g is not None and g.size and float(np.max(np.abs(g))) > ZERO_MODE_GATE * self.tol:
