@@ -17,7 +17,7 @@
 # **Contact radius** a = 0.05 = `rod.radius`: the radius of the solid circular section whose
 # stretching stiffness EA = 4B/a² = 1600 B the rod already has (and with which L* is
 # computed), so the tube that must not overlap is the rod's own; a/r0 = 0.0125, a slender
-# filament. The barrier width is the default 0.1 a.
+# filament. The barrier width is the default 0.02 a.
 #
 # **What to look at in ParaView** (files in `helix_self_contact/` of the output folder):
 # open `touching/tube.vtu` (the rod as a tube of radius a) and `touching/rod.vtu`; colour
@@ -85,7 +85,7 @@ for amp in (-0.02 * R0, 0.02 * R0):
     if start is not None and start[1] > L_star:
         break
 rod, L0 = start
-enable_contact(rod)  # radius a = rod.radius = 0.05, width 0.1 a
+enable_contact(rod)  # radius a = rod.radius = 0.05, the default width
 print(f"N = {N} edges, critical length L* = {L_star:.6f}, start at L = {L0:.6f}")
 
 # %% [markdown]
@@ -186,7 +186,8 @@ ax.set_ylabel("energy")
 ax.legend(fontsize=7)
 ax = fig.add_subplot(1, 2, 2)
 ax.semilogy(Ls, [r["min_gap"] for r in rows], ".-", ms=3)
-ax.axhline(0.1, color="0.5", lw=0.8, ls="--", label="barrier width ĝ/a")
+ax.axhline(rod.meta["contact"]["width"] / rod.meta["contact"]["radius"], color="0.5", lw=0.8,
+           ls="--", label="barrier width ĝ/a")
 ax.set_xlabel("rod length L")
 ax.set_ylabel("min_gap / a")
 ax.legend(fontsize=7)

@@ -59,7 +59,9 @@ def test_michell_ring_past_sqrt3_touches_itself_and_is_stable():
     H = dense_from_band(ev.hband)
     np.add.at(H, (ev.coupling.rows, ev.coupling.cols), ev.coupling.vals)
     w = np.linalg.eigvalsh(H)
-    zero = 1e-8 * np.abs(w).max()
+    # round-off of the dense eigenvalues: the exact zero modes come out ~1e-9 against
+    # max |w| ~ 6e7 (the barrier's stiffness), the lowest physical one ~0.3
+    zero = 1e3 * np.finfo(float).eps * np.abs(w).max()
     assert np.sum(np.abs(w) <= zero) == 7
     assert np.sum(w < -zero) == 0
     # the elastic Hessian alone (no contact term) is not stable: the contact holds the shape

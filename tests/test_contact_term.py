@@ -123,13 +123,15 @@ max_iter = {max_iter}
 
 
 def test_scene_contact_table_defaults_and_errors(tmp_path):
+    from derod.energy.contact import DEFAULT_WIDTH
     from derod.errors import SceneError
     from derod.scene import load_scene
 
     path = tmp_path / "ring.toml"
     path.write_text(RING_SCENE.format(edges=40, max_iter=5, contact=""))
     scene = load_scene(str(path))
-    assert scene.contact.radius == 0.01 and scene.contact.width == pytest.approx(0.001)
+    assert scene.contact.radius == 0.01
+    assert scene.contact.width == pytest.approx(DEFAULT_WIDTH * 0.01)  # the default fraction
     assert scene.contact.stiffness is None
     path.write_text(RING_SCENE.format(edges=40, max_iter=5,
                                       contact="radius = -1\nstiffness = 'x'"))

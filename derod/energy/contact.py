@@ -27,7 +27,7 @@ CCD_MAX_ITER = 200
 """Advancement steps per pair (the τ reached is returned, still before contact)."""
 EXCLUSION_ARC = np.pi
 """Pairs of edges closer than EXCLUSION_ARC · a along the rod are excluded."""
-DEFAULT_WIDTH = 0.1
+DEFAULT_WIDTH = 0.02
 """Default barrier width ĝ as a fraction of the radius a."""
 REPORT_REACH = 10.0
 """``min_gap`` of the report is looked for among pairs within this many a of contact."""

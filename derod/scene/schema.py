@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from derod.energy.contact import DEFAULT_WIDTH
 from derod.model.rod import DEFAULT_RADIUS
 from derod.solvers import defaults
 
@@ -174,7 +175,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
                       "\"Self-contact\")"),
         "width": Key("the barrier width", None,
                      "> 0: the barrier acts where the gap d − 2a is below it; default "
-                     "0.1 · contact.radius"),
+                     f"{DEFAULT_WIDTH:g} · contact.radius"),
         "stiffness": Key("the barrier stiffness κ", None,
                          "> 0 (energy/length²): a pair of edges costs κ l_a l_b b(gap); default "
                          "B ĝ/a⁴ (B the mean bending stiffness, ĝ the width)"),
