@@ -1,6 +1,6 @@
 """A long twisted rod under tension with self-contact on, turned by continuation in the end
-rotation: its buckling onset and the loop that closes on itself (issue 28, must-show 1 and 2
-in part: the ply plateau is not reached, see below).
+rotation: its buckling onset and the loop that closes on itself (issue 28, must-show 1 and 2;
+the ply's plateau: tests/test_plectoneme_plateau.py).
 
 Setup (units B = a = 1): length L = 300 a, clamped at s = 0, a sliding clamp along z at s = L
 under the dead tension F = 0.0247 B/a², C = 3 B, contact radius a.
@@ -16,8 +16,8 @@ Independent references:
 
 Past the onset the branch is subcritical: the localized helix grows into a loop while the
 torque drops and the end rotation goes back, until the loop's strands come into contact.
-(Past that contact the branch turns sharply into the ply; the continuation does not yet
-follow that turn, so the plateau torque and ply radius are not tested here.)
+(Past that contact the branch turns sharply into the ply; the pseudo-arclength walk does
+not follow that turn: the ply is reached by descent in tests/test_plectoneme_plateau.py.)
 """
 
 from __future__ import annotations
