@@ -73,9 +73,11 @@ def torque(rod) -> float:
     return float(-end_reactions(rod, BOUNDARY)["start_moment"][2])
 
 
-def ply_by_descent(n_edges: int, width: float | None = None) -> Rod:
+def ply_by_descent(n_edges: int, width: float | None = None,
+                   watch: list | None = None) -> Rod:
     """The straight rod at Φ = TURNS turns with a localized kink, relaxed into a ply
-    (``width``: the barrier width; None: the default)."""
+    (``width``: the barrier width; None: the default). ``watch``: a list that receives
+    :func:`passage_measures` of every iterate of the descent and of Newton after it."""
     rod = Rod.straight(L, n_edges, B, C, EA, boundary=BOUNDARY, radius=A)
     enable_contact(rod, radius=A, width=width)
     rod.theta[:] = np.linspace(0.0, 2 * np.pi * TURNS, n_edges)
@@ -83,9 +85,14 @@ def ply_by_descent(n_edges: int, width: float | None = None) -> Rod:
     bump = 0.5 * A * np.exp(-(((s - L / 2) / (10 * A)) ** 2))
     rod.nodes[:, 0] += bump * np.cos(s / A)
     rod.nodes[:, 1] += bump * np.sin(s / A)
-    res = relax(rod, BOUNDARY, "minimize", max_iter=3000,
-                callback=lambda it: it.residual < 1e-6)
-    res = relax(res.rod, BOUNDARY, "newton")
+
+    def see(it, stop: float = 0.0) -> bool:
+        if watch is not None:
+            watch.append(passage_measures(it.rod, TURNS))
+        return it.residual < stop
+
+    res = relax(rod, BOUNDARY, "minimize", max_iter=3000, callback=lambda it: see(it, 1e-6))
+    res = relax(res.rod, BOUNDARY, "newton", callback=see)
     if not res.success:
         raise RuntimeError(f"the ply at {n_edges} edges: {res.message}")
     return res.rod

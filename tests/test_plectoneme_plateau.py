@@ -30,7 +30,13 @@ def check_state(rod, turns: float) -> None:
 def test_the_ply_keeps_the_hard_core_torque_and_radius_along_its_plateau():
     alpha, m_ply = pc.hard_core_ply(pc.F * pc.A**2 / pc.B)
     assert np.degrees(alpha) == pytest.approx(20.0, abs=0.1)
-    rod = pc.ply_by_descent(200)
+    watch: list[tuple[float, float]] = []
+    rod = pc.ply_by_descent(200, watch=watch)
+    # every iterate of the descent (the rod buckles, loops, touches and plies) keeps the link
+    # and stays out of the other strand's tube
+    assert len(watch) > 50
+    assert max(w[0] for w in watch) < 0.05
+    assert min(w[1] for w in watch) >= -0.02
     assert spectrum(rod, pc.BOUNDARY, k=2, warn=False).morse_index == 0
     check_state(rod, pc.TURNS)
     assert contact_summary(rod)["pairs"] > 0
