@@ -1,7 +1,7 @@
 # %% [markdown]
 # # A plectoneme: a twisted rod under tension, turned through many turns
 #
-# Not in the gallery (it runs for tens of minutes): `cd examples && python plectoneme.py`.
+# Not in the gallery (it runs for about ten minutes): `cd examples && python plectoneme.py`.
 #
 # A rod of length L = 300 a (units B = a = 1, C = 3 B), clamped at s = 0, its end at s = L a
 # sliding clamp along z under the dead tension F = 0.0247 B/a², with self-contact of radius
