@@ -25,17 +25,32 @@ ZERO_MODE_SHIFT = 1e3 * float(np.finfo(float).eps)
 is round-off on its exact zero modes: the rod is at a minimum on their complement."""
 
 
-def _shifted_cholesky_direction(H, g, max_tries: int = 60, bisections: int = 12):
+def _shifted_cholesky_direction(H, g, guess: float = 0.0, max_tries: int = 60,
+                                bisections: int = 12):
     """(d, shift, H + shift·I): d = −(H + μI)⁻¹ g with μ = 0 if H is positive definite, else
     μ ≈ 2 μ*, μ* the smallest shift that makes H positive definite (−λ_min), bracketed by a
     ladder μ0·10^k and refined by bisection in log μ. The factor 2 gives the most negative
     direction the curvature |λ_min|; a shift far above μ* would damp the soft bending modes
-    (eigenvalues ~14 orders below diag H at 4000 edges) and make the descent crawl."""
+    (eigenvalues ~14 orders below diag H at 4000 edges) and make the descent crawl.
+    ``guess`` (> 0: the previous iteration's shift) starts the ladder at guess/4, down or up
+    from there: the same bracket in a few factorizations instead of a climb from
+    1e-16 · max diag H (each factorization with a contact coupling costs an inertia count)."""
     d = H.cholesky_solve(-g)
     if d is not None:
         return d, 0.0, H
     scale = max(H.diagonal_max(), 1e-300)
-    lo, hi = 0.0, 1e-16 * scale
+    floor = 1e-16 * scale
+    lo, hi = 0.0, floor
+    if guess > 4.0 * floor:
+        t = 0.25 * guess
+        if H.shifted(t).cholesky_solve(-g) is not None:  # bracket from above: step down
+            hi, lo = t, 0.1 * t
+            while lo > floor and H.shifted(lo).cholesky_solve(-g) is not None:
+                hi, lo = lo, 0.1 * lo
+            if lo <= floor:
+                lo = 0.0
+        else:
+            lo, hi = t, 10.0 * t
     for _ in range(max_tries):
         if H.shifted(hi).cholesky_solve(-g) is not None:
             break
@@ -96,6 +111,7 @@ def minimize(
     tol = p.tol
     residuals: list[float] = []
     it = 0
+    mu = 0.0  # the last shift: the next search starts near it
     try:
         while True:
             p.rod.refresh_frames()
@@ -112,7 +128,7 @@ def minimize(
             notify(callback, Iterate("minimize", it, res, float(ev.energy), p.rod, tol=tol))
             H = p.reduced_hessian(ev)
             g = p.free(ev.grad).copy()
-            d, mu, Hs = _shifted_cholesky_direction(H, g)
+            d, mu, Hs = _shifted_cholesky_direction(H, g, mu)
             if d is None:
                 return p.result("minimize", Status.SINGULAR, residuals, ev, it, False)
             d = p.off_zero_modes(d)  # a closed rod's rigid drift (docs/physics.md §9)
