@@ -7,15 +7,20 @@ strands' axes 2R apart) and back down the other, edges of length a (seeded jitte
 a on the nodes), so the candidate pairs per edge do not depend on N. Median of repeats; the
 exponent is the least-squares slope of log t against log N.
 
-Then one Newton iteration (evaluate energy, gradient and Hessian; restrict to the free
-unknowns; solve H d = −g as Newton does: Cholesky, or else LU; a reordered band is factored
-once by LDLᵀ for both, LU its fallback) on a clamped rod through a ply in
-contact (R = 1.03 a: the strands' gap 0.06 a inside the barrier width 0.1 a) of NEWTON_EDGES
-edges, with the contact term and without, alternated in one process (median of repeats; the
-contact iteration also with its ordering computed afresh, as in a solve's first iteration),
-then the parts of each (evaluate, restrict, reorder, factor, solve) and the reordered band's
-half-width. Last line: ``contact newton_ratio=T_with/T_without ...
-fresh_ordering_ratio=... reordered_ku=... broad_phase_exponent=E``.
+Then one Newton iteration as derod.solvers.newton runs it (evaluate energy, gradient and
+Hessian; restrict to the free unknowns; solve H d = −g: Cholesky, or else LU; a reordered band
+is factored once by LDLᵀ for both, LU its fallback) on a clamped rod through a ply in contact
+(R = a + ĝ/4: the strands' gap ĝ/2 inside the barrier width ĝ = DEFAULT_WIDTH · a, node
+jitter ĝ/20) of NEWTON_EDGES edges, with the contact term and without, alternated in one
+process (median of repeats). As in a solve, each rod keeps one energy (its contact term keeps
+its candidate list) and one ordering of its coupling, and the state moves a little between the
+iterations (along the first Newton direction, by MOTION · ĝ per iteration); the contact
+iteration is also timed with its ordering computed afresh (``fresh_ordering``), with a fresh
+candidate list (``fresh_list``: a new energy, as after a large step) and with both (``fresh``:
+a solve's first iteration). Then the parts of each (evaluate, restrict, reorder, factor, solve)
+and the reordered band's half-width. Last line: ``contact newton_ratio=T_with/T_without ...
+fresh_ordering_ratio=... fresh_list_ratio=... fresh_ratio=... reordered_ku=...
+broad_phase_exponent=E``.
 """
 
 from __future__ import annotations
@@ -25,7 +30,13 @@ import time
 import numpy as np
 from scipy.linalg import lapack
 
-from derod.energy.contact import candidate_pairs, contact_term, enable_contact
+from derod.energy.contact import (
+    DEFAULT_WIDTH,
+    candidate_pairs,
+    contact_term,
+    enable_contact,
+    nodes_of,
+)
 from derod.energy.free_dofs import free_dofs
 from derod.energy.linalg import OrderingCache
 from derod.energy.rod_energy import RodEnergy
@@ -36,17 +47,23 @@ from derod.model.rod import Rod
 
 SEED = 20240601
 A = 0.01
-GHAT = 0.1 * A
+GHAT = DEFAULT_WIDTH * A
 ALPHA = np.deg2rad(20.0)
 
 
 NEWTON_EDGES = 20000
+NEWTON_PLY = 1.0 + GHAT / (4.0 * A)
+"""Ply radius / a of the Newton state: the strands' gap 2R − 2a = ĝ/2."""
+NEWTON_JITTER = 0.05 * GHAT
+MOTION = 0.01
+"""Motion of the state between the timed iterations: steps along the first Newton direction,
+the k-th (k = 1 … repeats) moving the nodes by at most k · MOTION · ĝ in all."""
 
 
-def plectoneme_nodes(n_edges: int, rng: np.random.Generator, ply: float = 1.05
-                     ) -> np.ndarray:
+def plectoneme_nodes(n_edges: int, rng: np.random.Generator, ply: float = 1.05,
+                     jitter: float = 0.01 * A) -> np.ndarray:
     """Nodes (n_edges + 1, 3): up one strand of the ply (radius ``ply`` · a), down the other,
-    edge length ≈ a."""
+    edge length ≈ a, each coordinate moved by a normal ``jitter`` (standard deviation)."""
     n_half = n_edges // 2
     R = ply * A
     s = A * np.arange(n_half + 1)  # arclength along a strand
@@ -55,7 +72,7 @@ def plectoneme_nodes(n_edges: int, rng: np.random.Generator, ply: float = 1.05
     up = np.column_stack([R * np.cos(phi), R * np.sin(phi), z])
     down = np.column_stack([R * np.cos(phi + np.pi), R * np.sin(phi + np.pi), z])[::-1]
     x = np.vstack([up, down[: n_edges - n_half]])
-    return x + 0.01 * A * rng.standard_normal(x.shape)
+    return x + jitter * rng.standard_normal(x.shape)
 
 
 def narrow_buffers(q: np.ndarray, pa: np.ndarray) -> tuple:
@@ -114,69 +131,85 @@ def main() -> None:
     for k in pw:
         r = pw[k] / po[k] if po[k] > 1e-5 else float("nan")
         print(f"{k:>10} {pw[k]:>9.4f} {po[k]:>9.4f} {r:>7.2f}")
-    print(f"half-width: reordered {nw['ku']}, without contact {HALF_BANDWIDTH}")
-    print(f"contact newton_ratio={nw['with'] / nw['without']:.3f} with_s={nw['with']:.4f} "
-          f"without_s={nw['without']:.4f} fresh_ordering_ratio="
-          f"{nw['fresh'] / nw['without']:.3f} edges={NEWTON_EDGES} active={nw['active']} "
-          f"coupled={nw['coupled']} reordered_ku={nw['ku']} broad_phase_exponent={eb:.3f}")
+    print(f"half-width: reordered {nw['ku']}, without contact {HALF_BANDWIDTH}; candidate "
+          f"list built {nw['builds']} times over {nw['timed']} timed iterations with it kept")
+    t0 = nw["without"]
+    print(f"contact newton_ratio={nw['with'] / t0:.3f} with_s={nw['with']:.4f} "
+          f"without_s={t0:.4f} fresh_ordering_ratio={nw['fresh_ordering'] / t0:.3f} "
+          f"fresh_list_ratio={nw['fresh_list'] / t0:.3f} fresh_ratio={nw['fresh'] / t0:.3f} "
+          f"edges={NEWTON_EDGES} active={nw['active']} coupled={nw['coupled']} "
+          f"reordered_ku={nw['ku']} broad_phase_exponent={eb:.3f}")
 
 
 def newton_iteration_times(rng: np.random.Generator, repeats: int = 5) -> dict:
-    """Median seconds of one Newton iteration with and without contact (alternated), and
-    with contact computing the ordering afresh (``fresh``: the first iteration of a solve;
-    later ones reuse it, :class:`~derod.energy.linalg.OrderingCache`); then the parts."""
-    x = plectoneme_nodes(NEWTON_EDGES, rng, ply=1.03)
-    rods = {}
-    for key in ("with", "without"):
-        rod = Rod.from_nodes(x, 1.0, 1.0, d1_first=(1.0, 0.0, 0.0), radius=A)
-        if key == "with":
-            enable_contact(rod, radius=A, width=GHAT)
-        rods[key] = rod
-    rods["fresh"] = rods["with"]
+    """Median seconds of one Newton iteration with and without contact (alternated, each rod
+    with its own energy and ordering kept, as in a solve; the state moved along the first
+    Newton direction by MOTION · ĝ before each round), and with contact computing the ordering
+    afresh
+    (``fresh_ordering``; later iterations of a solve reuse it,
+    :class:`~derod.energy.linalg.OrderingCache`), the candidate list afresh (``fresh_list``: a
+    new energy) and both (``fresh``: the first iteration of a solve); then the parts."""
+    x = plectoneme_nodes(NEWTON_EDGES, rng, ply=NEWTON_PLY, jitter=NEWTON_JITTER)
     boundary = Boundary.clamped()
-    fd = free_dofs(boundary, NEWTON_EDGES)
     lo, hi = boundary.free_range(NEWTON_EDGES)
+    cases = {}
+    for key in ("with", "without", "fresh_ordering", "fresh_list", "fresh"):
+        rod = Rod.from_nodes(x, 1.0, 1.0, d1_first=(1.0, 0.0, 0.0), radius=A)
+        if key != "without":
+            enable_contact(rod, radius=A, width=GHAT)
+        cases[key] = {"rod": rod, "energy": RodEnergy(rod, boundary),
+                      "fd": free_dofs(boundary, NEWTON_EDGES)}
+    q0 = cases["with"]["rod"].q.copy()
     info = {}
 
-    def iteration(rod):
-        energy = RodEnergy(rod, boundary)
-        ev = energy.evaluate(rod.q, 2)
-        H = fd.hessian(ev.hband, ev.coupling)
+    def iteration(case):
+        ev = case["energy"].evaluate(case["rod"].q, 2)
+        H = case["fd"].hessian(ev.hband, ev.coupling)
         d, _ = H.solve(-ev.grad[lo:hi])
         if d is None or not np.isfinite(d).all():
             raise RuntimeError("the Newton solve failed")
-        return energy, H
+        return H, d
 
-    for key, rod in rods.items():  # warm-up (JIT)
-        energy, H = iteration(rod)
+    for key, case in cases.items():  # warm-up (JIT)
+        H, d = iteration(case)
         if key == "with":
-            term = contact_term(energy)
+            step = case["fd"].expand(d)
+            step *= MOTION * GHAT / np.max(np.abs(nodes_of(case["rod"], step)).sum(axis=1))
+            term = contact_term(case["energy"])
             info["active"] = int(term.last[kc.SUM_ACTIVE])
             cp = H.coupling
-            info["coupled"] = int(np.unique(cp.rows).size) if cp is not None else 0
+            info["coupled"] = int(np.count_nonzero(cp.touched(H.n))) if cp is not None else 0
             big = H._reordered()
             info["ku"] = big[1].ku if big is not None else None
-    ts = {k: [] for k in rods}
-    for _ in range(repeats):
-        for key, rod in rods.items():
-            if key == "fresh":
-                fd.ordering = OrderingCache()
+    builds0 = contact_term(cases["with"]["energy"]).list_builds
+    ts = {k: [] for k in cases}
+    for k in range(repeats):
+        q = q0 + (k + 1) * step
+        for key, case in cases.items():
+            case["rod"].set_q(q.copy())
+            if key in ("fresh_ordering", "fresh"):
+                case["fd"].ordering = OrderingCache()
+            if key in ("fresh_list", "fresh"):
+                case["energy"] = RodEnergy(case["rod"], boundary)
             t0 = time.perf_counter()
-            iteration(rod)
+            iteration(case)
             ts[key].append(time.perf_counter() - t0)
     out = {k: float(np.median(v)) for k, v in ts.items()} | info
-    out["parts"] = {k: iteration_parts(rods[k], boundary, fd, lo, hi, repeats)
+    out["builds"] = contact_term(cases["with"]["energy"]).list_builds - builds0
+    out["timed"] = repeats
+    out["parts"] = {k: iteration_parts(cases[k], lo, hi, repeats)
                     for k in ("with", "without")}
     return out
 
 
-def iteration_parts(rod, boundary, fd, lo: int, hi: int, repeats: int) -> dict:
-    """Median seconds of the parts of one iteration: ``evaluate`` (energy, gradient, band and
-    coupling; contact's broad and narrow phase within), ``restrict`` (to the free unknowns),
-    ``reorder`` (a large coupling: P H Pᵀ, the ordering reused), ``solve`` (the rest of
-    H.solve, factorization included) and, timed apart, ``factor``: the factorization within
-    solve (the band's Cholesky; the reordered band's LDLᵀ)."""
-    energy = RodEnergy(rod, boundary)
+def iteration_parts(case: dict, lo: int, hi: int, repeats: int) -> dict:
+    """Median seconds of the parts of one iteration (the case's energy and ordering kept):
+    ``evaluate`` (energy, gradient, band and coupling; contact's candidate list and narrow
+    phase within), ``restrict`` (to the free unknowns), ``reorder`` (a large coupling:
+    P H Pᵀ, the ordering reused), ``solve`` (the rest of H.solve, factorization included)
+    and, timed apart, ``factor``: the factorization within solve (the band's Cholesky; the
+    reordered band's LDLᵀ)."""
+    rod, energy, fd = case["rod"], case["energy"], case["fd"]
     ts: dict[str, list[float]] = {k: [] for k in ("evaluate", "restrict", "reorder", "solve",
                                                  "factor")}
     for _ in range(repeats):

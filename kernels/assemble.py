@@ -158,21 +158,39 @@ def band_upper_to_general(hband, out):
 
 @jit
 def band_matvec(hband, x, out):
-    """out = H x for H in symmetric upper band storage (ku + 1, n)."""
+    """out = H x for H in symmetric upper band storage (ku + 1, n), by diagonals (each a
+    contiguous row of the storage)."""
     n = x.shape[0]
     ku = hband.shape[0] - 1
     for k in range(n):
-        out[k] = 0.0
-    for c in range(n):
-        for d in range(ku + 1):
-            r = c - d
-            if r < 0:
-                break
-            h = hband[ku - d, c]
-            out[r] += h * x[c]
-            if d > 0:
-                out[c] += h * x[r]
+        out[k] = hband[ku, k] * x[k]
+    for d in range(1, min(ku, n - 1) + 1):
+        row = hband[ku - d]
+        for c in range(d, n):
+            h = row[c]
+            out[c - d] += h * x[c]
+            out[c] += h * x[c - d]
     return out
+
+
+@jit
+def band_inf_norm(hband):
+    """‖H‖∞ (largest row sum of |H_ij|) of H in symmetric upper band storage (ku + 1, n)."""
+    n = hband.shape[1]
+    ku = hband.shape[0] - 1
+    rows = np.empty(n)
+    for k in range(n):
+        rows[k] = abs(hband[ku, k])
+    for d in range(1, min(ku, n - 1) + 1):
+        row = hband[ku - d]
+        for c in range(d, n):
+            a = abs(row[c])  # H[c − d, c] = H[c, c − d]
+            rows[c - d] += a
+            rows[c] += a
+    norm = 0.0
+    for k in range(n):
+        norm = max(norm, rows[k])
+    return norm
 
 
 @jit(parallel=True)

@@ -2,7 +2,9 @@
 restriction of a coupling to free unknowns, and its reordering into a narrower band.
 
 H = A + S on n unknowns, A in upper band storage ``band[ku + r − c, c] = A[r, c]`` (r ≤ c),
-S as COO triplets (rows, cols, vals) listing both triangles. The unknowns come in
+S as COO triplets (rows, cols, vals) listing both triangles, or as 3 × 3 blocks (bu, bv,
+bvals) (the ``*_blocks`` kernels; the form of derod.energy.term.Coupling.from_blocks). The
+unknowns come in
 ``groups``: a non-decreasing group id per unknown, each group a run of consecutive unknowns
 (the node blocks of the rod's layout) that a reordering keeps together and in order.
 
@@ -94,6 +96,25 @@ def group_graph(band, rows, cols, vals, groups, n_groups):
 @jit
 def permuted_half_width(band, rows, cols, vals, inv):
     """max |inv r − inv c| over the nonzero entries H[r, c] (0 for a diagonal H)."""
+    return max(_band_half_width(band, inv), _triplets_half_width(rows, cols, vals, inv))
+
+
+@jit
+def permuted_half_width_blocks(band, bu, bv, bvals, inv):
+    """:func:`permuted_half_width` for a coupling of 3 × 3 blocks (block b: H[bu[b] + j,
+    bv[b] + i] = bvals[b, 3j + i] and its transpose; derod.energy.term.Coupling)."""
+    kp = _band_half_width(band, inv)
+    for b in range(bu.shape[0]):
+        for j in range(3):
+            pr = inv[bu[b] + j]
+            for i in range(3):
+                if bvals[b, 3 * j + i] != 0.0:
+                    kp = max(kp, abs(pr - inv[bv[b] + i]))
+    return kp
+
+
+@jit
+def _band_half_width(band, inv):
     ku = band.shape[0] - 1
     n = band.shape[1]
     kp = 0
@@ -104,6 +125,12 @@ def permuted_half_width(band, rows, cols, vals, inv):
                 break
             if band[ku - d, c] != 0.0:
                 kp = max(kp, abs(inv[r] - inv[c]))
+    return kp
+
+
+@jit
+def _triplets_half_width(rows, cols, vals, inv):
+    kp = 0
     for k in range(rows.shape[0]):
         if vals[k] != 0.0:
             kp = max(kp, abs(inv[rows[k]] - inv[cols[k]]))
@@ -116,27 +143,8 @@ def permuted_band(band, rows, cols, vals, inv, out):
     |inv r − inv c| of a nonzero entry: when it exceeds kp, the entries beyond kp were left
     out (P H Pᵀ does not fit: take kp from :func:`permuted_half_width`). Duplicates of the
     coupling add up."""
-    ku = band.shape[0] - 1
-    n = band.shape[1]
+    widest = _permuted_band_part(band, inv, out)
     kp = out.shape[0] - 1
-    for r in range(kp + 1):
-        for c in range(n):
-            out[r, c] = 0.0
-    widest = 0
-    for c in range(n):
-        pc = inv[c]
-        for d in range(0, ku + 1):
-            r = c - d
-            if r < 0:
-                break
-            v = band[ku - d, c]
-            if v != 0.0:
-                pr = inv[r]
-                lo = min(pr, pc)
-                hi = max(pr, pc)
-                widest = max(widest, hi - lo)
-                if hi - lo <= kp:
-                    out[kp + lo - hi, hi] += v
     for k in range(rows.shape[0]):
         v = vals[k]
         if v == 0.0:
@@ -147,6 +155,110 @@ def permuted_band(band, rows, cols, vals, inv, out):
         if pr <= pc and pc - pr <= kp:  # the upper triangle: each off-diagonal pair once
             out[kp + pr - pc, pc] += v
     return widest
+
+
+@jit
+def permuted_band_blocks(band, bu, bv, bvals, inv, out):
+    """:func:`permuted_band` for a coupling of 3 × 3 blocks (see
+    :func:`permuted_half_width_blocks`): each entry of a block with bu ≠ bv is added once,
+    into the upper triangle, as itself or as its transpose."""
+    widest = _permuted_band_part(band, inv, out)
+    kp = out.shape[0] - 1
+    for b in range(bu.shape[0]):
+        diagonal = bu[b] == bv[b]
+        for j in range(3):
+            pr = inv[bu[b] + j]
+            for i in range(3):
+                v = bvals[b, 3 * j + i]
+                if v == 0.0:
+                    continue
+                pc = inv[bv[b] + i]
+                lo = min(pr, pc)
+                hi = max(pr, pc)
+                widest = max(widest, hi - lo)
+                if hi - lo > kp or (diagonal and pr > pc):
+                    continue  # (a diagonal block lists both triangles itself)
+                out[kp + lo - hi, hi] += v
+    return widest
+
+
+@jit
+def _permuted_band_part(band, inv, out):
+    """Zero ``out`` and add the band of P A Pᵀ into it; the largest |inv r − inv c|. (By
+    diagonals of the band, each read and, for consecutive unknowns kept together by P,
+    written as a run.)"""
+    ku = band.shape[0] - 1
+    n = band.shape[1]
+    kp = out.shape[0] - 1
+    for r in range(kp + 1):
+        for c in range(n):
+            out[r, c] = 0.0
+    widest = 0
+    for d in range(0, ku + 1):
+        row = band[ku - d]
+        for c in range(d, n):
+            v = row[c]
+            if v != 0.0:
+                pr = inv[c - d]
+                pc = inv[c]
+                lo = min(pr, pc)
+                hi = max(pr, pc)
+                widest = max(widest, hi - lo)
+                if hi - lo <= kp:
+                    out[kp + lo - hi, hi] += v
+    return widest
+
+
+@jit
+def blocks_touched(bu, bv, out):
+    """Mark in ``out`` (n,) bool the unknowns of the 3 × 3 blocks (rows and columns)."""
+    for b in range(bu.shape[0]):
+        for j in range(3):
+            out[bu[b] + j] = True
+            out[bv[b] + j] = True
+
+
+@jit
+def restrict_blocks_to_range(bu, bv, bvals, lo, hi, out_u, out_v, out_vals):
+    """The 3 × 3 blocks wholly on the unknowns lo … hi−1, renumbered from 0, into out_u,
+    out_v, out_vals (each at least as long as bu), those wholly outside (a row or column set
+    all out) dropped; returns their number, or −1 if a block lies partly inside."""
+    m = 0
+    for b in range(bu.shape[0]):
+        a = min(bu[b], bv[b])
+        c = max(bu[b], bv[b])
+        if a >= lo and c + 2 < hi:
+            out_u[m] = bu[b] - lo
+            out_v[m] = bv[b] - lo
+            for t in range(9):
+                out_vals[m, t] = bvals[b, t]
+            m += 1
+        elif not (a + 2 < lo or a >= hi or c + 2 < lo or c >= hi):
+            return -1
+    return m
+
+
+@jit
+def block_triplets(bu, bv, bvals, rows, cols, vals):
+    """COO triplets (rows, cols, vals), each at least (18 · nb,), of the nb 3 × 3 blocks
+    (see :func:`permuted_half_width_blocks`), both triangles; returns their number."""
+    nt = 0
+    for b in range(bu.shape[0]):
+        u = bu[b]
+        v = bv[b]
+        for j in range(3):
+            for i in range(3):
+                h = bvals[b, 3 * j + i]
+                rows[nt] = u + j
+                cols[nt] = v + i
+                vals[nt] = h
+                nt += 1
+                if u != v:  # the transpose (a block on the diagonal lists it itself)
+                    rows[nt] = v + i
+                    cols[nt] = u + j
+                    vals[nt] = h
+                    nt += 1
+    return nt
 
 
 @jit

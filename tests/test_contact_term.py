@@ -8,6 +8,7 @@ import pytest
 
 from derod.energy.contact import contact_term, enable_contact
 from derod.energy.rod_energy import RodEnergy, dense_from_band
+from derod.kernels.layout import pack_q, unpack_q
 from derod.model.boundary import Boundary
 from derod.model.rod import Rod
 
@@ -156,3 +157,35 @@ def test_relax_writes_the_contact_report_and_vtk_field(tmp_path, capsys):
     cells = meshio.read(out / "rod.vtu").cell_data
     assert cells["contact_force"][0].shape == (40, 3)
     assert report["provenance"]["scene"]["contact"] == {"radius": 0.01, "width": 0.002}
+
+
+def test_the_kept_candidate_list_covers_every_pair_in_reach():
+    """The term's candidate list, kept while the nodes stay within skin/2 of where it was
+    built: at states moved less than that, and farther, it holds every pair the broad phase
+    finds afresh within ĝ, and energy, gradient and Hessian are those of a fresh term."""
+    rod = figure_eight_ring(60, 0.03)
+    enable_contact(rod, radius=0.025, width=0.02)
+    energy = RodEnergy(rod, Boundary())
+    term = contact_term(energy)
+    q0 = rod.q.copy()
+    energy.evaluate(q0, 2)
+    assert term.list_builds == 1
+    rng = np.random.default_rng(5)
+    theta = unpack_q(q0, True)[1]
+    for scale, builds in ((0.1, 1), (0.15, 1), (2.0, 2), (0.05, 2)):
+        # a move of at most scale · skin/2 per node (|Δx| ≤ |Δx|₁), from the last build
+        base = term._list[2]
+        dx = rng.uniform(-1.0, 1.0, base.shape) * scale * term.skin / 6.0
+        q = pack_q(base + dx, theta, True)
+        ev = energy.evaluate(q, 2)
+        assert term.list_builds == builds, scale
+        listed = set(zip(*term._list[:2], strict=True))
+        fresh = set(zip(*term.pairs(rod, q), strict=True))
+        assert fresh <= listed and fresh
+        ref = RodEnergy(rod, Boundary()).evaluate(q, 2)
+        # the same nonzero terms in the same order (pairs beyond ĝ add exact zeros); a
+        # tolerance of round-off for the fastmath sums
+        assert abs(ev.energy - ref.energy) <= 1e-13 * abs(ref.energy)
+        assert np.abs(ev.grad - ref.grad).max() <= 1e-13 * np.abs(ref.grad).max()
+        Hk, Hf = _dense(ev.coupling, q.size), _dense(ref.coupling, q.size)
+        assert np.abs(Hk - Hf).max() <= 1e-13 * np.abs(Hf).max()

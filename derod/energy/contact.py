@@ -29,6 +29,10 @@ EXCLUSION_ARC = np.pi
 """Pairs of edges closer than EXCLUSION_ARC · a along the rod are excluded."""
 DEFAULT_WIDTH = 0.1
 """Default barrier width ĝ as a fraction of the radius a."""
+LIST_SKIN = 0.1
+"""Skin δ of the term's candidate list as a fraction of the radius a: the list holds the pairs
+within gap ĝ + δ of the nodes it was built at, and is rebuilt once a node has moved more
+than δ/2 from there (:class:`ContactTerm`)."""
 REPORT_REACH = 10.0
 """``min_gap`` of the report is looked for among pairs within this many a of contact."""
 
@@ -170,9 +174,19 @@ def nodes_of(rod, q: np.ndarray) -> np.ndarray:
 class ContactTerm(Term):
     """Frictionless self-contact: Σ over non-excluded edge pairs of κ l̄_a l̄_b b(d − 2a).
 
-    The pairs are found at every evaluation (:func:`candidate_pairs` within reach ĝ). The
-    Hessian's 3 × 3 node blocks are summed per node pair into :meth:`coupling` (COO over the
-    node unknowns); with ``band_part`` on, those within the band go into the band instead
+    **Candidate list.** The pairs are those of a list (:func:`candidate_pairs` within gap
+    ĝ + δ, δ = LIST_SKIN · a the skin) built at nodes x⁰ and kept while every node is within
+    δ/2 of where it was, max_i |x_i − x⁰_i| ≤ δ/2; else it is built again at the current
+    nodes. It holds every pair in reach: the points of an edge are convex combinations of
+    its two nodes, so each moves by at most δ/2 when the nodes do, and the distance of two
+    edges changes by at most δ; a pair with gap d − 2a < ĝ now had a gap below ĝ + δ at x⁰,
+    and :func:`candidate_pairs` listed every such pair. The list is built again as well for
+    other rest lengths or another number of nodes. The pairs beyond ĝ add nothing (b = 0
+    there). The step guard (:meth:`max_step_fraction`) finds its pairs afresh.
+
+    The Hessian's 3 × 3 node blocks are summed per node pair into :meth:`coupling` (a
+    :class:`Coupling` of 3 × 3 blocks over the node unknowns, the form the linear algebra
+    consumes); with ``band_part`` on, those within the band go into the band instead
     (off: the slow Michell descent of tests/test_contact_michell.py then reached its
     iteration limit). ``last`` holds the summary of the last evaluation (the SUM_* entries of
     :mod:`derod.kernels.contact`).
@@ -188,12 +202,33 @@ class ContactTerm(Term):
         self._coupling_q: np.ndarray | None = None
         self._table = np.full(0, -1, dtype=np.int64)  # node-pair scratch, kept all −1
         self.band_part = False  # node blocks within the band into the band (else coupling)
+        self.skin = LIST_SKIN * params.radius
+        # the candidate list: (pair_a, pair_b, nodes it was built at, rest lengths)
+        self._list: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+        self.list_builds = 0  # how many times the list was built
 
     def pairs(self, rod, q: np.ndarray, reach: float | None = None):
-        """The candidate pairs at q within gap ``reach`` (default ĝ)."""
+        """The candidate pairs at q within gap ``reach`` (default ĝ), found afresh."""
         p = self.params
         return candidate_pairs(nodes_of(rod, q), rod.rest_lengths, p.radius,
                                p.width if reach is None else reach, rod.closed)
+
+    def listed_pairs(self, rod, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The pairs of the candidate list at q (class docstring), built again if needed."""
+        x = nodes_of(rod, q)
+        lst = self._list
+        if lst is not None and lst[2].shape == x.shape \
+                and np.array_equal(lst[3], rod.rest_lengths):
+            moved = float(np.max(np.abs(x - lst[2]).sum(axis=1))) if x.size else 0.0
+            # |Δx| ≤ |Δx|₁ (a bound without the square root); nan moves build it again
+            if moved <= 0.5 * self.skin:
+                return lst[0], lst[1]
+        p = self.params
+        pa, pb = candidate_pairs(x, rod.rest_lengths, p.radius, p.width + self.skin,
+                                 rod.closed)
+        self._list = (pa, pb, x, np.array(rod.rest_lengths, dtype=float))
+        self.list_builds += 1
+        return pa, pb
 
     def _scratch(self, n_pairs: int) -> np.ndarray:
         """The node-pair table for n_pairs pairs (grown to a power of two when needed)."""
@@ -204,11 +239,12 @@ class ContactTerm(Term):
 
     def evaluate(self, rod, q: np.ndarray, want: int, grad: np.ndarray,
                  hband: np.ndarray | None = None):
-        """(energy, rows, cols, vals, edge_force, summary) of the pairs at q; the gradient is
+        """(energy, coupling, edge_force, summary) of the listed pairs at q; the gradient is
         added into grad (want ≥ 1), the Hessian's blocks within the band into ``hband``
-        (want == 2; a scratch band if None) and the rest returned as COO triplets."""
+        (want == 2 and ``band_part``) and the rest returned as a :class:`Coupling` of 3 × 3
+        node blocks (want == 2; else None)."""
         p = self.params
-        pa, pb = self.pairs(rod, q)
+        pa, pb = self.listed_pairs(rod, q)
         two = want >= 2
         nb = kc.CROSS_BLOCKS_PER_PAIR * pa.size if two else 0
         if hband is None or not self.band_part:
@@ -223,35 +259,32 @@ class ContactTerm(Term):
                                 pa, pb, np.ascontiguousarray(rod.rest_lengths, dtype=float),
                                 p.radius, p.width, p.stiffness, want, grad, hband, table,
                                 block_key, block_val, force, summary)
-        m = kc.TRIPLETS_PER_BLOCK * int(summary[kc.SUM_N_BLOCKS])
-        rows = np.empty(m, dtype=np.int64)
-        cols = np.empty(m, dtype=np.int64)
-        vals = np.empty(m)
-        if m:
-            m = kc.block_triplets(block_key, block_val, int(summary[kc.SUM_N_BLOCKS]), q.size,
-                                  rows, cols, vals)
-        return float(e), rows[:m], cols[:m], vals[:m], force, summary
+        coupling = None
+        if two:
+            m = int(summary[kc.SUM_N_BLOCKS])
+            u = block_key[:m] // q.size
+            coupling = Coupling.from_blocks(u, block_key[:m] - u * q.size, block_val[:m])
+        return float(e), coupling, force, summary
 
     def add(self, rod, q, want, grad, hband, parts):
-        e, rows, cols, vals, _, summary = self.evaluate(rod, q, want, grad,
-                                                        hband if want >= 2 else None)
+        e, coupling, _, summary = self.evaluate(rod, q, want, grad,
+                                                hband if want >= 2 else None)
         parts["contact"] = parts.get("contact", 0.0) + e
         self.last = summary
         if want >= 2:
-            self._coupling = Coupling(rows, cols, vals)
+            self._coupling = coupling
             self._coupling_q = q.copy()
 
     def coupling(self, rod, q):
         """The Hessian's node blocks outside the band at q (those within it went into the
         band by :meth:`add` at the same q)."""
         if self._coupling_q is None or not np.array_equal(self._coupling_q, q):
-            _, rows, cols, vals, _, _ = self.evaluate(rod, q, 2, np.zeros(q.size))
-            return Coupling(rows, cols, vals)
+            return self.evaluate(rod, q, 2, np.zeros(q.size))[1]
         return self._coupling
 
     def fields(self, rod, q):
         """``contact_force`` (n_edges, 3): the contact force on each edge."""
-        return {"contact_force": self.evaluate(rod, q, 1, np.zeros(q.size))[4]}
+        return {"contact_force": self.evaluate(rod, q, 1, np.zeros(q.size))[2]}
 
     def max_step_fraction(self, rod, q: np.ndarray, dq: np.ndarray) -> float:
         """The largest τ ∈ [0, 1] of the straight step q + τ dq that keeps every non-excluded
@@ -267,16 +300,18 @@ class ContactTerm(Term):
         non-excluded pairs within REPORT_REACH · a, in units of a; None if none is), total
         contact ``force``, and the parameters."""
         p = self.params
-        _, _, _, _, _, s = self.evaluate(rod, q, 1, np.zeros(q.size))
+        s = self.evaluate(rod, q, 1, np.zeros(q.size))[3]
         pa, pb = self.pairs(rod, q, REPORT_REACH * p.radius)
         gap = np.inf
-        if pa.size:
-            x = np.empty(kc.LOCAL_SIZE)
-            offs = np.empty(4, dtype=np.int64)
+        if pa.size:  # the smallest gap over these pairs: the energy-only pass's summary
+            near = np.empty(kc.N_SUMMARY)
             qq = np.ascontiguousarray(q, dtype=float)
-            for a_, b_ in zip(pa, pb, strict=True):
-                kc.gather_pair(qq, rod.n_edges, rod.closed, a_, b_, x, offs)
-                gap = min(gap, float(kc.segment_distance(x)) - 2.0 * p.radius)
+            kc.contact_assemble(qq, rod.n_edges, rod.closed, pa, pb,
+                                np.ascontiguousarray(rod.rest_lengths, dtype=float),
+                                p.radius, p.width, p.stiffness, 0, np.zeros(0),
+                                np.zeros((1, 0)), self._table, np.zeros(0, np.int64),
+                                np.zeros((0, 9)), np.zeros((0, 3)), near)
+            gap = float(near[kc.SUM_MIN_GAP])
         return {"pairs": int(s[kc.SUM_ACTIVE]),
                 "min_gap": float(gap / p.radius) if np.isfinite(gap) else None,
                 "force": float(s[kc.SUM_FORCE]), "radius": p.radius, "width": p.width,

@@ -15,7 +15,7 @@ from derod.energy.banded import reduce_band
 from derod.energy.linalg import Hessian, OrderingCache
 from derod.energy.term import Coupling
 from derod.errors import DerodError
-from derod.kernels.coupling import restrict_to_range
+from derod.kernels.coupling import restrict_blocks_to_range, restrict_to_range
 from derod.kernels.layout import DOFS_PER_NODE, dofs_of, node_dof
 
 
@@ -141,6 +141,10 @@ class FreeDofs:
     def _restrict(self, coupling: Coupling | None) -> Coupling | None:
         if coupling is None:
             return None
+        if self.range is not None and coupling.blocks is not None:
+            out = _restrict_blocks(coupling, *self.range)
+            if out is not None:
+                return out if out.size else None
         if self.range is not None:  # positions are a shift
             r = np.empty_like(coupling.rows)
             c = np.empty_like(coupling.cols)
@@ -177,6 +181,17 @@ class FreeDofs:
             keep = (r >= 0) & (c >= 0)
             cp = Coupling(r[keep], c[keep], cp.vals[keep]) if np.any(keep) else None
         return Hessian(band, cp, self.groups(), self.ordering)
+
+
+def _restrict_blocks(coupling: Coupling, lo: int, hi: int) -> Coupling | None:
+    """The blocks of ``coupling`` on the unknowns lo … hi−1, renumbered from 0 (a block
+    wholly outside dropped); None if a block lies partly inside (then the triplets)."""
+    u, v, vals = coupling.blocks
+    ru, rv, rvals = np.empty_like(u), np.empty_like(v), np.empty_like(vals)
+    m = restrict_blocks_to_range(u, v, vals, lo, hi, ru, rv, rvals)
+    if m < 0:
+        return None
+    return Coupling.from_blocks(ru[:m], rv[:m], rvals[:m])
 
 
 def _reduce_band_index(hband: np.ndarray, index: np.ndarray) -> np.ndarray:

@@ -51,8 +51,15 @@ from scipy.sparse.csgraph import reverse_cuthill_mckee
 from derod.energy.banded import cholesky_solve, lu_solve, shift_band
 from derod.energy.term import Coupling
 from derod.errors import DerodError
+from derod.kernels.assemble import band_inf_norm as band_inf_norm_kernel
 from derod.kernels.assemble import band_matvec, band_upper_to_general
-from derod.kernels.coupling import group_graph, permuted_band, permuted_half_width
+from derod.kernels.coupling import (
+    group_graph,
+    permuted_band,
+    permuted_band_blocks,
+    permuted_half_width,
+    permuted_half_width_blocks,
+)
 from derod.kernels.ldlt import band_ldlt_factor, band_ldlt_inertia, band_ldlt_solve
 
 #: relative size below which an eigenvalue of S_KK is dropped from its low-rank form
@@ -95,7 +102,7 @@ class Hessian:
     def __init__(self, band: np.ndarray, coupling: Coupling | None = None,
                  groups: np.ndarray | None = None, reuse: OrderingCache | None = None):
         self.band = band
-        self.coupling = coupling if coupling is not None and coupling.vals.size else None
+        self.coupling = coupling if coupling is not None and coupling.size else None
         self.groups = groups
         self.reuse = reuse
         self._perm: tuple[np.ndarray, Hessian] | None = None
@@ -107,13 +114,11 @@ class Hessian:
         unknowns; None for a small coupling (or none). DerodError if the reordered band is
         wider than REORDERED_MAX_KU."""
         cp = self.coupling
-        if cp is None or not cp.vals.size:
+        if cp is None or not cp.size:
             return None
         if self._perm is not None:
             return self._perm
-        touched = np.zeros(self.n, dtype=bool)
-        touched[cp.rows] = True  # (symmetric: the columns are the same set)
-        k = int(np.count_nonzero(touched))
+        k = int(np.count_nonzero(cp.touched(self.n)))
         if k <= MAX_COUPLED:
             return None
         band = np.ascontiguousarray(self.band)
@@ -123,20 +128,21 @@ class Hessian:
                 and old.coupled == k:  # the last ordering, if it keeps the band as narrow
             perm, kp = old.perm, old.half_width
             out = np.empty((kp + 1, self.n))
-            if permuted_band(band, cp.rows, cp.cols, cp.vals, old.inv, out) > kp:
+            if _permuted_band(band, cp, old.inv, out) > kp:
                 out = None
         if out is None:
             perm = self._ordering()
             inv = np.empty(self.n, dtype=np.int64)
             inv[perm] = np.arange(self.n)
-            kp = int(permuted_half_width(band, cp.rows, cp.cols, cp.vals, inv))
+            kp = int(permuted_half_width_blocks(band, *cp.blocks, inv) if cp.blocks is not None
+                     else permuted_half_width(band, cp.rows, cp.cols, cp.vals, inv))
             if kp > REORDERED_MAX_KU:
                 raise DerodError(f"coupling: band + coupling on {self.n} unknowns reorders "
                                  f"into a band of half-width {kp} > {REORDERED_MAX_KU} "
                                  f"(REORDERED_MAX_KU): no exact inertia or solve is attempted "
                                  f"for it")
             out = np.empty((kp + 1, self.n))
-            permuted_band(band, cp.rows, cp.cols, cp.vals, inv, out)
+            _permuted_band(band, cp, inv, out)
             if old is not None:
                 old.perm, old.inv, old.half_width, old.coupled = perm, inv, kp, k
         self._perm = (perm, Hessian(out))
@@ -219,7 +225,12 @@ class Hessian:
             cols = np.arange(d, n)
             out[ku - d, d:] *= w[cols - d] * w[cols]
         cp = self.coupling
-        if cp is not None:
+        if cp is not None and cp.blocks is not None:
+            u, v, bv = cp.blocks
+            k = np.arange(3)
+            wuv = w[u[:, None] + k][:, :, None] * w[v[:, None] + k][:, None, :]
+            cp = Coupling.from_blocks(u, v, bv * wuv.reshape(-1, 9))
+        elif cp is not None:
             cp = Coupling(cp.rows, cp.cols, cp.vals * w[cp.rows] * w[cp.cols])
         res = Hessian(out, cp, self.groups, self.reuse)
         if self._perm is not None:
@@ -427,15 +438,16 @@ class Hessian:
         return int(np.sum(w < -tiny)), int(np.sum(np.abs(w) <= tiny))
 
 
+def _permuted_band(band: np.ndarray, cp: Coupling, inv: np.ndarray, out: np.ndarray) -> int:
+    """:func:`~derod.kernels.coupling.permuted_band` of band + cp, in the coupling's form."""
+    if cp.blocks is not None:
+        return int(permuted_band_blocks(band, *cp.blocks, inv, out))
+    return int(permuted_band(band, cp.rows, cp.cols, cp.vals, inv, out))
+
+
 def band_inf_norm(band: np.ndarray) -> float:
     """‖A‖∞ (largest row sum of |A_ij|) of a symmetric matrix in upper band storage."""
-    ku, n = band.shape[0] - 1, band.shape[1]
-    rows = np.abs(band[ku]).copy()
-    for d in range(1, ku + 1):
-        a = np.abs(band[ku - d, d:])  # A[c − d, c] = A[c, c − d], c = d … n−1
-        rows[: n - d] += a
-        rows[d:] += a
-    return float(rows.max()) if n else 0.0
+    return float(band_inf_norm_kernel(np.ascontiguousarray(band))) if band.shape[1] else 0.0
 
 
 def as_hessian(H: Hessian | np.ndarray) -> Hessian:

@@ -48,22 +48,77 @@ does for a spring between two distant nodes.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
+from derod.kernels.coupling import block_triplets, blocks_touched
 
-@dataclass(frozen=True)
+
 class Coupling:
-    """A sparse symmetric matrix S as COO triplets over the global unknowns.
+    """A sparse symmetric matrix S over the global unknowns, in one of two forms.
 
-    ``rows``, ``cols`` (m,) int64 and ``vals`` (m,) float64; S[r, c] = Σ vals over the
-    entries at (r, c). S must be symmetric (both triangles listed).
+    *Triplets*: ``Coupling(rows, cols, vals)``, (m,) int64, int64, float64; S[r, c] = Σ vals
+    over the entries at (r, c). S must be symmetric (both triangles listed).
+
+    *3 × 3 blocks* (:meth:`from_blocks`, e.g. the node-pair blocks of self-contact): block b
+    holds S[u_b + j, v_b + i] = vals[b, 3j + i] and, for u_b ≠ v_b (then |u_b − v_b| ≥ 3:
+    the block and its transpose do not overlap), its transpose; the form
+    the linear algebra consumes without expanding it (:mod:`derod.energy.linalg`). Its
+    triplets ``rows``, ``cols``, ``vals`` are made when first asked for.
     """
 
-    rows: np.ndarray
-    cols: np.ndarray
-    vals: np.ndarray
+    def __init__(self, rows: np.ndarray, cols: np.ndarray, vals: np.ndarray):
+        self._triplets: tuple[np.ndarray, np.ndarray, np.ndarray] | None = (rows, cols, vals)
+        self.blocks: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    @classmethod
+    def from_blocks(cls, u: np.ndarray, v: np.ndarray, vals: np.ndarray) -> Coupling:
+        """The blocks (u (nb,) int64, v (nb,) int64, vals (nb, 9)) of the class docstring:
+        a block with u ≠ v stands for itself and its transpose, one with u = v (symmetric
+        itself) for itself."""
+        out = cls.__new__(cls)
+        out._triplets = None
+        out.blocks = (np.ascontiguousarray(u, dtype=np.int64),
+                      np.ascontiguousarray(v, dtype=np.int64),
+                      np.ascontiguousarray(vals, dtype=float).reshape(-1, 9))
+        return out
+
+    def _expand(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        if self._triplets is None:
+            u, v, bv = self.blocks
+            m = 18 * u.size
+            rows, cols = np.empty(m, np.int64), np.empty(m, np.int64)
+            vals = np.empty(m)
+            m = block_triplets(u, v, bv, rows, cols, vals)
+            self._triplets = (rows[:m], cols[:m], vals[:m])
+        return self._triplets
+
+    @property
+    def rows(self) -> np.ndarray:
+        return self._expand()[0]
+
+    @property
+    def cols(self) -> np.ndarray:
+        return self._expand()[1]
+
+    @property
+    def vals(self) -> np.ndarray:
+        return self._expand()[2]
+
+    @property
+    def size(self) -> int:
+        """Number of values stored (triplets, or 9 per block); 0: S = 0."""
+        if self.blocks is not None:
+            return self.blocks[2].size
+        return self._triplets[2].size
+
+    def touched(self, n: int) -> np.ndarray:
+        """Mask (n,) of the unknowns that some stored entry lies on (a row or column)."""
+        out = np.zeros(n, dtype=bool)
+        if self.blocks is not None:
+            blocks_touched(self.blocks[0], self.blocks[1], out)
+        else:
+            out[self.rows] = True  # (symmetric: the columns are the same set)
+        return out
 
     @classmethod
     def empty(cls) -> Coupling:
@@ -79,7 +134,7 @@ class Coupling:
     @staticmethod
     def join(parts: list[Coupling]) -> Coupling | None:
         """All the entries of ``parts`` (None if there are none)."""
-        parts = [p for p in parts if p is not None and p.vals.size]
+        parts = [p for p in parts if p is not None and p.size]
         if not parts:
             return None
         if len(parts) == 1:
