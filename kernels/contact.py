@@ -330,6 +330,15 @@ def _contact_grad_hess(x, radius, ghat, weight, grad, hess, want_hess, work):
     g = np.sqrt(D) - 2.0 * radius
     if g >= ghat:  # outside the barrier: no derivatives needed
         return 0.0, g
+    return _contact_grad_hess_at(x, D, s, t, fs, ft, radius, ghat, weight, grad, hess,
+                                 want_hess, work)
+
+
+@jit(inline="always")
+def _contact_grad_hess_at(x, D, s, t, fs, ft, radius, ghat, weight, grad, hess, want_hess,
+                          work):
+    """:func:`_contact_grad_hess` from the closest points (D, s, t, fs, ft) of x (a pair
+    within the barrier)."""
     d = _distance_derivatives(x, D, s, t, fs, ft, grad, hess, want_hess, work)
     g = d - 2.0 * radius
     b, db, d2b = barrier_derivatives(g, ghat)
@@ -353,7 +362,7 @@ def _node_offset(i, n_edges, closed):
     return node_dof(i)
 
 
-@jit
+@jit(inline="always")
 def gather_pair(q, n_edges, closed, ea, eb, x, offs):
     """The 12 coordinates x of edges ea, eb from the unknowns q and their 4 node offsets."""
     offs[0] = _node_offset(ea, n_edges, closed)
@@ -419,17 +428,18 @@ def contact_assemble(q, n_edges, closed, pair_a, pair_b, rest_len, radius, ghat,
         ea = pair_a[k]
         eb = pair_b[k]
         gather_pair(q, n_edges, closed, ea, eb, x, offs)
+        D, s, t, fs, ft = segment_closest(x)
+        g = np.sqrt(D) - 2.0 * radius
+        min_gap = min(min_gap, g)
+        if g >= ghat:  # outside the barrier: no energy, no derivatives
+            continue
         w = kappa * rest_len[ea] * rest_len[eb]
         if want == 0:
-            d = segment_distance(x)
-            g = d - 2.0 * radius
             energy += w * barrier(g, ghat)
         else:
-            e, g = _contact_grad_hess(x, radius, ghat, w, g12, H12, want >= 2, work)
+            e, g = _contact_grad_hess_at(x, D, s, t, fs, ft, radius, ghat, w, g12, H12,
+                                         want >= 2, work)
             energy += e
-        min_gap = min(min_gap, g)
-        if g >= ghat:
-            continue
         active += 1
         if want == 0 or not g > 0.0:
             continue

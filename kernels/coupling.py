@@ -184,9 +184,7 @@ def permuted_band_blocks(band, bu, bv, bvals, inv, out):
 
 @jit
 def _permuted_band_part(band, inv, out):
-    """Zero ``out`` and add the band of P A Pᵀ into it; the largest |inv r − inv c|. (By
-    diagonals of the band, each read and, for consecutive unknowns kept together by P,
-    written as a run.)"""
+    """Zero ``out`` and add the band of P A Pᵀ into it; the largest |inv r − inv c|."""
     ku = band.shape[0] - 1
     n = band.shape[1]
     kp = out.shape[0] - 1
@@ -194,13 +192,12 @@ def _permuted_band_part(band, inv, out):
         for c in range(n):
             out[r, c] = 0.0
     widest = 0
-    for d in range(0, ku + 1):
-        row = band[ku - d]
-        for c in range(d, n):
-            v = row[c]
+    for c in range(n):
+        pc = inv[c]
+        for d in range(0, min(ku, c) + 1):
+            v = band[ku - d, c]
             if v != 0.0:
                 pr = inv[c - d]
-                pc = inv[c]
                 lo = min(pr, pc)
                 hi = max(pr, pc)
                 widest = max(widest, hi - lo)

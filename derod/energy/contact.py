@@ -201,6 +201,7 @@ class ContactTerm(Term):
         self._coupling: Coupling | None = None
         self._coupling_q: np.ndarray | None = None
         self._table = np.full(0, -1, dtype=np.int64)  # node-pair scratch, kept all −1
+        self._blocks = (np.empty(0, dtype=np.int64), np.empty((0, 9)))  # keys, values
         self.band_part = False  # node blocks within the band into the band (else coupling)
         self.skin = LIST_SKIN * params.radius
         # the candidate list: (pair_a, pair_b, nodes it was built at, rest lengths)
@@ -251,8 +252,9 @@ class ContactTerm(Term):
             # all of the Hessian in the coupling (a band of half-width 0 holds no block)
             hband = np.zeros((1, 0))
         table = self._scratch(pa.size) if two else self._table
-        block_key = np.empty(nb, dtype=np.int64)
-        block_val = np.empty((nb, 9))
+        if self._blocks[0].size < nb:  # node-pair scratch, kept (fresh memory is slow)
+            self._blocks = (np.empty(nb, dtype=np.int64), np.empty((nb, 9)))
+        block_key, block_val = self._blocks
         force = np.zeros((rod.n_edges, 3))
         summary = np.empty(kc.N_SUMMARY)
         e = kc.contact_assemble(np.ascontiguousarray(q, dtype=float), rod.n_edges, rod.closed,
@@ -263,7 +265,8 @@ class ContactTerm(Term):
         if two:
             m = int(summary[kc.SUM_N_BLOCKS])
             u = block_key[:m] // q.size
-            coupling = Coupling.from_blocks(u, block_key[:m] - u * q.size, block_val[:m])
+            coupling = Coupling.from_blocks(u, block_key[:m] - u * q.size,
+                                            block_val[:m].copy())
         return float(e), coupling, force, summary
 
     def add(self, rod, q, want, grad, hband, parts):
