@@ -437,8 +437,9 @@ def contact_assemble(q, n_edges, closed, pair_a, pair_b, rest_len, radius, ghat,
         if want == 0:
             energy += w * barrier(g, ghat)
         else:
-            e, g = _contact_grad_hess_at(x, D, s, t, fs, ft, radius, ghat, w, g12, H12,
-                                         want >= 2, work)
+            # (the closest points again: inlining the derivatives here changed their
+            # rounding, and the Michell descent of tests/test_contact_michell.py with them)
+            e, g = _contact_grad_hess(x, radius, ghat, w, g12, H12, want >= 2, work)
             energy += e
         active += 1
         if want == 0 or not g > 0.0:
