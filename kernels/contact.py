@@ -520,6 +520,17 @@ def block_triplets(block_key, block_val, n_blocks, n_dofs, rows, cols, vals):
 
 
 @jit
+def pair_gaps(q, n_edges, closed, pair_a, pair_b, radius, out):
+    """The gaps d − 2a of the pairs (pair_a[k], pair_b[k]) into ``out`` (n_pairs,)."""
+    x = np.empty(LOCAL_SIZE)
+    offs = np.empty(4, dtype=np.int64)
+    for k in range(pair_a.shape[0]):
+        gather_pair(q, n_edges, closed, pair_a[k], pair_b[k], x, offs)
+        out[k] = segment_distance(x) - 2.0 * radius
+    return out
+
+
+@jit
 def pair_time_of_impact(x, dx, radius, safety, max_iter):
     """Conservative time of impact t ∈ (0, 1] of the pair x + t dx (x, dx: (12,)).
 

@@ -8,6 +8,7 @@ import pytest
 
 from derod.energy.contact import contact_term, enable_contact
 from derod.energy.rod_energy import RodEnergy, dense_from_band
+from derod.kernels.contact import pair_gaps
 from derod.kernels.layout import pack_q, unpack_q
 from derod.model.boundary import Boundary
 from derod.model.rod import Rod
@@ -180,7 +181,9 @@ def test_the_kept_candidate_list_covers_every_pair_in_reach():
         ev = energy.evaluate(q, 2)
         assert term.list_builds == builds, scale
         listed = set(zip(*term._list[:2], strict=True))
-        fresh = set(zip(*term.pairs(rod, q), strict=True))
+        pa, pb = term.pairs(rod, q)  # the broad phase afresh, then those within ĝ
+        gap = pair_gaps(q, rod.n_edges, True, pa, pb, term.params.radius, np.empty(pa.size))
+        fresh = set(zip(pa[gap < term.params.width], pb[gap < term.params.width], strict=True))
         assert fresh <= listed and fresh
         ref = RodEnergy(rod, Boundary()).evaluate(q, 2)
         # the same nonzero terms in the same order (pairs beyond ĝ add exact zeros); a

@@ -174,15 +174,16 @@ def nodes_of(rod, q: np.ndarray) -> np.ndarray:
 class ContactTerm(Term):
     """Frictionless self-contact: Σ over non-excluded edge pairs of κ l̄_a l̄_b b(d − 2a).
 
-    **Candidate list.** The pairs are those of a list (:func:`candidate_pairs` within gap
-    ĝ + δ, δ = LIST_SKIN · a the skin) built at nodes x⁰ and kept while every node is within
-    δ/2 of where it was, max_i |x_i − x⁰_i| ≤ δ/2; else it is built again at the current
-    nodes. It holds every pair in reach: the points of an edge are convex combinations of
-    its two nodes, so each moves by at most δ/2 when the nodes do, and the distance of two
-    edges changes by at most δ; a pair with gap d − 2a < ĝ now had a gap below ĝ + δ at x⁰,
-    and :func:`candidate_pairs` listed every such pair. The list is built again as well for
-    other rest lengths or another number of nodes. The pairs beyond ĝ add nothing (b = 0
-    there). The step guard (:meth:`max_step_fraction`) finds its pairs afresh.
+    **Candidate list.** The pairs are those of a list (the pairs of :func:`candidate_pairs`
+    whose gap is at most ĝ + δ, δ = LIST_SKIN · a the skin) built at nodes x⁰ and kept while
+    every node is within δ/2 of where it was, max_i |x_i − x⁰_i| ≤ δ/2; else it is built
+    again at the current nodes. It holds every pair in reach: the points of an edge are
+    convex combinations of its two nodes, so each moves by at most δ/2 when the nodes do,
+    and the distance of two edges changes by at most δ; a pair with gap d − 2a < ĝ now had
+    a gap below ĝ + δ at x⁰, so :func:`candidate_pairs` listed it and its gap kept it. The
+    list is built again as well for other rest lengths or another number of nodes. The
+    pairs beyond ĝ add nothing (b = 0 there). The step guard (:meth:`max_step_fraction`)
+    finds its pairs afresh.
 
     The Hessian's 3 × 3 node blocks are summed per node pair into :meth:`coupling` (a
     :class:`Coupling` of 3 × 3 blocks over the node unknowns, the form the linear algebra
@@ -225,8 +226,15 @@ class ContactTerm(Term):
             if moved <= 0.5 * self.skin:
                 return lst[0], lst[1]
         p = self.params
-        pa, pb = candidate_pairs(x, rod.rest_lengths, p.radius, p.width + self.skin,
-                                 rod.closed)
+        reach = p.width + self.skin
+        pa, pb = candidate_pairs(x, rod.rest_lengths, p.radius, reach, rod.closed)
+        # only those within reach by their distance (the broad phase's midpoint test also
+        # lists pairs up to an edge length farther); a nan gap is kept
+        gap = kc.pair_gaps(np.ascontiguousarray(q, dtype=float), rod.n_edges, rod.closed, pa,
+                           pb, p.radius, np.empty(pa.size))
+        keep = ~(gap > reach)
+        if not keep.all():
+            pa, pb = np.ascontiguousarray(pa[keep]), np.ascontiguousarray(pb[keep])
         self._list = (pa, pb, x, np.array(rod.rest_lengths, dtype=float))
         self.list_builds += 1
         return pa, pb
