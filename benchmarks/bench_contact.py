@@ -18,7 +18,10 @@ iterations (along the first Newton direction, by MOTION · ĝ per iteration); th
 iteration is also timed with its ordering computed afresh (``fresh_ordering``), with a fresh
 candidate list (``fresh_list``: a new energy, as after a large step) and with both (``fresh``:
 a solve's first iteration). Then the parts of each (evaluate, restrict, reorder, factor, solve)
-and the reordered band's half-width. Last line: ``contact newton_ratio=T_with/T_without ...
+and the reordered band's half-width; and the step guard a solver's Newton step adds with
+contact on (``guard``: the swept broad phase and the conservative advancement of the
+Newton direction, which the iteration above leaves out). Last line: ``contact
+newton_ratio=T_with/T_without with_guard_ratio=(T_with + T_guard)/T_without ...
 fresh_ordering_ratio=... fresh_list_ratio=... fresh_ratio=... reordered_ku=...
 broad_phase_exponent=E``.
 """
@@ -52,8 +55,9 @@ ALPHA = np.deg2rad(20.0)
 
 
 NEWTON_EDGES = 20000
-NEWTON_PLY = 1.0 + GHAT / (4.0 * A)
-"""Ply radius / a of the Newton state: the strands' gap 2R − 2a = ĝ/2."""
+NEWTON_PLY = 1.0 + GHAT / (4.0 * A) + np.sin(ALPHA) ** 2 / 8.0
+"""Ply radius / a of the Newton state: the gap between the strands' chords 2R − 2a − 2 sag
+= ĝ/2, each chord (length a) inside its arc by the sagitta a² κ/8, κ = sin²α/R ≈ sin²α/a."""
 NEWTON_JITTER = 0.05 * GHAT
 MOTION = 0.01
 """Motion of the state between the timed iterations: steps along the first Newton direction,
@@ -134,7 +138,10 @@ def main() -> None:
     print(f"half-width: reordered {nw['ku']}, without contact {HALF_BANDWIDTH}; candidate "
           f"list built {nw['builds']} times over {nw['timed']} timed iterations with it kept")
     t0 = nw["without"]
+    print(f"step guard (with contact only): {nw['guard']:.4f} s, step fraction "
+          f"{nw['guard_tau']:.3g}")
     print(f"contact newton_ratio={nw['with'] / t0:.3f} with_s={nw['with']:.4f} "
+          f"with_guard_ratio={(nw['with'] + nw['guard']) / t0:.3f} guard_s={nw['guard']:.4f} "
           f"without_s={t0:.4f} fresh_ordering_ratio={nw['fresh_ordering'] / t0:.3f} "
           f"fresh_list_ratio={nw['fresh_list'] / t0:.3f} fresh_ratio={nw['fresh'] / t0:.3f} "
           f"edges={NEWTON_EDGES} active={nw['active']} coupled={nw['coupled']} "
@@ -172,6 +179,8 @@ def newton_iteration_times(rng: np.random.Generator, repeats: int = 5) -> dict:
 
     for key, case in cases.items():  # warm-up (JIT)
         H, d = iteration(case)
+        if not np.isfinite(case["energy"].evaluate(case["rod"].q, 0).energy):
+            raise RuntimeError("the Newton state is not admissible (two strands overlap)")
         if key == "with":
             step = case["fd"].expand(d)
             step *= MOTION * GHAT / np.max(np.abs(nodes_of(case["rod"], step)).sum(axis=1))
@@ -196,6 +205,20 @@ def newton_iteration_times(rng: np.random.Generator, repeats: int = 5) -> dict:
             ts[key].append(time.perf_counter() - t0)
     out = {k: float(np.median(v)) for k, v in ts.items()} | info
     out["builds"] = contact_term(cases["with"]["energy"]).list_builds - builds0
+    # the step guard a Newton step of the solvers runs with contact on (and not without):
+    # the broad phase of the swept motion and the conservative advancement of its pairs,
+    # for the Newton direction at the state
+    case = cases["with"]
+    _, d = iteration(case)
+    dq = case["fd"].expand(d)
+    term = contact_term(case["energy"])
+    guard = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        tau = term.max_step_fraction(case["rod"], case["rod"].q, dq)
+        guard.append(time.perf_counter() - t0)
+    out["guard"] = float(np.median(guard))
+    out["guard_tau"] = float(tau)
     out["timed"] = repeats
     out["parts"] = {k: iteration_parts(cases[k], lo, hi, repeats)
                     for k in ("with", "without")}
