@@ -398,8 +398,8 @@ def contact_assemble(q, n_edges, closed, pair_a, pair_b, rest_len, radius, ghat,
     - the others (nodes of the two edges of a pair, farther apart than the band) are summed
       per node pair (u, v), u < v their first unknowns, over the pairs: block b has key
       ``block_key[b] = u · n_dofs + v`` and entries ``block_val[b, 3j + i] = H[u + j, v + i]``
-      (:func:`block_triplets` lists them as COO); ``block_key`` (CROSS_BLOCKS_PER_PAIR ·
-      n_pairs,) int64, ``block_val`` (same, 9).
+      (:func:`derod.kernels.coupling.block_triplets` lists them as COO); ``block_key``
+      (CROSS_BLOCKS_PER_PAIR · n_pairs,) int64, ``block_val`` (same, 9).
 
     ``table`` (T,) int64: scratch of the node-pair sums, all −1 on entry and left so on
     return, T a power of two ≥ :data:`TABLE_PER_PAIR` · n_pairs. summary (N_SUMMARY,): active
@@ -494,29 +494,6 @@ def contact_assemble(q, n_edges, closed, pair_a, pair_b, rest_len, radius, ghat,
     summary[SUM_N_BLOCKS] = n_blocks
     summary[SUM_FORCE] = force
     return energy
-
-
-@jit
-def block_triplets(block_key, block_val, n_blocks, n_dofs, rows, cols, vals):
-    """COO triplets (rows, cols, vals), each at least (18 · n_blocks,), of the first n_blocks
-    node-pair blocks of :func:`contact_assemble`, both triangles; returns their number."""
-    nt = 0
-    for b in range(n_blocks):
-        u = block_key[b] // n_dofs
-        v = block_key[b] - u * n_dofs
-        for j in range(3):
-            for i in range(3):
-                h = block_val[b, 3 * j + i]
-                rows[nt] = u + j
-                cols[nt] = v + i
-                vals[nt] = h
-                nt += 1
-                if u != v:  # the transpose (a node with itself is its own)
-                    rows[nt] = v + i
-                    cols[nt] = u + j
-                    vals[nt] = h
-                    nt += 1
-    return nt
 
 
 @jit

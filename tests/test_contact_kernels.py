@@ -13,6 +13,7 @@ import pytest
 import scipy.sparse as sp
 
 from derod.kernels import contact as K
+from derod.kernels.coupling import block_triplets
 from derod.kernels.layout import closed_node_dof, dofs_of, node_dof
 
 
@@ -277,7 +278,8 @@ def assemble(q, n_edges, closed, pa, pb, rest, radius, ghat, kappa, want):
     rows = np.empty(m, dtype=np.int64)
     cols = np.empty(m, dtype=np.int64)
     vals = np.empty(m)
-    K.block_triplets(block_key, block_val, n_blocks, q.size, rows, cols, vals)
+    keys = block_key[:n_blocks]
+    block_triplets(keys // q.size, keys % q.size, block_val[:n_blocks], rows, cols, vals)
     if m:  # each node pair once (summed over the edge pairs), and not all within the band
         keys = block_key[:n_blocks]
         assert np.unique(keys).size == n_blocks

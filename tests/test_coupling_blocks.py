@@ -10,6 +10,7 @@ import pytest
 from derod.energy import linalg
 from derod.energy.free_dofs import FreeDofs
 from derod.energy.linalg import Hessian
+from derod.energy.rod_energy import dense_from_band
 from derod.energy.term import Coupling
 from derod.kernels.assemble import band_inf_norm, band_matvec
 
@@ -41,16 +42,6 @@ def _dense_of_blocks(n: int, u, v, vals) -> np.ndarray:
         if a != b:
             S[b:b + 3, a:a + 3] += w.reshape(3, 3).T
     return S
-
-
-def _dense_of_band(band: np.ndarray) -> np.ndarray:
-    ku, n = band.shape[0] - 1, band.shape[1]
-    A = np.zeros((n, n))
-    for d in range(ku + 1):
-        i = np.arange(d, n)
-        A[i - d, i] = band[ku - d, i]
-        A[i, i - d] = band[ku - d, i]
-    return A
 
 
 def test_the_blocks_are_the_matrix_they_describe():
@@ -100,7 +91,7 @@ def test_scaled_blocks_are_w_h_w():
     band = rng.standard_normal((5, n))
     H = Hessian(band, Coupling.from_blocks(u, v, vals))
     w = rng.uniform(0.5, 2.0, n)
-    D = _dense_of_band(band) + _dense_of_blocks(n, u, v, vals)
+    D = dense_from_band(band) + _dense_of_blocks(n, u, v, vals)
     Hw = H.scaled(w)
     assert Hw.coupling.blocks is not None
     assert np.allclose(Hw.dense(), w[:, None] * D * w[None, :], rtol=1e-14, atol=1e-14)
@@ -115,11 +106,11 @@ def test_a_large_block_coupling_reorders_solves_and_counts_as_dense_numpy(monkey
     u, v, vals = _blocks(n_nodes, 10 + seed)
     band = rng.standard_normal((8, n))
     band[-1] += 3.0 * rng.standard_normal(n)
-    D = _dense_of_band(band) + _dense_of_blocks(n, u, v, vals)
+    D = dense_from_band(band) + _dense_of_blocks(n, u, v, vals)
     groups = np.arange(n) // NODE
     H = Hessian(band, Coupling.from_blocks(u, v, vals), groups, linalg.OrderingCache())
     perm, hp = H._reordered()
-    assert np.array_equal(_dense_of_band(hp.band), D[np.ix_(perm, perm)])
+    assert np.array_equal(dense_from_band(hp.band), D[np.ix_(perm, perm)])
     w = np.linalg.eigvalsh(D)
     for shift in (0.0, 0.5, float(np.median(w))):
         assert H.inertia(shift) == (int(np.sum(w < shift)), 0)
@@ -138,7 +129,7 @@ def test_band_matvec_and_inf_norm_are_the_dense_ones():
     rng = np.random.default_rng(5)
     for ku, n in ((0, 7), (3, 40), (10, 8), (23, 300)):
         band = rng.standard_normal((ku + 1, n))
-        A = _dense_of_band(band)
+        A = dense_from_band(band)
         x = rng.standard_normal(n)
         scale = np.abs(A).sum() * np.abs(x).max()
         assert np.abs(band_matvec(band, x, np.empty(n)) - A @ x).max() <= 1e-14 * scale
