@@ -158,18 +158,20 @@ def band_upper_to_general(hband, out):
 
 @jit
 def band_matvec(hband, x, out):
-    """out = H x for H in symmetric upper band storage (ku + 1, n), by diagonals (each a
-    contiguous row of the storage)."""
+    """out = H x for H in symmetric upper band storage (ku + 1, n)."""
     n = x.shape[0]
     ku = hband.shape[0] - 1
     for k in range(n):
-        out[k] = hband[ku, k] * x[k]
-    for d in range(1, min(ku, n - 1) + 1):
-        row = hband[ku - d]
-        for c in range(d, n):
-            h = row[c]
-            out[c - d] += h * x[c]
-            out[c] += h * x[c - d]
+        out[k] = 0.0
+    for c in range(n):
+        for d in range(ku + 1):
+            r = c - d
+            if r < 0:
+                break
+            h = hband[ku - d, c]
+            out[r] += h * x[c]
+            if d > 0:
+                out[c] += h * x[r]
     return out
 
 
