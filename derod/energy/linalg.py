@@ -108,6 +108,7 @@ class Hessian:
         self.reuse = reuse
         self._perm: tuple[np.ndarray, Hessian] | None = None
         self._low: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._u: tuple[np.ndarray, ...] | None = None  # :meth:`_U`
         self._ldlt: tuple[np.ndarray, int, int] | None = None
 
     def _reordered(self) -> tuple[np.ndarray, Hessian] | None:
@@ -199,23 +200,29 @@ class Hessian:
             self._low = (K, V[:, keep], c[keep])
         return self._low
 
-    def _U(self) -> tuple[np.ndarray, np.ndarray]:
-        """(U (n, r) dense, s (r,) of ±1) with S = U diag(s) Uᵀ: the columns of P_K V scaled
-        by √|c|, so that C⁻¹ = diag(s) in the capacitance and in T. Unscaled, an S whose
-        eigenvalues span many orders (a contact barrier's blocks: |c| from 1e-11 to 70) puts
-        1/c up to 1e13 beside O(1) entries in T, and the zero test on T's eigenvalues then
-        took negative ones for zeros (a Morse index of −2 for a matrix with 3 negative
-        eigenvalues); the scaling is a congruence, so the inertia is unchanged."""
-        K, V, c = self.low_rank()
-        U = np.zeros((self.n, c.size))
-        U[K] = V * np.sqrt(np.abs(c))
-        return U, np.sign(c)
+    def _U(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(U (n, r) dense, s (r,) of ±1, K (k,), U_K (k, r)) with S = U diag(s) Uᵀ: the
+        columns of P_K V scaled by √|c|, so that C⁻¹ = diag(s) in the capacitance and in T;
+        U is zero off the rows K (Uᵀ z = U_Kᵀ z_K). Unscaled, an S whose eigenvalues span
+        many orders (a contact barrier's blocks: |c| from 1e-11 to 70) puts 1/c up to 1e13
+        beside O(1) entries in T, and the zero test on T's eigenvalues then took negative
+        ones for zeros (a Morse index of −2 for a matrix with 3 negative eigenvalues); the
+        scaling is a congruence, so the inertia is unchanged. Kept, and shared with
+        :meth:`shifted` copies (the coupling is the same)."""
+        if self._u is None:
+            K, V, c = self.low_rank()
+            UK = V * np.sqrt(np.abs(c))
+            U = np.zeros((self.n, c.size))
+            U[K] = UK
+            self._u = (U, np.sign(c), K, UK)
+        return self._u
 
     def shifted(self, shift: float | np.ndarray) -> Hessian:
         """H + diag(shift). The reordering and low-rank form of the coupling, where already
         computed, carry over (the pattern off the diagonal and S are unchanged)."""
         out = Hessian(shift_band(self.band, shift), self.coupling, self.groups, self.reuse)
         out._low = self._low
+        out._u = self._u
         if self._perm is not None:
             perm, hp = self._perm
             out._perm = (perm, hp.shifted(shift if np.ndim(shift) == 0
@@ -390,9 +397,7 @@ class Hessian:
         band_solve = self.band_factor(sigma)
         if band_solve is None or self.coupling is None:
             return band_solve
-        U, c = self._U()
-        K = self.low_rank()[0]  # U is zero off the rows K: Uᵀ z = U_Kᵀ z_K
-        UK = U[K]
+        U, c, K, UK = self._U()
         Y = band_solve(U)
         cap = np.diag(1.0 / c) + UK.T @ Y[K]
         try:
@@ -424,12 +429,11 @@ class Hessian:
             return neg, zero
         if zero:
             return self._dense_inertia(shift)
-        U, c = self._U()
+        U, c, K, UK = self._U()
         f = self.band_factor(shift)
         if f is None:
             return self._dense_inertia(shift)
-        K = self.low_rank()[0]  # U is zero off the rows K
-        T = -np.diag(1.0 / c) - U[K].T @ f(U)[K]
+        T = -np.diag(1.0 / c) - UK.T @ f(U)[K]
         t = np.linalg.eigvalsh(0.5 * (T + T.T))
         tiny = 64.0 * np.spacing(1.0) * max(float(np.max(np.abs(t))), 1e-300) * t.size
         n_zero = int(np.sum(np.abs(t) <= tiny))
